@@ -1,0 +1,1 @@
+"""Command-line front ends; each sub-module is one console script."""

@@ -1,0 +1,208 @@
+"""`plan-mission`: plan the service order for a users.yaml and write a mission file."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from planner.cli.common import EXIT_BAD_INPUT, EXIT_OK, atomic_write, run_guarded
+from planner.errors import MissionFileError, PlannerError, ScenarioError
+
+ALGORITHM_CHOICES = (
+    "double-q",
+    "double-q-paper",
+    "q-learning",
+    "q-learning-paper",
+    "random",
+    "exact",
+)
+
+DESCRIPTION = """\
+Plan which users a UAV base station serves, and in what order, so that as many as possible
+get their download before their endurance time; write it as a MAVLink mission.
+
+Writes OUTPUT (.plan for QGroundControl, .waypoints for Mission Planner/MAVProxy) and,
+beside it, OUTPUT-stem.summary.json (order, timeline, rates, travel-time matrix, optimum).
+"""
+
+EPILOG = """\
+examples:
+  plan-mission missions/canberra-20.yaml -o mission.plan
+  plan-mission users.yaml -o mission.plan --algorithm exact --timing paper
+  plan-mission --example paper --users 20 --seed 1 > users.yaml
+  plan-mission --schema > users.schema.json
+
+exit codes: 0 planned, 2 bad input (the message names the file and the field), 1 other failure.
+"""
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="plan-mission",
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("scenario", nargs="?", type=Path, help="the users.yaml scenario file")
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        default=Path("mission.plan"),
+        help="mission file to write (.plan or .waypoints; default mission.plan)",
+    )
+    p.add_argument(
+        "--algorithm",
+        choices=ALGORITHM_CHOICES,
+        help="service-order solver (overrides planner.algorithm; default double-q)",
+    )
+    p.add_argument("--seed", type=int, help="random seed (overrides planner.seed)")
+    p.add_argument(
+        "--timing",
+        choices=("paper",),
+        help="travel-time model (overrides planner.timing): paper = d / c_U",
+    )
+    p.add_argument("--episodes", type=int, help="learning episodes (overrides planner.episodes)")
+    p.add_argument(
+        "--autopilot",
+        choices=("ardupilot", "px4"),
+        default="ardupilot",
+        help="mission dialect (default ardupilot)",
+    )
+    p.add_argument("-q", "--quiet", action="store_true", help="no table, no progress bar")
+    g = p.add_argument_group("other actions")
+    g.add_argument(
+        "--schema", action="store_true", help="print the JSON Schema of users.yaml and exit"
+    )
+    g.add_argument(
+        "--example",
+        choices=("paper",),
+        help="print a random scenario of the paper's setting as users.yaml and exit",
+    )
+    g.add_argument("--users", type=int, default=20, help="users in --example (default 20)")
+    return p
+
+
+def _print_table(result: object) -> None:
+    from planner.pipeline import PlannedMission
+
+    assert isinstance(result, PlannedMission)
+    sc = result.scenario
+    kinds = {u.id: u.kind for u in sc.users}
+    print(
+        f"{'#':>3}  {'user':<10} {'kind':<7} {'arrive s':>9} {'done s':>9} "
+        f"{'deadline s':>10} {'margin s':>9}"
+    )
+    for k, v in enumerate(result.visits, 1):
+        print(
+            f"{k:>3}  {v.id:<10} {kinds[v.id]:<7} {v.arrive_s:>9.2f} {v.done_s:>9.2f} "
+            f"{v.deadline_s:>10.2f} {v.margin_s:>9.2f}"
+        )
+    opt = "not computed" if result.optimum is None else str(result.optimum)
+    print(
+        f"satisfied {result.satisfied} of {len(sc.users)} users "
+        f"({result.solution.algorithm}, {result.problem.timing} timing); optimum: {opt}"
+    )
+    if result.trajectory is not None:
+        prof = result.profile
+        print(f"mission {result.trajectory.duration_s:.1f} s with the {prof.name} profile "
+              f"({prof.max_speed_m_s:g} m/s, {prof.max_accel_m_s2:g} m/s^2, "
+              f"{prof.max_jerk_m_s3:g} m/s^3)")
+    if result.paper_order_check is not None:
+        order, flown = result.paper_order_check
+        print(f"an order planned on paper timing (d / c_U) would satisfy {flown} "
+              f"of its {len(order)} users when flown")
+
+
+def _summary_path(output: Path) -> Path:
+    return output.with_name(output.stem + ".summary.json")
+
+
+def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    if args.schema:
+        from planner.scenario import scenario_json_schema
+
+        print(json.dumps(scenario_json_schema(), indent=2))
+        return EXIT_OK
+    if args.example:
+        import yaml
+
+        from planner.examples import paper_scenario
+        from planner.scenario import scenario_to_dict
+
+        if args.users < 1:
+            parser.error("--users must be >= 1")
+        sc = paper_scenario(args.users, 0 if args.seed is None else args.seed)
+        print(f"# {sc.source}: disc r = 200 m, half aerial, Table I, T_i = 50 s")
+        print(
+            yaml.safe_dump(scenario_to_dict(sc), sort_keys=False, default_flow_style=None), end=""
+        )
+        return EXIT_OK
+    if args.scenario is None:
+        parser.error("give a users.yaml scenario (or --schema / --example)")
+    if args.output.suffix.lower() not in (".plan", ".waypoints"):
+        raise MissionFileError(f"{args.output}: unknown extension; use .plan or .waypoints")
+    if args.episodes is not None and args.episodes < 1:
+        parser.error("--episodes must be >= 1")
+
+    from tqdm import tqdm
+
+    from planner.mavlink.plan_file import save_mission
+    from planner.pipeline import mission_plan, plan, require_origin, summary_dict
+    from planner.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    require_origin(scenario)  # fail before the work, not after
+    bar = tqdm(
+        total=5,
+        desc="planning",
+        unit="step",
+        disable=args.quiet or None,
+        file=sys.stderr,
+        leave=False,
+    )
+
+    def stage(name: str) -> None:
+        bar.set_description(name)
+        bar.update(1)
+
+    try:
+        result = plan(
+            scenario,
+            algorithm=args.algorithm,
+            seed=args.seed,
+            timing=args.timing,
+            episodes=args.episodes,
+            stage=stage,
+        )
+        stage("writing the mission")
+        mission = mission_plan(result, args.autopilot)
+        summary = summary_dict(result)
+        summary["mission_file"] = args.output.name
+        summary["autopilot"] = args.autopilot
+    finally:
+        bar.close()
+    with atomic_write(_summary_path(args.output)) as fh:
+        json.dump(summary, fh, indent=2)
+        fh.write("\n")
+    save_mission(mission, args.output)
+    if not args.quiet:
+        _print_table(result)
+        print(f"wrote {args.output} and {_summary_path(args.output)}")
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point of plan-mission."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    return run_guarded(lambda: _run(args, parser), bad_input=(ScenarioError, MissionFileError))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+
+__all__ = ["EXIT_BAD_INPUT", "PlannerError", "main"]

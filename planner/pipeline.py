@@ -1,0 +1,202 @@
+"""From a scenario to a planned mission: the pure part of `plan-mission` (no disk I/O).
+
+Scenario -> Problem (rates, service and travel times) -> Solution (service order)
+-> timeline -> MissionPlan, plus the exact optimum for comparison where it is tractable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.errors import PlannerError, ScenarioError
+from planner.geo import GeoPoint, enu_to_geodetic
+from planner.mavlink.plan_file import MissionPlan, Waypoint, build_mission
+from planner.motion import Stop, Trajectory, build_trajectory
+from planner.profiles import VehicleProfile
+from planner.radio import hover_points, user_rates_bps
+from planner.scenario import Scenario
+from planner.solvers import Solution, solve
+from planner.timing import Problem, Visit, build_problem, timeline, vehicle_profile
+
+SUMMARY_SCHEMA = "planner.summary/1"
+
+Stage = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class PlannedMission:
+    """Everything `plan-mission` computed for a scenario."""
+
+    scenario: Scenario
+    problem: Problem
+    solution: Solution
+    visits: tuple[Visit, ...]
+    optimum: int | None
+    rates_bps: NDArray[np.float64]
+    hover_enu_m: NDArray[np.float64]
+    profile: VehicleProfile
+    trajectory: Trajectory | None  # ruckig timing only
+    paper_order_check: tuple[tuple[int, ...], int] | None  # (paper-timing order, flown count)
+
+    @property
+    def satisfied(self) -> int:
+        return sum(v.satisfied for v in self.visits)
+
+
+def plan(
+    scenario: Scenario,
+    *,
+    algorithm: str | None = None,
+    seed: int | None = None,
+    timing: str | None = None,
+    episodes: int | None = None,
+    stage: Stage | None = None,
+) -> PlannedMission:
+    """Plan the service order of a scenario. Raises PlannerError for unusable settings."""
+    cfg = scenario.planner
+    algorithm = algorithm or cfg.algorithm
+    seed = cfg.seed if seed is None else seed
+    timing = timing or cfg.timing
+    note = stage or (lambda _s: None)
+    note("radio model and travel times")
+    pts = hover_points(scenario)
+    rates = user_rates_bps(scenario, pts)
+    try:
+        problem = build_problem(scenario, timing)
+        profile = vehicle_profile(scenario)
+    except ValueError as exc:
+        raise PlannerError(f"{scenario.source}: {exc}") from None
+    note(f"learning the service order ({algorithm})")
+
+    def run(pb: Problem, alg: str) -> Solution:
+        try:
+            return solve(pb, alg, seed=seed, episodes=episodes or cfg.episodes,
+                         alpha=cfg.alpha, gamma=cfg.gamma, epsilon=cfg.epsilon)
+        except ValueError as exc:
+            raise PlannerError(str(exc)) from None
+
+    solution = run(problem, algorithm)
+    optimum = None
+    if problem.n_users <= cfg.exact_max_users:
+        note("exact optimum (dynamic programming)")
+        optimum = len(solution.order) if algorithm == "exact" else len(
+            run(problem, "exact").order)
+    trajectory = None
+    paper_check = None
+    if timing == "ruckig":
+        stops = [Stop(problem.ids[i], tuple(float(c) for c in pts[i]),
+                      float(problem.service_s[i])) for i in solution.order]
+        trajectory = build_trajectory(scenario.uav.start_enu_m, stops, scenario.uav.altitude_m,
+                                      profile, scenario.planner.end)
+        # what planning on the paper's d / c_U would have given, flown with real times
+        paper_order = run(build_problem(scenario, "paper"), algorithm).order
+        paper_check = (paper_order, sum(v.satisfied for v in timeline(problem, paper_order)))
+    return PlannedMission(scenario, problem, solution, timeline(problem, solution.order),
+                          optimum, rates, pts, profile, trajectory, paper_check)
+
+
+def require_origin(sc: Scenario) -> GeoPoint:
+    """The scenario's geodetic origin; a ScenarioError when a mission file needs one."""
+    if sc.origin is None:
+        raise ScenarioError(
+            sc.source,
+            [
+                "origin: a mission file needs a geodetic origin "
+                "(add origin: {lat_deg: ..., lon_deg: ..., alt_amsl_m: ...})"
+            ],
+        )
+    return sc.origin
+
+
+def mission_plan(result: PlannedMission, autopilot: str = "ardupilot") -> MissionPlan:
+    """The MAVLink mission: take-off to H, speed c_U, a waypoint per served user, end."""
+    sc = result.scenario
+    origin = require_origin(sc)
+    start = np.asarray(sc.uav.start_enu_m, float)
+    home = enu_to_geodetic(start, origin)
+    waypoints = []
+    for v in result.visits:
+        p = enu_to_geodetic(result.hover_enu_m[v.index], origin)
+        waypoints.append(
+            Waypoint(
+                p.lat_deg,
+                p.lon_deg,
+                float(result.hover_enu_m[v.index, 2] - start[2]),
+                float(result.problem.service_s[v.index]),
+            )
+        )
+    return build_mission(
+        home,
+        sc.uav.altitude_m - start[2],
+        sc.uav.speed_m_s,
+        waypoints,
+        end=sc.planner.end,
+        autopilot=autopilot,
+    )  # type: ignore[arg-type]
+
+
+def summary_dict(result: PlannedMission) -> dict[str, Any]:
+    """The mission.summary.json content (schema planner.summary/1)."""
+    sc, pb, sol = result.scenario, result.problem, result.solution
+    traj, check = result.trajectory, result.paper_order_check
+    users = [
+        {
+            "id": u.id,
+            "kind": u.kind,
+            "enu_m": [round(c, 4) for c in u.enu_m],
+            "hover_enu_m": [round(float(c), 4) for c in result.hover_enu_m[i]],
+            "data_mbit": u.data_mbit,
+            "endurance_s": u.endurance_s,
+            "rate_mbps": float(result.rates_bps[i] / 1e6),
+            "service_s": float(pb.service_s[i]),
+        }
+        for i, u in enumerate(sc.users)
+    ]
+    return {
+        "schema": SUMMARY_SCHEMA,
+        "scenario": sc.source,
+        "algorithm": sol.algorithm,
+        "seed": sol.seed,
+        "episodes": sol.episodes,
+        "timing": pb.timing,
+        "altitude_m": sc.uav.altitude_m,
+        "speed_m_s": sc.uav.speed_m_s,
+        "origin": None
+        if sc.origin is None
+        else {
+            "lat_deg": sc.origin.lat_deg,
+            "lon_deg": sc.origin.lon_deg,
+            "alt_amsl_m": sc.origin.alt_amsl_m,
+        },
+        "users": users,
+        "start_enu_m": list(sc.uav.start_enu_m),
+        "travel_s": [[float(x) for x in row] for row in pb.travel_s],
+        "order": [v.id for v in result.visits],
+        "timeline": [
+            {
+                "id": v.id,
+                "depart_s": v.depart_s,
+                "arrive_s": v.arrive_s,
+                "done_s": v.done_s,
+                "deadline_s": v.deadline_s,
+                "satisfied": v.satisfied,
+            }
+            for v in result.visits
+        ],
+        "satisfied": result.satisfied,
+        "profile": dataclasses.asdict(result.profile) if pb.timing == "ruckig" else None,
+        "mission_duration_s": None if traj is None else traj.duration_s,
+        "paper_timing_order": None if check is None else {
+            "order": [pb.ids[i] for i in check[0]],
+            "satisfied_when_flown": check[1],
+        },
+        "unserved": [u.id for u in sc.users if u.id not in {v.id for v in result.visits}],
+        "optimum": result.optimum,
+        "solve_s": sol.elapsed_s,
+    }

@@ -1,0 +1,158 @@
+"""Vehicle motion profiles: the speed, acceleration and jerk limits a planner times legs with.
+
+A profile is the small set of numbers that `planner.motion` needs to turn a straight
+rest-to-rest leg into a duration and a jerk-limited trajectory, plus the fixed
+overheads an autopilot adds on top of pure motion. The numbers of the built-in
+profiles, and where each one comes from, are documented in `docs/motion.md`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["PROFILES", "VehicleProfile", "get_profile", "profile_with"]
+
+_POSITIVE_FIELDS = (
+    "max_speed_m_s",
+    "max_accel_m_s2",
+    "max_jerk_m_s3",
+    "climb_speed_m_s",
+    "descent_speed_m_s",
+    "vertical_accel_m_s2",
+    "vertical_jerk_m_s3",
+)
+_NON_NEGATIVE_FIELDS = ("waypoint_overhead_s", "takeoff_overhead_s")
+
+
+@dataclass(frozen=True)
+class VehicleProfile:
+    """Kinematic limits (SI units) and autopilot overheads of one vehicle.
+
+    Horizontal limits apply along horizontal legs, vertical ones to climbs and
+    descents; a sloped leg gets the largest path limits that keep both its
+    horizontal and its vertical component within theirs (see `motion.path_limits`).
+
+    `waypoint_overhead_s` is added once to every leg of non-zero length, between the
+    arrival of the ideal motion and the start of the hover (the autopilot's own
+    trajectory shaping and arrival logic); `takeoff_overhead_s` is spent on the
+    ground before the first climb (arming delay, spool-up, throttle ramp).
+    `airframe` names the JSBSim model under `aircraft/` used by the flight check,
+    or None when the profile has no physical airframe.
+    """
+
+    name: str
+    max_speed_m_s: float
+    max_accel_m_s2: float
+    max_jerk_m_s3: float
+    climb_speed_m_s: float
+    descent_speed_m_s: float
+    vertical_accel_m_s2: float
+    vertical_jerk_m_s3: float
+    waypoint_overhead_s: float = 0.0
+    takeoff_overhead_s: float = 0.0
+    airframe: str | None = None
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise ValueError("name must be a non-empty string")
+        for field in _POSITIVE_FIELDS:
+            value = getattr(self, field)
+            if not _is_real(value) or not math.isfinite(value) or value <= 0.0:
+                raise ValueError(f"{field} must be a positive finite number, got {value!r}")
+        for field in _NON_NEGATIVE_FIELDS:
+            value = getattr(self, field)
+            if not _is_real(value) or not math.isfinite(value) or value < 0.0:
+                raise ValueError(f"{field} must be a finite number >= 0, got {value!r}")
+        if self.airframe is not None and (
+            not isinstance(self.airframe, str) or not self.airframe.strip()
+        ):
+            raise ValueError(f"airframe must be None or a non-empty string, got {self.airframe!r}")
+        if not isinstance(self.source, str):
+            raise ValueError(f"source must be a string, got {self.source!r}")
+
+
+def _is_real(value: Any) -> bool:
+    """True for int/float (not bool): the profile's numeric fields."""
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def profile_with(profile: VehicleProfile, **overrides: Any) -> VehicleProfile:
+    """A copy of `profile` with some fields replaced, e.g. `max_speed_m_s=8.0`.
+
+    The copy is validated like any profile. Raises ValueError for an unknown field
+    name or an invalid value.
+    """
+    known = {f.name for f in dataclasses.fields(VehicleProfile)}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise ValueError(f"unknown VehicleProfile field(s): {', '.join(unknown)}")
+    return dataclasses.replace(profile, **overrides)
+
+
+# Built-in profiles. Sources are in docs/motion.md; the short form is in `source`.
+PROFILES: dict[str, VehicleProfile] = {
+    "paper": VehicleProfile(
+        name="paper",
+        # The paper's constant UAV speed c_U; acceleration and jerk are made large
+        # enough to be irrelevant (each leg gains v/a + a/j = 5.1 ms over d/c_U).
+        max_speed_m_s=50.0,
+        max_accel_m_s2=1.0e4,
+        max_jerk_m_s3=1.0e8,
+        climb_speed_m_s=50.0,
+        descent_speed_m_s=50.0,
+        vertical_accel_m_s2=1.0e4,
+        vertical_jerk_m_s3=1.0e8,
+        waypoint_overhead_s=0.0,
+        takeoff_overhead_s=0.0,
+        airframe=None,
+        source="paper: c_U = 50 m/s, acceleration and jerk effectively unlimited",
+    ),
+    "arducopter": VehicleProfile(
+        name="arducopter",
+        max_speed_m_s=10.0,  # WPNAV_SPEED 1000 cm/s
+        max_accel_m_s2=2.5,  # WPNAV_ACCEL 250 cm/s/s
+        # WPNAV_JERK 1 m/s^3: the S-curve jerk of AUTO missions (PSC_JERK_XY, 5 m/s^3,
+        # only shapes position-controller inputs); the SITL log shows 1.00 m/s^3.
+        max_jerk_m_s3=1.0,
+        climb_speed_m_s=2.5,  # WPNAV_SPEED_UP 250 cm/s
+        descent_speed_m_s=1.5,  # WPNAV_SPEED_DN 150 cm/s
+        vertical_accel_m_s2=1.0,  # WPNAV_ACCEL_Z 100 cm/s/s
+        vertical_jerk_m_s3=5.0,  # PSC_JERK_Z 5 m/s^3
+        # 0.30 s raised-cosine jerk ramps (2 x ATC_INPUT_TC) + 0.53 s measured track
+        # time-scaling, start and arrival latency (arducopter-sitl-A, six legs).
+        waypoint_overhead_s=0.83,
+        # 2.0 s ARMING_DELAY_SEC + 0.5 s MOT_SPOOL_TIME + 0.78 s throttle slew to hover
+        # (MOT_THST_HOVER 0.39 x TKOFF_SLEW_TIME 2 s) + 0.35 s measured softer stop.
+        takeoff_overhead_s=3.63,
+        airframe="quad_x",
+        source="ArduCopter 4.7 defaults (AC_WPNav, AC_PosControl), checked on a SITL log",
+    ),
+    "px4": VehicleProfile(
+        name="px4",
+        max_speed_m_s=5.0,  # MPC_XY_CRUISE
+        max_accel_m_s2=3.0,  # MPC_ACC_HOR
+        max_jerk_m_s3=4.0,  # MPC_JERK_AUTO
+        climb_speed_m_s=3.0,  # MPC_Z_V_AUTO_UP
+        descent_speed_m_s=1.5,  # MPC_Z_V_AUTO_DN
+        # min(MPC_ACC_UP_MAX 4, MPC_ACC_DOWN_MAX 3): one vertical limit for both ways.
+        vertical_accel_m_s2=3.0,
+        vertical_jerk_m_s3=4.0,  # MPC_JERK_AUTO applies to all axes in AUTO
+        waypoint_overhead_s=0.0,  # no PX4 flight log yet: not validated
+        takeoff_overhead_s=1.0,  # COM_SPOOLUP_TIME; a lower bound, not validated
+        airframe="quad_x",
+        source="PX4 multicopter defaults (mc_pos_control, commander params); not validated",
+    ),
+}
+
+
+def get_profile(name: str) -> VehicleProfile:
+    """The built-in profile called `name`; ValueError listing the known names otherwise."""
+    try:
+        return PROFILES[name]
+    except KeyError:
+        known = ", ".join(sorted(PROFILES))
+        raise ValueError(f"unknown vehicle profile {name!r}; known profiles: {known}") from None

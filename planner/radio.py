@@ -1,0 +1,124 @@
+"""Radio model of the paper (eqs. 4-12): channel gains, SNR, rates, transmission delays.
+
+Ground users: probabilistic LoS/NLoS average gain d^-alpha (eqs. 4-8). Aerial users:
+mmWave free-space path loss plus eta_LoS in dB (eqs. 9-10). Rates B log2(1 + SNR) (eqs.
+7, 10), transmission delay A_i / c_i (eq. 11). All functions are pure and vectorised.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from planner.scenario import Radio, Scenario
+
+SPEED_OF_LIGHT_M_S = 299_792_458.0
+
+FloatArray = NDArray[np.float64]
+
+
+def dbm_to_w(dbm: ArrayLike) -> FloatArray:
+    """Power in dBm to watts."""
+    return 10.0 ** ((np.asarray(dbm, dtype=float) - 30.0) / 10.0)
+
+
+def elevation_angle(delta_m: ArrayLike, distance_m: ArrayLike, unit: str = "deg") -> FloatArray:
+    """Elevation angle phi = asin(Delta / d) (eq. 5), in degrees or radians."""
+    ratio = np.clip(np.asarray(delta_m, float) / np.asarray(distance_m, float), -1.0, 1.0)
+    phi = np.arcsin(ratio)
+    return np.degrees(phi) if unit == "deg" else phi
+
+
+def los_probability(phi: ArrayLike, x: float, y: float) -> FloatArray:
+    """Pr(LoS) = 1 / (1 + X exp(-Y (phi - X))) (eq. 5), phi in the unit X, Y were fit for."""
+    return 1.0 / (1.0 + x * np.exp(-y * (np.asarray(phi, float) - x)))
+
+
+def ground_gain(distance_m: ArrayLike, delta_m: ArrayLike, radio: Radio) -> FloatArray:
+    """Average channel gain to a ground user (eqs. 4, 6): LoS and NLoS weighted by Pr(LoS)."""
+    d = np.asarray(distance_m, float)
+    p_los = los_probability(
+        elevation_angle(delta_m, d, radio.elevation_unit), radio.env_x, radio.env_y
+    )
+    g_los = d ** (-radio.path_loss_exponent)
+    return p_los * g_los + (1.0 - p_los) * radio.eta_nlos * g_los
+
+
+def aerial_path_loss_db(distance_m: ArrayLike, radio: Radio) -> FloatArray:
+    """mmWave path loss to an aerial user, dB: 20 log10(4 pi d f / c) + eta_LoS (eq. 9)."""
+    d = np.asarray(distance_m, float)
+    return (
+        20.0 * np.log10(4.0 * np.pi * d * radio.carrier_hz / SPEED_OF_LIGHT_M_S) + radio.eta_los_db
+    )
+
+
+def ground_snr(distance_m: ArrayLike, delta_m: ArrayLike, radio: Radio) -> FloatArray:
+    """SNR of a ground link, P g / sigma^2 (linear)."""
+    return radio.tx_power_w * ground_gain(distance_m, delta_m, radio) / dbm_to_w(radio.noise_dbm)
+
+
+def aerial_snr(distance_m: ArrayLike, radio: Radio) -> FloatArray:
+    """SNR of an aerial link, P / (p sigma^2) with the path loss p in linear units."""
+    loss = 10.0 ** (aerial_path_loss_db(distance_m, radio) / 10.0)
+    return radio.tx_power_w / (loss * dbm_to_w(radio.noise_dbm))
+
+
+def shannon_rate_bps(snr: ArrayLike, bandwidth_hz: float) -> FloatArray:
+    """Downlink rate c = B log2(1 + SNR), bit/s (eqs. 7, 10)."""
+    return bandwidth_hz * np.log2(1.0 + np.asarray(snr, float))
+
+
+def hover_points(scenario: Scenario) -> FloatArray:
+    """Where the UAV hovers to serve each user, (U, 3) ENU metres.
+
+    Above the user at the service altitude H. For an aerial user closer than
+    `aerial_min_separation_m` to H, the point moves horizontally (radially away from the
+    start, or east when the user is right above it) until the 3D separation equals that
+    minimum, so the UAV never sits on top of another aircraft.
+    """
+    pos = scenario.positions_enu_m()
+    h = scenario.uav.altitude_m
+    sep = scenario.service.aerial_min_separation_m
+    out = pos.copy()
+    out[:, 2] = h
+    start = np.asarray(scenario.uav.start_enu_m, float)
+    for i, u in enumerate(scenario.users):
+        delta = abs(h - u.enu_m[2])
+        if u.kind == "aerial" and delta < sep:
+            radial = pos[i, :2] - start[:2]
+            norm = float(np.hypot(*radial))
+            direction = radial / norm if norm > 1e-9 else np.array([1.0, 0.0])
+            out[i, :2] = pos[i, :2] + direction * np.sqrt(sep**2 - delta**2)
+    return out
+
+
+def user_rates_bps(scenario: Scenario, points_enu_m: FloatArray | None = None) -> FloatArray:
+    """Rate of each user's link from its hover point, bit/s (U,)."""
+    pts = hover_points(scenario) if points_enu_m is None else points_enu_m
+    pos = scenario.positions_enu_m()
+    d = np.linalg.norm(pts - pos, axis=1)
+    delta = np.abs(pts[:, 2] - pos[:, 2])
+    aerial = np.array([u.kind == "aerial" for u in scenario.users])
+    r = scenario.radio
+    snr = np.where(aerial, aerial_snr(d, r), ground_snr(d, delta, r))
+    return shannon_rate_bps(snr, r.bandwidth_hz)
+
+
+def transmission_delay_s(data_mbit: ArrayLike, rate_bps: ArrayLike) -> FloatArray:
+    """t^T = A_i / c_i (eq. 11), seconds."""
+    return np.asarray(data_mbit, float) * 1e6 / np.asarray(rate_bps, float)
+
+
+__all__ = [
+    "aerial_path_loss_db",
+    "aerial_snr",
+    "dbm_to_w",
+    "elevation_angle",
+    "ground_gain",
+    "ground_snr",
+    "hover_points",
+    "los_probability",
+    "shannon_rate_bps",
+    "transmission_delay_s",
+    "user_rates_bps",
+]

@@ -1,0 +1,61 @@
+"""The service-order environment as pure, compiled functions (Gymnasium's functional shape).
+
+State: the set of users already handled, the UAV's position index (0 = start, i + 1 =
+user i) and the clock. Action: the next user to serve. The transition is deterministic:
+fly, then serve. A user is *feasible* when it can still be finished before its deadline.
+
+The learners never see the model except through these functions, and the Q-tables see
+only a hashed state key (`state_key`), so the same code serves any number of users.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+DEADLINE_SLACK_S = 1e-9  # same value as planner.timing.DEADLINE_SLACK_S
+
+
+@njit(cache=True)
+def arrival_done(t: float, pos: int, a: int, travel: np.ndarray, service: np.ndarray) -> float:
+    """Completion time of user `a` when leaving position `pos` at time `t`."""
+    return t + travel[pos, a + 1] + service[a]
+
+
+@njit(cache=True)
+def feasible_actions(
+    handled: np.ndarray,
+    t: float,
+    pos: int,
+    travel: np.ndarray,
+    service: np.ndarray,
+    deadline: np.ndarray,
+    out: np.ndarray,
+) -> int:
+    """Write the unhandled users that can finish by their deadline into `out`; return how many."""
+    n = 0
+    for j in range(service.shape[0]):
+        if (
+            not handled[j]
+            and arrival_done(t, pos, j, travel, service) <= deadline[j] + DEADLINE_SLACK_S
+        ):
+            out[n] = j
+            n += 1
+    return n
+
+
+@njit(cache=True)
+def random_keys(n: int, seed: int) -> np.ndarray:
+    """`n` pseudo-random non-zero 64-bit keys (Zobrist hashing of states and actions)."""
+    np.random.seed(seed)
+    keys = np.empty(n, np.int64)
+    for i in range(n):
+        k = 0
+        while k == 0:
+            k = (
+                (np.int64(np.random.randint(0, 2**31)) << 33)
+                ^ (np.int64(np.random.randint(0, 2**31)) << 11)
+                ^ np.int64(np.random.randint(0, 2**31))
+            )
+        keys[i] = k
+    return keys

@@ -1,0 +1,80 @@
+"""Learner front ends: double Q (ours and the paper's literal variant) and Q-learning."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.solvers.tabular import learn
+from planner.timing import Problem
+
+
+@dataclass(frozen=True)
+class LearnerConfig:
+    """Hyper-parameters of a tabular learner (defaults: Table I)."""
+
+    episodes: int
+    alpha: float = 0.5
+    gamma: float = 0.8
+    epsilon: float = 0.5
+    two_tables: bool = True
+    literal: bool = False
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1:
+            raise ValueError("episodes must be >= 1")
+        if not 0 < self.alpha <= 1:
+            raise ValueError("alpha must be in (0, 1]")
+        if not 0 <= self.gamma < 1:
+            raise ValueError("gamma must be in [0, 1)")
+        if not 0 <= self.epsilon <= 1:
+            raise ValueError("epsilon must be in [0, 1]")
+
+
+@dataclass(frozen=True)
+class LearnerResult:
+    order: tuple[int, ...]
+    qa_trace: np.ndarray  # max_a Q^A(s0, a) after each episode
+    qb_trace: np.ndarray  # max_a Q^B(s0, a) after each episode
+    return_trace: np.ndarray  # satisfied users in each training episode
+
+
+def _capacity(problem: Problem, episodes: int, literal: bool) -> int:
+    """Hash-table size: a power of two above 1.5x the most (state, action) pairs updated."""
+    u = problem.n_users
+    if literal:
+        steps = u
+    else:  # no episode serves more users than fit before the last deadline
+        fits = np.cumsum(np.sort(problem.service_s)) <= problem.deadline_s.max() + 1e-9
+        steps = max(1, int(fits.sum()))
+    need = int(1.5 * episodes * steps) + 64
+    return 1 << max(10, need.bit_length())
+
+
+def run_learner(problem: Problem, config: LearnerConfig, seed: int) -> LearnerResult:
+    """Train on the problem and return the service order it settles on."""
+    if problem.n_users == 0:
+        empty = np.zeros(config.episodes)
+        return LearnerResult((), empty, empty, empty)
+    if config.literal:
+        eps_start = eps_end = config.epsilon
+        decay = 0
+    else:  # epsilon decays linearly to 0 over the first 30 % of the episodes
+        eps_start, eps_end, decay = config.epsilon, 0.0, max(1, int(0.3 * config.episodes))
+    order, _, qa, qb, ret = learn(
+        problem.travel_s,
+        problem.service_s,
+        problem.deadline_s,
+        config.episodes,
+        config.two_tables,
+        config.literal,
+        config.alpha,
+        config.gamma,
+        eps_start,
+        eps_end,
+        decay,
+        int(seed) % (2**31 - 1),
+        _capacity(problem, config.episodes, config.literal),
+    )
+    return LearnerResult(tuple(int(i) for i in order), qa, qb, ret)

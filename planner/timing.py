@@ -1,0 +1,142 @@
+"""The service problem and its timeline (eqs. 1-3, 13-14 of the paper).
+
+A `Problem` holds what every solver needs, as arrays: the travel-time matrix (index 0 =
+the start, i + 1 = user i; row = from), each user's service (transmission) time and
+endurance deadline. `timeline(problem, order)` computes, for a service order, when the UAV
+departs towards, arrives at and finishes each user, and whether the user is satisfied.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.motion import paper_travel_time_matrix, travel_time_matrix
+from planner.profiles import VehicleProfile, get_profile, profile_with
+from planner.radio import hover_points, transmission_delay_s, user_rates_bps
+from planner.scenario import Scenario
+
+# Completion times are compared with deadlines with this slack, everywhere (solvers too),
+# so that a plan that is feasible in one place is feasible in all.
+DEADLINE_SLACK_S = 1e-9
+
+
+def _frozen(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class Problem:
+    """Solver input: travel (U+1, U+1), service (U,), deadlines (U,), all seconds."""
+
+    ids: tuple[str, ...]
+    travel_s: NDArray[np.float64]
+    service_s: NDArray[np.float64]
+    deadline_s: NDArray[np.float64]
+    timing: str = "ruckig"
+
+    def __post_init__(self) -> None:
+        u = len(self.ids)
+        object.__setattr__(self, "travel_s", _frozen(self.travel_s))
+        object.__setattr__(self, "service_s", _frozen(self.service_s))
+        object.__setattr__(self, "deadline_s", _frozen(self.deadline_s))
+        if self.travel_s.shape != (u + 1, u + 1):
+            raise ValueError(f"travel_s must be ({u + 1}, {u + 1}), got {self.travel_s.shape}")
+        if self.service_s.shape != (u,) or self.deadline_s.shape != (u,):
+            raise ValueError("service_s and deadline_s must have one entry per user")
+        if not (np.all(np.isfinite(self.travel_s)) and np.all(self.travel_s >= 0)):
+            raise ValueError("travel_s must be finite and non-negative")
+
+    @property
+    def n_users(self) -> int:
+        return len(self.ids)
+
+
+@dataclass(frozen=True)
+class Visit:
+    """One user's times in a timeline (seconds from mission start)."""
+
+    index: int
+    id: str
+    depart_s: float  # t^S: the UAV leaves the previous point (eq. 2)
+    arrive_s: float  # t^S + t^F (eq. 3)
+    done_s: float  # t_i = t^W + t^T (eq. 12)
+    deadline_s: float  # T_i
+    satisfied: bool  # 1{t_i <= T_i} (eq. 13)
+
+    @property
+    def margin_s(self) -> float:
+        return self.deadline_s - self.done_s
+
+
+def vehicle_profile(scenario: Scenario) -> VehicleProfile:
+    """The scenario's vehicle profile, flying at c_U, with its explicit overrides."""
+    return profile_with(get_profile(scenario.uav.profile), max_speed_m_s=scenario.uav.speed_m_s,
+                        **scenario.uav.overrides)
+
+
+def build_problem(scenario: Scenario, timing: str | None = None) -> Problem:
+    """Problem of a scenario: rates from the radio model, travel times by timing mode.
+
+    `paper`: t^F = d / c_U (eq. 1), the start taken at altitude H (no take-off).
+    `ruckig`: jerk-limited rest-to-rest legs under the vehicle profile's limits, with its
+    autopilot overheads, the take-off climb included in the first leg.
+    """
+    mode = timing or scenario.planner.timing
+    pts = hover_points(scenario)
+    rates = user_rates_bps(scenario, pts)
+    service = transmission_delay_s([u.data_mbit for u in scenario.users], rates)
+    start = np.asarray(scenario.uav.start_enu_m, float)
+    if mode == "paper":
+        travel_s = paper_travel_time_matrix(start, pts, scenario.uav.altitude_m,
+                                            scenario.uav.speed_m_s)
+    elif mode == "ruckig":
+        travel_s = travel_time_matrix(start, pts, scenario.uav.altitude_m,
+                                      vehicle_profile(scenario))
+    else:
+        raise ValueError(f"unknown timing {mode!r}; use 'paper' or 'ruckig'")
+    return Problem(
+        ids=tuple(u.id for u in scenario.users),
+        travel_s=travel_s,
+        service_s=service,
+        deadline_s=np.array([u.endurance_s for u in scenario.users]),
+        timing=mode,
+    )
+
+
+def timeline(problem: Problem, order: tuple[int, ...] | list[int]) -> tuple[Visit, ...]:
+    """Times of every user in `order` (user indices), served back to back."""
+    t = 0.0
+    pos = 0
+    out = []
+    for i in order:
+        arrive = t + float(problem.travel_s[pos, i + 1])
+        done = arrive + float(problem.service_s[i])
+        deadline = float(problem.deadline_s[i])
+        out.append(
+            Visit(i, problem.ids[i], t, arrive, done, deadline, done <= deadline + DEADLINE_SLACK_S)
+        )
+        t, pos = done, i + 1
+    return tuple(out)
+
+
+def skip_unsatisfiable(problem: Problem, order: tuple[int, ...] | list[int]) -> tuple[int, ...]:
+    """Keep, in order, only users that can still be finished in time (others not flown to)."""
+    t = 0.0
+    pos = 0
+    kept = []
+    for i in order:
+        done = t + float(problem.travel_s[pos, i + 1]) + float(problem.service_s[i])
+        if done <= problem.deadline_s[i] + DEADLINE_SLACK_S:
+            kept.append(int(i))
+            t, pos = done, i + 1
+    return tuple(kept)
+
+
+def satisfied_count(problem: Problem, order: tuple[int, ...] | list[int]) -> int:
+    """Number of satisfied users (eq. 14's objective) when serving `order`."""
+    return sum(v.satisfied for v in timeline(problem, order))

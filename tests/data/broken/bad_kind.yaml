@@ -1,0 +1,2 @@
+users:
+  - {id: u1, kind: underwater, enu_m: [0, 0, 0], data_mbit: 1, endurance_s: 5}

@@ -1,0 +1,2 @@
+uav: {altitude_m: 100}
+users: []

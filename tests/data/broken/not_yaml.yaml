@@ -1,0 +1,1 @@
+users: [ {id: u1, kind: ground

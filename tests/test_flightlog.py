@@ -1,0 +1,182 @@
+"""The `arducopter` profile against a real ArduCopter SITL flight (shared/flightlogs).
+
+The log lives beside the repository (../shared/flightlogs); the tests skip without it.
+`python -m pytest tests/test_flightlog.py -s` prints the predicted-vs-measured table.
+"""
+
+from __future__ import annotations
+
+import json
+import lzma
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from planner.motion import (
+    PROFILES,
+    Stop,
+    build_trajectory,
+    leg_duration_s,
+    travel_time_matrix,
+)
+
+FLIGHTLOGS = Path(__file__).resolve().parents[2] / "shared" / "flightlogs"
+NAME = "arducopter-sitl-A"
+TOLERANCE = 0.05  # the brief: every leg within 5 %
+
+pytestmark = pytest.mark.skipif(
+    not (FLIGHTLOGS / f"{NAME}.result.json").is_file(),
+    reason=f"flight log {NAME} not found in {FLIGHTLOGS} (the shared/ folder beside the repo)",
+)
+
+
+@pytest.fixture(scope="module")
+def flight() -> dict[str, Any]:
+    mission = json.loads((FLIGHTLOGS / f"{NAME}.mission.json").read_text())
+    result = json.loads((FLIGHTLOGS / f"{NAME}.result.json").read_text())
+    return {"mission": mission, "result": result}
+
+
+def _hover_points(mission: dict[str, Any]) -> np.ndarray:
+    """Waypoints as ENU metres (east, north, up) from home."""
+    return np.array([(w["e"], w["n"], float(mission["alt"])) for w in mission["waypoints"]])
+
+
+def predicted_legs(flight: dict[str, Any]) -> list[tuple[str, float, float]]:
+    """(leg, predicted s, measured s): take-off, then each waypoint's flight plus hold."""
+    mission, result = flight["mission"], flight["result"]
+    profile = PROFILES["arducopter"]
+    hover = _hover_points(mission)
+    m = travel_time_matrix((0.0, 0.0, 0.0), hover, float(mission["alt"]), profile)
+    takeoff = profile.takeoff_overhead_s + float(
+        leg_duration_s((0.0, 0.0, float(mission["takeoff_alt"])), profile)
+    )
+    legs = result["legs"]
+    rows = [("take-off", takeoff, float(legs[0]["leg_s"]))]
+    for i, wp in enumerate(mission["waypoints"]):
+        # Row 0 of the matrix is take-off + climb + first leg; the log times them apart.
+        flight_s = m[0, 1] - takeoff if i == 0 else m[i, i + 1]
+        rows.append((f"WP{i + 1}", flight_s + wp["hold"], float(legs[i + 1]["leg_s"])))
+    return rows
+
+
+def test_log_is_the_documented_mission(flight: dict[str, Any]) -> None:
+    mission, result = flight["mission"], flight["result"]
+    assert mission["alt"] == mission["takeoff_alt"] == 50 and mission["speed"] == 10
+    assert len(result["legs"]) == len(mission["waypoints"]) + 2  # take-off, WPs, RTL
+    for wp, leg in zip(mission["waypoints"], result["legs"][1:-1], strict=True):
+        assert leg["hold_s"] == wp["hold"]
+    # distances of the log agree with the mission geometry (from above home, 0.1 m rounding)
+    prev = np.zeros(2)
+    for pt, leg in zip(_hover_points(mission), result["legs"][1:-1], strict=True):
+        assert np.linalg.norm(pt[:2] - prev) == pytest.approx(leg["distance_m"], abs=0.15)
+        prev = pt[:2]
+
+
+def test_profile_is_the_autopilot_parameters(flight: dict[str, Any]) -> None:
+    """The profile numbers are the parameters the SITL flew with (cm -> m)."""
+    params = flight["result"]["params"]
+    p = PROFILES["arducopter"]
+    assert p.max_speed_m_s == params["WPNAV_SPEED"] / 100
+    assert p.max_accel_m_s2 == params["WPNAV_ACCEL"] / 100
+    assert p.max_jerk_m_s3 == params["WPNAV_JERK"]
+    assert p.climb_speed_m_s == params["WPNAV_SPEED_UP"] / 100
+    assert p.descent_speed_m_s == params["WPNAV_SPEED_DN"] / 100
+    assert p.vertical_accel_m_s2 == params["WPNAV_ACCEL_Z"] / 100
+    assert p.vertical_jerk_m_s3 == params["PSC_JERK_Z"]
+
+
+def test_takeoff_and_every_leg_within_5_percent(flight: dict[str, Any]) -> None:
+    rows = predicted_legs(flight)
+    print(f"\n{'leg':9s} {'predicted s':>11s} {'measured s':>11s} {'error':>8s}")
+    for name, pred, meas in rows:
+        print(f"{name:9s} {pred:11.2f} {meas:11.3f} {100 * (pred - meas) / meas:+7.2f}%")
+    for name, pred, meas in rows:
+        assert abs(pred - meas) <= TOLERANCE * meas, f"{name}: {pred:.2f} s vs {meas:.3f} s"
+
+
+def test_trajectory_hold_starts_match_the_log(flight: dict[str, Any]) -> None:
+    """The cumulative timeline: each hover starts when the autopilot began the hold."""
+    mission, result = flight["mission"], flight["result"]
+    hover = _hover_points(mission)
+    stops = [
+        Stop(f"wp{i + 1}", tuple(pt), w["hold"])
+        for i, (pt, w) in enumerate(zip(hover, mission["waypoints"], strict=True))
+    ]
+    traj = build_trajectory(
+        (0.0, 0.0, 0.0), stops, float(mission["alt"]), PROFILES["arducopter"], end="rtl"
+    )
+    items = [it for it in result["items"] if it["command"] == "NAV_WAYPOINT"]
+    for stop, item in zip(stops, items, strict=True):
+        measured = item["arrived_autopilot_s"]
+        assert abs(traj.arrive_s(stop.id) - measured) <= TOLERANCE * measured
+
+
+# --- the dataflash log: the limits the autopilot actually flew ---------------------------
+
+
+@pytest.fixture(scope="module")
+def dataflash(tmp_path_factory: pytest.TempPathFactory) -> dict[str, np.ndarray]:
+    """Target (desired) NED velocity/acceleration at 10 Hz from the .bin.xz log."""
+    dfreader = pytest.importorskip("pymavlink.DFReader")
+    path = FLIGHTLOGS / f"{NAME}.bin.xz"
+    if not path.is_file():
+        pytest.skip(f"{path} not found")
+    binary = tmp_path_factory.mktemp("flightlog") / f"{NAME}.bin"
+    binary.write_bytes(lzma.decompress(path.read_bytes()))
+    log = dfreader.DFReader_binary(str(binary))
+    rows: dict[str, list[list[float]]] = {"PSCN": [], "PSCE": [], "PSCD": []}
+    try:
+        while (msg := log.recv_match(type=list(rows))) is not None:
+            t = msg.get_type()
+            axis = t[-1]
+            rows[t].append(
+                [msg.TimeUS * 1e-6, getattr(msg, f"DV{axis}"), getattr(msg, f"DA{axis}")]
+            )
+    finally:
+        log.close()
+    return {k: np.array(v) for k, v in rows.items()}
+
+
+def _window(data: np.ndarray, t0: float, t1: float) -> np.ndarray:
+    return data[(data[:, 0] >= t0) & (data[:, 0] <= t1)]
+
+
+def test_flown_targets_obey_the_profile(
+    flight: dict[str, Any], dataflash: dict[str, np.ndarray]
+) -> None:
+    """Horizontal target speed, acceleration and jerk peak at 10 m/s, 2.5 m/s^2, 1 m/s^3
+    (WPNAV_JERK, not PSC_JERK_XY = 5); the take-off climb at 2.5 m/s and 1 m/s^2."""
+    result = flight["result"]
+    boot = result["auto_engaged_boot_s"]
+    p = PROFILES["arducopter"]
+    for item in (it for it in result["items"] if it["command"] == "NAV_WAYPOINT"):
+        t0, t1 = boot + item["started_s"], boot + item["arrived_autopilot_s"]
+        n, e = _window(dataflash["PSCN"], t0, t1), _window(dataflash["PSCE"], t0, t1)
+        speed = np.hypot(n[:, 1], e[:, 1])
+        accel = np.hypot(n[:, 2], e[:, 2])
+        jerk = np.abs(np.diff(accel)) / np.diff(n[:, 0])
+        assert speed.max() == pytest.approx(p.max_speed_m_s, rel=0.01)
+        assert accel.max() == pytest.approx(p.max_accel_m_s2, rel=0.01)
+        assert jerk.max() == pytest.approx(p.max_jerk_m_s3, rel=0.1)
+    takeoff = result["items"][0]
+    d = _window(dataflash["PSCD"], boot, boot + takeoff["completed_s"])
+    assert (-d[:, 1]).max() == pytest.approx(p.climb_speed_m_s, rel=0.01)
+    assert (-d[:, 2]).max() == pytest.approx(p.vertical_accel_m_s2, rel=0.01)
+
+
+def test_takeoff_ground_phase_is_arming_delay_spool_and_throttle_slew(
+    flight: dict[str, Any], dataflash: dict[str, np.ndarray]
+) -> None:
+    """The climb target starts moving ~3.28 s after AUTO: ARMING_DELAY_SEC 2 s +
+    MOT_SPOOL_TIME 0.5 s + MOT_THST_HOVER 0.39 x TKOFF_SLEW_TIME 2 s."""
+    result = flight["result"]
+    params = result["params"]
+    boot = result["auto_engaged_boot_s"]
+    expected = 2.0 + 0.5 + params["MOT_THST_HOVER"] * 2.0
+    d = _window(dataflash["PSCD"], boot, boot + 10.0)
+    moving = d[-d[:, 1] > 0.01, 0]
+    assert moving[0] - boot == pytest.approx(expected, abs=0.15)
+    assert PROFILES["arducopter"].takeoff_overhead_s >= expected

@@ -1,0 +1,92 @@
+"""Solvers: exact against brute force, learners feasible and deterministic."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planner.examples import paper_scenario
+from planner.solvers import ALGORITHMS, solve
+from planner.timing import Problem, build_problem, satisfied_count, skip_unsatisfiable, timeline
+
+
+def _random_problem(seed: int, n: int, endurance: float = 25.0) -> Problem:
+    sc = paper_scenario(n, seed, endurance_s=endurance, origin=None)
+    return build_problem(sc)
+
+
+def _brute_force(p: Problem) -> int:
+    """Best over all permutations, each served with late users skipped."""
+    return max(
+        len(skip_unsatisfiable(p, perm)) for perm in itertools.permutations(range(p.n_users))
+    )
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_exact_equals_brute_force(seed: int) -> None:
+    n = 5 + seed % 3
+    p = _random_problem(seed, n, endurance=10.0 + 3 * seed)
+    sol = solve(p, "exact")
+    assert len(sol.order) == _brute_force(p)
+    assert all(v.satisfied for v in timeline(p, sol.order))
+
+
+def test_exact_hand_computed_instance() -> None:
+    # three users on a line; only two fit: start-0-1 takes 1+1 + 1+1 = 4 s <= 4 s deadline
+    travel = np.array([[0, 1, 2, 3], [1, 0, 1, 2], [2, 1, 0, 1], [3, 2, 1, 0]], float)
+    p = Problem(("a", "b", "c"), travel, np.ones(3), np.array([4.0, 4.0, 4.0]))
+    assert solve(p, "exact").order == (0, 1)
+    assert satisfied_count(p, (0, 1, 2)) == 2
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    n=st.integers(1, 12),
+    algorithm=st.sampled_from(sorted(ALGORITHMS)),
+    endurance=st.floats(5.0, 80.0),
+)
+def test_every_solver_returns_a_feasible_order_of_distinct_users(
+    seed: int, n: int, algorithm: str, endurance: float
+) -> None:
+    p = _random_problem(seed, n, endurance)
+    sol = solve(p, algorithm, seed=seed, episodes=200)
+    assert len(set(sol.order)) == len(sol.order)
+    assert all(0 <= i < n for i in sol.order)
+    assert all(v.satisfied for v in timeline(p, sol.order))
+    assert len(sol.order) <= len(solve(p, "exact").order)
+
+
+@pytest.mark.parametrize("algorithm", sorted(ALGORITHMS))
+def test_same_seed_same_plan(algorithm: str) -> None:
+    p = _random_problem(3, 14, 40.0)
+    a = solve(p, algorithm, seed=7, episodes=500)
+    b = solve(p, algorithm, seed=7, episodes=500)
+    assert a.order == b.order
+
+
+def test_default_double_q_close_to_optimum_on_paper_scenarios() -> None:
+    """A small-sample version of the benchmark target (bench/ has the real one)."""
+    got, best = 0, 0
+    for seed in range(10):
+        p = build_problem(paper_scenario(20, 1000 + seed, origin=None))
+        got += len(solve(p, "double-q", seed=seed).order)
+        best += len(solve(p, "exact").order)
+    assert got >= 0.95 * best
+
+
+def test_learners_record_convergence_traces() -> None:
+    p = _random_problem(1, 10, 40.0)
+    sol = solve(p, "double-q-paper", seed=1, episodes=300)
+    assert sol.qa_trace is not None and sol.qb_trace is not None
+    assert sol.qa_trace.shape == (300,) and sol.qb_trace.shape == (300,)
+    assert sol.qa_trace[-1] > 0 and sol.qb_trace[-1] > 0
+
+
+def test_unknown_algorithm_is_a_clear_error() -> None:
+    with pytest.raises(ValueError, match="unknown algorithm 'dqn'"):
+        solve(_random_problem(1, 3), "dqn")
