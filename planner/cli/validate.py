@@ -1,0 +1,271 @@
+"""`validate-mission`: fly a planned mission in JSBSim and write a validation report."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from planner.cli.common import EXIT_FAIL, EXIT_OK, run_guarded
+from planner.errors import MissionFileError, ScenarioError
+
+DESCRIPTION = """\
+Fly a mission in JSBSim (the quad_x multirotor model and our controller) and report
+whether it flies as planned: per leg the planned (ruckig) and flown durations, per user
+the flown arrival and completion against the endurance time, tracking error, tilt,
+motor saturation and speed, and a verdict with every reason.
+
+INPUT is a users.yaml scenario (planned first, as plan-mission would) or a mission.plan
+written by plan-mission, with its mission.summary.json beside it (the trajectory is
+rebuilt from the summary's order, hover points, service times and profile).
+
+Writes OUTPUT (one self-contained HTML file, figures embedded) and the JSON of the same
+stem beside it (report.html -> report.json) with the same numbers and figures.
+"""
+
+EPILOG = """\
+examples:
+  validate-mission missions/example.yaml -o report.html
+  validate-mission mission.plan -o report.html --wind 4,0 --turbulence light --seed 7
+  validate-mission users.yaml -o report.html --within-envelope
+
+exit codes: 0 the mission passes, 1 it fails (the report says why), 2 bad input (the
+message names the file and the field; nothing is written).
+"""
+
+TURBULENCE_CHOICES = ("light", "moderate", "severe")
+
+
+def _wind(text: str) -> tuple[float, float, float]:
+    """argparse type of --wind: 'E,N' or 'E,N,U' in m/s."""
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected E,N or E,N,U in m/s (e.g. 4,-2), got {text!r}"
+        ) from None
+    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(
+            f"expected 2 or 3 finite numbers E,N[,U] in m/s, got {text!r}"
+        )
+    if len(values) == 2:
+        values.append(0.0)
+    return (values[0], values[1], values[2])
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return value
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="validate-mission",
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("input", type=Path, help="users.yaml, or a mission.plan from plan-mission")
+    p.add_argument("-o", "--output", type=Path, default=Path("report.html"),
+                   help="HTML report to write (default report.html); the .json goes beside it")
+    p.add_argument("--airframe",
+                   help="JSBSim airframe (quad_x, F450; default: the profile's, else quad_x)")
+    g = p.add_argument_group("conditions")
+    g.add_argument("--wind", type=_wind, metavar="E,N[,U]",
+                   help="steady wind, m/s: the velocity of the air (east, north, up)")
+    g.add_argument("--turbulence", choices=TURBULENCE_CHOICES,
+                   help="Dryden turbulence (MIL-F-8785C: W20 15, 30, 45 kt)")
+    g.add_argument("--seed", type=int,
+                   help="turbulence random seed (default: flight.turbulence_seed, else 1)")
+    g = p.add_argument_group("limits and envelope")
+    g.add_argument("--max-saturation-s", type=_positive, default=0.5, metavar="S",
+                   help="longest a motor may stay saturated at a stretch (default 0.5 s)")
+    g.add_argument("--max-tilt-deg", type=_positive, metavar="DEG",
+                   help="tilt limit (default: the airframe's, 35 deg for quad_x)")
+    g.add_argument("--within-envelope", action="store_true",
+                   help="cap c_U and the accelerations at the airframe's envelope, re-plan "
+                   "(a users.yaml) or re-time (a mission.plan), then fly")
+    g.add_argument("--envelope-margin", type=_positive, default=None, metavar="F",
+                   help="share of the envelope --within-envelope plans with (default 0.9)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no tables")
+    return p
+
+
+def _summary_path(plan_path: Path) -> Path:
+    return plan_path.with_name(plan_path.stem + ".summary.json")
+
+
+def _load_summary(path: Path) -> Any:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise MissionFileError(
+            f"{path}: no such file (validate-mission needs the summary plan-mission writes "
+            "beside the plan)"
+        ) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MissionFileError(f"{path}: cannot read: {exc}") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise MissionFileError(
+            f"{path}: not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})"
+        ) from None
+
+
+def _print_tables(v: Any) -> None:
+    from planner.report import fmt
+
+    print(f"{'#':>2}  {'leg':<8} {'from -> to':<24} {'planned s':>9} {'flown s':>8}  status")
+    for lg in v.legs:
+        route = f"{lg.from_id} -> {lg.to_id}"
+        print(f"{lg.index + 1:>2}  {lg.kind:<8} {route:<24} {fmt(lg.planned_s, 'time'):>9} "
+              f"{fmt(lg.flown_s, 'time'):>8}  {lg.status}")
+    print()
+    print(f"{'user':<12} {'kind':<7} {'endur. s':>8} {'plan done':>9} {'flown arr':>9} "
+          f"{'flown done':>10}  satisfied flown")
+    for u in sorted(v.users, key=lambda u: not u.served):
+        state = ("yes" if u.satisfied_flown else "NO") if u.served else "not served"
+        print(f"{u.id:<12} {u.kind:<7} {fmt(u.endurance_s, 'time'):>8} "
+              f"{fmt(u.planned_done_s, 'time'):>9} {fmt(u.flown_arrive_s, 'time'):>9} "
+              f"{fmt(u.flown_done_s, 'time'):>10}  {state}")
+    c = v.check
+    print()
+    print(f"satisfied when flown {v.satisfied_flown} of {len(v.users)} users "
+          f"(planned {v.satisfied_planned}); tracking error max "
+          f"{fmt(c.tracking_error_max_m, 'error')} m, RMS {fmt(c.tracking_error_rms_m, 'error')}"
+          f" m; highest tilt {fmt(c.max_tilt_deg, 'angle')} deg; saturated "
+          f"{fmt(100 * c.saturation_share, 'percent')} % (longest "
+          f"{fmt(c.longest_saturation_s, 'time')} s); highest speed "
+          f"{fmt(c.max_speed_m_s, 'speed')} m/s (c_U {fmt(v.mission.speed_m_s, 'speed')} m/s)")
+
+
+def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    if args.output.suffix.lower() != ".html":
+        parser.error(f"--output {args.output}: the report is HTML; give a name ending in .html")
+    if args.envelope_margin is not None and args.envelope_margin > 1.0:
+        parser.error("--envelope-margin must be in (0, 1]")
+
+    from tqdm import tqdm
+
+    from planner.flight import AIRFRAMES, FlightLimits, airframe_envelope
+    from planner.report import render_figures, report_data, write_report
+    from planner.validate import (
+        DEFAULT_MARGIN,
+        fly_mission,
+        mission_from_planned,
+        mission_from_summary,
+        resolve_airframe,
+        retime_within_envelope,
+        scenario_within_envelope,
+        turbulence_preset,
+    )
+
+    if args.airframe is not None and args.airframe not in AIRFRAMES:
+        parser.error(f"--airframe {args.airframe!r}: known airframes: "
+                     f"{', '.join(sorted(AIRFRAMES))}")
+    margin = DEFAULT_MARGIN if args.envelope_margin is None else args.envelope_margin
+    limits = FlightLimits(max_saturation_s=args.max_saturation_s, max_tilt_deg=args.max_tilt_deg)
+    wind = args.wind
+    turbulence_name, seed = args.turbulence, args.seed
+
+    # Read and check every input before any work, so that bad input writes nothing.
+    path: Path = args.input
+    suffix = path.suffix.lower()
+    notes: list[str] = []
+    requested = None
+    if suffix in (".yaml", ".yml"):
+        from planner.pipeline import plan
+        from planner.scenario import load_scenario
+        from planner.timing import vehicle_profile
+
+        scenario = load_scenario(path)
+        # the scenario's flight conditions, where the command line does not say
+        wind = wind if wind is not None else scenario.flight.wind_enu_m_s
+        turbulence_name = turbulence_name or scenario.flight.turbulence
+        seed = seed if seed is not None else scenario.flight.turbulence_seed
+        if args.airframe is None and scenario.flight.airframe is not None:
+            args.airframe = scenario.flight.airframe
+            if args.airframe not in AIRFRAMES:
+                raise ScenarioError(str(path), [
+                    f"flight.airframe: unknown airframe {args.airframe!r}; known: "
+                    f"{', '.join(sorted(AIRFRAMES))}"])
+        if scenario.planner.timing != "ruckig":
+            notes.append(f"planned with ruckig timing (the scenario asks for "
+                         f"{scenario.planner.timing!r}; a flight needs a trajectory)")
+        airframe = resolve_airframe(vehicle_profile(scenario), args.airframe)
+        if args.within_envelope:
+            requested = vehicle_profile(scenario)
+            scenario = scenario_within_envelope(scenario, airframe_envelope(airframe), margin)
+            notes.append(f"re-planned within {100 * margin:g} % of the {airframe} envelope")
+        mission = mission_from_planned(plan(scenario, timing="ruckig"))
+    elif suffix in (".plan", ".waypoints"):
+        from planner.mavlink.plan_file import load_mission
+
+        mission_plan = load_mission(path)
+        summary_path = _summary_path(path)
+        mission = mission_from_summary(_load_summary(summary_path), mission_plan,
+                                       source=str(summary_path), plan_source=str(path))
+        airframe = resolve_airframe(mission.profile, args.airframe)
+        if args.within_envelope:
+            requested = mission.profile
+            mission = retime_within_envelope(mission, airframe_envelope(airframe), margin)
+    else:
+        raise MissionFileError(
+            f"{path}: unknown input {suffix or '(no extension)'!r}; give a users.yaml "
+            "(.yaml, .yml) or a mission from plan-mission (.plan, .waypoints)"
+        )
+
+    wind = wind if wind is not None else (0.0, 0.0, 0.0)
+    turbulence = None if turbulence_name is None else turbulence_preset(
+        turbulence_name, 1 if seed is None else seed)
+    bar = tqdm(total=None, desc=f"flying {airframe} in JSBSim", unit="s", unit_scale=False,
+               disable=args.quiet or None, file=sys.stderr, leave=False,
+               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total:.0f} s simulated "
+               "[{elapsed}<{remaining}]")
+
+    def progress(t_s: float, total_s: float) -> None:
+        if bar.total is None or bar.total != total_s:
+            bar.total = total_s
+        bar.update(t_s - bar.n)
+
+    try:
+        v = fly_mission(mission, airframe, wind_enu_m_s=wind, turbulence=turbulence,
+                        limits=limits, progress=progress, notes=notes)
+    finally:
+        bar.close()
+    figures = render_figures(v)
+    data = report_data(v, figures, input_path=str(path), requested_profile=requested,
+                       margin=margin if requested is not None else None)
+    html_path, json_path = write_report(args.output, data)
+
+    if not args.quiet:
+        _print_tables(v)
+        print()
+        print(f"verdict: {v.verdict.upper()}")
+        for r in v.reasons:
+            print(f"  - {r}")
+        if v.hint:
+            print(f"hint: {v.hint}")
+        print(f"wrote {html_path} and {json_path}")
+    return EXIT_OK if v.passed else EXIT_FAIL
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point of validate-mission."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    return run_guarded(lambda: _run(args, parser), bad_input=(ScenarioError, MissionFileError))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

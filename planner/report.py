@@ -1,0 +1,751 @@
+"""The validation report of `validate-mission`: figures, one self-contained HTML file, JSON.
+
+- `render_figures(validation)` draws the plots (matplotlib, Agg canvas, imported here
+  lazily) and returns them as PNG bytes: top view, altitude, speed against c_U, tilt
+  and motor commands, and the service timeline.
+- `report_data(validation, figures)` is the report as one JSON-ready dict (schema
+  planner.validation/1). Numbers are rounded to the precision the HTML shows, so that
+  the HTML and the JSON carry the same values.
+- `render_html(data)` / `render_json(data)` turn that dict into text; the HTML embeds
+  the figures as base64 PNG and needs no network, CSS or script from outside.
+- `write_report(path, data)` writes ``path`` (.html) and the .json of the same stem
+  beside it, each atomically. It is the only function here that touches disk.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from planner.cli.common import atomic_write
+from planner.profiles import VehicleProfile
+from planner.validate import Validation
+
+__all__ = [
+    "DECIMALS",
+    "REPORT_SCHEMA",
+    "FigurePng",
+    "fmt",
+    "json_path_for",
+    "render_figures",
+    "render_html",
+    "render_json",
+    "report_data",
+    "write_report",
+]
+
+REPORT_SCHEMA = "planner.validation/1"
+
+DECIMALS: dict[str, int] = {
+    "time": 2,  # s
+    "distance": 1,  # m
+    "error": 2,  # m
+    "speed": 2,  # m/s
+    "accel": 2,  # m/s^2
+    "angle": 1,  # deg
+    "percent": 1,  # %
+}
+"""Decimals per kind of number: the JSON is rounded to them and the HTML shows them."""
+
+# colours (Okabe-Ito, readable by colour-blind readers)
+_PLANNED = "#0072B2"
+_FLOWN = "#E69F00"
+_OK = "#009E73"
+_BAD = "#D55E00"
+_GREY = "#999999"
+_SERVICE = "#56B4E9"
+
+
+@dataclass(frozen=True)
+class FigurePng:
+    """One figure of the report: a short `name` (HTML id), a title, a caption, PNG bytes."""
+
+    name: str
+    title: str
+    caption: str
+    png: bytes
+
+
+def fmt(value: float | int | None, kind: str) -> str:
+    """A number as the report shows it: `DECIMALS[kind]` decimals, an en dash for None."""
+    if value is None:
+        return "\u2013"
+    return f"{float(value):.{DECIMALS[kind]}f}"
+
+
+def _r(value: float | None, kind: str) -> float | None:
+    return None if value is None else round(float(value), DECIMALS[kind])
+
+
+def json_path_for(html_path: str | Path) -> Path:
+    """The JSON beside an HTML report: report.html -> report.json."""
+    return Path(html_path).with_suffix(".json")
+
+
+# --- figures --------------------------------------------------------------------------
+
+
+def _new_figure(width_in: float, height_in: float) -> Any:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width_in, height_in), dpi=100, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _png(fig: Any) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", metadata={"Software": None})
+    return buf.getvalue()
+
+
+def _user_colour(u: Any) -> str:
+    if not u.served:
+        return _GREY
+    return _OK if u.satisfied_flown else _BAD
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) index pairs of the True stretches of a boolean array."""
+    idx = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    return [(int(a), int(b) - 1) for a, b in zip(idx[::2], idx[1::2], strict=True)]
+
+
+def _shade_hovers(ax: Any, v: Validation) -> None:
+    for h in v.mission.trajectory.hovers:
+        ax.axvspan(h.start_s, h.end_s, color=_SERVICE, alpha=0.18, lw=0)
+
+
+def _fig_top_view(v: Validation) -> FigurePng:
+    from matplotlib.lines import Line2D
+
+    m, log = v.mission, v.log
+    fig = _new_figure(8.0, 6.4)
+    ax = fig.add_subplot()
+    _, pos, _, _ = m.trajectory.sample(0.1)
+    ax.plot(log.pos_enu_m[:, 0], log.pos_enu_m[:, 1], "-", color=_FLOWN, lw=2.6, alpha=0.9,
+            label="flown (JSBSim)")
+    ax.plot(pos[:, 0], pos[:, 1], "--", color=_PLANNED, lw=1.3, label="planned (ruckig)")
+    ax.plot(*m.start_enu_m[:2], "s", color="black", ms=9, label="start")
+    results = {u.id: u for u in v.users}
+    for u in m.users:
+        r = results[u.id]
+        marker = "o" if u.kind == "ground" else "^"
+        colour = _user_colour(r)
+        if u.hover_enu_m[:2] != u.enu_m[:2]:
+            ax.plot([u.enu_m[0], u.hover_enu_m[0]], [u.enu_m[1], u.hover_enu_m[1]], ":",
+                    color=colour, lw=1)
+            ax.plot(*u.hover_enu_m[:2], "x", color=colour, ms=7)
+        ax.plot(*u.enu_m[:2], marker, ms=11, mfc=colour, mec="black", mew=0.8)
+        n = m.order.index(u.id) + 1 if u.id in m.order else None
+        label = f"{n}. {u.id}" if n else f"{u.id} (not served)"
+        ax.annotate(label, u.enu_m[:2], xytext=(7, 6), textcoords="offset points", fontsize=9)
+    handles, _ = ax.get_legend_handles_labels()
+    handles += [
+        Line2D([], [], ls="", marker="o", mfc="white", mec="black", ms=9, label="ground user"),
+        Line2D([], [], ls="", marker="^", mfc="white", mec="black", ms=9, label="aerial user"),
+        Line2D([], [], ls="", marker="s", color=_OK, ms=9, label="satisfied when flown"),
+        Line2D([], [], ls="", marker="s", color=_BAD, ms=9, label="not satisfied when flown"),
+        Line2D([], [], ls="", marker="s", color=_GREY, ms=9, label="not served"),
+        Line2D([], [], ls="", marker="x", color="black", ms=7, label="hover point (aerial)"),
+    ]
+    ax.legend(handles=handles, loc="best", fontsize=8, framealpha=0.85)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
+    ax.grid(alpha=0.3)
+    return FigurePng(
+        "top-view",
+        "Top view",
+        "Users by kind (circle ground, triangle aerial), coloured by whether they are "
+        "satisfied when flown; planned path dashed, flown path solid.",
+        _png(fig),
+    )
+
+
+def _fig_altitude(v: Validation) -> FigurePng:
+    log = v.log
+    fig = _new_figure(9.0, 3.6)
+    ax = fig.add_subplot()
+    _shade_hovers(ax, v)
+    ax.plot(log.t_s, log.pos_enu_m[:, 2], "-", color=_FLOWN, lw=2.6, alpha=0.9, label="flown")
+    ax.plot(log.t_s, log.planned_pos_enu_m[:, 2], "--", color=_PLANNED, lw=1.3, label="planned")
+    ax.set_xlabel("time from mission start (s)")
+    ax.set_ylabel("altitude (m)")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    return FigurePng("altitude", "Altitude", "Altitude over time; shaded: planned service "
+                     "(hover) at each user.", _png(fig))
+
+
+def _fig_speed(v: Validation) -> FigurePng:
+    log = v.log
+    fig = _new_figure(9.0, 3.6)
+    ax = fig.add_subplot()
+    _shade_hovers(ax, v)
+    ax.plot(log.t_s, np.linalg.norm(log.vel_enu_m_s, axis=1), "-", color=_FLOWN, lw=2.6,
+            alpha=0.9, label="flown")
+    ax.plot(log.t_s, np.linalg.norm(log.planned_vel_enu_m_s, axis=1), "--", color=_PLANNED,
+            lw=1.3, label="planned")
+    ax.axhline(v.mission.speed_m_s, color="black", ls="-.", lw=1,
+               label=f"c_U {v.mission.speed_m_s:g} m/s")
+    ax.axhline(v.envelope.max_speed_m_s, color=_BAD, ls=":", lw=1.4,
+               label=f"{v.airframe} envelope {v.envelope.max_speed_m_s:.1f} m/s")
+    ax.set_xlabel("time from mission start (s)")
+    ax.set_ylabel("speed (m/s)")
+    ax.legend(loc="best", fontsize=8)
+    ax.grid(alpha=0.3)
+    return FigurePng("speed", "Speed", "Speed over time against the cruise speed c_U and the "
+                     "airframe's envelope.", _png(fig))
+
+
+def _fig_tilt_motors(v: Validation) -> FigurePng:
+    log = v.log
+    fig = _new_figure(9.0, 5.6)
+    ax_t, ax_m = fig.subplots(2, 1, sharex=True)
+    limit = v.limits.max_tilt_deg if v.limits.max_tilt_deg is not None else v.envelope.max_tilt_deg
+    ax_t.plot(log.t_s, log.tilt_deg, color=_FLOWN, lw=1.1, label="tilt")
+    ax_t.axhline(limit, color=_BAD, ls="--", lw=1.2, label=f"limit {limit:g} deg")
+    ax_t.set_ylabel("tilt (deg)")
+    ax_t.legend(loc="upper right", fontsize=8)
+    ax_t.grid(alpha=0.3)
+    for k in range(log.motor_cmd.shape[1]):
+        ax_m.plot(log.t_s, log.motor_cmd[:, k], lw=0.9, label=f"motor {k}")
+    step_s = float(log.t_s[1] - log.t_s[0]) if len(log.t_s) > 1 else 0.05
+    for a, b in _runs(np.asarray(log.saturated, bool)):
+        for ax in (ax_t, ax_m):
+            ax.axvspan(log.t_s[a] - step_s, log.t_s[b], color=_BAD, alpha=0.25, lw=0)
+    ax_m.set_ylim(-0.02, 1.02)
+    ax_m.set_ylabel("throttle command")
+    ax_m.set_xlabel("time from mission start (s)")
+    ax_m.legend(loc="upper right", fontsize=8, ncol=4)
+    ax_m.grid(alpha=0.3)
+    return FigurePng("tilt-motors", "Tilt and motor commands",
+                     "Tilt of the thrust axis and the four throttle commands; red bands: a "
+                     "motor limit changed the allocation (saturation).", _png(fig))
+
+
+def _fig_timeline(v: Validation) -> FigurePng:
+    m = v.mission
+    results = {u.id: u for u in v.users}
+    served = [results[i] for i in m.order]
+    others = [u for u in v.users if not u.served]
+    rows = served + others
+    fig = _new_figure(9.0, 1.2 + 0.55 * len(rows))
+    ax = fig.add_subplot()
+    legs_to = {lg.to_id: lg for lg in v.check.legs if lg.kind == "cruise"}
+    prev_planned = 0.0
+    prev_flown = 0.0
+    for y, u in enumerate(rows):
+        if u.served and u.planned_arrive_s is not None and u.planned_done_s is not None:
+            ax.broken_barh([(prev_planned, u.planned_arrive_s - prev_planned)], (y - 0.38, 0.34),
+                           color=_PLANNED, alpha=0.35)
+            ax.broken_barh([(u.planned_arrive_s, u.planned_done_s - u.planned_arrive_s)],
+                           (y - 0.38, 0.34), color=_PLANNED)
+            prev_planned = u.planned_done_s
+            lg = legs_to.get(u.id)
+            if u.flown_arrive_s is not None and u.flown_done_s is not None:
+                # the first flight includes take-off and climb, as planned; later ones
+                # leave when the plan leaves or when the vehicle arrived, whichever is later
+                start = prev_flown
+                if y > 0 and lg is not None and lg.flown_end_s is not None \
+                        and lg.flown_s is not None:
+                    start = lg.flown_end_s - lg.flown_s
+                ax.broken_barh([(start, u.flown_arrive_s - start)], (y + 0.04, 0.34),
+                               color=_FLOWN, alpha=0.35)
+                ax.broken_barh([(u.flown_arrive_s, u.flown_done_s - u.flown_arrive_s)],
+                               (y + 0.04, 0.34), color=_FLOWN)
+                prev_flown = u.flown_done_s
+        colour = _user_colour(u)
+        ax.plot([u.endurance_s, u.endurance_s], [y - 0.45, y + 0.45], color=colour, lw=2.5)
+        ax.annotate("deadline", (u.endurance_s, y + 0.45), xytext=(3, -9),
+                    textcoords="offset points", fontsize=7, color=colour)
+    from matplotlib.patches import Patch
+
+    ax.legend(handles=[
+        Patch(color=_PLANNED, alpha=0.35, label="planned flight"),
+        Patch(color=_PLANNED, label="planned service"),
+        Patch(color=_FLOWN, alpha=0.35, label="flown flight"),
+        Patch(color=_FLOWN, label="flown service"),
+    ], loc="lower right", fontsize=8, ncol=2)
+    ax.set_yticks(range(len(rows)))
+    ax.set_yticklabels(
+        [f"{k + 1}. {u.id}" for k, u in enumerate(served)] + [f"{u.id} (not served)"
+                                                              for u in others]
+    )
+    ax.invert_yaxis()
+    ax.set_xlabel("time from mission start (s)")
+    ax.set_xlim(left=0.0)
+    ax.grid(axis="x", alpha=0.3)
+    return FigurePng("timeline", "Service timeline",
+                     "Flight and service per user, planned (upper bar) and flown (lower "
+                     "bar), with each user's endurance time (deadline), coloured green "
+                     "when the flown service ends in time.", _png(fig))
+
+
+def render_figures(validation: Validation) -> list[FigurePng]:
+    """All figures of the report as PNG (matplotlib's Agg canvas; no pyplot, no display)."""
+    return [
+        _fig_top_view(validation),
+        _fig_altitude(validation),
+        _fig_speed(validation),
+        _fig_tilt_motors(validation),
+        _fig_timeline(validation),
+    ]
+
+
+# --- the data -------------------------------------------------------------------------
+
+
+def _profile_dict(p: VehicleProfile) -> dict[str, Any]:
+    return {
+        "name": p.name,
+        "airframe": p.airframe,
+        "max_speed_m_s": _r(p.max_speed_m_s, "speed"),
+        "max_accel_m_s2": _r(p.max_accel_m_s2, "accel"),
+        "max_jerk_m_s3": p.max_jerk_m_s3,
+        "climb_speed_m_s": _r(p.climb_speed_m_s, "speed"),
+        "descent_speed_m_s": _r(p.descent_speed_m_s, "speed"),
+        "vertical_accel_m_s2": _r(p.vertical_accel_m_s2, "accel"),
+        "vertical_jerk_m_s3": p.vertical_jerk_m_s3,
+    }
+
+
+def report_data(
+    validation: Validation,
+    figures: Sequence[FigurePng] = (),
+    *,
+    input_path: str | None = None,
+    requested_profile: VehicleProfile | None = None,
+    margin: float | None = None,
+) -> dict[str, Any]:
+    """The report as a JSON-ready dict (schema planner.validation/1).
+
+    `requested_profile` and `margin` describe a --within-envelope run (the profile
+    before the caps, the share of the envelope used). Numbers are rounded to
+    `DECIMALS`; the figures go in as base64 PNG.
+    """
+    v = validation
+    m, ck, env, lim, log = v.mission, v.check, v.envelope, v.limits, v.log
+    tilt_limit = lim.max_tilt_deg if lim.max_tilt_deg is not None else env.max_tilt_deg
+    turb = log.turbulence
+    return {
+        "schema": REPORT_SCHEMA,
+        "input": input_path if input_path is not None else m.source,
+        "scenario": m.source,
+        "verdict": v.verdict,
+        "reasons": list(v.reasons),
+        "envelope_reasons": list(v.envelope_reasons),
+        "hint": v.hint,
+        "notes": list(v.notes),
+        "airframe": v.airframe,
+        "algorithm": m.algorithm,
+        "end": m.end,
+        "profile": _profile_dict(m.profile),
+        "within_envelope": None
+        if requested_profile is None
+        else {"margin": margin, "requested_profile": _profile_dict(requested_profile)},
+        "conditions": {
+            "wind_enu_m_s": [float(c) for c in log.wind_enu_m_s],
+            "turbulence": None
+            if turb is None
+            else {
+                "wind_20ft_m_s": _r(turb.wind_20ft_m_s, "speed"),
+                "severity": turb.severity,
+                "seed": turb.seed,
+            },
+        },
+        "limits": {
+            "max_tilt_deg": tilt_limit,
+            "tilt_margin_deg": lim.tilt_margin_deg,
+            "max_saturation_s": lim.max_saturation_s,
+            "max_tracking_error_m": lim.max_tracking_error_m,
+            "leg_time_tolerance": lim.leg_time_tolerance,
+            "leg_time_slack_s": lim.leg_time_slack_s,
+            "arrival_radius_m": lim.arrival_radius_m,
+            "arrival_speed_m_s": lim.arrival_speed_m_s,
+        },
+        "envelope": {
+            "airframe": env.airframe,
+            "mass_kg": round(env.mass_kg, 3),
+            "max_tilt_deg": env.max_tilt_deg,
+            "max_speed_m_s": _r(env.max_speed_m_s, "speed"),
+            "max_accel_m_s2": _r(env.max_accel_m_s2, "accel"),
+            "max_climb_speed_m_s": _r(env.max_climb_speed_m_s, "speed"),
+            "max_climb_accel_m_s2": _r(env.max_climb_accel_m_s2, "accel"),
+            "thrust_to_weight": round(env.thrust_to_weight, 2),
+            "hover_throttle": round(env.hover_throttle, 3),
+            "speed_limited_by": env.speed_limited_by,
+        },
+        "key": {
+            "users_total": len(v.users),
+            "users_served": len(m.order),
+            "satisfied_planned": v.satisfied_planned,
+            "satisfied_flown": v.satisfied_flown,
+            "speed_c_u_m_s": _r(m.speed_m_s, "speed"),
+            "planned_duration_s": _r(m.trajectory.duration_s, "time"),
+            "flown_duration_s": _r(v.flown_duration_s, "time"),
+            "tracking_error_max_m": _r(ck.tracking_error_max_m, "error"),
+            "tracking_error_rms_m": _r(ck.tracking_error_rms_m, "error"),
+            "max_tilt_deg": _r(ck.max_tilt_deg, "angle"),
+            "saturation_share_pct": _r(100.0 * ck.saturation_share, "percent"),
+            "longest_saturation_s": _r(ck.longest_saturation_s, "time"),
+            "max_speed_m_s": _r(ck.max_speed_m_s, "speed"),
+            "planned_max_speed_m_s": _r(ck.planned_max_speed_m_s, "speed"),
+            "planned_max_accel_m_s2": _r(ck.planned_max_accel_m_s2, "accel"),
+        },
+        "legs": [
+            {
+                "index": lg.index,
+                "kind": lg.kind,
+                "from": lg.from_id,
+                "to": lg.to_id,
+                "distance_m": _r(lg.distance_m, "distance"),
+                "planned_start_s": _r(lg.planned_start_s, "time"),
+                "planned_s": _r(lg.planned_s, "time"),
+                "flown_s": _r(lg.flown_s, "time"),
+                "lag_s": _r(lg.lag_s, "time"),
+                "status": lg.status,
+            }
+            for lg in v.legs
+        ],
+        "users": [
+            {
+                "id": u.id,
+                "kind": u.kind,
+                "served": u.served,
+                "position": m.order.index(u.id) + 1 if u.served else None,
+                "endurance_s": _r(u.endurance_s, "time"),
+                "service_s": _r(u.service_s, "time"),
+                "planned_arrive_s": _r(u.planned_arrive_s, "time"),
+                "planned_done_s": _r(u.planned_done_s, "time"),
+                "flown_arrive_s": _r(u.flown_arrive_s, "time"),
+                "flown_done_s": _r(u.flown_done_s, "time"),
+                "flown_margin_s": _r(u.flown_margin_s, "time"),
+                "satisfied_planned": u.satisfied_planned,
+                "satisfied_flown": u.satisfied_flown,
+            }
+            for u in v.users
+        ],
+        "figures": [
+            {
+                "name": f.name,
+                "title": f.title,
+                "caption": f.caption,
+                "png_base64": base64.b64encode(f.png).decode("ascii"),
+            }
+            for f in figures
+        ],
+    }
+
+
+def render_json(data: Mapping[str, Any]) -> str:
+    """The report dict as JSON text (ends with a newline)."""
+    return json.dumps(data, indent=2, allow_nan=False) + "\n"
+
+
+# --- HTML -----------------------------------------------------------------------------
+
+_CSS = """
+:root { --ok: #1a7f37; --bad: #cf222e; --muted: #57606a; --line: #d0d7de; }
+* { box-sizing: border-box; }
+body { font: 15px/1.45 system-ui, -apple-system, "Segoe UI", Roboto, sans-serif;
+       margin: 0; color: #1f2328; background: #f6f8fa; }
+main { max-width: 1100px; margin: 0 auto; padding: 24px; }
+header { background: white; border: 1px solid var(--line); border-radius: 10px;
+         padding: 20px 24px; margin-bottom: 20px; }
+header h1 { font-size: 18px; margin: 0 0 6px 0; font-weight: 600; }
+.verdict { font-size: 56px; font-weight: 800; letter-spacing: 2px; margin: 4px 0; }
+.verdict.pass { color: var(--ok); } .verdict.fail { color: var(--bad); }
+.sub { color: var(--muted); }
+section { background: white; border: 1px solid var(--line); border-radius: 10px;
+          padding: 16px 24px; margin-bottom: 20px; }
+h2 { font-size: 17px; margin: 4px 0 12px 0; }
+.cards { display: grid; grid-template-columns: repeat(auto-fill, minmax(200px, 1fr));
+         gap: 12px; }
+.card { border: 1px solid var(--line); border-radius: 8px; padding: 10px 14px; }
+.card .label { color: var(--muted); font-size: 13px; }
+.card .value { font-size: 24px; font-weight: 700; }
+.card .detail { color: var(--muted); font-size: 13px; }
+.card.bad .value { color: var(--bad); }
+ul.reasons li { color: var(--bad); margin-bottom: 4px; }
+.hint { background: #fff8c5; border: 1px solid #d4a72c; border-radius: 8px;
+        padding: 10px 14px; margin-top: 10px; }
+table { border-collapse: collapse; width: 100%; font-size: 14px; }
+th, td { border-bottom: 1px solid var(--line); padding: 5px 8px; text-align: left; }
+th { background: #f6f8fa; font-weight: 600; }
+td.num, th.num { text-align: right; font-variant-numeric: tabular-nums; }
+td.ok { color: var(--ok); font-weight: 600; } td.bad { color: var(--bad); font-weight: 600; }
+td.muted { color: var(--muted); }
+figure { margin: 0 0 22px 0; } figure img { max-width: 100%; height: auto;
+         border: 1px solid var(--line); border-radius: 6px; }
+figcaption { color: var(--muted); font-size: 13px; margin-top: 4px; }
+footer { color: var(--muted); font-size: 12px; text-align: center; padding: 8px; }
+"""
+
+
+def _e(text: Any) -> str:
+    return html.escape(str(text), quote=True)
+
+
+def _num(key: str, value: float | int | None, kind: str, cls: str = "num") -> str:
+    """A table cell holding a number, tagged with its JSON path (data-key)."""
+    return f'<td class="{cls}" data-key="{_e(key)}">{_e(fmt(value, kind))}</td>'
+
+
+def _span(key: str, value: float | int | None, kind: str) -> str:
+    return f'<span data-key="{_e(key)}">{_e(fmt(value, kind))}</span>'
+
+
+def _card(label: str, value_html: str, detail_html: str = "", bad: bool = False) -> str:
+    cls = "card bad" if bad else "card"
+    return (
+        f'<div class="{cls}"><div class="label">{_e(label)}</div>'
+        f'<div class="value">{value_html}</div><div class="detail">{detail_html}</div></div>'
+    )
+
+
+def _conditions_text(data: Mapping[str, Any]) -> str:
+    wind = data["conditions"]["wind_enu_m_s"]
+    turb = data["conditions"]["turbulence"]
+    parts = ["still air" if not any(wind) else
+             "wind E {:g}, N {:g}, U {:g} m/s".format(*wind)]
+    if turb is not None:
+        parts.append(f"Dryden turbulence W20 {turb['wind_20ft_m_s']:g} m/s, severity "
+                     f"{turb['severity']}, seed {turb['seed']}")
+    return "; ".join(parts)
+
+
+def _html_header(data: Mapping[str, Any]) -> str:
+    p = data["profile"]
+    verdict = data["verdict"]
+    within = data["within_envelope"]
+    extra = ""
+    if within is not None:
+        req = within["requested_profile"]
+        extra = (f" &middot; planned within {100 * within['margin']:g} % of the envelope "
+                 f"(requested c_U {req['max_speed_m_s']:g} m/s)")
+    c_u = _span("key.speed_c_u_m_s", data["key"]["speed_c_u_m_s"], "speed")
+    return (
+        f"<header><h1>Flight validation &mdash; {_e(data['input'])}</h1>"
+        f'<div class="verdict {_e(verdict)}" data-key="verdict">{_e(verdict.upper())}</div>'
+        f'<div class="sub">JSBSim airframe <b>{_e(data["airframe"])}</b> &middot; profile '
+        f'<b>{_e(p["name"])}</b> &middot; c_U {c_u} m/s'
+        f" &middot; {_e(_conditions_text(data))}{extra}</div></header>"
+    )
+
+
+def _html_reasons(data: Mapping[str, Any]) -> str:
+    out = ["<section><h2>Verdict</h2>"]
+    if data["reasons"]:
+        out.append(f"<p>The mission <b>fails</b> for {len(data['reasons'])} reason(s):</p>")
+        out.append('<ul class="reasons">')
+        out += [f"<li>{_e(r)}</li>" for r in data["reasons"]]
+        out.append("</ul>")
+    else:
+        out.append("<p>The mission <b>passes</b>: every leg arrived, no user lost its "
+                   "deadline when flown, and tilt, saturation and tracking stayed within "
+                   "the limits.</p>")
+    if data["hint"]:
+        out.append(f'<div class="hint"><b>Hint:</b> {_e(data["hint"])}</div>')
+    if data["notes"]:
+        out.append('<p class="sub">Notes: ' + "; ".join(_e(n) for n in data["notes"]) + "</p>")
+    out.append("</section>")
+    return "".join(out)
+
+
+def _html_cards(data: Mapping[str, Any]) -> str:
+    k, lim, env = data["key"], data["limits"], data["envelope"]
+    lost = k["satisfied_flown"] < k["satisfied_planned"]
+    cards = [
+        _card("users satisfied when flown",
+              f'<span data-key="key.satisfied_flown">{k["satisfied_flown"]}</span> / '
+              f'<span data-key="key.users_total">{k["users_total"]}</span>',
+              f'planned <span data-key="key.satisfied_planned">{k["satisfied_planned"]}</span>'
+              f', served <span data-key="key.users_served">{k["users_served"]}</span>', lost),
+        _card("mission duration",
+              _span("key.flown_duration_s", k["flown_duration_s"], "time")
+              + (" s" if k["flown_duration_s"] is not None else " (last leg never arrived)"),
+              "flown (last arrival); planned "
+              + _span("key.planned_duration_s", k["planned_duration_s"], "time") + " s",
+              k["flown_duration_s"] is None),
+        _card("tracking error max", _span("key.tracking_error_max_m", k["tracking_error_max_m"],
+                                          "error") + " m",
+              "RMS " + _span("key.tracking_error_rms_m", k["tracking_error_rms_m"], "error")
+              + f" m; limit {lim['max_tracking_error_m']:g} m",
+              k["tracking_error_max_m"] > lim["max_tracking_error_m"]),
+        _card("highest tilt", _span("key.max_tilt_deg", k["max_tilt_deg"], "angle") + " deg",
+              f"limit {lim['max_tilt_deg']:g} deg (+{lim['tilt_margin_deg']:g} for transients)",
+              k["max_tilt_deg"] > lim["max_tilt_deg"] + lim["tilt_margin_deg"]),
+        _card("motors saturated",
+              _span("key.saturation_share_pct", k["saturation_share_pct"], "percent") + " %",
+              "longest " + _span("key.longest_saturation_s", k["longest_saturation_s"], "time")
+              + f" s; limit {lim['max_saturation_s']:g} s at a stretch",
+              k["longest_saturation_s"] > lim["max_saturation_s"]),
+        _card("highest speed", _span("key.max_speed_m_s", k["max_speed_m_s"], "speed")
+              + " m/s", "planned " + _span("key.planned_max_speed_m_s",
+                                           k["planned_max_speed_m_s"], "speed")
+              + " m/s; envelope " + _span("envelope.max_speed_m_s", env["max_speed_m_s"],
+                                          "speed") + " m/s",
+              bool(data["envelope_reasons"])),
+    ]
+    return '<section><h2>Key numbers</h2><div class="cards">' + "".join(cards) + "</div></section>"
+
+
+def _flag(ok: bool, yes: str = "yes", no: str = "no") -> str:
+    return f'<td class="ok">{yes}</td>' if ok else f'<td class="bad">{no}</td>'
+
+
+def _html_users(data: Mapping[str, Any]) -> str:
+    head = ("<tr><th>#</th><th>user</th><th>kind</th>"
+            '<th class="num">endurance s</th><th class="num">service s</th>'
+            '<th class="num">planned arrival s</th><th class="num">planned done s</th>'
+            '<th class="num">flown arrival s</th><th class="num">flown done s</th>'
+            '<th class="num">flown margin s</th><th>satisfied planned</th>'
+            "<th>satisfied flown</th></tr>")
+    rows = []
+    users = sorted(enumerate(data["users"]),
+                   key=lambda iu: (iu[1]["position"] is None, iu[1]["position"] or 0, iu[0]))
+    for i, u in users:
+        key = f"users.{i}"
+        cells = [
+            f"<td>{u['position'] if u['served'] else ''}</td>",
+            f'<td data-key="{key}.id">{_e(u["id"])}</td>',
+            f"<td>{_e(u['kind'])}</td>",
+            _num(f"{key}.endurance_s", u["endurance_s"], "time"),
+            _num(f"{key}.service_s", u["service_s"], "time"),
+            _num(f"{key}.planned_arrive_s", u["planned_arrive_s"], "time"),
+            _num(f"{key}.planned_done_s", u["planned_done_s"], "time"),
+            _num(f"{key}.flown_arrive_s", u["flown_arrive_s"], "time"),
+            _num(f"{key}.flown_done_s", u["flown_done_s"], "time"),
+            _num(f"{key}.flown_margin_s", u["flown_margin_s"], "time"),
+        ]
+        if u["served"]:
+            cells.append(_flag(u["satisfied_planned"]))
+            cells.append(_flag(u["satisfied_flown"]))
+        else:
+            cells.append('<td class="muted" colspan="2">not served</td>')
+        rows.append("<tr>" + "".join(cells) + "</tr>")
+    return ("<section><h2>Users</h2><p class=\"sub\">Flown arrival: within "
+            f"{data['limits']['arrival_radius_m']:g} m of the hover point and stopped; flown "
+            "done = flown arrival + service time; satisfied when done by the endurance "
+            "time.</p><table>" + head + "".join(rows) + "</table></section>")
+
+
+def _html_legs(data: Mapping[str, Any]) -> str:
+    lim = data["limits"]
+    head = ("<tr><th>#</th><th>leg</th><th>from &rarr; to</th>"
+            '<th class="num">distance m</th><th class="num">planned start s</th>'
+            '<th class="num">planned s</th><th class="num">flown s</th>'
+            '<th class="num">lag s</th><th>status</th></tr>')
+    rows = []
+    for i, lg in enumerate(data["legs"]):
+        key = f"legs.{i}"
+        status = lg["status"]
+        cls = "bad" if status in ("late", "not arrived") else ("ok" if status == "ok" else "")
+        rows.append(
+            "<tr>"
+            f"<td>{lg['index'] + 1}</td><td>{_e(lg['kind'])}</td>"
+            f"<td>{_e(lg['from'])} &rarr; {_e(lg['to'])}</td>"
+            + _num(f"{key}.distance_m", lg["distance_m"], "distance")
+            + _num(f"{key}.planned_start_s", lg["planned_start_s"], "time")
+            + _num(f"{key}.planned_s", lg["planned_s"], "time")
+            + _num(f"{key}.flown_s", lg["flown_s"], "time")
+            + _num(f"{key}.lag_s", lg["lag_s"], "time")
+            + f'<td class="{cls}" data-key="{key}.status">{_e(status)}</td></tr>'
+        )
+    return (
+        "<section><h2>Legs: planned (ruckig) and flown</h2><p class=\"sub\">A leg is "
+        f"late when flown slower than planned by more than {100 * lim['leg_time_tolerance']:g}"
+        f" % and {lim['leg_time_slack_s']:g} s; early legs (the arrival test holds before "
+        "the plan's slow final approach ends) are no failure. Lag = flown arrival &minus; "
+        "planned end.</p><table>" + head + "".join(rows) + "</table></section>"
+    )
+
+
+def _html_figures(data: Mapping[str, Any]) -> str:
+    out = ["<section><h2>Figures</h2>"]
+    for f in data["figures"]:
+        out.append(
+            f'<figure id="fig-{_e(f["name"])}"><h3>{_e(f["title"])}</h3>'
+            f'<img src="data:image/png;base64,{f["png_base64"]}" alt="{_e(f["title"])}">'
+            f"<figcaption>{_e(f['caption'])}</figcaption></figure>"
+        )
+    out.append("</section>")
+    return "".join(out)
+
+
+def _html_details(data: Mapping[str, Any]) -> str:
+    env, p = data["envelope"], data["profile"]
+    rows = [
+        ("airframe", _e(env["airframe"])),
+        ("mass", f"{env['mass_kg']:g} kg; thrust-to-weight {env['thrust_to_weight']:g}; "
+                 f"hover throttle {env['hover_throttle']:g}"),
+        ("envelope speed",
+         _span("envelope.max_speed_m_s", env["max_speed_m_s"], "speed")
+         + f" m/s at {env['max_tilt_deg']:g} deg tilt (limited by {_e(env['speed_limited_by'])})"),
+        ("envelope acceleration",
+         _span("envelope.max_accel_m_s2", env["max_accel_m_s2"], "accel") + " m/s^2 horizontal; "
+         + _span("envelope.max_climb_accel_m_s2", env["max_climb_accel_m_s2"], "accel")
+         + " m/s^2 up"),
+        ("envelope climb", _span("envelope.max_climb_speed_m_s", env["max_climb_speed_m_s"],
+                                 "speed") + " m/s at full thrust"),
+        ("profile flown", f"{_e(p['name'])}: {p['max_speed_m_s']:g} m/s, "
+                          f"{p['max_accel_m_s2']:g} m/s^2, jerk {p['max_jerk_m_s3']:g} m/s^3; "
+                          f"climb {p['climb_speed_m_s']:g} m/s, descent "
+                          f"{p['descent_speed_m_s']:g} m/s, vertical "
+                          f"{p['vertical_accel_m_s2']:g} m/s^2"),
+        ("mission end", _e(data["end"])),
+        ("solver", _e(data["algorithm"] or "\u2013")),
+        ("scenario", _e(data["scenario"])),
+    ]
+    body = "".join(f"<tr><th>{_e(k)}</th><td>{v}</td></tr>" for k, v in rows)
+    return f"<section><h2>Airframe, envelope and profile</h2><table>{body}</table></section>"
+
+
+def render_html(data: Mapping[str, Any]) -> str:
+    """The report as one self-contained HTML page (inline CSS, figures as base64 PNG).
+
+    Numbers carry a ``data-key`` attribute with their path in the JSON
+    (e.g. ``legs.2.flown_s``) and are shown with `fmt`.
+    """
+    title = f"{data['verdict'].upper()} - flight validation - {data['input']}"
+    return (
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+        '<meta name="viewport" content="width=device-width, initial-scale=1">'
+        f"<title>{_e(title)}</title><style>{_CSS}</style></head><body><main>"
+        + _html_header(data)
+        + _html_reasons(data)
+        + _html_cards(data)
+        + _html_users(data)
+        + _html_legs(data)
+        + _html_figures(data)
+        + _html_details(data)
+        + f"<footer>validate-mission &middot; {_e(data['schema'])} &middot; the JSON beside "
+        "this file holds the same numbers</footer></main></body></html>\n"
+    )
+
+
+def write_report(path: str | Path, data: Mapping[str, Any]) -> tuple[Path, Path]:
+    """Write the HTML report to `path` and its JSON beside it (same stem), atomically.
+
+    Both texts are rendered before anything is written. Returns (html path, json path).
+    """
+    html_path = Path(path)
+    json_path = json_path_for(html_path)
+    page = render_html(data)
+    text = render_json(data)
+    with atomic_write(json_path) as fh:
+        fh.write(text)
+    with atomic_write(html_path) as fh:
+        fh.write(page)
+    return html_path, json_path

@@ -1,0 +1,767 @@
+"""From a planned mission to how it flies: the pure part of `validate-mission`.
+
+A `FlyableMission` is what the flight needs: the ruckig trajectory, the users with
+their service times and endurance times, the order, the vehicle profile. It comes
+from a `PlannedMission` (`mission_from_planned`) or from a mission.plan and the
+mission.summary.json beside it (`mission_from_summary`), which rebuilds the trajectory
+from the summary's order, hover points, service times and profile.
+
+`fly_mission` flies it in JSBSim (`planner.flight.fly`), judges the flight
+(`planner.flight.check_flight`) and returns a `Validation`: per leg planned against
+flown, per user the flown arrival and completion against the endurance time, and a
+verdict with every reason. `evaluate` is that judgement alone, for a log already flown.
+
+A plan that asks more than the airframe can do fails with a reason naming the
+airframe's envelope; `profile_within_envelope` / `scenario_within_envelope` cap the
+speed and accelerations at (a margin of) the envelope so that the mission can be
+re-planned within it, `retime_within_envelope` re-times a fixed order the same way.
+
+Nothing here reads or writes files: the command line (`planner.cli.validate`) does.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal
+
+from planner.errors import MissionFileError, PlannerError
+from planner.flight import (
+    Envelope,
+    FlightCheck,
+    FlightLimits,
+    FlightLog,
+    Turbulence,
+    airframe_envelope,
+    check_flight,
+    check_plan,
+    fly,
+)
+from planner.geo import GeoPoint, geodetic_to_enu
+from planner.motion import Stop, Trajectory, build_trajectory
+from planner.profiles import VehicleProfile, profile_with
+from planner.scenario import Scenario
+from planner.timing import DEADLINE_SLACK_S, vehicle_profile
+
+if TYPE_CHECKING:
+    from planner.mavlink.plan_file import MissionPlan
+    from planner.pipeline import PlannedMission
+
+__all__ = [
+    "DEFAULT_AIRFRAME",
+    "DEFAULT_MARGIN",
+    "TURBULENCE_PRESETS",
+    "FlyableMission",
+    "LegResult",
+    "MissionUser",
+    "UserResult",
+    "Validation",
+    "envelope_hint",
+    "evaluate",
+    "fly_mission",
+    "jerk_hint",
+    "mission_from_planned",
+    "mission_from_summary",
+    "profile_within_envelope",
+    "resolve_airframe",
+    "retime_within_envelope",
+    "scenario_within_envelope",
+    "turbulence_preset",
+]
+
+DEFAULT_AIRFRAME = "quad_x"
+"""The airframe flown when the vehicle profile names none (the `paper` profile)."""
+
+DEFAULT_MARGIN = 0.9
+"""Share of the envelope that `--within-envelope` plans with (see `profile_within_envelope`)."""
+
+# The envelope's climb figures are at full thrust, which the controller never commands
+# (it keeps the collective below 92 % so that it can still tilt). Flown on quad_x with
+# the horizontal limits at 90 % of the envelope, climbs at 90 % of them saturate the
+# motors for 2.6-3.1 s; at 70 % and 50 % they do not. Half of them is used.
+_VERTICAL_SHARE = 0.5
+
+# MIL-F-8785C low-altitude turbulence: the wind 20 ft above ground that sets the
+# intensity (sigma_w = 0.1 W20) is 15 kt light, 30 kt moderate, 45 kt severe; JSBSim's
+# severity index (3, 4, 6) only matters above 1000 ft.
+_KT = 0.514444
+TURBULENCE_PRESETS: dict[str, tuple[float, int]] = {
+    "light": (15.0 * _KT, 3),
+    "moderate": (30.0 * _KT, 4),
+    "severe": (45.0 * _KT, 6),
+}
+
+# The built-in autopilot profiles use 1-5 m/s^3; above this a profile's jerk is taken as
+# "effectively unlimited" (the paper profile's 1e8 m/s^3).
+_UNLIMITED_JERK_M_S3 = 100.0
+
+Progress = Callable[[float, float], None]
+
+
+# --- the mission to fly ---------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class MissionUser:
+    """One user of the scenario: where it is, where the UAV serves it, how long it takes.
+
+    Positions ENU metres; `service_s` the transmission time at the hover point;
+    `endurance_s` the time (s from mission start) by which its download must be done.
+    """
+
+    id: str
+    kind: str
+    enu_m: tuple[float, float, float]
+    hover_enu_m: tuple[float, float, float]
+    data_mbit: float
+    endurance_s: float
+    service_s: float
+    rate_mbps: float
+
+
+@dataclass(frozen=True, eq=False)
+class FlyableMission:
+    """A mission ready to fly: the users, the served order, the ruckig trajectory.
+
+    `users` holds every user of the scenario (served or not); `order` the ids served,
+    in order. `speed_m_s` is c_U (the profile's `max_speed_m_s`). `source` names the
+    file the mission came from; `notes` says how it was built.
+    """
+
+    source: str
+    users: tuple[MissionUser, ...]
+    order: tuple[str, ...]
+    start_enu_m: tuple[float, float, float]
+    altitude_m: float
+    profile: VehicleProfile
+    end: Literal["rtl", "land"]
+    trajectory: Trajectory
+    algorithm: str | None = None
+    notes: tuple[str, ...] = ()
+
+    @property
+    def speed_m_s(self) -> float:
+        """c_U, the cruise speed the mission was planned with (m/s)."""
+        return self.profile.max_speed_m_s
+
+    def user(self, user_id: str) -> MissionUser:
+        """The user called `user_id`; KeyError naming it otherwise."""
+        for u in self.users:
+            if u.id == user_id:
+                return u
+        raise KeyError(f"no user {user_id!r} in this mission")
+
+
+def _xyz(values: Sequence[float]) -> tuple[float, float, float]:
+    return (float(values[0]), float(values[1]), float(values[2]))
+
+
+def _stops(users: Sequence[MissionUser], order: Sequence[str]) -> list[Stop]:
+    by_id = {u.id: u for u in users}
+    return [Stop(i, by_id[i].hover_enu_m, by_id[i].service_s) for i in order]
+
+
+def mission_from_planned(result: PlannedMission) -> FlyableMission:
+    """The mission of a `planner.pipeline.PlannedMission` planned with ruckig timing.
+
+    Raises PlannerError when the mission has no trajectory (paper timing).
+    """
+    if result.trajectory is None:
+        raise PlannerError(
+            f"{result.scenario.source}: the mission was planned with paper timing and has no "
+            "trajectory to fly; plan it with planner.timing: ruckig"
+        )
+    sc: Scenario = result.scenario
+    pb = result.problem
+    users = tuple(
+        MissionUser(
+            id=u.id,
+            kind=u.kind,
+            enu_m=_xyz(u.enu_m),
+            hover_enu_m=_xyz(result.hover_enu_m[i]),
+            data_mbit=float(u.data_mbit),
+            endurance_s=float(u.endurance_s),
+            service_s=float(pb.service_s[i]),
+            rate_mbps=float(result.rates_bps[i] / 1e6),
+        )
+        for i, u in enumerate(sc.users)
+    )
+    return FlyableMission(
+        source=sc.source,
+        users=users,
+        order=tuple(v.id for v in result.visits),
+        start_enu_m=_xyz(sc.uav.start_enu_m),
+        altitude_m=float(sc.uav.altitude_m),
+        profile=result.profile,
+        end=sc.planner.end,
+        trajectory=result.trajectory,
+        algorithm=result.solution.algorithm,
+    )
+
+
+class _Reader:
+    """Typed access to a parsed summary; errors name the file and the field."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, where: str, problem: str) -> MissionFileError:
+        return MissionFileError(f"{self.source}: {where}: {problem}")
+
+    def get(self, d: Mapping[str, Any], key: str, where: str) -> Any:
+        if not isinstance(d, Mapping) or key not in d:
+            return self._missing(where)
+        return d[key]
+
+    def _missing(self, where: str) -> Any:
+        raise self.fail(where, "required field is missing")
+
+    def number(self, d: Mapping[str, Any], key: str, where: str, *, positive: bool = False,
+               non_negative: bool = False) -> float:
+        v = self.get(d, key, where)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise self.fail(where, f"expected a finite number, got {v!r}")
+        if positive and v <= 0:
+            raise self.fail(where, f"must be > 0, got {v!r}")
+        if non_negative and v < 0:
+            raise self.fail(where, f"must be >= 0, got {v!r}")
+        return float(v)
+
+    def point(self, d: Mapping[str, Any], key: str, where: str) -> tuple[float, float, float]:
+        v = self.get(d, key, where)
+        if (
+            not isinstance(v, list | tuple)
+            or len(v) != 3
+            or not all(
+                isinstance(c, int | float) and not isinstance(c, bool) and math.isfinite(c)
+                for c in v
+            )
+        ):
+            raise self.fail(where, f"expected 3 finite numbers [east, north, up], got {v!r}")
+        return _xyz(v)
+
+    def text(self, d: Mapping[str, Any], key: str, where: str) -> str:
+        v = self.get(d, key, where)
+        if not isinstance(v, str) or not v:
+            raise self.fail(where, f"expected a non-empty string, got {v!r}")
+        return v
+
+
+def _end_of_plan(plan: MissionPlan | None) -> Literal["rtl", "land"] | None:
+    """'rtl' or 'land' from the last mission item of a MissionPlan, None if neither."""
+    from planner.mavlink.plan_file import mav
+
+    if plan is None or not plan.items:
+        return None
+    last = plan.items[-1].command
+    if last == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+        return "rtl"
+    if last == mav.MAV_CMD_NAV_LAND:
+        return "land"
+    return None
+
+
+def _check_plan_matches(plan: MissionPlan, users: Sequence[MissionUser],
+                        order: Sequence[str], origin: GeoPoint | None, rd: _Reader,
+                        plan_source: str) -> None:
+    """Raise MissionFileError when the plan's waypoints are not the summary's hover points."""
+    from planner.mavlink.plan_file import mav
+
+    wps = [it for it in plan.items if it.command == mav.MAV_CMD_NAV_WAYPOINT]
+    if len(wps) != len(order):
+        raise MissionFileError(
+            f"{plan_source}: has {len(wps)} waypoints but {rd.source} orders {len(order)} "
+            "users: the summary does not belong to this plan (plan it again)"
+        )
+    if origin is None:
+        return
+    by_id = {u.id: u for u in users}
+    home_alt = plan.home.alt_amsl_m
+    for k, (it, uid) in enumerate(zip(wps, order, strict=True)):
+        enu = geodetic_to_enu(GeoPoint(it.x, it.y, home_alt + it.z), origin)
+        hover = by_id[uid].hover_enu_m
+        off = math.hypot(float(enu[0]) - hover[0], float(enu[1]) - hover[1])
+        if off > 1.0:
+            raise MissionFileError(
+                f"{plan_source}: waypoint {k + 1} is {off:.1f} m from the hover point of "
+                f"{uid!r} in {rd.source}: the summary does not belong to this plan"
+            )
+
+
+def mission_from_summary(
+    summary: Mapping[str, Any],
+    plan: MissionPlan | None = None,
+    *,
+    source: str = "mission.summary.json",
+    plan_source: str = "mission.plan",
+) -> FlyableMission:
+    """Rebuild the mission of a mission.summary.json (schema planner.summary/1).
+
+    The trajectory is built from the summary's `order`, the users' `hover_enu_m` and
+    `service_s`, `start_enu_m`, `altitude_m` and `profile`; the end of the mission
+    (RTL or land) from the last item of `plan` (a `MissionPlan`), RTL without one.
+    When `plan` is given its waypoints must be the summary's hover points (within 1 m).
+    Raises MissionFileError naming the file and the field for anything missing or
+    malformed, or for a summary planned with paper timing (its profile is null).
+    """
+    rd = _Reader(source)
+    if not isinstance(summary, Mapping):
+        raise rd.fail("<top level>", "expected a JSON object")
+    schema = summary.get("schema")
+    if schema != "planner.summary/1":
+        raise rd.fail("schema", f"expected 'planner.summary/1', got {schema!r}")
+    raw_profile = rd.get(summary, "profile", "profile")
+    if raw_profile is None:
+        raise rd.fail(
+            "profile",
+            "null: the mission was planned with paper timing (d / c_U), which has no "
+            "trajectory to fly; plan it again with ruckig timing (the default)",
+        )
+    if not isinstance(raw_profile, Mapping):
+        raise rd.fail("profile", f"expected an object, got {raw_profile!r}")
+    known = {f.name for f in dataclasses.fields(VehicleProfile)}
+    try:
+        profile = VehicleProfile(**{k: v for k, v in raw_profile.items() if k in known})
+    except (TypeError, ValueError) as exc:
+        raise rd.fail("profile", str(exc)) from None
+
+    raw_users = rd.get(summary, "users", "users")
+    if not isinstance(raw_users, list) or not raw_users:
+        raise rd.fail("users", "expected a non-empty list")
+    users = []
+    for i, u in enumerate(raw_users):
+        where = f"users[{i}]"
+        if not isinstance(u, Mapping):
+            raise rd.fail(where, "expected an object")
+        uid = rd.text(u, "id", f"{where}.id")
+        where = f"users[{i}](id={uid})"
+        users.append(
+            MissionUser(
+                id=uid,
+                kind=rd.text(u, "kind", f"{where}.kind"),
+                enu_m=rd.point(u, "enu_m", f"{where}.enu_m"),
+                hover_enu_m=rd.point(u, "hover_enu_m", f"{where}.hover_enu_m"),
+                data_mbit=rd.number(u, "data_mbit", f"{where}.data_mbit", positive=True),
+                endurance_s=rd.number(u, "endurance_s", f"{where}.endurance_s", positive=True),
+                service_s=rd.number(u, "service_s", f"{where}.service_s", non_negative=True),
+                rate_mbps=rd.number(u, "rate_mbps", f"{where}.rate_mbps", non_negative=True),
+            )
+        )
+    ids = {u.id for u in users}
+    if len(ids) != len(users):
+        raise rd.fail("users", "duplicate user ids")
+    order = rd.get(summary, "order", "order")
+    if not isinstance(order, list) or not all(isinstance(x, str) for x in order):
+        raise rd.fail("order", f"expected a list of user ids, got {order!r}")
+    for k, uid in enumerate(order):
+        if uid not in ids:
+            raise rd.fail(f"order[{k}]", f"{uid!r} is not one of the summary's users")
+    if len(set(order)) != len(order):
+        raise rd.fail("order", "a user is served twice")
+    start = rd.point(summary, "start_enu_m", "start_enu_m")
+    altitude = rd.number(summary, "altitude_m", "altitude_m", positive=True)
+
+    origin = None
+    raw_origin = summary.get("origin")
+    if isinstance(raw_origin, Mapping):
+        origin = GeoPoint(
+            rd.number(raw_origin, "lat_deg", "origin.lat_deg"),
+            rd.number(raw_origin, "lon_deg", "origin.lon_deg"),
+            rd.number(raw_origin, "alt_amsl_m", "origin.alt_amsl_m"),
+        )
+    notes = []
+    if plan is not None:
+        _check_plan_matches(plan, users, order, origin, rd, plan_source)
+    end = _end_of_plan(plan)
+    if end is None:
+        end = "rtl"
+        if plan is not None:
+            notes.append(f"{plan_source} ends with neither RTL nor LAND: flown as RTL")
+    try:
+        traj = build_trajectory(start, _stops(users, order), altitude, profile, end)
+    except ValueError as exc:
+        raise rd.fail("<trajectory>", str(exc)) from None
+    planned = summary.get("mission_duration_s")
+    if isinstance(planned, int | float) and abs(traj.duration_s - planned) > 1e-3:
+        notes.append(
+            f"the rebuilt trajectory lasts {traj.duration_s:.2f} s, the summary says "
+            f"{planned:.2f} s"
+        )
+    algorithm = summary.get("algorithm")
+    return FlyableMission(
+        source=str(summary.get("scenario", source)),
+        users=tuple(users),
+        order=tuple(order),
+        start_enu_m=start,
+        altitude_m=altitude,
+        profile=profile,
+        end=end,
+        trajectory=traj,
+        algorithm=algorithm if isinstance(algorithm, str) else None,
+        notes=tuple(notes),
+    )
+
+
+# --- the envelope ---------------------------------------------------------------------
+
+
+def profile_within_envelope(
+    profile: VehicleProfile, envelope: Envelope, margin: float = DEFAULT_MARGIN
+) -> VehicleProfile:
+    """`profile` with its limits capped at `margin` of what `envelope` can hold.
+
+    Caps (only ever lowers): the speed c_U at margin x `max_speed_m_s`, the horizontal
+    acceleration at margin x `max_accel_m_s2`; the climb and descent speeds at
+    margin x half `max_climb_speed_m_s`, the vertical acceleration at margin x half
+    the smaller of `max_climb_accel_m_s2` and 0.75 g (the envelope's climb figures are
+    at full thrust, and the controller keeps a quarter of the weight as least thrust).
+    Jerk is not capped: the envelope has no jerk figure. Raises ValueError for a
+    margin outside (0, 1].
+    """
+    if not (math.isfinite(margin) and 0.0 < margin <= 1.0):
+        raise ValueError(f"margin must be in (0, 1], got {margin!r}")
+    vertical_speed = margin * _VERTICAL_SHARE * envelope.max_climb_speed_m_s
+    vertical_accel = margin * _VERTICAL_SHARE * min(envelope.max_climb_accel_m_s2, 0.75 * 9.80665)
+    caps = {
+        "max_speed_m_s": margin * envelope.max_speed_m_s,
+        "max_accel_m_s2": margin * envelope.max_accel_m_s2,
+        "climb_speed_m_s": vertical_speed,
+        "descent_speed_m_s": vertical_speed,
+        "vertical_accel_m_s2": vertical_accel,
+    }
+    changes = {k: v for k, v in caps.items() if getattr(profile, k) > v}
+    return profile_with(profile, **changes) if changes else profile
+
+
+def scenario_within_envelope(
+    scenario: Scenario, envelope: Envelope, margin: float = DEFAULT_MARGIN
+) -> Scenario:
+    """`scenario` with c_U and the profile overrides capped by `profile_within_envelope`.
+
+    Plan the result again (`planner.pipeline.plan`) to get an order that is flyable.
+    """
+    before = vehicle_profile(scenario)
+    after = profile_within_envelope(before, envelope, margin)
+    overrides = dict(scenario.uav.overrides)
+    for f in ("max_accel_m_s2", "climb_speed_m_s", "descent_speed_m_s", "vertical_accel_m_s2"):
+        if getattr(after, f) != getattr(before, f):
+            overrides[f] = getattr(after, f)
+    uav = dataclasses.replace(scenario.uav, speed_m_s=after.max_speed_m_s, overrides=overrides)
+    return dataclasses.replace(scenario, uav=uav)
+
+
+def retime_within_envelope(
+    mission: FlyableMission, envelope: Envelope, margin: float = DEFAULT_MARGIN
+) -> FlyableMission:
+    """The same order flown with the profile capped by `profile_within_envelope`.
+
+    The order is kept (a mission.plan carries no radio model to re-plan with); users
+    may lose their deadline at the lower speed, which the flight then shows.
+    """
+    profile = profile_within_envelope(mission.profile, envelope, margin)
+    traj = build_trajectory(mission.start_enu_m, _stops(mission.users, mission.order),
+                            mission.altitude_m, profile, mission.end)
+    note = (f"re-timed within {100 * margin:g} % of the {envelope.airframe} envelope, "
+            "same order (re-plan from users.yaml to change the order)")
+    return dataclasses.replace(mission, profile=profile, trajectory=traj,
+                               notes=(*mission.notes, note))
+
+
+def envelope_hint(profile: VehicleProfile, envelope: Envelope,
+                  margin: float = DEFAULT_MARGIN) -> str:
+    """One line suggesting --within-envelope, with the limits it would plan with."""
+    return (
+        f"the plan asks more than {envelope.airframe} can do (it holds "
+        f"{envelope.max_speed_m_s:.1f} m/s and {envelope.max_accel_m_s2:.1f} m/s^2 at "
+        f"{envelope.max_tilt_deg:.0f} deg tilt); run with --within-envelope to cap c_U at "
+        f"{margin * envelope.max_speed_m_s:.1f} m/s and the acceleration at "
+        f"{margin * envelope.max_accel_m_s2:.1f} m/s^2 ({100 * margin:g} % of the envelope) "
+        f"and plan again (the {profile.name} profile asks {profile.max_speed_m_s:g} m/s and "
+        f"{profile.max_accel_m_s2:g} m/s^2)"
+    )
+
+
+def jerk_hint(profile: VehicleProfile) -> str | None:
+    """A line for a failed flight whose profile has effectively unlimited jerk, else None.
+
+    Without a jerk limit a leg accelerates at its full limit right up to cruise speed,
+    where drag already takes most of the tilt; jerk-limited legs taper off first.
+    """
+    if profile.max_jerk_m_s3 <= _UNLIMITED_JERK_M_S3:
+        return None
+    return (
+        f"the {profile.name} profile's jerk ({profile.max_jerk_m_s3:g} m/s^3) keeps the full "
+        "acceleration up to cruise speed, where drag leaves no tilt for it; set "
+        "uav.max_jerk_m_s3 in users.yaml (ArduCopter flies 1 m/s^3) or use profile arducopter"
+    )
+
+
+def resolve_airframe(profile: VehicleProfile, airframe: str | None = None) -> str:
+    """The airframe to fly: `airframe` if given, else the profile's, else quad_x."""
+    return airframe or profile.airframe or DEFAULT_AIRFRAME
+
+
+def turbulence_preset(name: str, seed: int = 1) -> Turbulence:
+    """JSBSim Dryden turbulence for 'light', 'moderate' or 'severe' (MIL-F-8785C).
+
+    Raises ValueError for another name.
+    """
+    try:
+        w20, severity = TURBULENCE_PRESETS[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown turbulence {name!r}; use one of {', '.join(TURBULENCE_PRESETS)}"
+        ) from None
+    return Turbulence(wind_20ft_m_s=w20, severity=severity, seed=seed)
+
+
+# --- the result -----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LegResult:
+    """One leg, planned (ruckig) against flown; times in s from the mission start.
+
+    `status`: "ok"; "late" (flown slower than the plan beyond the tolerance, a
+    failure); "early" (faster beyond the tolerance: the arrival test holds before the
+    plan's slow final approach ends; not a failure); "not arrived" (a failure);
+    "not timed" (the leg before was found to arrive only after this one ended, so
+    `flown_s` is negative and meaningless; that leg fails as late).
+    """
+
+    index: int
+    kind: str
+    from_id: str
+    to_id: str
+    distance_m: float
+    planned_start_s: float
+    planned_s: float
+    flown_s: float | None
+    lag_s: float | None
+    status: str
+
+
+@dataclass(frozen=True)
+class UserResult:
+    """One user: planned and flown arrival and completion against the endurance time.
+
+    The flown arrival is the arrival test at the hover point (`HoverCheck.flown_start_s`);
+    the flown completion is the flown arrival plus the service time. Times None when
+    the user is not served, or (flown) when the hover point was never reached.
+    """
+
+    id: str
+    kind: str
+    served: bool
+    endurance_s: float
+    service_s: float
+    planned_arrive_s: float | None
+    planned_done_s: float | None
+    flown_arrive_s: float | None
+    flown_done_s: float | None
+    satisfied_planned: bool
+    satisfied_flown: bool
+
+    @property
+    def flown_margin_s(self) -> float | None:
+        """Endurance time minus flown completion (s); negative: too late."""
+        return None if self.flown_done_s is None else self.endurance_s - self.flown_done_s
+
+
+@dataclass(frozen=True, eq=False)
+class Validation:
+    """How a mission flew: the log, the flight check, legs, users, and the verdict.
+
+    `reasons` lists every failure as a sentence; `envelope_reasons` those where the
+    plan asks more than the airframe can do (then `hint` suggests --within-envelope;
+    for another failure of a profile without a real jerk limit, it suggests one).
+    """
+
+    mission: FlyableMission
+    airframe: str
+    envelope: Envelope
+    limits: FlightLimits
+    log: FlightLog
+    check: FlightCheck
+    legs: tuple[LegResult, ...]
+    users: tuple[UserResult, ...]
+    passed: bool
+    reasons: tuple[str, ...]
+    envelope_reasons: tuple[str, ...]
+    hint: str | None
+    notes: tuple[str, ...]
+
+    @property
+    def verdict(self) -> str:
+        """'pass' or 'fail'."""
+        return "pass" if self.passed else "fail"
+
+    @property
+    def satisfied_planned(self) -> int:
+        return sum(u.satisfied_planned for u in self.users)
+
+    @property
+    def satisfied_flown(self) -> int:
+        return sum(u.satisfied_flown for u in self.users)
+
+    @property
+    def flown_duration_s(self) -> float | None:
+        """When the last leg arrived (s), None if it never did."""
+        return self.check.legs[-1].flown_end_s if self.check.legs else None
+
+
+def _check_limits(limits: FlightLimits) -> FlightLimits:
+    # check_flight fails a leg flown faster or slower than planned; only late legs
+    # matter to the users, so validate judges leg times itself (late only) and hands
+    # check_flight a tolerance that never triggers.
+    return dataclasses.replace(limits, leg_time_tolerance=1e9)
+
+
+def _leg_results(check: FlightCheck, limits: FlightLimits) -> tuple[list[LegResult], list[str]]:
+    out, reasons = [], []
+    for k, lc in enumerate(check.legs):
+        tol = max(limits.leg_time_tolerance * lc.planned_s, limits.leg_time_slack_s)
+        if lc.flown_end_s is None or lc.flown_s is None:
+            status = "not arrived"
+        elif lc.flown_s < 0.0:
+            # check_flight found the leg before arriving only after this one (its end
+            # point was passed again later): no duration; that leg is already late
+            status = "not timed"
+        elif lc.flown_s - lc.planned_s > tol:
+            status = "late"
+            reasons.append(
+                f"leg {lc.kind} {lc.from_id}->{lc.to_id} took {lc.flown_s:.1f} s flown vs "
+                f"{lc.planned_s:.1f} s planned "
+                f"({100.0 * (lc.flown_s - lc.planned_s) / max(lc.planned_s, 1e-9):+.0f} %)"
+            )
+        elif lc.planned_s - lc.flown_s > tol:
+            status = "early"
+        else:
+            status = "ok"
+        out.append(
+            LegResult(k, lc.kind, str(lc.from_id), str(lc.to_id), lc.distance_m,
+                      lc.planned_start_s, lc.planned_s, lc.flown_s, lc.lag_s, status)
+        )
+    return out, reasons
+
+
+def _user_results(mission: FlyableMission, check: FlightCheck) -> list[UserResult]:
+    traj = mission.trajectory
+    hovers = {h.id: h for h in traj.hovers}
+    flown = {h.id: h for h in check.hovers}
+    out = []
+    for u in mission.users:
+        served = u.id in hovers
+        p_arr = p_done = f_arr = f_done = None
+        if served:
+            p_arr, p_done = float(hovers[u.id].start_s), float(hovers[u.id].end_s)
+            hc = flown.get(u.id)
+            if hc is not None and hc.flown_start_s is not None:
+                f_arr = float(hc.flown_start_s)
+                f_done = f_arr + u.service_s
+        deadline = u.endurance_s + DEADLINE_SLACK_S
+        out.append(
+            UserResult(
+                id=u.id,
+                kind=u.kind,
+                served=served,
+                endurance_s=u.endurance_s,
+                service_s=u.service_s,
+                planned_arrive_s=p_arr,
+                planned_done_s=p_done,
+                flown_arrive_s=f_arr,
+                flown_done_s=f_done,
+                satisfied_planned=p_done is not None and p_done <= deadline,
+                satisfied_flown=f_done is not None and f_done <= deadline,
+            )
+        )
+    return out
+
+
+def evaluate(
+    mission: FlyableMission,
+    log: FlightLog,
+    limits: FlightLimits | None = None,
+    *,
+    notes: Sequence[str] = (),
+) -> Validation:
+    """Judge a flight `log` of `mission`: legs, users, verdict and reasons.
+
+    Fails (one sentence per reason) when the plan exceeds the airframe's envelope,
+    when `check_flight` fails (a leg or hover never reached, tracking error, tilt above
+    the limit, motors saturated too long), when a leg is flown late beyond the
+    tolerance of `limits`, or when a user satisfied in the plan is not when flown.
+    """
+    lim = limits if limits is not None else FlightLimits()
+    traj = mission.trajectory
+    check = check_flight(traj, log, _check_limits(lim))
+    env = check.envelope
+    envelope_reasons = check_plan(traj, log.airframe)
+    legs, late = _leg_results(check, lim)
+    users = _user_results(mission, check)
+    reasons = [*check.reasons, *late]  # check_flight lists the envelope reasons first
+    for u in users:
+        if u.satisfied_planned and not u.satisfied_flown:
+            if u.flown_done_s is None:
+                reasons.append(f"user {u.id} is not satisfied when flown: its hover point "
+                               "was never reached")
+            else:
+                reasons.append(
+                    f"user {u.id} is not satisfied when flown: done at {u.flown_done_s:.1f} s, "
+                    f"endurance {u.endurance_s:g} s"
+                )
+    if envelope_reasons:
+        hint = envelope_hint(mission.profile, env)
+    else:
+        hint = jerk_hint(mission.profile) if reasons else None
+    all_notes = [*mission.notes, *notes, *check.notes]
+    if mission.profile.airframe is None:
+        all_notes.append(f"profile {mission.profile.name} has no airframe: flown on "
+                         f"{log.airframe}")
+    elif mission.profile.airframe != log.airframe:
+        all_notes.append(f"profile {mission.profile.name} is for {mission.profile.airframe}: "
+                         f"flown on {log.airframe}")
+    return Validation(
+        mission=mission,
+        airframe=log.airframe,
+        envelope=env,
+        limits=lim,
+        log=log,
+        check=check,
+        legs=tuple(legs),
+        users=tuple(users),
+        passed=not reasons,
+        reasons=tuple(reasons),
+        envelope_reasons=tuple(envelope_reasons),
+        hint=hint,
+        notes=tuple(all_notes),
+    )
+
+
+def fly_mission(
+    mission: FlyableMission,
+    airframe: str | None = None,
+    *,
+    wind_enu_m_s: Sequence[float] = (0.0, 0.0, 0.0),
+    turbulence: Turbulence | None = None,
+    limits: FlightLimits | None = None,
+    progress: Progress | None = None,
+    dt_s: float = 0.005,
+    notes: Sequence[str] = (),
+) -> Validation:
+    """Fly `mission` in JSBSim and judge it (`evaluate`).
+
+    `airframe` defaults to the profile's (`resolve_airframe`); `wind_enu_m_s` is the
+    steady air velocity (m/s, east, north, up), `turbulence` JSBSim's Dryden model;
+    `progress(t_s, total_s)` is called about once per simulated second. Deterministic
+    for given inputs; `notes` go into the result. Raises FlightCheckError for an unknown
+    airframe.
+    """
+    name = resolve_airframe(mission.profile, airframe)
+    airframe_envelope(name)  # an unknown airframe fails here, before the flight
+    log = fly(mission.trajectory, name, dt_s=dt_s, wind_enu_m_s=tuple(wind_enu_m_s),
+              turbulence=turbulence, progress=progress)
+    return evaluate(mission, log, limits, notes=notes)
+

@@ -1,0 +1,262 @@
+"""Flight check: the quad_x JSBSim model, the cascade controller and the closed loop.
+
+Real JSBSim throughout (no mocks); trajectories come from planner.motion (ruckig).
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner.errors import FlightCheckError
+from planner.flight import (
+    FlightLimits,
+    Gains,
+    Mixer,
+    Turbulence,
+    airframe_envelope,
+    check_flight,
+    check_plan,
+    fly,
+    load_airframe,
+    steady_speed_at_tilt,
+)
+from planner.flight.model import new_fdm, quiet_jsbsim, throttle_for_thrust
+from planner.motion import Stop, build_trajectory, get_profile, profile_with
+
+REPO = Path(__file__).resolve().parents[1]
+LBF_N = 4.4482216152605
+
+
+@pytest.fixture(scope="module")
+def quad():
+    return load_airframe("quad_x")
+
+
+@pytest.fixture(scope="module")
+def leg_200m():
+    """One 200 m cruise leg at 10 m/s, 2.5 m/s^2, 5 m/s^3 at 20 m, then a landing."""
+    profile = profile_with(get_profile("arducopter"), max_jerk_m_s3=5.0)
+    traj = build_trajectory((0, 0, 0), [Stop("a", (200.0, 0.0, 20.0), 5.0)], 20.0, profile, "land")
+    return traj, fly(traj)
+
+
+# --- the model ----------------------------------------------------------------------
+
+
+def test_quad_x_documented_figures(quad):
+    assert quad.mass_kg == pytest.approx(2.0, rel=1e-6)
+    assert quad.inertia_kg_m2 == pytest.approx((0.015, 0.016, 0.026), rel=1e-4)
+    assert quad.drag_area_m2 == pytest.approx(0.065, rel=1e-6)
+    assert len(quad.rotors) == 4
+    assert 2.0 <= quad.thrust_to_weight() <= 2.5
+    assert quad.hover_throttle() == pytest.approx(0.626, abs=0.005)
+    # X layout: diagonally opposite rotors turn the same way, neighbours opposite
+    spins = [r.spin for r in quad.rotors]
+    assert sum(spins) == 0 and spins[0] == spins[1] and spins[2] == spins[3]
+
+
+@pytest.mark.parametrize("throttle", [0.3, 0.626, 1.0])
+def test_static_thrust_curve_matches_jsbsim(quad, throttle):
+    """The closed-form motor/propeller curve the mixer inverts is what JSBSim flies."""
+    with quiet_jsbsim():
+        fdm = new_fdm(quad, 0.005)
+        fdm["ic/h-agl-ft"] = quad.ground_clearance_m / 0.3048
+        fdm.run_ic()
+        fdm["propulsion/set-running"] = -1
+        fdm["forces/hold-down"] = 1
+        for i in range(4):
+            fdm[f"fcs/throttle-cmd-norm[{i}]"] = throttle
+        for _ in range(600):
+            fdm.run()
+        thrust = fdm["propulsion/engine[0]/thrust-lbs"] * LBF_N
+    assert thrust == pytest.approx(quad.rotor_thrust_n(throttle), rel=2e-3)
+    assert throttle_for_thrust(quad, thrust) == pytest.approx(throttle, abs=2e-3)
+
+
+def test_aircraft_dir_from_environment(tmp_path, monkeypatch):
+    shutil.copytree(REPO / "aircraft" / "quad_x", tmp_path / "quad_x")
+    monkeypatch.setenv("PLANNER_AIRCRAFT_DIR", str(tmp_path))
+    assert load_airframe("quad_x").aircraft_path == str(tmp_path.resolve())
+    monkeypatch.setenv("PLANNER_AIRCRAFT_DIR", str(tmp_path / "empty"))
+    with pytest.raises(FlightCheckError, match="PLANNER_AIRCRAFT_DIR"):
+        load_airframe("quad_x")
+
+
+# --- the control law ----------------------------------------------------------------
+
+
+def test_mixer_round_trip_and_saturation(quad):
+    mixer = Mixer.for_airframe(quad, 0.04)
+    out = [0.0] * 4
+    assert not mixer.allocate(20.0, 0.1, -0.2, 0.02, out)
+    k = quad.yaw_torque_per_thrust_m
+    rotors = quad.rotors
+    assert sum(out) == pytest.approx(20.0)
+    assert sum(-r.y_m * t for r, t in zip(rotors, out, strict=True)) == pytest.approx(0.1)
+    assert sum(r.x_m * t for r, t in zip(rotors, out, strict=True)) == pytest.approx(-0.2)
+    assert sum(r.spin * k * t for r, t in zip(rotors, out, strict=True)) == pytest.approx(0.02)
+    # more collective than the rotors have: flagged, rotors stay within their limits,
+    # roll is kept
+    assert mixer.allocate(60.0, 0.3, 0.0, 0.5, out)
+    assert max(out) <= mixer.max_thrust_n + 1e-9 and min(out) >= mixer.min_thrust_n - 1e-9
+    assert sum(-r.y_m * t for r, t in zip(rotors, out, strict=True)) == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"), [("att_p", -1.0), ("rate_p", math.nan), ("thrust_share", 1.5)]
+)
+def test_gains_reject_bad_values(field, value):
+    with pytest.raises(ValueError, match=field):
+        Gains(**{field: value})
+
+
+# --- closed loop --------------------------------------------------------------------
+
+
+def test_hover_holds_commanded_altitude():
+    profile = get_profile("arducopter")
+    traj = build_trajectory((0, 0, 0), [Stop("h", (0.0, 0.0, 20.0), 20.0)], 20.0, profile, "land")
+    log = fly(traj)
+    hover = traj.hovers[0]
+    settled = (log.t_s >= hover.start_s + 3.0) & (log.t_s <= hover.end_s)
+    assert settled.sum() > 100
+    assert np.abs(log.pos_enu_m[settled, 2] - 20.0).max() < 0.5
+    assert np.abs(log.pos_enu_m[settled, :2]).max() < 0.5
+    # on the ground at the end, motors stopped
+    assert log.pos_enu_m[-1, 2] == pytest.approx(0.0, abs=0.05)
+    assert not log.motor_cmd[-1].any()
+    check = check_flight(traj, log)
+    assert check.passed, check.reasons
+    assert check.hovers[0].max_drift_m < 0.5
+
+
+def test_200m_leg_flies_its_planned_duration(leg_200m):
+    traj, log = leg_200m
+    check = check_flight(traj, log)
+    assert check.passed, check.reasons
+    cruise = next(lc for lc in check.legs if lc.kind == "cruise")
+    assert cruise.distance_m == pytest.approx(200.0)
+    assert cruise.flown_s == pytest.approx(cruise.planned_s, rel=0.05)
+    # within a few metres of the path; in still air it is centimetres
+    leg = traj.legs[1]
+    sel = (log.t_s >= leg.start_s) & (log.t_s <= leg.end_s)
+    assert np.abs(log.pos_enu_m[sel, 1]).max() < 3.0
+    assert np.abs(log.pos_enu_m[sel, 2] - 20.0).max() < 3.0
+    assert check.tracking_error_max_m < 3.0
+    assert check.max_speed_m_s == pytest.approx(10.0, abs=0.5)
+    assert check.max_tilt_deg < 35.0
+    assert check.longest_saturation_s == 0.0
+
+
+def test_flight_log_shape_and_immutability(leg_200m):
+    traj, log = leg_200m
+    n = len(log.t_s)
+    assert n == pytest.approx((traj.duration_s + 5.0) * 20, abs=2)
+    assert log.pos_enu_m.shape == log.planned_vel_enu_m_s.shape == log.attitude_rad.shape == (n, 3)
+    assert log.motor_cmd.shape == (n, 4) and log.saturated.shape == (n,)
+    assert ((log.motor_cmd >= 0.0) & (log.motor_cmd <= 1.0)).all()
+    with pytest.raises(ValueError):
+        log.pos_enu_m[0, 0] = 1.0
+
+
+def test_plan_at_50_m_s_is_beyond_the_envelope():
+    traj = build_trajectory(
+        (0, 0, 0), [Stop("a", (1000.0, 0.0, 30.0), 5.0)], 30.0, get_profile("paper"), "land"
+    )
+    env = airframe_envelope("quad_x")
+    reasons = check_plan(traj, "quad_x")
+    assert any(
+        "requested 50.0 m/s is beyond the airframe's envelope" in r
+        and f"max {env.max_speed_m_s:.1f} m/s at 35 deg tilt" in r
+        for r in reasons
+    ), reasons
+    check = check_flight(traj, fly(traj))
+    assert not check.passed
+    assert reasons[0] in check.reasons
+    assert check.max_speed_m_s < env.max_speed_m_s * 1.1  # it cannot fly faster
+
+
+def test_feasible_plan_fits_the_envelope():
+    traj = build_trajectory(
+        (0, 0, 0), [Stop("a", (100.0, 50.0, 30.0), 1.0)], 30.0, get_profile("px4"), "rtl"
+    )
+    assert check_plan(traj) == ()
+
+
+def test_envelope_speed_matches_simulated_steady_flight():
+    env = airframe_envelope("quad_x")
+    assert env.speed_limited_by == "tilt"
+    # drag = m g tan(35 deg) by hand: sqrt(2 x 2.0 x 9.80665 x 0.7002 / (1.225 x 0.065))
+    by_hand = math.sqrt(2 * 2.0 * 9.80665 * math.tan(math.radians(35)) / (1.225 * 0.065))
+    assert env.max_speed_m_s == pytest.approx(by_hand, rel=1e-3)
+    speed, tilt = steady_speed_at_tilt("quad_x")
+    assert tilt == pytest.approx(35.0, abs=0.5)
+    assert speed == pytest.approx(env.max_speed_m_s, rel=0.10)
+
+
+def test_leg_that_never_arrives_fails_with_a_reason(leg_200m):
+    traj, log = leg_200m
+    strict = FlightLimits(arrival_radius_m=1e-4, arrival_speed_m_s=1e-4)
+    check = check_flight(traj, log, strict)
+    assert not check.passed
+    assert any("never arrived" in r for r in check.reasons)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error"),
+    [
+        ({"dt_s": 0.01}, ValueError),
+        ({"dt_s": 0.0}, ValueError),
+        ({"log_hz": 0.0}, ValueError),
+        ({"wind_enu_m_s": (1.0, 2.0)}, ValueError),
+        ({"wind_enu_m_s": (1.0, math.inf, 0.0)}, ValueError),
+        ({"airframe": "no_such_quad"}, FlightCheckError),
+    ],
+)
+def test_fly_rejects_bad_arguments(kwargs, error):
+    traj = _Hold(duration_s=1.0)
+    with pytest.raises(error):
+        fly(traj, **kwargs)
+
+
+@pytest.mark.slow
+def test_mission_in_wind_and_turbulence_is_deterministic():
+    profile = profile_with(get_profile("arducopter"), max_jerk_m_s3=5.0)
+    stops = [Stop("a", (200.0, 100.0, 20.0), 5.0), Stop("b", (-50.0, 150.0, 40.0), 5.0)]
+    traj = build_trajectory((0, 0, 0), stops, 20.0, profile, "rtl")
+    turb = Turbulence(wind_20ft_m_s=7.5, severity=3, seed=7)
+    log = fly(traj, wind_enu_m_s=(4.0, -3.0, 0.0), turbulence=turb)
+    check = check_flight(traj, log)
+    assert check.passed, check.reasons
+    assert check.tracking_error_max_m < 2.0
+    again = fly(traj, wind_enu_m_s=(4.0, -3.0, 0.0), turbulence=turb)
+    np.testing.assert_array_equal(log.pos_enu_m, again.pos_enu_m)
+    other = fly(traj, wind_enu_m_s=(4.0, -3.0, 0.0), turbulence=Turbulence(7.5, 3, seed=8))
+    assert not np.array_equal(log.pos_enu_m, other.pos_enu_m)
+
+
+@pytest.mark.slow
+def test_bundled_f450_flies_the_200m_leg(leg_200m):
+    traj, _ = leg_200m
+    log = fly(traj, "F450")
+    check = check_flight(traj, log)
+    assert check.passed, check.reasons
+    assert airframe_envelope("F450").max_speed_m_s > airframe_envelope("quad_x").max_speed_m_s
+
+
+@dataclass(frozen=True)
+class _Hold:
+    """Smallest stand-in for the trajectory protocol: sit on the ground."""
+
+    duration_s: float
+    legs: tuple = ()
+    hovers: tuple = ()
+
+    def state_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return np.zeros(3), np.zeros(3), np.zeros(3)

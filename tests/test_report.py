@@ -1,0 +1,204 @@
+"""The validation report: one self-contained HTML file and its JSON, with the same numbers.
+
+The report is rendered for a small mission flown in JSBSim (three users within 60 m,
+ArduCopter profile) through the command line, and for a failing one (the paper's
+50 m/s) through the rendering functions.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import re
+from html.parser import HTMLParser
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from planner.cli.validate import main
+from planner.pipeline import plan
+from planner.report import (
+    DECIMALS,
+    REPORT_SCHEMA,
+    fmt,
+    json_path_for,
+    render_figures,
+    render_html,
+    render_json,
+    report_data,
+    write_report,
+)
+from planner.scenario import load_scenario
+from planner.validate import fly_mission, mission_from_planned
+
+SMALL = """\
+origin: {lat_deg: -35.363262, lon_deg: 149.165237, alt_amsl_m: 584.0}
+uav: {altitude_m: 30, speed_m_s: 8, profile: arducopter}
+planner: {seed: 1}
+users:
+  - {id: g1, kind: ground, enu_m: [40, 20, 0], data_mbit: 20, endurance_s: 80}
+  - {id: a1, kind: aerial, enu_m: [-30, 40, 60], data_mbit: 10, endurance_s: 110}
+  - {id: g2, kind: ground, enu_m: [10, -45, 0], data_mbit: 15, endurance_s: 150}
+  - {id: late, kind: ground, enu_m: [55, -50, 0], data_mbit: 10, endurance_s: 12}
+"""
+FAST = SMALL.replace("speed_m_s: 8, profile: arducopter", "speed_m_s: 50, profile: paper")
+IMG = '<img src="data:image/png;base64,'
+FIGURES = ["top-view", "altitude", "speed", "tilt-motors", "timeline"]
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str, dict[str, Any]]:
+    """validate-mission on the small mission: (html path, html text, json data)."""
+    tmp = tmp_path_factory.mktemp("report")
+    scenario = tmp / "users.yaml"
+    scenario.write_text(SMALL, encoding="utf-8")
+    out = tmp / "report.html"
+    assert main([str(scenario), "-o", str(out), "-q"]) == 0
+    return out, out.read_text(encoding="utf-8"), json.loads(out.with_suffix(".json").read_text())
+
+
+class _Keyed(HTMLParser):
+    """Collects the text of every element with a data-key attribute."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.values: dict[str, str] = {}
+        self._open: list[tuple[str, str | None]] = []
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        key = dict(attrs).get("data-key")
+        self._open.append((tag, key))
+        if key is not None:
+            self.values[key] = ""
+
+    def handle_endtag(self, tag: str) -> None:
+        while self._open:
+            t, _ = self._open.pop()
+            if t == tag:
+                break
+
+    def handle_data(self, data: str) -> None:
+        for _, key in self._open:
+            if key is not None:
+                self.values[key] += data
+
+
+def _lookup(data: Any, key: str) -> Any:
+    node = data
+    for part in key.split("."):
+        node = node[int(part)] if isinstance(node, list) else node[part]
+    return node
+
+
+def test_all_figures_are_embedded(report: tuple[Path, str, dict[str, Any]]) -> None:
+    _, page, data = report
+    assert page.count(IMG) == len(FIGURES) == len(data["figures"])
+    assert [f["name"] for f in data["figures"]] == FIGURES
+    for f in data["figures"]:
+        png = base64.b64decode(f["png_base64"], validate=True)
+        assert png.startswith(b"\x89PNG\r\n\x1a\n")
+        assert f'id="fig-{f["name"]}"' in page
+        assert IMG + f["png_base64"] + '"' in page  # the same image in both files
+
+
+def test_numbers_in_the_html_equal_the_json(report: tuple[Path, str, dict[str, Any]]) -> None:
+    _, page, data = report
+    parser = _Keyed()
+    parser.feed(page)
+    shown = parser.values
+    assert len(shown) > 50
+    for key, text in shown.items():
+        value = _lookup(data, key)
+        if key == "verdict":
+            assert text == value.upper() == "PASS"
+        elif isinstance(value, str):
+            assert text == value, key
+        elif value is None:
+            assert text == "\u2013", key
+        else:
+            assert float(text) == pytest.approx(value, abs=1e-9), key
+    # per leg: planned and flown durations, formatted as the report formats times
+    for i, leg in enumerate(data["legs"]):
+        assert shown[f"legs.{i}.planned_s"] == fmt(leg["planned_s"], "time")
+        assert shown[f"legs.{i}.flown_s"] == fmt(leg["flown_s"], "time")
+        assert shown[f"legs.{i}.status"] == leg["status"]
+    for i, user in enumerate(data["users"]):
+        for field in ("endurance_s", "planned_arrive_s", "planned_done_s", "flown_arrive_s",
+                      "flown_done_s"):
+            assert shown[f"users.{i}.{field}"] == fmt(user[field], "time")
+    tilt = data["key"]["max_tilt_deg"]
+    assert shown["key.max_tilt_deg"] == fmt(tilt, "angle") == f"{tilt:.{DECIMALS['angle']}f}"
+    assert f'data-key="key.max_tilt_deg">{fmt(tilt, "angle")}</span> deg' in page
+
+
+def test_report_json_contents(report: tuple[Path, str, dict[str, Any]]) -> None:
+    _, _, data = report
+    assert set(data) == {
+        "schema", "input", "scenario", "verdict", "reasons", "envelope_reasons", "hint",
+        "notes", "airframe", "algorithm", "end", "profile", "within_envelope", "conditions",
+        "limits", "envelope", "key", "legs", "users", "figures",
+    }
+    assert data["schema"] == REPORT_SCHEMA
+    assert data["verdict"] == "pass" and data["reasons"] == [] and data["hint"] is None
+    assert set(data["key"]) >= {
+        "tracking_error_max_m", "tracking_error_rms_m", "max_tilt_deg", "saturation_share_pct",
+        "longest_saturation_s", "max_speed_m_s", "speed_c_u_m_s", "satisfied_flown",
+    }
+    assert data["limits"]["max_tilt_deg"] == 35.0 and data["limits"]["max_saturation_s"] == 0.5
+    assert data["envelope"]["max_speed_m_s"] == 18.57
+    assert set(data["legs"][0]) == {
+        "index", "kind", "from", "to", "distance_m", "planned_start_s", "planned_s",
+        "flown_s", "lag_s", "status",
+    }
+    # 'late' cannot be served in time (12 s): the plan leaves it out
+    users = {u["id"]: u for u in data["users"]}
+    assert users["late"]["served"] is False and users["late"]["planned_done_s"] is None
+    assert data["key"]["users_total"] == 4 and data["key"]["users_served"] == 3
+    for u in users.values():
+        if u["served"]:
+            assert u["satisfied_flown"] == (u["flown_done_s"] <= u["endurance_s"])
+
+
+def test_html_is_self_contained(report: tuple[Path, str, dict[str, Any]]) -> None:
+    _, page, _ = report
+    assert page.startswith("<!DOCTYPE html>")
+    assert "<style>" in page
+    assert "<script" not in page and "<link" not in page
+    assert re.search(r'(?:src|href)="(?!data:)', page) is None
+    assert "http://" not in page and "https://" not in page
+    assert '<div class="verdict pass" data-key="verdict">PASS</div>' in page
+    assert "not served" in page
+
+
+def test_html_is_rendered_from_the_json_alone(report: tuple[Path, str, dict[str, Any]]) -> None:
+    path, page, data = report
+    assert render_html(data) == page
+    assert render_json(data) == json_path_for(path).read_text()
+
+
+def test_failed_report_and_write(tmp_path: Path) -> None:
+    scenario = tmp_path / "fast.yaml"
+    scenario.write_text(FAST, encoding="utf-8")
+    v = fly_mission(mission_from_planned(plan(load_scenario(scenario))))
+    assert not v.passed
+    figures = render_figures(v)
+    assert [f.name for f in figures] == FIGURES
+    data = report_data(v, figures, input_path="fast.yaml")
+    page = render_html(data)
+    assert '<div class="verdict fail" data-key="verdict">FAIL</div>' in page
+    assert page.count('<li>') == len(data["reasons"]) == len(v.reasons) > 0
+    assert "beyond the airframe&#x27;s envelope (max 18.6 m/s" in page
+    assert '<div class="hint"><b>Hint:</b>' in page
+    html_path, json_path = write_report(tmp_path / "out" / "fast.html", data)
+    assert json_path == tmp_path / "out" / "fast.json"
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["fast.html", "fast.json"]
+    assert json.loads(json_path.read_text()) == data
+    assert html_path.read_text() == page
+
+
+def test_formatting() -> None:
+    assert fmt(None, "time") == "\u2013"
+    assert fmt(24.1, "time") == "24.10"
+    assert fmt(19.46, "angle") == "19.5"
+    assert json_path_for("a/b/report.html") == Path("a/b/report.json")

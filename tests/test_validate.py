@@ -1,0 +1,390 @@
+"""validate-mission: a planned mission flown in JSBSim, judged per leg and per user.
+
+Real JSBSim and ruckig throughout (no mocks). The missions are small (three users
+within 60 m, or one long leg) so that each flight simulates 1-2 minutes in well under
+a second.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from planner.cli.plan import main as plan_main
+from planner.cli.validate import main
+from planner.errors import MissionFileError
+from planner.flight import airframe_envelope, check_plan
+from planner.mavlink.plan_file import load_mission
+from planner.pipeline import plan
+from planner.profiles import get_profile
+from planner.scenario import load_scenario
+from planner.timing import vehicle_profile
+from planner.validate import (
+    DEFAULT_AIRFRAME,
+    Validation,
+    fly_mission,
+    jerk_hint,
+    mission_from_planned,
+    mission_from_summary,
+    profile_within_envelope,
+    resolve_airframe,
+    retime_within_envelope,
+    scenario_within_envelope,
+    turbulence_preset,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+DATA = Path(__file__).parent / "data"
+G = 9.80665
+
+ORIGIN = "origin: {lat_deg: -35.363262, lon_deg: 149.165237, alt_amsl_m: 584.0}\n"
+# three users within 60 m of the start, served at 30 m: a 1.4 min mission at 8 m/s
+SMALL = ORIGIN + """\
+uav: {altitude_m: 30, speed_m_s: 8, profile: arducopter}
+planner: {seed: 1}
+users:
+  - {id: g1, kind: ground, enu_m: [40, 20, 0], data_mbit: 20, endurance_s: 80}
+  - {id: a1, kind: aerial, enu_m: [-30, 40, 60], data_mbit: 10, endurance_s: 110}
+  - {id: g2, kind: ground, enu_m: [10, -45, 0], data_mbit: 15, endurance_s: 150}
+"""
+# the same users at the paper's c_U = 50 m/s, with the paper's unlimited accelerations
+FAST = SMALL.replace("speed_m_s: 8, profile: arducopter", "speed_m_s: 50, profile: paper")
+# one 220 m leg at c_U = 50 m/s with ArduCopter's accelerations: it reaches 20.5 m/s
+LONG = ORIGIN + """\
+uav: {altitude_m: 30, speed_m_s: 50, profile: arducopter}
+planner: {seed: 1}
+users:
+  - {id: far, kind: ground, enu_m: [220, 0, 0], data_mbit: 20, endurance_s: 80}
+"""
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+@pytest.fixture(scope="module")
+def small_yaml(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _write(tmp_path_factory.mktemp("small") / "users.yaml", SMALL)
+
+
+@pytest.fixture(scope="module")
+def small_planned(small_yaml: Path) -> Any:
+    return plan(load_scenario(small_yaml))
+
+
+@pytest.fixture(scope="module")
+def small_validation(small_planned: Any) -> Validation:
+    return fly_mission(mission_from_planned(small_planned))
+
+
+@pytest.fixture(scope="module")
+def planned_files(small_yaml: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """mission.plan (and mission.summary.json beside it) written by plan-mission."""
+    out = tmp_path_factory.mktemp("planned") / "mission.plan"
+    assert plan_main([str(small_yaml), "-o", str(out), "-q"]) == 0
+    return out
+
+
+def _summary(plan_path: Path) -> dict[str, Any]:
+    return json.loads(plan_path.with_name("mission.summary.json").read_text())
+
+
+# --- the flight of a feasible mission -----------------------------------------------
+
+
+def test_small_mission_passes(small_validation: Validation, small_planned: Any) -> None:
+    v = small_validation
+    assert v.passed and v.verdict == "pass"
+    assert v.reasons == () and v.envelope_reasons == () and v.hint is None
+    assert v.airframe == "quad_x"
+    # climb, a leg to each user, the leg back, the descent
+    assert len(v.legs) == len(v.check.legs) == len(v.mission.order) + 3
+    assert [lg.status in ("ok", "early") for lg in v.legs] == [True] * len(v.legs)
+    visits = {x.id: x for x in small_planned.visits}
+    assert v.satisfied_planned == small_planned.satisfied == 3
+    for u in v.users:
+        assert u.served
+        # the planned times are the pipeline's timeline
+        assert u.planned_arrive_s == pytest.approx(visits[u.id].arrive_s, abs=1e-6)
+        assert u.planned_done_s == pytest.approx(visits[u.id].done_s, abs=1e-6)
+        assert u.flown_arrive_s is not None and u.flown_done_s is not None
+        assert u.flown_done_s == pytest.approx(u.flown_arrive_s + u.service_s, abs=1e-12)
+        assert u.satisfied_flown == (u.flown_done_s <= u.endurance_s)
+        # the arrival test (1 m, stopped) holds slightly before the planned arrival
+        assert -3.0 < u.flown_arrive_s - u.planned_arrive_s < 0.5
+    assert v.satisfied_flown == 3
+    assert v.check.max_tilt_deg < 35.0
+    assert v.check.longest_saturation_s == 0.0
+
+
+def test_flight_is_deterministic(small_validation: Validation) -> None:
+    again = fly_mission(small_validation.mission)
+    np.testing.assert_array_equal(again.log.pos_enu_m, small_validation.log.pos_enu_m)
+    assert again.users == small_validation.users
+    assert again.legs == small_validation.legs
+
+
+# --- the envelope -------------------------------------------------------------------
+
+
+def test_profile_within_envelope_caps_at_the_margin() -> None:
+    env = airframe_envelope("quad_x")
+    paper = get_profile("paper")
+    capped = profile_within_envelope(paper, env, 0.9)
+    assert capped.max_speed_m_s == pytest.approx(0.9 * env.max_speed_m_s)
+    assert capped.max_accel_m_s2 == pytest.approx(0.9 * env.max_accel_m_s2)
+    assert capped.climb_speed_m_s == pytest.approx(0.45 * env.max_climb_speed_m_s)
+    assert capped.descent_speed_m_s == pytest.approx(0.45 * env.max_climb_speed_m_s)
+    assert capped.vertical_accel_m_s2 == pytest.approx(
+        0.45 * min(env.max_climb_accel_m_s2, 0.75 * G)
+    )
+    assert capped.max_jerk_m_s3 == paper.max_jerk_m_s3  # no jerk figure in the envelope
+    at_envelope = profile_within_envelope(paper, env, 1.0)
+    assert at_envelope.max_speed_m_s == pytest.approx(env.max_speed_m_s)
+    # a profile already within the envelope is returned as it is
+    ardu = get_profile("arducopter")
+    assert profile_within_envelope(ardu, env) is ardu
+    for bad in (0.0, 1.5, math.nan):
+        with pytest.raises(ValueError, match="margin"):
+            profile_within_envelope(paper, env, bad)
+
+
+def test_scenario_within_envelope_plans_a_flyable_order(tmp_path: Path) -> None:
+    env = airframe_envelope("quad_x")
+    sc = load_scenario(_write(tmp_path / "long.yaml", LONG))
+    traj = plan(sc).trajectory
+    assert traj is not None and check_plan(traj, "quad_x")  # 20.5 m/s on the long leg
+    capped = scenario_within_envelope(sc, env)
+    assert capped.uav.speed_m_s == pytest.approx(0.9 * env.max_speed_m_s)
+    assert vehicle_profile(capped).max_accel_m_s2 == 2.5  # ArduCopter's, already within
+    replanned = plan(capped).trajectory
+    assert replanned is not None and check_plan(replanned, "quad_x") == ()
+
+
+def test_retime_within_envelope_keeps_the_order(small_planned: Any) -> None:
+    env = airframe_envelope("quad_x")
+    mission = mission_from_planned(small_planned)
+    fast = retime_within_envelope(dataclasses.replace(mission, profile=get_profile("paper")), env)
+    assert fast.order == mission.order
+    assert fast.profile.max_speed_m_s == pytest.approx(0.9 * env.max_speed_m_s)
+    assert check_plan(fast.trajectory, "quad_x") == ()
+    assert "same order" in fast.notes[-1]
+
+
+def test_turbulence_presets_and_airframe() -> None:
+    light, moderate, severe = (turbulence_preset(n, seed=7) for n in
+                               ("light", "moderate", "severe"))
+    assert light.wind_20ft_m_s == pytest.approx(15 * 0.514444)  # MIL-F-8785C: 15 kt
+    assert (light.severity, moderate.severity, severe.severity) == (3, 4, 6)
+    assert severe.wind_20ft_m_s == pytest.approx(3 * light.wind_20ft_m_s)
+    assert light.seed == 7
+    with pytest.raises(ValueError, match="gale"):
+        turbulence_preset("gale")
+    assert resolve_airframe(get_profile("paper")) == DEFAULT_AIRFRAME == "quad_x"
+    assert resolve_airframe(get_profile("arducopter")) == "quad_x"
+    assert resolve_airframe(get_profile("arducopter"), "F450") == "F450"
+    assert jerk_hint(get_profile("arducopter")) is None
+    assert "max_jerk_m_s3" in (jerk_hint(get_profile("paper")) or "")
+
+
+# --- a mission.plan and its summary ---------------------------------------------------
+
+
+def test_mission_from_summary_rebuilds_the_trajectory(planned_files: Path) -> None:
+    summary = _summary(planned_files)
+    mission = mission_from_summary(summary, load_mission(planned_files))
+    assert mission.order == tuple(summary["order"])
+    assert mission.end == "rtl"
+    assert mission.profile.name == "arducopter"
+    # hover points are rounded to 0.1 mm in the summary: the times agree to a millisecond
+    assert mission.trajectory.duration_s == pytest.approx(summary["mission_duration_s"],
+                                                          abs=1e-3)
+    for row in summary["timeline"]:
+        assert mission.trajectory.arrive_s(row["id"]) == pytest.approx(row["arrive_s"],
+                                                                       abs=1e-3)
+    assert mission.notes == ()
+
+
+def _set(path: tuple[Any, ...], value: Any) -> Any:
+    def edit(d: dict[str, Any]) -> None:
+        node = d
+        for key in path[:-1]:
+            node = node[key]
+        if value is KeyError:
+            del node[path[-1]]
+        else:
+            node[path[-1]] = value
+
+    return edit
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (_set(("profile",), None), "profile: null: the mission was planned with paper timing"),
+        (_set(("schema",), "other/1"), "schema: expected 'planner.summary/1'"),
+        (_set(("users", 0, "hover_enu_m"), [1, 2]), "hover_enu_m: expected 3 finite numbers"),
+        (_set(("users", 0, "service_s"), -1), "service_s: must be >= 0"),
+        (_set(("order",), ["nobody"]), "order[0]: 'nobody' is not one of the summary's users"),
+        (_set(("altitude_m",), KeyError), "altitude_m: required field is missing"),
+        (_set(("profile", "max_speed_m_s"), 0), "profile: max_speed_m_s must be a positive"),
+    ],
+)
+def test_broken_summary_is_named(planned_files: Path, edit: Any, message: str) -> None:
+    summary = copy.deepcopy(_summary(planned_files))
+    edit(summary)
+    with pytest.raises(MissionFileError) as info:
+        mission_from_summary(summary, source="x/mission.summary.json")
+    text = str(info.value)
+    assert text.startswith("x/mission.summary.json: ")
+    assert message in text
+    assert "\n" not in text
+
+
+def test_summary_of_another_plan_is_rejected(planned_files: Path) -> None:
+    summary = copy.deepcopy(_summary(planned_files))
+    summary["users"][0]["hover_enu_m"][0] += 50.0
+    with pytest.raises(MissionFileError, match="does not belong to this plan"):
+        mission_from_summary(summary, load_mission(planned_files))
+
+
+# --- the command line ----------------------------------------------------------------
+
+
+def _report(html: Path) -> dict[str, Any]:
+    return json.loads(html.with_suffix(".json").read_text())
+
+
+def test_cli_plan_at_50_m_s_fails_naming_the_envelope(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "report.html"
+    assert main([str(_write(tmp_path / "fast.yaml", FAST)), "-o", str(out), "-q"]) == 1
+    data = _report(out)
+    assert data["verdict"] == "fail" and data["airframe"] == "quad_x"
+    assert "profile paper has no airframe: flown on quad_x" in data["notes"]
+    assert any(
+        "requested 50.0 m/s is beyond the airframe's envelope (max 18.6 m/s at 35 deg tilt, "
+        "quad_x)" in r for r in data["reasons"]
+    )
+    assert data["envelope_reasons"] and set(data["envelope_reasons"]) <= set(data["reasons"])
+    assert "--within-envelope" in data["hint"] and "18.6 m/s" in data["hint"]
+    assert data["key"]["satisfied_flown"] == 0 < data["key"]["satisfied_planned"]
+    # without -q the reasons and the hint are printed
+    capsys.readouterr()
+    assert main([str(tmp_path / "fast.yaml"), "-o", str(out)]) == 1
+    printed = capsys.readouterr().out
+    assert "verdict: FAIL" in printed
+    assert "beyond the airframe's envelope (max 18.6 m/s" in printed
+    assert "hint: " in printed and "--within-envelope" in printed
+
+
+def test_cli_within_envelope_replans_and_passes(tmp_path: Path) -> None:
+    scenario = _write(tmp_path / "long.yaml", LONG)
+    out = tmp_path / "report.html"
+    assert main([str(scenario), "-o", str(out), "-q"]) == 1
+    data = _report(out)
+    assert any("beyond the airframe's envelope" in r for r in data["envelope_reasons"])
+    assert main([str(scenario), "-o", str(out), "-q", "--within-envelope"]) == 0
+    data = _report(out)
+    env = airframe_envelope("quad_x")
+    assert data["verdict"] == "pass" and data["hint"] is None
+    assert data["within_envelope"]["margin"] == 0.9
+    assert data["within_envelope"]["requested_profile"]["max_speed_m_s"] == 50.0
+    assert data["profile"]["max_speed_m_s"] == round(0.9 * env.max_speed_m_s, 2)
+    assert data["envelope_reasons"] == []
+
+
+def test_cli_broken_users_yaml_exits_2_without_output(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out" / "report.html"
+    assert main([str(DATA / "broken" / "negative_data.yaml"), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1
+    assert "negative_data.yaml" in err and "data_mbit" in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_plan_without_summary_exits_2(
+    tmp_path: Path, small_yaml: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    plan_path = tmp_path / "mission.plan"
+    assert plan_main([str(small_yaml), "-o", str(plan_path), "-q"]) == 0
+    (tmp_path / "mission.summary.json").unlink()
+    out = tmp_path / "report.html"
+    assert main([str(plan_path), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "mission.summary.json: no such file" in err and len(err.splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mission.plan"]
+
+
+def test_cli_validates_a_mission_plan(
+    tmp_path: Path, planned_files: Path, small_validation: Validation
+) -> None:
+    out = tmp_path / "report.html"
+    assert main([str(planned_files), "-o", str(out), "-q"]) == 0
+    data = _report(out)
+    assert data["input"] == str(planned_files)
+    assert data["verdict"] == "pass"
+    assert [lg["planned_s"] for lg in data["legs"]] == [
+        round(lg.planned_s, 2) for lg in small_validation.legs
+    ]
+    assert [u["id"] for u in data["users"]] == [u.id for u in small_validation.users]
+
+
+def test_cli_wind_and_turbulence(tmp_path: Path, small_yaml: Path) -> None:
+    out = tmp_path / "report.html"
+    rc = main([str(small_yaml), "-o", str(out), "-q", "--wind", "3,-2", "--turbulence", "light",
+               "--seed", "7", "--max-saturation-s", "0.8"])
+    data = _report(out)
+    assert rc == (0 if data["verdict"] == "pass" else 1)
+    assert data["conditions"]["wind_enu_m_s"] == [3.0, -2.0, 0.0]
+    assert data["conditions"]["turbulence"] == {
+        "wind_20ft_m_s": round(15 * 0.514444, 2), "severity": 3, "seed": 7,
+    }
+    assert data["limits"]["max_saturation_s"] == 0.8
+    assert any("flown in wind" in n for n in data["notes"])
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--wind", "3,x"],
+        ["--wind", "1,2,3,4"],
+        ["--turbulence", "gale"],
+        ["--airframe", "nope"],
+        ["-o", "report.txt"],
+        ["--envelope-margin", "1.5"],
+    ],
+)
+def test_cli_bad_arguments_exit_2(tmp_path: Path, small_yaml: Path, args: list[str]) -> None:
+    argv = [str(small_yaml), "-o", str(tmp_path / "report.html"), *args]
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_help_is_light() -> None:
+    """--help needs neither JSBSim nor matplotlib: both are imported inside the command."""
+    code = (
+        "import sys, planner.cli.validate as v; "
+        "print('jsbsim' in sys.modules, 'matplotlib' in sys.modules, 'tqdm' in sys.modules)"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=REPO, check=True)
+    assert res.stdout.split() == ["False", "False", "False"]
+    res = subprocess.run([sys.executable, "-m", "planner.cli.validate", "--help"],
+                         capture_output=True, text=True, cwd=REPO, check=True)
+    assert "validate-mission" in res.stdout and "--within-envelope" in res.stdout
