@@ -1,0 +1,602 @@
+"""Upload / download over real MAVLink on loopback.
+
+Two independent vehicle-side peers, no mocks:
+* MAVSDK's MissionRawServer in a subprocess (tests/mavsdk_server.py), optionally behind
+  a fault-injecting relay (tests/udp_relay.py);
+* a scripted pymavlink vehicle (below) for protocol edges MAVSDK cannot be made to show:
+  repeated / out-of-order / legacy requests, every MAV_MISSION_RESULT error, lost ACKs,
+  a vehicle that stores something else than it was sent.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import queue
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from pymavlink import mavutil
+from udp_relay import FaultyRelay
+
+from planner.errors import UploadError
+from planner.geo import GeoPoint
+from planner.mavlink import (
+    MissionPlan,
+    Waypoint,
+    WireItem,
+    build_mission,
+    load_mission,
+    save_mission,
+    to_mavlink_items,
+)
+from planner.mavlink.upload import (
+    MISSION_RESULT_MESSAGES,
+    MissionMismatch,
+    download_mission,
+    mission_result_message,
+    upload_mission,
+)
+
+mav = mavutil.mavlink
+HERE = Path(__file__).parent
+HOME = GeoPoint(47.397742, 8.545594, 488.0)
+WAYPOINTS = [Waypoint(47.3980, 8.5460, 30.0, 10.0), Waypoint(47.3990, 8.5470, 40.0, 0.0)]
+FIELDS = ("seq", "frame", "command", "current", "autocontinue", "param1", "param2", "param3",
+          "param4", "x", "y", "z", "mission_type")
+
+
+def example_plan(autopilot: str = "ardupilot") -> MissionPlan:
+    return build_mission(HOME, 20.0, 5.0, WAYPOINTS, autopilot=autopilot)  # type: ignore[arg-type]
+
+
+def big_plan(n_waypoints: int, autopilot: str = "px4") -> MissionPlan:
+    wps = [Waypoint(47.39 + 1e-4 * i, 8.54 + 2e-4 * (i % 7), 20.0 + i % 30, float(i % 5))
+           for i in range(n_waypoints)]
+    return build_mission(HOME, 20.0, 5.0, wps, autopilot=autopilot)  # type: ignore[arg-type]
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _same_wire_value(sent: Any, got: Any) -> bool:
+    if isinstance(sent, float):
+        a = float(np.float32(sent))
+        return (math.isnan(a) and math.isnan(got)) or a == got
+    return bool(sent == got)
+
+
+def assert_wire_equal(sent: list[WireItem], got: list[dict[str, Any]]) -> None:
+    """Exact comparison of what was planned with what the peer recorded (float32 params)."""
+    assert len(got) == len(sent)
+    for s, g in zip(sent, got, strict=True):
+        for f in FIELDS:
+            assert _same_wire_value(getattr(s, f), g[f]), (s.seq, f, getattr(s, f), g[f])
+
+
+# --------------------------------------------------------------------------- MAVSDK peer
+
+
+class MavsdkServer:
+    """tests/mavsdk_server.py in a subprocess, its JSON lines read on a thread."""
+
+    def __init__(self, log_path: Path) -> None:
+        self.port = free_udp_port()
+        self._log = log_path.open("w")
+        self.proc = subprocess.Popen(
+            [sys.executable, str(HERE / "mavsdk_server.py"), "--port", str(self.port),
+             "--lifetime-s", "240"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._log, text=True,
+        )
+        self.events: queue.Queue[dict[str, Any]] = queue.Queue()
+        self.other_results: list[str] = []
+        threading.Thread(target=self._read, daemon=True).start()
+        ready = self.next_event("ready", 30.0)
+        assert ready["port"] == self.port
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            if line.startswith("{"):
+                self.events.put(json.loads(line))
+
+    def next_event(self, kind: str, timeout_s: float) -> dict[str, Any]:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise AssertionError(f"no {kind!r} event from the MAVSDK server in {timeout_s} s")
+            try:
+                ev = self.events.get(timeout=left)
+            except queue.Empty:
+                continue
+            if ev["event"] == kind:
+                return ev
+
+    def missions(self, settle_s: float = 0.5) -> list[list[dict[str, Any]]]:
+        """Every mission the server accepted so far (waits `settle_s` for stragglers).
+
+        Transfers MAVSDK did not complete (e.g. BUSY when a duplicated MISSION_COUNT
+        arrives mid-transfer) are kept in `self.other_results`, not returned.
+        """
+        out = []
+        deadline = time.monotonic() + settle_s
+        while True:
+            try:
+                ev = self.events.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                return out
+            if ev["event"] == "mission":
+                if ev["result"] == "SUCCESS":
+                    out.append(ev["items"])
+                else:
+                    self.other_results.append(ev["result"])
+
+    @property
+    def url(self) -> str:
+        return f"udpout:127.0.0.1:{self.port}"
+
+    def close(self) -> None:
+        try:
+            assert self.proc.stdin is not None
+            self.proc.stdin.close()
+            self.proc.wait(timeout=10)
+        except (subprocess.TimeoutExpired, OSError):
+            self.proc.kill()
+            self.proc.wait(timeout=10)
+        self._log.close()
+
+
+@pytest.fixture
+def mavsdk_server(tmp_path: Path) -> Iterator[MavsdkServer]:
+    pytest.importorskip("mavsdk")
+    server = MavsdkServer(tmp_path / "mavsdk.log")
+    try:
+        yield server
+    finally:
+        server.close()
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_mavsdk_receives_exactly_the_planned_items(mavsdk_server: MavsdkServer,
+                                                  autopilot: str) -> None:
+    plan = example_plan(autopilot)
+    seen: list[tuple[str, int, int]] = []
+    report = upload_mission(mavsdk_server.url, plan,
+                            progress=lambda s, d, t: seen.append((s, d, t)))
+    assert report.ok and report.verified and report.ack == "MAV_MISSION_ACCEPTED"
+    assert report.target_system == 1 and report.target_component == 1
+    assert report.items_sent == len(plan.items) + (autopilot == "ardupilot")
+    received = mavsdk_server.next_event("mission", 5.0)
+    assert_wire_equal(to_mavlink_items(plan), received["items"])
+    assert ("upload", report.items_sent, report.items_sent) in seen
+    assert ("verify", report.items_sent, report.items_sent) in seen
+
+
+def test_mavsdk_download_returns_the_uploaded_plan(mavsdk_server: MavsdkServer) -> None:
+    plan = example_plan("px4")
+    upload_mission(mavsdk_server.url, plan)
+    back = download_mission(mavsdk_server.url)
+    assert back.autopilot == "px4"  # MAVSDK's heartbeat says MAV_AUTOPILOT_GENERIC
+    assert len(back.items) == len(plan.items)
+    for a, b in zip(back.items, plan.items, strict=True):
+        assert (a.command, a.frame, a.autocontinue) == (b.command, b.frame, b.autocontinue)
+        assert abs(a.x - b.x) <= 1e-7 and abs(a.y - b.y) <= 1e-7 and a.z == b.z
+
+
+def test_mavsdk_hundred_items(mavsdk_server: MavsdkServer) -> None:
+    plan = big_plan(100)
+    report = upload_mission(mavsdk_server.url, plan)
+    assert report.verified and report.items_sent == 103
+    assert_wire_equal(to_mavlink_items(plan), mavsdk_server.next_event("mission", 5.0)["items"])
+
+
+def test_mavsdk_upload_with_ten_percent_loss(mavsdk_server: MavsdkServer) -> None:
+    plan = example_plan("px4")
+    with FaultyRelay(mavsdk_server.port, drop=0.10, seed=7) as relay:
+        report = upload_mission(f"udpout:127.0.0.1:{relay.port}", plan)
+    assert report.ok and report.verified
+    assert relay.up.stats.seen > 0 and relay.down.stats.seen > 0
+    missions = mavsdk_server.missions()
+    assert missions, "the server never accepted a mission"
+    assert_wire_equal(to_mavlink_items(plan), missions[-1])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+def test_mavsdk_upload_with_loss_duplicates_and_reordering(mavsdk_server: MavsdkServer,
+                                                          seed: int) -> None:
+    plan = big_plan(20)
+    with FaultyRelay(mavsdk_server.port, drop=0.10, duplicate=0.05, reorder=0.05,
+                     seed=seed) as relay:
+        report = upload_mission(f"udpout:127.0.0.1:{relay.port}", plan)
+    assert report.ok and report.verified
+    assert relay.up.stats.dropped + relay.down.stats.dropped > 0
+    assert_wire_equal(to_mavlink_items(plan), mavsdk_server.missions()[-1])
+
+
+def test_total_loss_fails_with_no_heartbeat(mavsdk_server: MavsdkServer) -> None:
+    with FaultyRelay(mavsdk_server.port, drop=1.0) as relay:
+        t0 = time.monotonic()
+        with pytest.raises(UploadError, match=r"no heartbeat from .* within 2 s; is the autopilot"):
+            upload_mission(f"udpout:127.0.0.1:{relay.port}", example_plan(),
+                           heartbeat_timeout_s=2.0)
+        assert time.monotonic() - t0 < 5.0
+    assert mavsdk_server.missions() == []
+
+
+def test_total_mission_loss_fails_with_timeout(mavsdk_server: MavsdkServer) -> None:
+    with FaultyRelay(mavsdk_server.port, drop=1.0, spare_heartbeats=True) as relay:
+        t0 = time.monotonic()
+        with pytest.raises(UploadError, match=r"no answer to MISSION_COUNT .* after 2 resends"):
+            upload_mission(f"udpout:127.0.0.1:{relay.port}", example_plan(), timeout_s=0.3,
+                           retries=2)
+        assert time.monotonic() - t0 < 5.0
+    assert mavsdk_server.missions() == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(6))
+def test_never_reports_success_for_a_different_mission(mavsdk_server: MavsdkServer,
+                                                       seed: int) -> None:
+    old = big_plan(5)
+    upload_mission(mavsdk_server.url, old)
+    new = big_plan(15)
+    with FaultyRelay(mavsdk_server.port, drop=0.35, duplicate=0.2, reorder=0.2,
+                     seed=seed) as relay:
+        try:
+            report = upload_mission(f"udpout:127.0.0.1:{relay.port}", new, timeout_s=0.5,
+                                    retries=3)
+        except UploadError:
+            return  # a failure is an acceptable outcome on such a link; a lie is not
+    assert report.ok and report.verified
+    assert_wire_equal(to_mavlink_items(new), mavsdk_server.missions()[-1])
+
+
+# --------------------------------------------------------------------------- CLI (MAVSDK)
+
+
+def test_cli_upload_and_download_json(mavsdk_server: MavsdkServer, tmp_path: Path,
+                                      capsys: pytest.CaptureFixture[str]) -> None:
+    from planner.cli.upload import download_main, upload_main
+
+    src = tmp_path / "m.plan"
+    save_mission(example_plan("px4"), src)
+    assert upload_main([str(src), "--connect", mavsdk_server.url, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["ok"] is True and out["report"]["verified"] is True
+    assert out["report"]["items_sent"] == 5
+
+    dst = tmp_path / "onboard.waypoints"
+    assert download_main(["--connect", mavsdk_server.url, "-o", str(dst), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["ok"] is True and out["items"] == 5
+    assert load_mission(dst).items == load_mission(src).items
+
+    assert upload_main([str(src), "--connect", mavsdk_server.url, "--no-verify"]) == 0
+    captured = capsys.readouterr()
+    assert "not verified" in captured.out
+    assert "upload" in captured.err  # the tqdm bar goes to stderr
+
+
+# --------------------------------------------------------------------------- scripted peer
+
+
+class ScriptedVehicle:
+    """A pymavlink vehicle on udpin:127.0.0.1:PORT that misbehaves on purpose.
+
+    behaviour: "normal", "repeat" (repeated and out-of-order requests), "legacy"
+    (MISSION_REQUEST), "stale_ack" (an ACCEPTED before the first request), "reject"
+    (ACK `code` to MISSION_COUNT), "reject_mid" (ACK `code` after item 2), "bad_seq"
+    (requests item `count`), "lost_ack" (never sends the final ACK), "liar" (reads back
+    item 1 with z + 5 m), "silent" (heartbeats only), "dl_shuffle" (answers a download
+    request with the previous item first), "dl_legacy" (download answered with
+    MISSION_ITEM floats).
+    """
+
+    def __init__(self, behaviour: str = "normal", *, code: int = 0,
+                 autopilot: int = mav.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                 preload: list[WireItem] | None = None, lifetime_s: float = 60.0) -> None:
+        self.behaviour, self.code, self.autopilot = behaviour, code, autopilot
+        self.port = free_udp_port()
+        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}",
+                                               source_system=1, source_component=1)
+        self.stored: list[WireItem] = list(preload or [])
+        self.received_counts = 0
+        self._incoming: dict[int, WireItem] = {}
+        self._count = 0
+        self._plan: list[int] = []
+        self._stop = threading.Event()
+        self._lifetime_s = lifetime_s
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    @property
+    def url(self) -> str:
+        return f"udpout:127.0.0.1:{self.port}"
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=3)
+        self.conn.close()
+
+    # --- helpers
+    def _request(self, seq: int) -> None:
+        if self.behaviour == "legacy":
+            self.conn.mav.mission_request_send(255, 190, seq, 0)
+        else:
+            self.conn.mav.mission_request_int_send(255, 190, seq, 0)
+
+    def _ack(self, code: int) -> None:
+        self.conn.mav.mission_ack_send(255, 190, code, 0)
+
+    def _send_stored(self, seq: int, legacy: bool = False) -> None:
+        w = self.stored[seq]
+        z = w.z + 5.0 if self.behaviour == "liar" and seq == 1 else w.z
+        if legacy:
+            scale = 1e7 if w.frame in (0, 3, 5, 6, 10, 11) else 1.0
+            self.conn.mav.mission_item_send(255, 190, w.seq, w.frame, w.command, w.current,
+                                            w.autocontinue, w.param1, w.param2, w.param3,
+                                            w.param4, w.x / scale, w.y / scale, z, 0)
+        else:
+            self.conn.mav.mission_item_int_send(255, 190, w.seq, w.frame, w.command,
+                                                w.current, w.autocontinue, w.param1,
+                                                w.param2, w.param3, w.param4, w.x, w.y, z, 0)
+
+    def _run(self) -> None:
+        deadline = time.monotonic() + self._lifetime_s
+        next_hb = 0.0
+        while not self._stop.is_set() and time.monotonic() < deadline:
+            now = time.monotonic()
+            if now >= next_hb:
+                self.conn.mav.heartbeat_send(mav.MAV_TYPE_QUADROTOR, self.autopilot, 0, 0,
+                                             mav.MAV_STATE_STANDBY)
+                next_hb = now + 0.2
+            msg = self.conn.recv_match(blocking=True, timeout=0.05)
+            if msg is None or msg.get_srcSystem() != 255 or self.behaviour == "silent":
+                continue
+            self._handle(msg)
+
+    def _handle(self, msg: Any) -> None:
+        kind = msg.get_type()
+        if kind == "MISSION_COUNT":
+            self.received_counts += 1
+            self._count, self._incoming = int(msg.count), {}
+            if self.behaviour == "reject":
+                self._ack(self.code)
+                return
+            if self.behaviour == "bad_seq":
+                self._request(self._count)
+                return
+            if self.behaviour == "stale_ack":
+                self._ack(mav.MAV_MISSION_ACCEPTED)
+            order = list(range(self._count))
+            if self.behaviour == "repeat" and self._count >= 3:
+                # 0, 0 (repeat), 1, 2, 1 (out of order), 3, ...
+                order = [0, 0, 1, 2, 1, *range(3, self._count)]
+            self._plan = order
+            self._request(self._plan[0])
+        elif kind == "MISSION_ITEM_INT" and self._plan:
+            if int(msg.seq) != self._plan[0]:
+                return  # out of sequence: dropped, as the protocol says
+            self._incoming[int(msg.seq)] = WireItem(
+                int(msg.seq), msg.frame, msg.command, msg.current, msg.autocontinue,
+                msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z,
+                msg.mission_type)
+            if self.behaviour == "reject_mid" and int(msg.seq) == 2:
+                self._plan = []
+                self._ack(self.code)
+                return
+            self._plan.pop(0)
+            if self._plan:
+                self._request(self._plan[0])
+            elif len(self._incoming) == self._count:
+                self.stored = [self._incoming[i] for i in range(self._count)]
+                if self.behaviour != "lost_ack":
+                    self._ack(mav.MAV_MISSION_ACCEPTED)
+        elif kind == "MISSION_REQUEST_LIST":
+            self.conn.mav.mission_count_send(255, 190, len(self.stored), 0)
+        elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            seq = int(msg.seq)
+            if 0 <= seq < len(self.stored):
+                if self.behaviour == "dl_shuffle" and seq > 0:
+                    self._send_stored(seq - 1)
+                self._send_stored(seq, legacy=self.behaviour == "dl_legacy")
+
+
+@pytest.fixture
+def vehicle(request: pytest.FixtureRequest) -> Iterator[ScriptedVehicle]:
+    kwargs = dict(request.param) if hasattr(request, "param") else {}
+    v = ScriptedVehicle(**kwargs)
+    try:
+        yield v
+    finally:
+        v.close()
+
+
+@pytest.mark.parametrize("vehicle", [{"behaviour": "repeat"}], indirect=True)
+def test_repeated_and_out_of_order_requests(vehicle: ScriptedVehicle) -> None:
+    plan = example_plan()
+    report = upload_mission(vehicle.url, plan)
+    assert report.verified and report.repeated_requests == 2
+    assert report.item_requests == len(to_mavlink_items(plan)) + 2
+    assert vehicle.stored == to_mavlink_items(plan) or all(
+        _same_wire_value(getattr(s, f), getattr(g, f))
+        for s, g in zip(to_mavlink_items(plan), vehicle.stored, strict=True) for f in FIELDS
+    )
+
+
+@pytest.mark.parametrize("vehicle", [{"behaviour": "legacy"}], indirect=True)
+def test_deprecated_mission_request_is_answered_with_item_int(vehicle: ScriptedVehicle) -> None:
+    report = upload_mission(vehicle.url, example_plan())
+    assert report.verified
+    assert len(vehicle.stored) == 6 and vehicle.stored[1].x == 473977420
+
+
+@pytest.mark.parametrize("vehicle", [{"behaviour": "stale_ack"}], indirect=True)
+def test_early_accepted_ack_is_not_taken_for_success(vehicle: ScriptedVehicle) -> None:
+    report = upload_mission(vehicle.url, example_plan(), verify=False)
+    assert report.ack == "MAV_MISSION_ACCEPTED" and report.item_requests == 6
+    assert len(vehicle.stored) == 6
+
+
+ERROR_CODES = sorted(c for c in MISSION_RESULT_MESSAGES if c != mav.MAV_MISSION_ACCEPTED)
+
+
+@pytest.mark.parametrize("code", ERROR_CODES,
+                         ids=[mav.enums["MAV_MISSION_RESULT"][c].name for c in ERROR_CODES])
+def test_every_mission_result_error_is_explained(code: int) -> None:
+    v = ScriptedVehicle("reject", code=code)
+    try:
+        with pytest.raises(UploadError) as err:
+            upload_mission(v.url, example_plan(), timeout_s=0.5)
+    finally:
+        v.close()
+    text = str(err.value)
+    name = mav.enums["MAV_MISSION_RESULT"][code].name
+    assert text.startswith("upload rejected: ") and name in text
+    assert MISSION_RESULT_MESSAGES[code] in text
+
+
+def test_result_messages_cover_the_whole_enum() -> None:
+    codes = {c for c, e in mav.enums["MAV_MISSION_RESULT"].items()
+             if not e.name.endswith("ENUM_END")}
+    assert codes == set(MISSION_RESULT_MESSAGES)
+    assert "unknown" in mission_result_message(200)
+
+
+@pytest.mark.parametrize("vehicle", [{"behaviour": "reject_mid",
+                                      "code": mav.MAV_MISSION_INVALID_PARAM7}], indirect=True)
+def test_rejection_in_the_middle(vehicle: ScriptedVehicle) -> None:
+    with pytest.raises(UploadError, match=r"param7 .*MAV_MISSION_INVALID_PARAM7"):
+        upload_mission(vehicle.url, example_plan())
+
+
+@pytest.mark.parametrize("vehicle", [{"behaviour": "bad_seq"}], indirect=True)
+def test_request_beyond_the_mission_is_refused(vehicle: ScriptedVehicle) -> None:
+    with pytest.raises(UploadError, match="requested item 6 of a 6-item mission"):
+        upload_mission(vehicle.url, example_plan())
+
+
+@pytest.mark.parametrize("vehicle", [{"behaviour": "lost_ack"}], indirect=True)
+def test_lost_final_ack_is_settled_by_the_read_back(vehicle: ScriptedVehicle) -> None:
+    report = upload_mission(vehicle.url, example_plan(), timeout_s=0.3, retries=2)
+    assert report.ack is None and report.verified and report.ok
+    assert any("ACK was lost" in n for n in report.notes)
+    with pytest.raises(UploadError, match="MISSION_ACK never arrived"):
+        upload_mission(vehicle.url, example_plan(), timeout_s=0.3, retries=2, verify=False)
+
+
+@pytest.mark.parametrize("vehicle", [{"behaviour": "liar"}], indirect=True)
+def test_read_back_mismatch_fails(vehicle: ScriptedVehicle) -> None:
+    with pytest.raises(MissionMismatch, match=r"item 1: z sent 20.0, read back 25.0") as err:
+        upload_mission(vehicle.url, example_plan())
+    assert err.value.report.verified is False and not err.value.report.ok
+
+
+@pytest.mark.parametrize("vehicle", [{"behaviour": "silent"}], indirect=True)
+def test_silent_vehicle_times_out_within_bounds(vehicle: ScriptedVehicle) -> None:
+    t0 = time.monotonic()
+    with pytest.raises(UploadError, match="no answer to MISSION_COUNT"):
+        upload_mission(vehicle.url, example_plan(), timeout_s=0.2, retries=3)
+    assert time.monotonic() - t0 < 3.0
+    assert vehicle.received_counts == 0
+
+
+@pytest.mark.parametrize("behaviour", ["normal", "dl_shuffle", "dl_legacy"])
+def test_download_from_ardupilot_uses_home_at_seq0(behaviour: str) -> None:
+    plan = example_plan("ardupilot")
+    v = ScriptedVehicle(behaviour, preload=to_mavlink_items(plan))
+    try:
+        back = download_mission(v.url)
+    finally:
+        v.close()
+    assert back.autopilot == "ardupilot"
+    # The deprecated MISSION_ITEM carries lat/lon as float32 (about 1e-6 deg).
+    tol = 1e-5 if behaviour == "dl_legacy" else 1e-7
+    assert back.home.lat_deg == pytest.approx(HOME.lat_deg, abs=tol)
+    assert back.home.alt_amsl_m == HOME.alt_amsl_m
+    assert [it.command for it in back.items] == [it.command for it in plan.items]
+
+
+def test_nobody_listening_fails_fast_with_a_clear_message() -> None:
+    port = free_udp_port()
+    t0 = time.monotonic()
+    with pytest.raises(UploadError, match=rf"no heartbeat from udpout:127.0.0.1:{port} within"):
+        upload_mission(f"udpout:127.0.0.1:{port}", example_plan(), heartbeat_timeout_s=1.0)
+    assert time.monotonic() - t0 < 3.0
+
+
+def test_bad_connection_string_is_an_upload_error() -> None:
+    with pytest.raises(UploadError, match="cannot open connection"):
+        upload_mission("/dev/does-not-exist-ttyX", example_plan(), heartbeat_timeout_s=1.0)
+
+
+# --------------------------------------------------------------------------- CLI (scripted)
+
+
+def test_cli_exit_codes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from planner.cli.upload import download_main, upload_main
+
+    bad = tmp_path / "bad.plan"
+    bad.write_text("{")
+    assert upload_main([str(bad), "--connect", "udpout:127.0.0.1:9"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "not valid JSON" in err and "Traceback" not in err
+
+    good = tmp_path / "m.plan"
+    save_mission(example_plan(), good)
+    port = free_udp_port()
+    assert upload_main([str(good), "--connect", f"udpout:127.0.0.1:{port}",
+                        "--heartbeat-timeout", "0.5", "--json"]) == 1
+    captured = capsys.readouterr()
+    payload = json.loads(captured.out)
+    assert payload["ok"] is False and "no heartbeat" in payload["error"]
+    assert "Traceback" not in captured.err
+
+    assert download_main(["--connect", f"udpout:127.0.0.1:{port}", "-o",
+                          str(tmp_path / "x.txt")]) == 2
+    assert "unknown extension" in capsys.readouterr().err
+
+    with pytest.raises(SystemExit) as exit_info:
+        upload_main([str(good), "--connect", "udpout:127.0.0.1:9", "--timeout", "-1"])
+    assert exit_info.value.code == 2
+
+
+def test_cli_mismatch_exits_1_with_json_report(tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    from planner.cli.upload import upload_main
+
+    good = tmp_path / "m.plan"
+    save_mission(example_plan(), good)
+    v = ScriptedVehicle("liar")
+    try:
+        code = upload_main([str(good), "--connect", v.url, "--json"])
+    finally:
+        v.close()
+    assert code == 1
+    payload = json.loads(capsys.readouterr().out)
+    assert payload["ok"] is False and payload["report"]["verified"] is False
+    assert any("item 1: z" in m for m in payload["report"]["mismatches"])
+
+
+def test_cli_help_is_instant_and_explains_itself() -> None:
+    code = ("import sys, time; t=time.time()\n"
+            "from planner.cli.upload import upload_main\n"
+            "try:\n    upload_main(['--help'])\nexcept SystemExit: pass\n"
+            "print('mods', 'pymavlink' in sys.modules, 'tqdm' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=60, cwd=HERE.parent, check=True).stdout
+    assert "--connect" in out and "--no-verify" in out and "exit codes" in out
+    assert "mods False False" in out
