@@ -138,3 +138,17 @@ def test_paper_timing_on_the_command_line(tmp_path: Path) -> None:
     first = summary["timeline"][0]
     e, n, _ = users[first["id"]]["hover_enu_m"]
     assert first["arrive_s"] == pytest.approx(float(np.hypot(e, n)) / 10.0)  # d / c_U at H
+
+
+def test_within_envelope_caps_the_speed(tmp_path: Path) -> None:
+    from planner.flight import airframe_envelope
+
+    out = tmp_path / "m.plan"
+    src = REPO / "missions" / "paper-u20-seed1.yaml"  # c_U = 50 m/s, beyond quad_x
+    assert main([str(src), "-o", str(out), "-q", "--timing", "ruckig", "--within-envelope"]) == 0
+    summary = json.loads((tmp_path / "m.summary.json").read_text())
+    limit = airframe_envelope("quad_x").max_speed_m_s
+    assert summary["speed_m_s"] < limit and summary["profile"]["max_speed_m_s"] < limit
+    plan = json.loads(out.read_text())
+    speed = next(it for it in plan["mission"]["items"] if it["command"] == 178)["params"][1]
+    assert speed == pytest.approx(summary["speed_m_s"])

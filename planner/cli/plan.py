@@ -61,8 +61,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, help="random seed (overrides planner.seed)")
     p.add_argument(
         "--timing",
-        choices=("paper",),
-        help="travel-time model (overrides planner.timing): paper = d / c_U",
+        choices=("ruckig", "paper"),
+        help="travel-time model (overrides planner.timing; default ruckig): ruckig = "
+        "jerk-limited legs of the vehicle profile with its autopilot overheads; "
+        "paper = d / c_U as in the paper",
     )
     p.add_argument("--episodes", type=int, help="learning episodes (overrides planner.episodes)")
     p.add_argument(
@@ -71,6 +73,11 @@ def _parser() -> argparse.ArgumentParser:
         default="ardupilot",
         help="mission dialect (default ardupilot)",
     )
+    p.add_argument("--within-envelope", action="store_true",
+                   help="cap c_U and the accelerations at 90 %% of the airframe's envelope "
+                   "(what validate-mission reports the vehicle can hold) before planning")
+    p.add_argument("--airframe",
+                   help="airframe for --within-envelope (default: the profile's, else quad_x)")
     p.add_argument("-q", "--quiet", action="store_true", help="no table, no progress bar")
     g = p.add_argument_group("other actions")
     g.add_argument(
@@ -155,6 +162,19 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
     scenario = load_scenario(args.scenario)
     require_origin(scenario)  # fail before the work, not after
+    if args.within_envelope:
+        from planner.flight import AIRFRAMES, airframe_envelope
+        from planner.timing import vehicle_profile
+        from planner.validate import resolve_airframe, scenario_within_envelope
+
+        airframe = resolve_airframe(vehicle_profile(scenario), args.airframe)
+        if airframe not in AIRFRAMES:
+            parser.error(f"--airframe {airframe!r}: known airframes: {', '.join(AIRFRAMES)}")
+        before = scenario.uav.speed_m_s
+        scenario = scenario_within_envelope(scenario, airframe_envelope(airframe))
+        if not args.quiet:
+            print(f"within the {airframe} envelope: c_U {before:g} -> "
+                  f"{scenario.uav.speed_m_s:g} m/s", file=sys.stderr)
     bar = tqdm(
         total=5,
         desc="planning",
