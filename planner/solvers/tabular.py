@@ -248,9 +248,12 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
         t, pos, skey, count, n_act = 0.0, 0, s0, 0, 0
         tag = 0.0 if literal else _visit(skeys, sused, stime, skey, 0.0, True)
         n = _candidates(literal, handled, t, pos, travel, service, deadline, cand)
+        cached = False  # qa, qb already hold this state's values (from the bootstrap)
         while n > 0:
-            _q_values(literal, skey, tag, cand, n, handled, t, pos, travel, service, deadline,
-                      cost, by_cost, gamma, act_z, keys, used, qa_v, qb_v, tags, qa, qb)
+            if not cached:
+                _q_values(literal, skey, tag, cand, n, handled, t, pos, travel, service,
+                          deadline, cost, by_cost, gamma, act_z, keys, used, qa_v, qb_v, tags,
+                          qa, qb)
             update_a = (not two_tables) or np.random.random() < 0.5
             # ties: a random one in the paper's variants (the paper does not say), the user
             # finishing soonest in ours
@@ -283,9 +286,11 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
             if not literal:
                 tag2 = _visit(skeys, sused, stime, nkey, t, not rollout)
                 dominated = t > tag2 + _SAME_TIME
+            cached = False
             if not rollout:
                 target = r
                 if n2 > 0 and not dominated:
+                    cached = True
                     _q_values(literal, nkey, tag2, cand2, n2, handled, t, pos, travel, service,
                               deadline, cost, by_cost, gamma, act_z, keys, used, qa_v, qb_v,
                               tags, qa2, qb2)
@@ -315,6 +320,9 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                 break
             n = n2
             cand, cand2 = cand2, cand
+            if cached:  # the values of s' just computed are those of the next state
+                qa, qa2 = qa2, qa
+                qb, qb2 = qb2, qb
         if rollout:
             greedy[:n_act] = episode_actions[:n_act]
             break
