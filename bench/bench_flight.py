@@ -1,8 +1,12 @@
-"""Benchmark: how much faster than real time the JSBSim flight check runs.
+"""Benchmark: how much faster than real time the JSBSim flight check runs, and how
+closely the flown legs keep the plan's durations.
 
 A ~6-minute mission (ArduCopter profile, eight stops over 600 m, 5 s hovers) flown
 by quad_x at 200 Hz; prints simulated time, wall time and the speed-up factor (target:
-at least 50x on the 2-core reference machine).
+at least 50x on the 2-core reference machine). Then missions/example.yaml, planned and
+flown in still air: per leg the flown / planned duration (`LegCheck.ratio`) and the
+largest |ratio - 1| (target: within 5 % when the plan is inside the envelope), for
+this mission and for the example.
 
     PYTHONPATH=. python bench/bench_flight.py [--repeat N] [--profile] [--airframe NAME]
 """
@@ -13,9 +17,13 @@ import argparse
 import cProfile
 import pstats
 import time
+from pathlib import Path
 
-from planner.flight import check_flight, fly
+from planner.flight import FlightCheck, check_flight, fly
 from planner.motion import Stop, Trajectory, build_trajectory, get_profile
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "missions" / "example.yaml"
+RATIO_TARGET = 0.05
 
 STOPS = [
     (150.0, 80.0),
@@ -33,6 +41,43 @@ def mission() -> Trajectory:
     """The benchmark mission: take off, eight stops at 30 m, return and land."""
     stops = [Stop(f"u{i}", (x, y, 30.0), 5.0) for i, (x, y) in enumerate(STOPS)]
     return build_trajectory((0.0, 0.0, 0.0), stops, 30.0, get_profile("arducopter"), "rtl")
+
+
+def example_mission() -> Trajectory:
+    """missions/example.yaml as plan-mission plans it (ruckig timing, ArduCopter)."""
+    from planner.pipeline import plan
+    from planner.scenario import load_scenario
+
+    traj = plan(load_scenario(EXAMPLE)).trajectory
+    assert traj is not None
+    return traj
+
+
+def print_ratios(title: str, check: FlightCheck) -> float:
+    """Print the per-leg timing table of `check`; return the largest |ratio - 1|."""
+    print(f"\n{title}: flown / planned per leg (the arrival test times both)")
+    print(f"  {'leg':<8} {'from -> to':<24} {'planned s':>9} {'flown s':>8} {'ratio':>7} "
+          f"{'raw':>7} {'lead s':>6} {'lag s':>6}  status")
+    worst = 0.0
+    for lc in check.legs:
+        pair = f"{lc.from_id} -> {lc.to_id}"
+        if lc.flown_s is None or lc.flown_end_s is None or lc.lag_s is None:
+            print(f"  {lc.kind:<8} {pair:<24} {lc.planned_s:9.2f} {'-':>8} {'-':>7} {'-':>7} "
+                  f"{lc.arrival_lead_s:6.3f} {'-':>6}  {lc.status}")
+            worst = float("inf")  # never arrived: the target is missed
+            continue
+        if lc.ratio is None:  # a leg of no length has no ratio
+            continue
+        # raw: flown arrival - flown start over the planned time, without the lead
+        raw = (lc.flown_end_s - lc.flown_start_s) / lc.planned_s
+        worst = max(worst, abs(lc.ratio - 1.0))
+        print(f"  {lc.kind:<8} {pair:<24} {lc.planned_s:9.2f} {lc.flown_s:8.2f} "
+              f"{lc.ratio:7.4f} {raw:7.4f} {lc.arrival_lead_s:6.3f} {lc.lag_s:+6.3f}  "
+              f"{lc.status}")
+    verdict = "within" if worst <= RATIO_TARGET else "OUTSIDE"
+    print(f"  max |ratio - 1| = {100 * worst:.2f} % ({verdict} the {100 * RATIO_TARGET:g} % "
+          "target)")
+    return worst
 
 
 def main() -> int:
@@ -63,6 +108,20 @@ def main() -> int:
     )
     for reason in check.reasons:
         print(f"  - {reason}")
+    worst = print_ratios("benchmark mission", check)
+
+    example = example_mission()
+    t0 = time.perf_counter()
+    ex_log = fly(example, args.airframe)
+    ex_wall = time.perf_counter() - t0
+    ex_check = check_flight(example, ex_log)
+    print(f"\nexample: planned {example.duration_s:.1f} s, simulated {ex_log.duration_s:.1f} s "
+          f"in {ex_wall:.3f} s ({ex_log.duration_s / ex_wall:.0f}x real time); check "
+          f"{'pass' if ex_check.passed else 'FAIL'}")
+    ex_worst = print_ratios("missions/example.yaml", ex_check)
+    print(f"\nsummary: speed-up {sim_s / best:.0f}x (target >= 50x); max |ratio - 1| "
+          f"{100 * worst:.2f} % (benchmark), {100 * ex_worst:.2f} % (example); target "
+          f"{100 * RATIO_TARGET:g} %")
     if args.profile:
         prof = cProfile.Profile()
         prof.enable()

@@ -257,9 +257,8 @@ def _fig_timeline(v: Validation) -> FigurePng:
                 # the first flight includes take-off and climb, as planned; later ones
                 # leave when the plan leaves or when the vehicle arrived, whichever is later
                 start = prev_flown
-                if y > 0 and lg is not None and lg.flown_end_s is not None \
-                        and lg.flown_s is not None:
-                    start = lg.flown_end_s - lg.flown_s
+                if y > 0 and lg is not None:
+                    start = lg.flown_start_s
                 ax.broken_barh([(start, u.flown_arrive_s - start)], (y + 0.04, 0.34),
                                color=_FLOWN, alpha=0.35)
                 ax.broken_barh([(u.flown_arrive_s, u.flown_done_s - u.flown_arrive_s)],
@@ -635,10 +634,13 @@ def _html_users(data: Mapping[str, Any]) -> str:
         else:
             cells.append('<td class="muted" colspan="2">not served</td>')
         rows.append("<tr>" + "".join(cells) + "</tr>")
-    return ("<section><h2>Users</h2><p class=\"sub\">Flown arrival: within "
-            f"{data['limits']['arrival_radius_m']:g} m of the hover point and stopped; flown "
-            "done = flown arrival + service time; satisfied when done by the endurance "
-            "time.</p><table>" + head + "".join(rows) + "</table></section>")
+    lim = data["limits"]
+    return ("<section><h2>Users</h2><p class=\"sub\">Flown arrival: the first time within "
+            f"{lim['arrival_radius_m']:g} m of the hover point and below "
+            f"{lim['arrival_speed_m_s']:g} m/s (at the point and at rest); the planned "
+            "arrival comes after the waypoint overhead. Flown done = flown arrival + service "
+            "time; satisfied when done by the endurance time.</p><table>"
+            + head + "".join(rows) + "</table></section>")
 
 
 def _html_legs(data: Mapping[str, Any]) -> str:
@@ -664,11 +666,14 @@ def _html_legs(data: Mapping[str, Any]) -> str:
             + f'<td class="{cls}" data-key="{key}.status">{_e(status)}</td></tr>'
         )
     return (
-        "<section><h2>Legs: planned (ruckig) and flown</h2><p class=\"sub\">A leg is "
-        f"late when flown slower than planned by more than {100 * lim['leg_time_tolerance']:g}"
-        f" % and {lim['leg_time_slack_s']:g} s; early legs (the arrival test holds before "
-        "the plan's slow final approach ends) are no failure. Lag = flown arrival &minus; "
-        "planned end.</p><table>" + head + "".join(rows) + "</table></section>"
+        "<section><h2>Legs: planned (ruckig) and flown</h2><p class=\"sub\">Arrival: "
+        f"within {lim['arrival_radius_m']:g} m of the leg's end point and below "
+        f"{lim['arrival_speed_m_s']:g} m/s. The same test times the plan and the flight, so "
+        "flown s runs to the same moment of the stop as planned s; lag = when the vehicle "
+        "passed the test &minus; when the plan did. A leg is late (a failure) when flown "
+        f"slower than planned by more than {100 * lim['leg_time_tolerance']:g} % and "
+        f"{lim['leg_time_slack_s']:g} s; early legs are shown, no failure.</p><table>"
+        + head + "".join(rows) + "</table></section>"
     )
 
 

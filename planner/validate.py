@@ -524,11 +524,14 @@ def turbulence_preset(name: str, seed: int = 1) -> Turbulence:
 class LegResult:
     """One leg, planned (ruckig) against flown; times in s from the mission start.
 
-    `status`: "ok"; "late" (flown slower than the plan beyond the tolerance, a
-    failure); "early" (faster beyond the tolerance: the arrival test holds before the
-    plan's slow final approach ends; not a failure); "not arrived" (a failure);
-    "not timed" (the leg before was found to arrive only after this one ended, so
-    `flown_s` is negative and meaningless; that leg fails as late).
+    The values are `check_flight`'s (`planner.flight.LegCheck`): `flown_s` is the
+    flown time to the same moment of the stop as `planned_s` (the arrival test, within
+    `arrival_radius_m` and below `arrival_speed_m_s`, times both the plan and the
+    flight); `lag_s` how much later than the plan the vehicle passed that test.
+    `status`: "ok"; "late" (flown slower than the plan by more than the larger of
+    `leg_time_tolerance` and `leg_time_slack_s`: a failure); "early" (faster by as
+    much: not a failure); "not arrived" (never at its end point and at rest: a
+    failure).
     """
 
     index: int
@@ -612,39 +615,13 @@ class Validation:
         return self.check.legs[-1].flown_end_s if self.check.legs else None
 
 
-def _check_limits(limits: FlightLimits) -> FlightLimits:
-    # check_flight fails a leg flown faster or slower than planned; only late legs
-    # matter to the users, so validate judges leg times itself (late only) and hands
-    # check_flight a tolerance that never triggers.
-    return dataclasses.replace(limits, leg_time_tolerance=1e9)
-
-
-def _leg_results(check: FlightCheck, limits: FlightLimits) -> tuple[list[LegResult], list[str]]:
-    out, reasons = [], []
-    for k, lc in enumerate(check.legs):
-        tol = max(limits.leg_time_tolerance * lc.planned_s, limits.leg_time_slack_s)
-        if lc.flown_end_s is None or lc.flown_s is None:
-            status = "not arrived"
-        elif lc.flown_s < 0.0:
-            # check_flight found the leg before arriving only after this one (its end
-            # point was passed again later): no duration; that leg is already late
-            status = "not timed"
-        elif lc.flown_s - lc.planned_s > tol:
-            status = "late"
-            reasons.append(
-                f"leg {lc.kind} {lc.from_id}->{lc.to_id} took {lc.flown_s:.1f} s flown vs "
-                f"{lc.planned_s:.1f} s planned "
-                f"({100.0 * (lc.flown_s - lc.planned_s) / max(lc.planned_s, 1e-9):+.0f} %)"
-            )
-        elif lc.planned_s - lc.flown_s > tol:
-            status = "early"
-        else:
-            status = "ok"
-        out.append(
-            LegResult(k, lc.kind, str(lc.from_id), str(lc.to_id), lc.distance_m,
-                      lc.planned_start_s, lc.planned_s, lc.flown_s, lc.lag_s, status)
-        )
-    return out, reasons
+def _leg_results(check: FlightCheck) -> list[LegResult]:
+    """check_flight's per-leg timing, one LegResult per leg (it judges them too)."""
+    return [
+        LegResult(k, lc.kind, str(lc.from_id), str(lc.to_id), lc.distance_m,
+                  lc.planned_start_s, lc.planned_s, lc.flown_s, lc.lag_s, lc.status)
+        for k, lc in enumerate(check.legs)
+    ]
 
 
 def _user_results(mission: FlyableMission, check: FlightCheck) -> list[UserResult]:
@@ -690,18 +667,19 @@ def evaluate(
     """Judge a flight `log` of `mission`: legs, users, verdict and reasons.
 
     Fails (one sentence per reason) when the plan exceeds the airframe's envelope,
-    when `check_flight` fails (a leg or hover never reached, tracking error, tilt above
-    the limit, motors saturated too long), when a leg is flown late beyond the
-    tolerance of `limits`, or when a user satisfied in the plan is not when flown.
+    when `check_flight` fails (a leg never arrived or flown late beyond the tolerance
+    of `limits`, a hover point never reached or left during the hover, tracking error,
+    tilt above the limit, motors saturated too long), or when a user satisfied in the
+    plan is not when flown. Early legs are reported (status "early"), not failed.
     """
     lim = limits if limits is not None else FlightLimits()
     traj = mission.trajectory
-    check = check_flight(traj, log, _check_limits(lim))
+    check = check_flight(traj, log, lim)
     env = check.envelope
     envelope_reasons = check_plan(traj, log.airframe)
-    legs, late = _leg_results(check, lim)
+    legs = _leg_results(check)
     users = _user_results(mission, check)
-    reasons = [*check.reasons, *late]  # check_flight lists the envelope reasons first
+    reasons = list(check.reasons)  # check_flight lists the envelope reasons first
     for u in users:
         if u.satisfied_planned and not u.satisfied_flown:
             if u.flown_done_s is None:

@@ -12,9 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from planner.errors import FlightCheckError
 from planner.flight import (
+    FlightCheck,
     FlightLimits,
     Gains,
     Mixer,
@@ -28,6 +31,8 @@ from planner.flight import (
 )
 from planner.flight.model import new_fdm, quiet_jsbsim, throttle_for_thrust
 from planner.motion import Stop, build_trajectory, get_profile, profile_with
+from planner.pipeline import plan
+from planner.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 LBF_N = 4.4482216152605
@@ -44,6 +49,28 @@ def leg_200m():
     profile = profile_with(get_profile("arducopter"), max_jerk_m_s3=5.0)
     traj = build_trajectory((0, 0, 0), [Stop("a", (200.0, 0.0, 20.0), 5.0)], 20.0, profile, "land")
     return traj, fly(traj)
+
+
+@pytest.fixture(scope="module")
+def example_flight():
+    """missions/example.yaml as planned (ArduCopter profile: jerk 1 m/s^3), flown in still air."""
+    traj = plan(load_scenario(REPO / "missions" / "example.yaml")).trajectory
+    return traj, fly(traj)
+
+
+def _assert_timed_consistently(check: FlightCheck) -> None:
+    """The invariants of the leg timing, whatever the limits: windows chain, nothing is
+    negative, and "not arrived" is exactly "no flown arrival"."""
+    prev = 0.0
+    for lc in check.legs:
+        assert lc.flown_start_s == (max(lc.planned_start_s, prev) if prev is not None
+                                    else lc.planned_start_s)
+        assert lc.planned_start_s <= lc.planned_arrival_s <= lc.planned_end_s
+        assert (lc.status == "not arrived") == (lc.flown_end_s is None) == (lc.flown_s is None)
+        if lc.flown_end_s is not None:
+            assert lc.flown_end_s >= lc.flown_start_s
+            assert lc.flown_s is not None and lc.flown_s >= 0.0
+        prev = lc.flown_end_s
 
 
 # --- the model ----------------------------------------------------------------------
@@ -142,7 +169,12 @@ def test_200m_leg_flies_its_planned_duration(leg_200m):
     assert check.passed, check.reasons
     cruise = next(lc for lc in check.legs if lc.kind == "cruise")
     assert cruise.distance_m == pytest.approx(200.0)
-    assert cruise.flown_s == pytest.approx(cruise.planned_s, rel=0.05)
+    # with the old rule (1 m, 0.5 m/s) this leg took 24.07 s against 24.50 s planned; at
+    # the point and at rest, timed like the plan, it is within 0.5 %
+    assert cruise.status == "ok"
+    assert cruise.flown_s == pytest.approx(cruise.planned_s, rel=0.005)
+    for lc in check.legs:  # the climb and the landing too
+        assert lc.ratio == pytest.approx(1.0, abs=0.05), lc
     # within a few metres of the path; in still air it is centimetres
     leg = traj.legs[1]
     sel = (log.t_s >= leg.start_s) & (log.t_s <= leg.end_s)
@@ -152,6 +184,83 @@ def test_200m_leg_flies_its_planned_duration(leg_200m):
     assert check.max_speed_m_s == pytest.approx(10.0, abs=0.5)
     assert check.max_tilt_deg < 35.0
     assert check.longest_saturation_s == 0.0
+
+
+def test_arrival_is_at_the_point_and_at_rest(leg_200m):
+    traj, log = leg_200m
+    lim = FlightLimits()
+    check = check_flight(traj, log)
+    speed = np.linalg.norm(log.vel_enu_m_s, axis=1)
+    for lc, leg in zip(check.legs, traj.legs, strict=True):
+        assert lc.flown_end_s is not None
+        # the first sample at or after the (interpolated) arrival passes the test
+        k = int(np.searchsorted(log.t_s, lc.flown_end_s - 1e-9))
+        assert np.linalg.norm(log.pos_enu_m[k] - leg.end_enu_m) <= lim.arrival_radius_m
+        assert speed[k] <= lim.arrival_speed_m_s
+        assert not (  # and the one before does not
+            np.linalg.norm(log.pos_enu_m[k - 1] - leg.end_enu_m) <= lim.arrival_radius_m
+            and speed[k - 1] <= lim.arrival_speed_m_s
+        )
+    # the plan passes the same test while its speed v = j t^2 / 2 falls through 0.25 m/s:
+    # sqrt(2 x 0.25 / 5) = 0.316 s before its end at 5 m/s^3 (only 2.6 cm away then)
+    cruise = check.legs[1]
+    assert cruise.arrival_lead_s == pytest.approx(math.sqrt(2 * 0.25 / 5.0), abs=1e-3)
+    # the vehicle passes it within 0.1 s of the plan: that is the controller's lag
+    assert abs(cruise.lag_s) < 0.1
+    assert cruise.flown_s == pytest.approx(
+        cruise.flown_end_s - cruise.flown_start_s + cruise.arrival_lead_s
+    )
+    # the hover starts at the leg's flown arrival and stays within the radius
+    hover = check.hovers[0]
+    assert hover.flown_start_s == pytest.approx(cruise.flown_end_s)
+    assert hover.max_drift_m is not None and hover.max_drift_m <= lim.arrival_radius_m
+    # after the 5 m/s^3 stop the vehicle sways back ~0.25 m: a 0.1 m hover circle fails
+    tight = check_flight(traj, log, FlightLimits(hover_radius_m=0.1))
+    assert [r for r in tight.reasons if r.startswith("hover a drifted")] == [
+        f"hover a drifted {hover.max_drift_m:.3f} m from its point during the hover "
+        "(limit 0.1 m)"
+    ]
+
+
+def test_arrival_time_does_not_depend_on_the_log_rate(leg_200m):
+    """The arrival is interpolated between samples: the 20 Hz log gives the 200 Hz times."""
+    traj, log = leg_200m
+    fine = fly(traj, log_hz=200.0)
+    for coarse_leg, fine_leg in zip(check_flight(traj, log).legs, check_flight(traj, fine).legs,
+                                    strict=True):
+        assert coarse_leg.flown_end_s == pytest.approx(fine_leg.flown_end_s, abs=0.03)
+
+
+def test_arducopter_legs_fly_within_5_percent(example_flight):
+    """Jerk 1 m/s^3: the old 1 m rule made every cruise leg ~1.03 s (5.4 % on 19.15 s) early."""
+    traj, log = example_flight
+    check = check_flight(traj, log)
+    assert check.passed, check.reasons
+    assert traj.profile.max_jerk_m_s3 == 1.0
+    for lc in check.legs:
+        assert lc.status == "ok"
+        assert lc.ratio == pytest.approx(1.0, abs=0.05), lc
+        if lc.kind == "cruise":
+            # sqrt(2 x 0.25 / 1) = 0.707 s: the plan's speed is below 0.25 m/s that long
+            assert lc.arrival_lead_s == pytest.approx(math.sqrt(0.5), abs=1e-3)
+    ends = {lc.to_id: lc.flown_end_s for lc in check.legs if lc.kind == "cruise"}
+    for hc in check.hovers:
+        assert hc.flown_start_s == ends[hc.id]
+        assert hc.max_drift_m is not None and hc.max_drift_m <= FlightLimits().arrival_radius_m
+    _assert_timed_consistently(check)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    radius=st.floats(0.005, 50.0),
+    speed=st.floats(0.005, 5.0),
+    slack=st.floats(0.0, 3.0),
+)
+def test_flown_durations_are_never_negative(example_flight, radius, speed, slack):
+    """Whatever the limits, a leg's arrival is searched from its own flown start on."""
+    traj, log = example_flight
+    lim = FlightLimits(arrival_radius_m=radius, arrival_speed_m_s=speed, leg_time_slack_s=slack)
+    _assert_timed_consistently(check_flight(traj, log, lim))
 
 
 def test_flight_log_shape_and_immutability(leg_200m):
@@ -180,6 +289,11 @@ def test_plan_at_50_m_s_is_beyond_the_envelope():
     assert not check.passed
     assert reasons[0] in check.reasons
     assert check.max_speed_m_s < env.max_speed_m_s * 1.1  # it cannot fly faster
+    # the 1000 m leg is still ~500 m short when the log ends: not arrived, no duration
+    cruise = next(lc for lc in check.legs if lc.kind == "cruise")
+    assert (cruise.status, cruise.flown_end_s, cruise.flown_s) == ("not arrived", None, None)
+    assert "leg cruise start->a never arrived at its end point" in " ".join(check.reasons)
+    _assert_timed_consistently(check)
 
 
 def test_feasible_plan_fits_the_envelope():
@@ -206,6 +320,68 @@ def test_leg_that_never_arrives_fails_with_a_reason(leg_200m):
     check = check_flight(traj, log, strict)
     assert not check.passed
     assert any("never arrived" in r for r in check.reasons)
+    assert [lc.status for lc in check.legs] == ["not arrived"] * 3
+    _assert_timed_consistently(check)
+
+
+def test_wall_of_wind_leg_never_arrives():
+    """15 m/s against a 10 m/s leg: 25 m/s of air, beyond the 18.6 m/s envelope."""
+    profile = profile_with(get_profile("arducopter"), max_jerk_m_s3=5.0)
+    traj = build_trajectory((0, 0, 0), [Stop("a", (200.0, 0.0, 20.0), 5.0)], 20.0, profile, "land")
+    check = check_flight(traj, fly(traj, wind_enu_m_s=(-15.0, 0.0, 0.0)))
+    cruise = check.legs[1]
+    assert (cruise.status, cruise.flown_s) == ("not arrived", None)
+    assert "leg cruise start->a never arrived at its end point (within 0.3 m, below 0.25 m/s)" \
+        in check.reasons
+    assert not check.passed
+    _assert_timed_consistently(check)
+
+
+def test_late_leg_fails_and_early_leg_does_not(leg_200m):
+    # late: 10 m/s of headwind on a 10 m/s leg (20 m/s of air, the envelope is 18.6); the
+    # 30 s hover gives the vehicle time to arrive
+    profile = profile_with(get_profile("arducopter"), max_jerk_m_s3=5.0)
+    traj = build_trajectory((0, 0, 0), [Stop("a", (200.0, 0.0, 20.0), 30.0)], 20.0, profile,
+                            "land")
+    check = check_flight(traj, fly(traj, wind_enu_m_s=(-10.0, 0.0, 0.0)))
+    cruise = check.legs[1]
+    assert cruise.status == "late" and cruise.flown_s is not None
+    assert cruise.flown_s - cruise.planned_s > max(0.05 * cruise.planned_s, 1.0)
+    assert any(r.startswith("leg cruise start->a took ") for r in check.reasons)
+    # early: the 10 m/s flight judged against a plan at 8 m/s, as if it flew faster
+    _, log_10 = leg_200m
+    slower = build_trajectory((0, 0, 0), [Stop("a", (200.0, 0.0, 20.0), 5.0)], 20.0,
+                              profile_with(profile, max_speed_m_s=8.0), "land")
+    check = check_flight(slower, log_10)
+    cruise = check.legs[1]
+    assert cruise.status == "early"
+    assert cruise.planned_s - (cruise.flown_s or 0.0) > 1.0
+    assert not any("took" in r for r in check.reasons)  # early is no failure
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [("arrival_radius_m", 0.0), ("arrival_speed_m_s", 0.0), ("leg_time_tolerance", -0.1),
+     ("leg_time_slack_s", math.nan), ("max_tilt_deg", 95.0), ("hover_radius_m", 0.0)],
+)
+def test_flight_limits_reject_bad_values(field, value):
+    with pytest.raises(ValueError, match=field):
+        FlightLimits(**{field: value})
+
+
+def test_steady_wind_reaches_jsbsim():
+    """The wind is set after run_ic, which would otherwise reset it to zero."""
+    traj = build_trajectory((0, 0, 0), [Stop("h", (0.0, 0.0, 20.0), 15.0)], 20.0,
+                            get_profile("arducopter"), "land")
+    log = fly(traj, wind_enu_m_s=(5.0, 0.0, 0.0))
+    hover = traj.hovers[0]
+    settled = (log.t_s >= hover.start_s + 5.0) & (log.t_s <= hover.end_s)
+    # holding against 5 m/s: drag 1/2 rho CdA v^2 = 0.5 x 1.225 x 0.065 x 25 = 1.0 N,
+    # tilt atan(1.0 N / (2 kg x 9.81 m/s^2)) = 2.9 deg, leaning into the wind (west)
+    drag_n = 0.5 * 1.225 * 0.065 * 25.0
+    tilt = math.degrees(math.atan(drag_n / (2.0 * 9.80665)))
+    assert np.mean(log.tilt_deg[settled]) == pytest.approx(tilt, abs=0.5)
+    assert np.abs(log.pos_enu_m[settled, :2]).max() < 0.5  # and holds the point
 
 
 @pytest.mark.parametrize(
@@ -232,7 +408,10 @@ def test_mission_in_wind_and_turbulence_is_deterministic():
     traj = build_trajectory((0, 0, 0), stops, 20.0, profile, "rtl")
     turb = Turbulence(wind_20ft_m_s=7.5, severity=3, seed=7)
     log = fly(traj, wind_enu_m_s=(4.0, -3.0, 0.0), turbulence=turb)
-    check = check_flight(traj, log)
+    # in 5 m/s of wind with turbulence the stops sway by up to ~0.45 m (the drag
+    # feed-forward assumes still air), more than the default arrival radius of 0.3 m
+    # meant for timing; a 0.5 m circle below 0.3 m/s is what this flight holds
+    check = check_flight(traj, log, FlightLimits(arrival_radius_m=0.5, arrival_speed_m_s=0.3))
     assert check.passed, check.reasons
     assert check.tracking_error_max_m < 2.0
     again = fly(traj, wind_enu_m_s=(4.0, -3.0, 0.0), turbulence=turb)

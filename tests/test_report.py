@@ -151,6 +151,10 @@ def test_report_json_contents(report: tuple[Path, str, dict[str, Any]]) -> None:
         "index", "kind", "from", "to", "distance_m", "planned_start_s", "planned_s",
         "flown_s", "lag_s", "status",
     }
+    # check_flight's statuses; this mission flies every leg as planned
+    assert [lg["status"] for lg in data["legs"]] == ["ok"] * len(data["legs"])
+    assert data["limits"]["arrival_radius_m"] == 0.3
+    assert data["limits"]["arrival_speed_m_s"] == 0.25
     # 'late' cannot be served in time (12 s): the plan leaves it out
     users = {u["id"]: u for u in data["users"]}
     assert users["late"]["served"] is False and users["late"]["planned_done_s"] is None
@@ -169,6 +173,7 @@ def test_html_is_self_contained(report: tuple[Path, str, dict[str, Any]]) -> Non
     assert "http://" not in page and "https://" not in page
     assert '<div class="verdict pass" data-key="verdict">PASS</div>' in page
     assert "not served" in page
+    assert "Arrival: within 0.3 m of the leg's end point and below 0.25 m/s" in page
 
 
 def test_html_is_rendered_from_the_json_alone(report: tuple[Path, str, dict[str, Any]]) -> None:

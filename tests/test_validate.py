@@ -22,7 +22,7 @@ import pytest
 from planner.cli.plan import main as plan_main
 from planner.cli.validate import main
 from planner.errors import MissionFileError
-from planner.flight import airframe_envelope, check_plan
+from planner.flight import FlightLimits, airframe_envelope, check_plan
 from planner.mavlink.plan_file import load_mission
 from planner.pipeline import plan
 from planner.profiles import get_profile
@@ -31,6 +31,7 @@ from planner.timing import vehicle_profile
 from planner.validate import (
     DEFAULT_AIRFRAME,
     Validation,
+    evaluate,
     fly_mission,
     jerk_hint,
     mission_from_planned,
@@ -109,7 +110,11 @@ def test_small_mission_passes(small_validation: Validation, small_planned: Any) 
     assert v.airframe == "quad_x"
     # climb, a leg to each user, the leg back, the descent
     assert len(v.legs) == len(v.check.legs) == len(v.mission.order) + 3
-    assert [lg.status in ("ok", "early") for lg in v.legs] == [True] * len(v.legs)
+    # arrival at the point and at rest, timed like the plan: no leg is early any more
+    # (with the old 1 m rule each cruise leg arrived ~1 s early)
+    assert [lg.status for lg in v.legs] == ["ok"] * len(v.legs)
+    for lg in v.legs:
+        assert lg.flown_s is not None and lg.flown_s == pytest.approx(lg.planned_s, rel=0.01)
     visits = {x.id: x for x in small_planned.visits}
     assert v.satisfied_planned == small_planned.satisfied == 3
     for u in v.users:
@@ -120,11 +125,32 @@ def test_small_mission_passes(small_validation: Validation, small_planned: Any) 
         assert u.flown_arrive_s is not None and u.flown_done_s is not None
         assert u.flown_done_s == pytest.approx(u.flown_arrive_s + u.service_s, abs=1e-12)
         assert u.satisfied_flown == (u.flown_done_s <= u.endurance_s)
-        # the arrival test (1 m, stopped) holds slightly before the planned arrival
-        assert -3.0 < u.flown_arrive_s - u.planned_arrive_s < 0.5
+        # the planned arrival (the hover's start) comes after the waypoint overhead;
+        # the flown one is when the vehicle is first at the point and at rest, which
+        # the plan itself is arrival_lead_s (0.71 s at 1 m/s^3) before its leg ends
+        leg = next(lc for lc in v.check.legs if lc.to_id == u.id)
+        expected = u.planned_arrive_s - small_planned.profile.waypoint_overhead_s \
+            - leg.arrival_lead_s
+        assert u.flown_arrive_s == pytest.approx(expected, abs=0.15)
     assert v.satisfied_flown == 3
     assert v.check.max_tilt_deg < 35.0
     assert v.check.longest_saturation_s == 0.0
+
+
+def test_legs_are_check_flights_own(small_validation: Validation) -> None:
+    """validate takes check_flight's per-leg timing and reasons as they are."""
+    v = small_validation
+    for lg, lc in zip(v.legs, v.check.legs, strict=True):
+        assert (lg.planned_s, lg.flown_s, lg.lag_s, lg.status) == (
+            lc.planned_s, lc.flown_s, lc.lag_s, lc.status)
+    # with arrival limits nothing can meet, every leg is "not arrived" and fails
+    strict = FlightLimits(arrival_radius_m=1e-4, arrival_speed_m_s=1e-4)
+    judged = evaluate(v.mission, v.log, strict)
+    assert not judged.passed and judged.limits is strict
+    assert {lg.status for lg in judged.legs} == {"not arrived"}
+    assert all(lg.flown_s is None for lg in judged.legs)
+    assert set(judged.check.reasons) <= set(judged.reasons)
+    assert sum("never arrived" in r for r in judged.reasons) == len(judged.legs)
 
 
 def test_flight_is_deterministic(small_validation: Validation) -> None:
@@ -280,6 +306,11 @@ def test_cli_plan_at_50_m_s_fails_naming_the_envelope(
     assert data["envelope_reasons"] and set(data["envelope_reasons"]) <= set(data["reasons"])
     assert "--within-envelope" in data["hint"] and "18.6 m/s" in data["hint"]
     assert data["key"]["satisfied_flown"] == 0 < data["key"]["satisfied_planned"]
+    # the vehicle cannot follow: its cruise legs never arrive, and have no flown time
+    cruise = [lg for lg in data["legs"] if lg["kind"] == "cruise"]
+    assert cruise and all(lg["status"] == "not arrived" and lg["flown_s"] is None
+                          for lg in cruise)
+    assert any("never arrived at its end point" in r for r in data["reasons"])
     # without -q the reasons and the hint are printed
     capsys.readouterr()
     assert main([str(tmp_path / "fast.yaml"), "-o", str(out)]) == 1

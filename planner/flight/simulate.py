@@ -167,8 +167,9 @@ class FlightLimits:
     **Arrival.** The vehicle has arrived at a point when it is within
     `arrival_radius_m` of it (3D distance) and slower than `arrival_speed_m_s`: at the
     point and at rest, as a pilot would say. A leg's flown arrival is the first time
-    this holds from the leg's flown start on (see `LegCheck`); a hover must then stay
-    within `arrival_radius_m` of its point until its planned end.
+    this holds from the leg's flown start on (see `LegCheck`). A hover must then stay
+    within `hover_radius_m` of its point until its planned end (None: the arrival
+    radius; the arrival may come at the edge of it, so any drift outward fails).
 
     **Leg times.** A leg is *late*, and fails, when it is flown slower than planned by
     more than the larger of `leg_time_tolerance` (a share of the planned time) and
@@ -182,6 +183,7 @@ class FlightLimits:
 
     arrival_radius_m: float = 0.3
     arrival_speed_m_s: float = 0.25
+    hover_radius_m: float | None = None
     leg_time_tolerance: float = 0.05
     leg_time_slack_s: float = 1.0
     max_tracking_error_m: float = 5.0
@@ -206,6 +208,10 @@ class FlightLimits:
             raise ValueError("arrival_radius_m must be > 0")
         if self.arrival_speed_m_s <= 0.0:
             raise ValueError("arrival_speed_m_s must be > 0")
+        if self.hover_radius_m is not None and not (
+            math.isfinite(self.hover_radius_m) and self.hover_radius_m > 0.0
+        ):
+            raise ValueError(f"hover_radius_m must be > 0 or None, got {self.hover_radius_m!r}")
         if self.max_tilt_deg is not None and not 0.0 < self.max_tilt_deg < 90.0:
             raise ValueError(f"max_tilt_deg must be in (0, 90), got {self.max_tilt_deg!r}")
 
@@ -222,8 +228,9 @@ class LegCheck:
 
     - `planned_arrival_s`: the first time the *plan* passes the test, i.e. the start of
       its final stretch inside it; `arrival_lead_s` = `planned_end_s` -
-      `planned_arrival_s` (about sqrt(2 v_a / j) on a stop of jerk j: 0.71 s at
-      ArduCopter's 1 m/s^3 and 0.25 m/s).
+      `planned_arrival_s`. On a stop whose last jerk phase (jerk j) passes the speed
+      limit v_a it is sqrt(2 v_a / j): 0.71 s for ArduCopter's cruise legs (1 m/s^3,
+      0.25 m/s), when the plan is still 6 cm short; 0.35 s on its climbs and descents.
     - `flown_start_s`: the later of the planned start and the flown arrival of the leg
       before (the vehicle follows the plan's clock, so it cannot leave earlier; if the
       leg before never arrived, the planned start).
@@ -493,9 +500,6 @@ def fly(
         fdm["ic/terrain-elevation-ft"] = 0.0
         fdm["ic/h-agl-ft"] = af.ground_clearance_m / _FT  # standing on its gear
         fdm["ic/psi-true-deg"] = 0.0
-        fdm["atmosphere/wind-north-fps"] = wind[1] / _FT
-        fdm["atmosphere/wind-east-fps"] = wind[0] / _FT
-        fdm["atmosphere/wind-down-fps"] = -wind[2] / _FT
         if turbulence is not None:
             fdm["atmosphere/randomseed"] = turbulence.seed
             fdm["atmosphere/turb-type"] = 3  # ttMilspec: Dryden, MIL-F-8785C
@@ -507,6 +511,11 @@ def fly(
             fdm["atmosphere/turb-type"] = 0
         if not fdm.run_ic():
             raise FlightCheckError(f"airframe {af.name!r}: JSBSim rejected the initial conditions")
+        # after run_ic: it copies the initial condition's wind (zero) over
+        # atmosphere/wind-*, so a wind set before it was silently lost
+        fdm["atmosphere/wind-north-fps"] = wind[1] / _FT
+        fdm["atmosphere/wind-east-fps"] = wind[0] / _FT
+        fdm["atmosphere/wind-down-fps"] = -wind[2] / _FT
         fdm["propulsion/set-running"] = -1
         rho = fdm["atmosphere/rho-slugs_ft3"] * 515.378818
         return _run_loop(
@@ -876,13 +885,14 @@ def check_flight(
             )
 
     hovers = _judge_hovers(traj, log, lim, speed, legs, bounds)
+    hover_radius = lim.hover_radius_m if lim.hover_radius_m is not None else lim.arrival_radius_m
     for hc in hovers:
         if hc.flown_start_s is None:
             reasons.append(f"hover {hc.id} was never reached ({test})")
-        elif hc.max_drift_m is not None and hc.max_drift_m > lim.arrival_radius_m:
+        elif hc.max_drift_m is not None and hc.max_drift_m > hover_radius:
             reasons.append(
-                f"hover {hc.id} drifted {hc.max_drift_m:.2f} m from its point "
-                f"(limit {lim.arrival_radius_m:g} m)"
+                f"hover {hc.id} drifted {hc.max_drift_m:.3f} m from its point during the "
+                f"hover (limit {hover_radius:g} m)"
             )
 
     err = np.linalg.norm(log.pos_enu_m - log.planned_pos_enu_m, axis=1)
