@@ -152,3 +152,13 @@ def test_within_envelope_caps_the_speed(tmp_path: Path) -> None:
     plan = json.loads(out.read_text())
     speed = next(it for it in plan["mission"]["items"] if it["command"] == 178)["params"][1]
     assert speed == pytest.approx(summary["speed_m_s"])
+
+
+def test_unwritable_output_is_a_clear_error(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    blocker = tmp_path / "not-a-dir"
+    blocker.write_text("")
+    code = main([str(REPO / "missions" / "example.yaml"), "-o", str(blocker / "m.plan"), "-q"])
+    err = capsys.readouterr().err
+    assert code in (1, 2) and "Traceback" not in err and str(blocker) in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["not-a-dir"]

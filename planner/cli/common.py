@@ -55,3 +55,7 @@ def run_guarded(body: Callable[[], int], *, bad_input: tuple[type[BaseException]
     except PlannerError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT if isinstance(exc, bad_input) else EXIT_FAIL
+    except OSError as exc:  # a file we were told to read or write
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return EXIT_FAIL

@@ -204,10 +204,14 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         summary["autopilot"] = args.autopilot
     finally:
         bar.close()
-    with atomic_write(_summary_path(args.output)) as fh:
-        json.dump(summary, fh, indent=2)
-        fh.write("\n")
     save_mission(mission, args.output)
+    try:
+        with atomic_write(_summary_path(args.output)) as fh:
+            json.dump(summary, fh, indent=2)
+            fh.write("\n")
+    except BaseException:
+        args.output.unlink(missing_ok=True)  # a plan without its summary is half the output
+        raise
     if not args.quiet:
         _print_table(result)
         print(f"wrote {args.output} and {_summary_path(args.output)}")
