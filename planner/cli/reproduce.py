@@ -1,0 +1,486 @@
+"""`reproduce-paper`: regenerate the paper's figures 2-8 with the exact optimum beside them.
+
+The computation lives in `planner.experiments`; this module parses arguments, spreads the
+chunks of runs over worker processes, keeps the resume cache, and writes CSV, PNG and the
+summary (all through `atomic_write`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import hashlib
+import io
+import json
+import os
+import sys
+import time
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from planner.cli.common import EXIT_OK, atomic_write, run_guarded
+
+if TYPE_CHECKING:
+    from planner.experiments import ChunkResult, ResultStore, RunBudget, Task
+
+ALL_FIGURES = (2, 3, 4, 5, 6, 7, 8)
+# Runs per point of the two expensive solvers: all seven figures at 5000 runs for these
+# would take about 10 hours on two cores (bench/bench_reproduce.py); 200 paired runs
+# measure their means to about +-0.15 users (95 %).
+DEFAULT_RUNS_HEAVY = 200
+CACHE_NAME = "runs-cache.jsonl"
+# Sources whose change can change a result: a cache written by other versions is ignored.
+FINGERPRINT_SOURCES = ("examples.py", "radio.py", "scenario.py", "timing.py", "solvers")
+
+DESCRIPTION = """\
+Regenerate figures 2-8 of the paper (section IV) in its setting: disc of radius 200 m,
+U = 20 users (half aerial), Table I, paper timing d / c_U, 5000 independent runs per
+point; curves for random, Q-learning (paper), double Q as the paper writes it, our double
+Q and the exact optimum (dynamic programming). Runs spread over all cores.
+
+Writes figN.csv and figN.png per figure, fig7_convergence.csv, summary.json and
+claims.md (the paper's claims beside ours) into OUTPUT. Per-chunk results are appended
+to OUTPUT/runs-cache.jsonl: an interrupted run resumes where it stopped, and a repeated
+run recomputes nothing.
+"""
+
+EPILOG = """\
+examples:
+  reproduce-paper -o results/                      # all figures: 5000 runs, 200 for exact/ours
+  reproduce-paper --figures 2,3 --runs 5000 -o results/
+  reproduce-paper --runs-exact 5000 --runs-ours 5000 -o results/   # all 5000 (~10 h, 2 cores)
+  reproduce-paper --runs 5 --figures 2,3,8 -o /tmp/smoke           # CI smoke run
+
+--runs-exact and --runs-ours cap the runs of the two expensive solvers (exact, our
+double Q: runs 0..N-1 of each point); every comparison with them (distance to the
+optimum, gains) uses those paired runs only. The CSV's runs column says how many.
+
+exit codes: 0 done, 2 bad arguments, 1 other failure, 130 interrupted (resumable).
+"""
+
+
+# --------------------------------------------------------------------------- arguments
+
+
+def _figures_arg(text: str) -> tuple[int, ...]:
+    """'2,3', '2-5', 'all' -> sorted figure numbers; unknown ones are an error."""
+    if text.strip().lower() == "all":
+        return ALL_FIGURES
+    out: set[int] = set()
+    for part in text.split(","):
+        part = part.strip()
+        try:
+            if "-" in part:
+                lo, hi = (int(p) for p in part.split("-", 1))
+                nums = range(lo, hi + 1)
+            else:
+                nums = range(int(part), int(part) + 1)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{part!r} is not a figure number; use e.g. 2,3 or 2-8 or all") from None
+        for n in nums:
+            if n not in ALL_FIGURES:
+                raise argparse.ArgumentTypeError(
+                    f"unknown figure {n}; the paper's result figures are 2 to 8")
+            out.add(n)
+    if not out:
+        raise argparse.ArgumentTypeError("no figure given")
+    return tuple(sorted(out))
+
+
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
+    return n
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="reproduce-paper", description=DESCRIPTION, epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("-o", "--output", type=Path, default=Path("results"),
+                   help="output directory (default results/)")
+    p.add_argument("--figures", type=_figures_arg, default=ALL_FIGURES,
+                   help="figures to make: 2,3 or 2-8 or all (default all)")
+    p.add_argument("--runs", type=_positive_int, default=5000,
+                   help="independent runs per point (default 5000, the paper's)")
+    p.add_argument("--runs-exact", type=_positive_int, default=DEFAULT_RUNS_HEAVY, metavar="N",
+                   help=f"runs per point of the exact optimum, at most --runs (default "
+                   f"{DEFAULT_RUNS_HEAVY}: 0.1-1 s a run)")
+    p.add_argument("--runs-ours", type=_positive_int, default=DEFAULT_RUNS_HEAVY, metavar="N",
+                   help=f"runs per point of our double Q, at most --runs (default "
+                   f"{DEFAULT_RUNS_HEAVY}: up to 0.5 s a run)")
+    p.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1,
+                   help="worker processes (default: all cores); 1 runs in this process")
+    p.add_argument("--example-run", type=int, default=0, metavar="K",
+                   help="run whose scenario fig. 8 shows (default 0)")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no table")
+    return p
+
+
+# --------------------------------------------------------------------------- cache
+
+
+def code_fingerprint() -> str:
+    """Short hash of the code that determines a run's result (the cache is valid for it).
+
+    The scenario, radio, timing and solver modules, and the parts of planner.experiments
+    that define a run (settings, seeds, variants, evaluation); not the aggregation.
+    """
+    import inspect
+
+    from planner import experiments as ex
+
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.blake2b(digest_size=6)
+    for name in FINGERPRINT_SOURCES:
+        path = root / name
+        files = sorted(path.rglob("*.py")) if path.is_dir() else [path]
+        for f in files:
+            h.update(f.relative_to(root).as_posix().encode())
+            h.update(f.read_bytes())
+    for obj in (ex.Setting, ex.Variant, ex.evaluate_chunk, ex.trace_episodes):
+        h.update(inspect.getsource(obj).encode())
+    h.update(repr((ex.TRACE_POINTS, ex.TRACES, ex.CONVERGENCE_EPISODES_PAPER)).encode())
+    return h.hexdigest()
+
+
+def load_cache(path: Path, fingerprint: str) -> tuple[list[ChunkResult], int, int]:
+    """Chunks recorded by this code version; also (records of other versions, bad lines)."""
+    from planner.experiments import ChunkResult
+
+    chunks: list[ChunkResult] = []
+    stale = bad = 0
+    if not path.exists():
+        return chunks, stale, bad
+    with path.open() as fh:
+        for line in fh:
+            try:
+                d = json.loads(line)
+                if d.get("code") != fingerprint:
+                    stale += 1
+                    continue
+                chunks.append(ChunkResult.from_dict(d))
+            except (ValueError, KeyError, TypeError, AttributeError):
+                bad += 1  # e.g. a line cut short by an interruption
+    return chunks, stale, bad
+
+
+def _append(fh: io.TextIOBase, chunk: ChunkResult, fingerprint: str) -> None:
+    fh.write(json.dumps({"code": fingerprint, **chunk.to_dict()}, separators=(",", ":")))
+    fh.write("\n")
+    fh.flush()
+
+
+# --------------------------------------------------------------------------- running
+
+
+def _cost(task: Task) -> float:
+    """Rough seconds of a task, to start the longest first (load balance)."""
+    v, s = task.variant, task.setting
+    scale = (s.n_users / 20) ** 2
+    per_run = {"random": 1e-4, "exact": 0.5 * 2.0 ** (s.n_users - 20),
+               "double-q": 0.3 * scale}.get(v.algorithm)
+    if per_run is None:
+        per_run = 1.2e-5 * (v.episodes_for(s) or 1000) * s.n_users / 20
+    return per_run * task.n_runs
+
+
+def _worker_init() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
+
+
+def run_tasks(tasks: Sequence[Task], store: ResultStore, cache_path: Path, fingerprint: str,
+              jobs: int, quiet: bool) -> int:
+    """Compute the tasks (in a process pool when jobs > 1); append each to the cache."""
+    from tqdm import tqdm
+
+    tasks = sorted(tasks, key=_cost, reverse=True)
+    total = sum(t.n_runs for t in tasks)
+    if not tasks:
+        return 0
+    cache_path.parent.mkdir(parents=True, exist_ok=True)
+    bar = tqdm(total=total, unit="run", desc="runs", file=sys.stderr, smoothing=0.02,
+               disable=quiet or None, dynamic_ncols=True)
+    done = 0
+    with cache_path.open("a") as fh, bar:
+        def record(chunk: ChunkResult) -> None:
+            nonlocal done
+            _append(fh, chunk, fingerprint)
+            store.add(chunk)
+            done += len(chunk.satisfied)
+            bar.update(len(chunk.satisfied))
+
+        try:
+            _compute(tasks, jobs, record)
+        except KeyboardInterrupt:
+            bar.close()
+            print(f"{done} new runs kept in {cache_path}; run the same command to resume",
+                  file=sys.stderr)
+            raise
+    return done
+
+
+def _compute(tasks: Sequence[Task], jobs: int, record: Callable[[ChunkResult], None]) -> None:
+    """Evaluate the tasks, here or in `jobs` spawned workers, passing each result on."""
+    from planner.experiments import evaluate_chunk
+
+    if jobs == 1:
+        for t in tasks:
+            record(evaluate_chunk(t))
+        return
+    import multiprocessing
+
+    # spawn, not fork: the parent may hold threads (tqdm) and numba state
+    pool = multiprocessing.get_context("spawn").Pool(min(jobs, len(tasks)),
+                                                     initializer=_worker_init)
+    try:
+        for chunk in pool.imap_unordered(evaluate_chunk, tasks, chunksize=1):
+            record(chunk)
+        pool.close()
+    except BaseException:
+        pool.terminate()  # Ctrl-C: drop the running chunks, keep the recorded ones
+        raise
+    finally:
+        pool.join()
+
+# --------------------------------------------------------------------------- writing
+
+
+def _write_csv(path: Path, header: Sequence[str], rows: Iterable[Sequence[Any]]) -> None:
+    with atomic_write(path, "w") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(header)
+        w.writerows(rows)
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.6f}"
+
+
+def _save_png(fig: Any, path: Path) -> None:
+    with atomic_write(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=100)
+
+
+def _write_sweep(num: int, store: ResultStore, budget: RunBudget, out: Path) -> list[Path]:
+    from planner import plots_paper
+    from planner.experiments import FIGURES, sweep_rows
+
+    fig = FIGURES[num]
+    rows = sweep_rows(fig, store, budget)
+    _write_csv(out / f"fig{num}.csv", ("x", "algorithm", "mean", "std", "runs"),
+               ((f"{r.x:g}", r.algorithm, _fmt(r.mean), _fmt(r.std), r.runs) for r in rows))
+    _save_png(plots_paper.sweep_figure(fig, rows), out / f"fig{num}.png")
+    return [out / f"fig{num}.csv", out / f"fig{num}.png"]
+
+
+def _write_convergence(num: int, store: ResultStore, budget: RunBudget,
+                       out: Path) -> list[Path]:
+    from planner import plots_paper
+    from planner.experiments import FIGURES, PAPER_CONVERGENCE, convergence_table
+
+    fig = FIGURES[num]
+    traces = {}
+    for _, s in fig.points:
+        for v in fig.variants:
+            st = store.traces(s, v, budget.for_variant(v))
+            if st is not None:
+                traces[(s.n_users, v.algorithm)] = st
+    table = convergence_table(fig, store, budget)
+    rows = []
+    names = {"qa": "QA", "qb": "QB", "ret": "satisfied"}
+    for (u, alg), st in sorted(traces.items()):
+        for t, tab in names.items():
+            for e, m, sd in zip(st.episodes, st.mean[t], st.std[t], strict=True):
+                rows.append((int(e), u, alg, tab, _fmt(m), _fmt(sd), st.runs))
+    header = ("episode", "n_users", "algorithm", "table", "mean", "std", "runs")
+    if num == 6:  # a single U: no n_users column
+        rows = [(r[0], *r[2:]) for r in rows]
+        header = ("episode", "algorithm", "table", "mean", "std", "runs")
+    paths = [out / f"fig{num}.csv", out / f"fig{num}.png"]
+    _write_csv(paths[0], header, rows)
+    _save_png(plots_paper.convergence_figure(fig, traces, table), paths[1])
+    if num == 7:
+        paths.append(out / "fig7_convergence.csv")
+        _write_csv(paths[-1], ("n_users", "algorithm", "episodes", "paper", "converged_at",
+                               "converged_at_within_1000", "final_qa", "final_qb",
+                               "satisfied_first10pct", "satisfied_last10pct", "runs"),
+                   ((c.n_users, c.algorithm, c.episodes, PAPER_CONVERGENCE.get(c.n_users, ""),
+                     c.converged_at, "" if c.converged_at_1000 is None else c.converged_at_1000,
+                     _fmt(c.final_qa), _fmt(c.final_qb), _fmt(c.return_first10),
+                     _fmt(c.return_last10), c.runs) for c in table))
+    return paths
+
+
+def _write_example(run: int, out: Path) -> list[Path]:
+    from planner import plots_paper
+    from planner.experiments import trajectory_example
+    from planner.timing import timeline
+
+    ex = trajectory_example(run=run)
+    users = ex.scenario.users
+    rows = []
+    for alg, order in ex.orders.items():
+        done = {v.index: v for v in timeline(ex.problem, order)}
+        step = {i: k for k, i in enumerate(order, 1)}
+        for i, u in enumerate(users):
+            v = done.get(i)
+            rows.append((alg, step.get(i, ""), u.id, u.kind, *(f"{c:.3f}" for c in u.enu_m),
+                         f"{u.data_mbit:.3f}", f"{ex.problem.service_s[i]:.3f}",
+                         "" if v is None else f"{v.done_s:.3f}", f"{u.endurance_s:g}",
+                         int(v is not None)))
+    paths = [out / "fig8.csv", out / "fig8.png"]
+    _write_csv(paths[0], ("algorithm", "step", "user", "kind", "x_m", "y_m", "z_m",
+                          "data_mbit", "service_s", "done_s", "deadline_s", "served"), rows)
+    _save_png(plots_paper.trajectory_figure(ex), paths[1])
+    return paths
+
+
+def _summary(figures: Sequence[int], store: ResultStore, budget: RunBudget) -> dict[str, Any]:
+    """Claims vs measured: gains, distance to the optimum, convergence, solve times."""
+    from dataclasses import asdict
+
+    from planner.experiments import (
+        FIGURES,
+        PAPER_GAINS,
+        convergence_table,
+        gains,
+        optimality,
+    )
+
+    out: dict[str, Any] = {"budget": asdict(budget), "gains": [], "optimality": [],
+                           "convergence": [], "solve_time_s": []}
+    for num in figures:
+        fig = FIGURES[num]
+        if fig.kind == "sweep":
+            for g in gains(fig, store, budget):
+                out["gains"].append(asdict(g) | {"paper": PAPER_GAINS.get(num, {}).get(
+                    g.baseline) if g.learner == "double-q-paper" else None})
+            out["optimality"] += [asdict(o) for o in optimality(fig, store, budget)]
+        if num == 7 or (num == 6 and 7 not in figures):
+            out["convergence"] += [asdict(c) for c in convergence_table(fig, store, budget)]
+    seen = set()
+    for num in figures:
+        fig = FIGURES[num]
+        for x, s in fig.points:
+            for v in fig.variants:
+                if (s.key, v.key) in seen:
+                    continue
+                seen.add((s.key, v.key))
+                t = store.elapsed(s, v, budget.for_variant(v))
+                if t.size:
+                    out["solve_time_s"].append({"figure": num, "x": x, "setting": s.key,
+                                                "variant": v.key, "runs": int(t.size),
+                                                "mean": float(t.mean()), "max": float(t.max())})
+    return out
+
+
+def claims_markdown(summary: dict[str, Any]) -> str:
+    """The summary as markdown tables (gains, distance to the optimum, convergence)."""
+    from planner.experiments import LABELS, PAPER_CONVERGENCE
+
+    lines = ["| fig. | double Q | over | paper: up to | ours: up to | at x | paired runs |",
+             "|---|---|---|---|---|---|---|"]
+    for g in summary["gains"]:
+        paper = "" if g["paper"] is None else f"{100 * g['paper']:.1f} %"
+        lines.append(f"| {g['figure']} | {LABELS[g['learner']]} | {LABELS[g['baseline']]} | "
+                     f"{paper} | {100 * g['max_gain']:+.1f} % | {g['at_x']:g} | {g['runs']} |")
+    lines += ["", "| fig. | algorithm | mean / exact, worst point | at x | average over points |"
+              " paired runs | runs above exact |", "|---|---|---|---|---|---|---|"]
+    for o in summary["optimality"]:
+        lines.append(f"| {o['figure']} | {LABELS[o['algorithm']]} | "
+                     f"{100 * o['worst_ratio']:.1f} % | {o['worst_x']:g} | "
+                     f"{100 * o['mean_ratio']:.1f} % | {o['runs']} | {o['exceed']} |")
+    if summary["convergence"]:
+        lines += ["", "| U | algorithm | paper | Q converged at (of horizon) | Q, first 1000 "
+                  "only | final Q^A / Q^B | training satisfied, first / last 10 % | runs |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for c in summary["convergence"]:
+            short = "" if c["converged_at_1000"] is None else str(c["converged_at_1000"])
+            lines.append(f"| {c['n_users']} | {LABELS[c['algorithm']]} | "
+                         f"{PAPER_CONVERGENCE.get(c['n_users'], '')} | {c['converged_at']} "
+                         f"(of {c['episodes']}) | {short} | "
+                         f"{c['final_qa']:.2f} / {c['final_qb']:.2f} | "
+                         f"{c['return_first10']:.2f} / {c['return_last10']:.2f} | "
+                         f"{c['runs']} |")
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------- main
+
+
+def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from planner.experiments import FIGURES, ResultStore, RunBudget, plan_tasks, required
+
+    t0 = time.perf_counter()
+    budget = RunBudget(args.runs, args.runs_exact, args.runs_ours)
+    out: Path = args.output
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        parser.error(f"cannot use {out} as the output directory: {exc.strerror}")
+    fingerprint = code_fingerprint()
+    cache_path = out / CACHE_NAME
+    chunks, stale, bad = load_cache(cache_path, fingerprint)
+    store = ResultStore(chunks)
+    if not args.quiet and (stale or bad):
+        print(f"cache: ignored {stale} records of other code versions and {bad} unreadable "
+              "lines", file=sys.stderr)
+    need = required([n for n in args.figures if FIGURES[n].kind != "trajectory"], budget)
+    tasks = plan_tasks(need, store)
+    cached_runs = sum(need.values()) - sum(t.n_runs for t in tasks)
+    new_runs = run_tasks(tasks, store, cache_path, fingerprint, args.jobs, args.quiet)
+    t_runs = time.perf_counter() - t0
+
+    written: list[Path] = []
+    for num in args.figures:
+        kind = FIGURES[num].kind
+        if kind == "sweep":
+            written += _write_sweep(num, store, budget, out)
+        elif kind == "convergence":
+            written += _write_convergence(num, store, budget, out)
+        else:
+            written += _write_example(args.example_run, out)
+    summary = _summary(args.figures, store, budget)
+    summary |= {"figures": list(args.figures), "jobs": args.jobs, "new_runs": new_runs,
+                "cached_runs": cached_runs, "compute_wall_s": round(t_runs, 3),
+                "total_wall_s": round(time.perf_counter() - t0, 3), "code": fingerprint}
+    with atomic_write(out / "summary.json") as fh:
+        json.dump(summary, fh, indent=1)
+        fh.write("\n")
+    md = claims_markdown(summary)
+    with atomic_write(out / "claims.md") as fh:
+        fh.write(md)
+    written += [out / "summary.json", out / "claims.md"]
+    print(f"computed {new_runs} new runs ({cached_runs} cached) in {t_runs:.1f} s "
+          f"with {args.jobs} job(s)")
+    exceed = sum(o["exceed"] for o in summary["optimality"])
+    if exceed:
+        print(f"warning: {exceed} runs beat the exact optimum: a solver bug", file=sys.stderr)
+    if not args.quiet:
+        print(md, end="")
+        print("wrote " + ", ".join(str(p) for p in written))
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point of reproduce-paper."""
+    parser = _parser()
+    args = parser.parse_args(argv)
+    return run_guarded(lambda: _run(args, parser))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+
+
+__all__ = ["claims_markdown", "code_fingerprint", "load_cache", "main", "run_tasks"]

@@ -1,0 +1,180 @@
+"""Matplotlib renderings of the paper's figures 2-8 from `planner.experiments` results.
+
+Each function returns a `matplotlib.figure.Figure` (Agg canvas, no pyplot state), so the
+caller decides where it goes; nothing here touches disk.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from planner.experiments import (
+    CURVES,
+    LABELS,
+    Convergence,
+    Example,
+    Figure,
+    SweepRow,
+    TraceStats,
+)
+from planner.radio import hover_points
+from planner.timing import timeline
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure as MplFigure
+
+STYLE: dict[str, dict[str, object]] = {
+    "random": {"color": "tab:gray", "marker": "x", "linestyle": ":"},
+    "q-learning-paper": {"color": "tab:orange", "marker": "s", "linestyle": "--"},
+    "double-q-paper": {"color": "tab:blue", "marker": "o", "linestyle": "-"},
+    "double-q": {"color": "tab:green", "marker": "^", "linestyle": "-"},
+    "exact": {"color": "black", "marker": "", "linestyle": "-", "linewidth": 2.5,
+              "alpha": 0.6},
+}
+
+
+def _new(width_in: float = 6.0, height_in: float = 4.2, ncols: int = 1) -> MplFigure:
+    from matplotlib.figure import Figure as MplFigure
+
+    fig = MplFigure(figsize=(width_in, height_in), dpi=100, layout="constrained")
+    fig.subplots(1, ncols, squeeze=False)
+    return fig
+
+
+def sweep_figure(fig_def: Figure, rows: Sequence[SweepRow]) -> MplFigure:
+    """Satisfied users against the figure's x, one line per algorithm, +-1 std error bar."""
+    fig = _new()
+    ax = fig.axes[0]
+    for alg in CURVES:
+        pts = sorted((r for r in rows if r.algorithm == alg), key=lambda r: r.x)
+        if not pts:
+            continue
+        x = np.array([r.x for r in pts])
+        m = np.array([r.mean for r in pts])
+        sem = np.array([r.std / np.sqrt(r.runs) for r in pts])
+        runs = sorted({r.runs for r in pts})
+        label = f"{LABELS[alg]} ({'/'.join(map(str, runs))} runs)"
+        ax.errorbar(x, m, yerr=1.96 * sem, capsize=2, label=label, **STYLE[alg])  # type: ignore[arg-type]
+    ax.set_xlabel(fig_def.x_label)
+    ax.set_ylabel("satisfied users (mean over runs)")
+    ax.set_title(f"Fig. {fig_def.number}: {fig_def.title}", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, title="error bars: 95 % CI of the mean", title_fontsize=7)
+    return fig
+
+
+def convergence_figure(fig_def: Figure, traces: dict[tuple[int, str], TraceStats],
+                       table: Sequence[Convergence]) -> MplFigure:
+    """Top: mean max_a Q^A(s0, a) (solid) and Q^B (dashed) per episode, a dotted line at
+    the convergence episode; bottom: satisfied users in each training episode. One column
+    per algorithm.
+    """
+    from matplotlib.figure import Figure as MplFigure
+
+    algs = sorted({a for _, a in traces}, key=lambda a: CURVES.index(a))
+    ncols = max(1, len(algs))
+    fig = MplFigure(figsize=(5.2 * ncols, 7.0), dpi=100, layout="constrained")
+    axes = fig.subplots(2, ncols, squeeze=False, sharex="col")
+    users = sorted({u for u, _ in traces})
+    single = len(users) == 1
+    palette = ["tab:purple", "tab:blue", "tab:green", "tab:red", "tab:brown", "tab:olive"]
+    colours = dict(zip(users, palette, strict=False))
+    conv = {(c.n_users, c.algorithm): c for c in table}
+    for col, alg in enumerate(algs):
+        top, bottom = axes[0][col], axes[1][col]
+        for u in users:
+            st = traces.get((u, alg))
+            if st is None:
+                continue
+            c = conv.get((u, alg))
+            ca, cb = ("tab:blue", "tab:red") if single else (colours[u], colours[u])
+            tag = "" if single else f"U = {u}, "
+            top.plot(st.episodes, st.mean["qa"], color=ca, label=f"{tag}$Q^A$")
+            top.plot(st.episodes, st.mean["qb"], color=cb, linestyle="--", label=f"{tag}$Q^B$")
+            bottom.plot(st.episodes, st.mean["ret"], color=colours[u] if not single
+                        else "tab:green", label=f"U = {u}")
+            if single:
+                lo, hi = st.mean["qa"] - st.std["qa"], st.mean["qa"] + st.std["qa"]
+                top.fill_between(st.episodes, lo, hi, color="tab:blue", alpha=0.12,
+                                 linewidth=0, label="$Q^A$ +- 1 std over runs")
+            if c is not None:
+                top.axvline(c.converged_at, color=ca if not single else "gray",
+                            linestyle=":", linewidth=1)
+        runs = sorted({traces[k].runs for k in traces if k[1] == alg})
+        top.set_title(f"{LABELS[alg]} ({'/'.join(map(str, runs))} runs)", fontsize=9)
+        top.set_ylabel(r"mean of $\max_a Q(s_0, a)$")
+        bottom.set_ylabel("satisfied users in the training episode")
+        bottom.set_xlabel("episode (iteration)")
+        for ax in (top, bottom):
+            ax.grid(alpha=0.3)
+        top.legend(fontsize=7, ncol=1 if single else 2)
+        bottom.legend(fontsize=7, ncol=2)
+    fig.suptitle(f"Fig. {fig_def.number}: {fig_def.title}  (dotted: Q converged, within "
+                 "1 % of its final value)", fontsize=10)
+    return fig
+
+
+def trajectory_figure(example: Example) -> MplFigure:
+    """Top view of the example: users by kind, served or not, the path as arrows.
+
+    Arrows join the hover points the UAV serves from (above a ground user; beside an
+    aerial user flying near the service altitude), numbered in service order.
+    """
+    algs = list(example.orders)
+    fig = _new(4.6 * len(algs), 4.8, len(algs))
+    sc = example.scenario
+    xy = sc.positions_enu_m()[:, :2]
+    hover = hover_points(sc)[:, :2]  # where the UAV serves from (offset near altitude H)
+    aerial = np.array([u.kind == "aerial" for u in sc.users])
+    start = np.asarray(sc.uav.start_enu_m[:2], float)
+    r = 200.0
+    for ax, alg in zip(fig.axes, algs, strict=True):
+        order = example.orders[alg]
+        served = np.zeros(len(sc.users), bool)
+        served[list(order)] = True
+        ax.add_patch(_circle(start, r))
+        for kind, mask, marker in (("ground", ~aerial, "o"), ("aerial", aerial, "^")):
+            for ok, face in ((True, None), (False, "none")):
+                sel = mask & (served == ok)
+                if sel.any():
+                    ax.scatter(xy[sel, 0], xy[sel, 1], marker=marker, s=45,
+                               facecolors=face or ("tab:green" if kind == "ground"
+                                                   else "tab:purple"),
+                               edgecolors="tab:green" if kind == "ground" else "tab:purple",
+                               label=f"{kind}, {'served' if ok else 'not served'}")
+        path = np.vstack([start, hover[list(order)]]) if order else start[None, :]
+        for k in range(len(path) - 1):
+            ax.annotate("", xy=tuple(path[k + 1]), xytext=tuple(path[k]),
+                        arrowprops={"arrowstyle": "->", "color": "tab:blue", "lw": 1.2})
+        for k, i in enumerate(order, 1):
+            ax.text(hover[i, 0] + 5, hover[i, 1] + 5, str(k), fontsize=7, color="tab:blue")
+        ax.plot(*start, marker="*", color="black", markersize=12, linestyle="none",
+                label="start")
+        visits = timeline(example.problem, order)
+        n_aer = int(aerial[list(order)].sum()) if order else 0
+        end = visits[-1].done_s if visits else 0.0
+        ax.set_title(f"{LABELS.get(alg, alg)}: {len(order)} served "
+                     f"({n_aer} aerial), done at {end:.1f} s", fontsize=9)
+        ax.set_aspect("equal")
+        ax.set_xlim(-1.1 * r, 1.1 * r)
+        ax.set_ylim(-1.1 * r, 1.1 * r)
+        ax.set_xlabel("east (m)")
+        ax.set_ylabel("north (m)")
+        ax.grid(alpha=0.3)
+    fig.axes[0].legend(fontsize=7, loc="lower left")
+    s = example.setting
+    fig.suptitle(f"Fig. 8: example trajectory (U = {s.n_users}, T = {s.endurance_s:g} s, "
+                 f"{s.n_aerial} aerial, run {example.run})", fontsize=10)
+    return fig
+
+
+def _circle(centre: np.ndarray, radius_m: float) -> object:
+    from matplotlib.patches import Circle
+
+    return Circle(tuple(centre), radius_m, fill=False, linestyle=":", color="gray")
+
+
+__all__ = ["convergence_figure", "sweep_figure", "trajectory_figure"]

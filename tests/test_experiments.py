@@ -1,0 +1,184 @@
+"""planner.experiments and the reproduce-paper CLI: smoke run, pairing, resume, bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from planner.cli.reproduce import CACHE_NAME, main
+from planner.experiments import (
+    CURVES,
+    FIGURES,
+    ChunkResult,
+    ResultStore,
+    RunBudget,
+    Setting,
+    Task,
+    Variant,
+    base_setting,
+    convergence_episode,
+    evaluate_chunk,
+    plan_tasks,
+    required,
+    trace_episodes,
+)
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """One CLI run of figures 3 and 8 at 3 runs per point (shared by several tests)."""
+    out = tmp_path_factory.mktemp("smoke")
+    code = main(["--runs", "3", "--figures", "3,8", "-o", str(out), "--jobs", "2", "-q"])
+    assert code == 0
+    return out, (out / "fig3.csv").read_text()
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open() as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_smoke_run_writes_csv_and_pngs(smoke: tuple[Path, str]) -> None:
+    out, _ = smoke
+    rows = _rows(out / "fig3.csv")
+    assert list(rows[0]) == ["x", "algorithm", "mean", "std", "runs"]
+    xs = [x for x, _ in FIGURES[3].points]
+    assert [(float(r["x"]), r["algorithm"]) for r in rows] == [
+        (x, a) for x in xs for a in CURVES]
+    assert all(r["runs"] == "3" for r in rows)
+    for name in ("fig3.png", "fig8.png"):
+        assert (out / name).read_bytes()[:8] == PNG_MAGIC
+    fig8 = _rows(out / "fig8.csv")
+    assert {r["algorithm"] for r in fig8} == {"double-q-paper", "double-q", "exact"}
+    assert all(len([r for r in fig8 if r["algorithm"] == a]) == 20 for a in ("exact",))
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["new_runs"] == 4 * 5 * 3
+
+
+def test_exact_is_at_least_every_algorithm_paired(smoke: tuple[Path, str]) -> None:
+    out, _ = smoke
+    lines = [json.loads(s) for s in (out / CACHE_NAME).read_text().splitlines()]
+    store = ResultStore(ChunkResult.from_dict(d) for d in lines)
+    for _, setting in FIGURES[3].points:
+        exact = store.satisfied(setting, Variant("exact"), 3)
+        assert exact.size == 3
+        for alg in CURVES:
+            other = store.satisfied(setting, Variant(alg), 3)
+            assert np.all(other <= exact), (setting.key, alg)
+    summary = json.loads((out / "summary.json").read_text())
+    assert all(o["exceed"] == 0 for o in summary["optimality"])
+
+
+def test_resume_computes_nothing_new_and_same_csv(smoke: tuple[Path, str],
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    out, first_csv = smoke
+    capsys.readouterr()
+    assert main(["--runs", "3", "--figures", "3,8", "-o", str(out), "--jobs", "1", "-q"]) == 0
+    assert "computed 0 new runs" in capsys.readouterr().out
+    assert (out / "fig3.csv").read_text() == first_csv
+
+
+def test_interrupted_cache_line_is_ignored(tmp_path: Path) -> None:
+    # a chunk cut short by an interruption is recomputed, the good one is reused
+    args = ["--runs", "2", "--figures", "3", "-o", str(tmp_path), "--jobs", "1", "-q"]
+    assert main(args) == 0
+    cache = tmp_path / CACHE_NAME
+    lines = cache.read_text().splitlines()
+    first_csv = (tmp_path / "fig3.csv").read_text()
+    cache.write_text("\n".join(lines[:-1]) + "\n" + lines[-1][: len(lines[-1]) // 2])
+    assert main(args) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["new_runs"] == 2
+    assert (tmp_path / "fig3.csv").read_text() == first_csv
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--figures", "9"], "unknown figure 9"),
+    (["--figures", "two"], "not a figure number"),
+    (["--runs", "0"], "must be >= 1"),
+    (["--jobs", "x"], "not an integer"),
+])
+def test_bad_arguments_exit_2_with_a_message(argv: list[str], message: str, tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "-o", str(tmp_path)])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert "Traceback" not in err
+
+
+def test_output_that_is_a_file_exits_2(tmp_path: Path,
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    target = tmp_path / "taken"
+    target.write_text("")
+    with pytest.raises(SystemExit) as exc:
+        main(["--figures", "8", "-o", str(target)])
+    assert exc.value.code == 2
+    assert "output directory" in capsys.readouterr().err
+
+
+def test_seed_depends_on_setting_and_run_only() -> None:
+    s = base_setting(20, endurance_s=30.0)
+    assert s.seed(7) == Setting(20, 30.0, 10, 50.0).seed(7)
+    assert len({s.seed(k) for k in range(100)}) == 100
+    assert s.seed(0) != base_setting(20).seed(0)
+    # the same scenario for every algorithm at a point (paired), and repeatable
+    a, b = s.problem(3), s.problem(3)
+    assert np.array_equal(a.service_s, b.service_s)
+    assert np.array_equal(a.travel_s, b.travel_s)
+
+
+def test_shared_point_is_computed_once_across_figures() -> None:
+    need = required([2, 3, 4, 5], RunBudget(10, runs_exact=4))
+    base = base_setting(20)
+    assert need[(base, Variant("exact"))] == 4
+    assert need[(base, Variant("random"))] == 10
+    # 10 + 3 + 4 + 5 distinct points, five solvers each
+    assert len(need) == 22 * 5
+
+
+def test_traced_runs_serve_the_plain_variant() -> None:
+    need = required([3, 7], RunBudget(5))
+    assert (base_setting(10), Variant("double-q")) not in need
+    assert need[(base_setting(10), Variant("double-q", traces=True))] == 5
+
+
+def test_chunk_evaluation_is_deterministic_and_round_trips() -> None:
+    task = Task(base_setting(5), Variant("double-q-paper", 200, traces=True), 0, 3)
+    a, b = evaluate_chunk(task), evaluate_chunk(task)
+    assert a.satisfied == b.satisfied
+    assert a.trace_sums == b.trace_sums
+    again = ChunkResult.from_dict(json.loads(json.dumps(a.to_dict())))
+    assert again.satisfied == a.satisfied
+    assert again.trace_sums == a.trace_sums
+    store = ResultStore([again])
+    assert plan_tasks({(task.setting, task.variant): 3}, store) == []
+    st = store.traces(task.setting, task.variant, 3)
+    assert st is not None
+    assert st.runs == 3
+    assert st.episodes[-1] == 200
+
+
+def test_trace_sampling_keeps_the_last_episode() -> None:
+    assert list(trace_episodes(5)) == [1, 2, 3, 4, 5]
+    eps = trace_episodes(3000)
+    assert eps[0] == 6
+    assert eps[-1] == 3000
+    assert len(eps) <= 501
+    assert list(trace_episodes(1001))[-2:] == [999, 1001]  # stride 3, then the last
+
+
+def test_convergence_episode_definition() -> None:
+    eps = np.arange(1, 11)
+    # within 1 % of the final value (10.0) from episode 6 on
+    trace = np.array([0, 2, 4, 6, 9.8, 9.95, 10.05, 9.92, 10.0, 10.0])
+    assert convergence_episode(eps, trace) == 6
+    assert convergence_episode(eps, np.full(10, 3.0)) == 1
+    assert convergence_episode(eps, np.arange(10.0)) == 10  # still rising: the last one
