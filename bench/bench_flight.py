@@ -6,7 +6,9 @@ by quad_x at 200 Hz; prints simulated time, wall time and the speed-up factor (t
 at least 50x on the 2-core reference machine). Then missions/example.yaml, planned and
 flown in still air: per leg the flown / planned duration (`LegCheck.ratio`) and the
 largest |ratio - 1| (target: within 5 % when the plan is inside the envelope), for
-this mission and for the example.
+this mission and for the example. Last, the example in steady wind (`WINDS`): verdict,
+largest |ratio - 1|, tracking error, tilt and the wind the controller learnt (it is
+never told the wind).
 
     PYTHONPATH=. python bench/bench_flight.py [--repeat N] [--profile] [--airframe NAME]
 """
@@ -19,11 +21,14 @@ import pstats
 import time
 from pathlib import Path
 
+import numpy as np
+
 from planner.flight import FlightCheck, check_flight, fly
 from planner.motion import Stop, Trajectory, build_trajectory, get_profile
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "missions" / "example.yaml"
 RATIO_TARGET = 0.05
+WINDS = [(5.0, 0.0, 0.0), (0.0, -8.0, 0.0)]  # E, N, U m/s: the example's headwind legs
 
 STOPS = [
     (150.0, 80.0),
@@ -119,9 +124,29 @@ def main() -> int:
           f"in {ex_wall:.3f} s ({ex_log.duration_s / ex_wall:.0f}x real time); check "
           f"{'pass' if ex_check.passed else 'FAIL'}")
     ex_worst = print_ratios("missions/example.yaml", ex_check)
+
+    print("\nmissions/example.yaml in steady wind:")
+    wind_worst = 0.0
+    for wind in WINDS:
+        w_log = fly(example, args.airframe, wind_enu_m_s=wind)
+        w_check = check_flight(example, w_log)
+        ratios = [abs(lc.ratio - 1.0) for lc in w_check.legs if lc.ratio is not None]
+        w_worst = max(ratios) if len(ratios) == len(w_check.legs) else float("inf")
+        wind_worst = max(wind_worst, w_worst)
+        # the last estimate in flight (idle on the ground resets it)
+        est = w_log.wind_estimate_m_s
+        flying = np.flatnonzero(np.any(est != 0.0, axis=1)) if est is not None else []
+        learnt = est[flying[-1]] if est is not None and len(flying) else None
+        print(f"  wind {wind[0]:g},{wind[1]:g} m/s: {'pass' if w_check.passed else 'FAIL'}; "
+              f"max |ratio - 1| {100 * w_worst:.2f} %; tracking max "
+              f"{w_check.tracking_error_max_m:.2f} m; tilt max {w_check.max_tilt_deg:.1f} deg"
+              + ("" if learnt is None else f"; learnt wind {learnt[0]:.2f},{learnt[1]:.2f} m/s"
+                 " (at touchdown)"))
+        for reason in w_check.reasons:
+            print(f"    - {reason}")
     print(f"\nsummary: speed-up {sim_s / best:.0f}x (target >= 50x); max |ratio - 1| "
-          f"{100 * worst:.2f} % (benchmark), {100 * ex_worst:.2f} % (example); target "
-          f"{100 * RATIO_TARGET:g} %")
+          f"{100 * worst:.2f} % (benchmark), {100 * ex_worst:.2f} % (example), "
+          f"{100 * wind_worst:.2f} % (example in wind); target {100 * RATIO_TARGET:g} %")
     if args.profile:
         prof = cProfile.Profile()
         prof.enable()

@@ -75,14 +75,18 @@ class FigurePng:
 
 
 def fmt(value: float | int | None, kind: str) -> str:
-    """A number as the report shows it: `DECIMALS[kind]` decimals, an en dash for None."""
+    """A number as the report shows it: `DECIMALS[kind]` decimals, an en dash for None.
+
+    A value that rounds to zero shows as 0, never -0 (a lag of -2 ms is "0.00").
+    """
     if value is None:
         return "\u2013"
-    return f"{float(value):.{DECIMALS[kind]}f}"
+    return f"{round(float(value), DECIMALS[kind]) + 0.0:.{DECIMALS[kind]}f}"
 
 
 def _r(value: float | None, kind: str) -> float | None:
-    return None if value is None else round(float(value), DECIMALS[kind])
+    # + 0.0 turns -0.0 into 0.0, so the JSON never says -0.0 either
+    return None if value is None else round(float(value), DECIMALS[kind]) + 0.0
 
 
 def json_path_for(html_path: str | Path) -> Path:
@@ -372,6 +376,10 @@ def report_data(
             "leg_time_slack_s": lim.leg_time_slack_s,
             "arrival_radius_m": lim.arrival_radius_m,
             "arrival_speed_m_s": lim.arrival_speed_m_s,
+            # the hover circle in force: FlightLimits' None means the arrival radius
+            "hover_radius_m": lim.hover_radius_m
+            if lim.hover_radius_m is not None
+            else lim.arrival_radius_m,
         },
         "envelope": {
             "airframe": env.airframe,
@@ -638,9 +646,17 @@ def _html_users(data: Mapping[str, Any]) -> str:
     return ("<section><h2>Users</h2><p class=\"sub\">Flown arrival: the first time within "
             f"{lim['arrival_radius_m']:g} m of the hover point and below "
             f"{lim['arrival_speed_m_s']:g} m/s (at the point and at rest); the planned "
-            "arrival comes after the waypoint overhead. Flown done = flown arrival + service "
-            "time; satisfied when done by the endurance time.</p><table>"
+            "arrival comes after the waypoint overhead. From its arrival to the hover's "
+            f"planned end the vehicle must stay within {_hover_radius(lim):g} m of the point. "
+            "Flown done = flown arrival + service time; satisfied when done by the endurance "
+            "time.</p><table>"
             + head + "".join(rows) + "</table></section>")
+
+
+def _hover_radius(lim: Mapping[str, Any]) -> float:
+    """The hover circle (m); reports written before it was in the JSON used the arrival
+    radius."""
+    return float(lim.get("hover_radius_m", lim["arrival_radius_m"]))
 
 
 def _html_legs(data: Mapping[str, Any]) -> str:
@@ -709,12 +725,20 @@ def _html_details(data: Mapping[str, Any]) -> str:
                           f"climb {p['climb_speed_m_s']:g} m/s, descent "
                           f"{p['descent_speed_m_s']:g} m/s, vertical "
                           f"{p['vertical_accel_m_s2']:g} m/s^2"),
+        ("arrival test", _arrival_text(data["limits"])),
         ("mission end", _e(data["end"])),
         ("solver", _e(data["algorithm"] or "\u2013")),
         ("scenario", _e(data["scenario"])),
     ]
     body = "".join(f"<tr><th>{_e(k)}</th><td>{v}</td></tr>" for k, v in rows)
     return f"<section><h2>Airframe, envelope and profile</h2><table>{body}</table></section>"
+
+
+def _arrival_text(lim: Mapping[str, Any]) -> str:
+    return (f"within {lim['arrival_radius_m']:g} m and below {lim['arrival_speed_m_s']:g} m/s;"
+            f" hover circle {_hover_radius(lim):g} m; a leg is late beyond "
+            f"{100 * lim['leg_time_tolerance']:g} % and {lim['leg_time_slack_s']:g} s; "
+            f"tracking error up to {lim['max_tracking_error_m']:g} m")
 
 
 def render_html(data: Mapping[str, Any]) -> str:

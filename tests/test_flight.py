@@ -5,6 +5,7 @@ Real JSBSim throughout (no mocks); trajectories come from planner.motion (ruckig
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 from dataclasses import dataclass
@@ -17,6 +18,7 @@ from hypothesis import strategies as st
 
 from planner.errors import FlightCheckError
 from planner.flight import (
+    CascadeController,
     FlightCheck,
     FlightLimits,
     Gains,
@@ -136,7 +138,9 @@ def test_mixer_round_trip_and_saturation(quad):
 
 
 @pytest.mark.parametrize(
-    ("field", "value"), [("att_p", -1.0), ("rate_p", math.nan), ("thrust_share", 1.5)]
+    ("field", "value"),
+    [("att_p", -1.0), ("rate_p", math.nan), ("thrust_share", 1.5), ("wind_tau_s", 0.0),
+     ("wind_slope_floor_m_s", 0.0), ("ground_tilt_deg", 95.0), ("disturbance_tau_s", -0.1)],
 )
 def test_gains_reject_bad_values(field, value):
     with pytest.raises(ValueError, match=field):
@@ -214,7 +218,8 @@ def test_arrival_is_at_the_point_and_at_rest(leg_200m):
     hover = check.hovers[0]
     assert hover.flown_start_s == pytest.approx(cruise.flown_end_s)
     assert hover.max_drift_m is not None and hover.max_drift_m <= lim.arrival_radius_m
-    # after the 5 m/s^3 stop the vehicle sways back ~0.25 m: a 0.1 m hover circle fails
+    # after the 5 m/s^3 stop the largest distance in the hover is 0.12 m (it swayed back
+    # 0.25 m before the disturbance observer): a 0.1 m hover circle fails
     tight = check_flight(traj, log, FlightLimits(hover_radius_m=0.1))
     assert [r for r in tight.reasons if r.startswith("hover a drifted")] == [
         f"hover a drifted {hover.max_drift_m:.3f} m from its point during the hover "
@@ -334,6 +339,12 @@ def test_wall_of_wind_leg_never_arrives():
     assert "leg cruise start->a never arrived at its end point (within 0.3 m, below 0.25 m/s)" \
         in check.reasons
     assert not check.passed
+    # the reason says why: it flew at the tilt limit, the plan is beyond the envelope
+    tracking = next(r for r in check.reasons if r.startswith("tracking error reached"))
+    assert "the tilt was at the airframe's 35 deg limit for" in tracking
+    # and it did not touch down while still moving over the ground (it would tip over)
+    assert check.max_tilt_deg < 36.0
+    assert np.isfinite(check.tracking_error_max_m)
     _assert_timed_consistently(check)
 
 
@@ -384,6 +395,103 @@ def test_steady_wind_reaches_jsbsim():
     assert np.abs(log.pos_enu_m[settled, :2]).max() < 0.5  # and holds the point
 
 
+# --- wind: the controller learns it (it is never told) --------------------------------
+
+
+def _along_track_overshoot_m(traj, log, leg) -> float:
+    """How far past its end point (along the leg) the vehicle went around the stop (m)."""
+    p0, _, _ = traj.state_at(leg.start_s)
+    d = np.asarray(leg.end_enu_m) - np.asarray(p0)
+    d /= np.linalg.norm(d)
+    sel = (log.t_s >= leg.end_s - 3.0) & (log.t_s <= leg.end_s + 5.0)
+    return float(((log.pos_enu_m[sel] - leg.end_enu_m) @ d).max())
+
+
+@pytest.mark.parametrize(
+    "wind", [(-5.0, 0.0, 0.0), (0.0, 5.0, 0.0)], ids=["headwind", "crosswind"]
+)
+def test_leg_in_5_m_s_wind_arrives_on_time(leg_200m, wind):
+    """The 200 m leg in a 5 m/s headwind (15 m/s of air at cruise) or crosswind.
+
+    Before the disturbance observer, the drag feed-forward assumed still air: the
+    example's headwind leg overshot its stop by 0.45 m and came back 3.7 s late (+21 %).
+    """
+    traj, _ = leg_200m
+    log = fly(traj, wind_enu_m_s=wind)
+    check = check_flight(traj, log)
+    assert check.passed, check.reasons
+    cruise = check.legs[1]
+    assert cruise.status == "ok"
+    # measured: 0.14 % short in both winds, as in still air
+    assert cruise.flown_s == pytest.approx(cruise.planned_s, rel=0.05)
+    assert abs(cruise.lag_s) < 0.1
+    # a well-damped stop: no overshoot beyond the arrival radius (measured: < 1 cm)
+    assert _along_track_overshoot_m(traj, log, traj.legs[1]) < FlightLimits().arrival_radius_m
+    assert check.hovers[0].max_drift_m <= FlightLimits().arrival_radius_m
+    # what the observer learnt, at the end of the hover (measured: within 0.05 m/s)
+    hover = traj.hovers[0]
+    k = int(np.searchsorted(log.t_s, hover.end_s))
+    np.testing.assert_allclose(log.wind_estimate_m_s[k], wind[:2], atol=0.25)
+
+
+def test_hover_in_8_m_s_wind_holds_its_point():
+    """8 m/s from the west: it leans 7.4 deg into the wind and stays on the point."""
+    traj = build_trajectory((0, 0, 0), [Stop("h", (0.0, 0.0, 20.0), 20.0)], 20.0,
+                            get_profile("arducopter"), "land")
+    log = fly(traj, wind_enu_m_s=(8.0, 0.0, 0.0))
+    hover = traj.hovers[0]
+    settled = (log.t_s >= hover.start_s + 3.0) & (log.t_s <= hover.end_s)
+    assert settled.sum() > 300
+    # measured: within 1 mm once settled (the observer has learnt 8.06 m/s)
+    assert np.abs(log.pos_enu_m[settled, :2]).max() < 0.5
+    assert np.abs(log.pos_enu_m[settled, 2] - 20.0).max() < 0.5
+    # drag 1/2 rho CdA v^2 = 0.5 x 1.225 x 0.065 x 64 = 2.55 N: atan(2.55 / 19.61) = 7.4 deg
+    tilt = math.degrees(math.atan(0.5 * 1.225 * 0.065 * 64.0 / (2.0 * 9.80665)))
+    assert np.mean(log.tilt_deg[settled]) == pytest.approx(tilt, abs=0.5)
+    assert log.wind_estimate_m_s[settled, 0].mean() == pytest.approx(8.0, abs=0.3)
+    check = check_flight(traj, log)
+    assert check.passed, check.reasons
+    assert log.pos_enu_m[-1, 2] == pytest.approx(0.0, abs=0.05)  # landed on the point
+    assert np.linalg.norm(log.pos_enu_m[-1, :2]) < FlightLimits().arrival_radius_m
+
+
+def test_example_in_5_m_s_wind_flies_every_leg_on_time():
+    """missions/example.yaml with --wind 5,0: it failed (survey-1 -> survey-2 +21 %)."""
+    traj = plan(load_scenario(REPO / "missions" / "example.yaml")).trajectory
+    check = check_flight(traj, fly(traj, wind_enu_m_s=(5.0, 0.0, 0.0)))
+    assert check.passed, check.reasons
+    for lc in check.legs:
+        assert lc.status == "ok"
+        assert lc.ratio == pytest.approx(1.0, abs=0.05), lc
+    assert check.tracking_error_max_m < 0.5
+    _assert_timed_consistently(check)
+
+
+def test_observer_learns_nothing_on_the_ground(quad):
+    """The gear's reaction is no disturbance: on the ground the estimates stay at zero."""
+    ctrl = CascadeController(quad, dt_s=0.005)
+    for k in range(200):  # a velocity that thrust and gravity cannot explain
+        vel = (0.01 * k, 0.0, 0.0)
+        ctrl.update((0.0, 0.0, 0.0), vel, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                    (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), near_ground=True)
+    assert ctrl.wind_m_s == [0.0, 0.0] and ctrl.residual_m_s2 == [0.0, 0.0, 0.0]
+    ctrl.update((0.0, 0.0, 1.0), (2.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    assert ctrl.residual_m_s2[0] > 0.0 and ctrl.wind_m_s[0] > 0.0  # in the air it does
+
+
+def test_diverged_simulation_fails_with_a_reason(leg_200m):
+    """A crash can take JSBSim to NaN; the check judges what came before and says so."""
+    traj, log = leg_200m
+    n = len(log.t_s) // 2
+    pos = log.pos_enu_m.copy()
+    pos[n:] = np.nan
+    check = check_flight(traj, dataclasses.replace(log, pos_enu_m=pos))
+    assert not check.passed
+    assert f"the simulation diverged at t={log.t_s[n]:.1f} s" in " ".join(check.reasons)
+    assert math.isfinite(check.tracking_error_max_m) and check.tracking_error_max_m < 1.0
+
+
 @pytest.mark.parametrize(
     ("kwargs", "error"),
     [
@@ -408,12 +516,14 @@ def test_mission_in_wind_and_turbulence_is_deterministic():
     traj = build_trajectory((0, 0, 0), stops, 20.0, profile, "rtl")
     turb = Turbulence(wind_20ft_m_s=7.5, severity=3, seed=7)
     log = fly(traj, wind_enu_m_s=(4.0, -3.0, 0.0), turbulence=turb)
-    # in 5 m/s of wind with turbulence the stops sway by up to ~0.45 m (the drag
-    # feed-forward assumes still air), more than the default arrival radius of 0.3 m
-    # meant for timing; a 0.5 m circle below 0.3 m/s is what this flight holds
-    check = check_flight(traj, log, FlightLimits(arrival_radius_m=0.5, arrival_speed_m_s=0.3))
+    # This test used a 0.5 m / 0.3 m/s arrival test: the old controller fed forward the
+    # drag of still air and swayed ~0.45 m at its stops in wind. With the disturbance
+    # observer the default test (0.3 m, 0.25 m/s) holds, and the legs keep their times.
+    check = check_flight(traj, log)
     assert check.passed, check.reasons
-    assert check.tracking_error_max_m < 2.0
+    assert check.tracking_error_max_m < 1.0
+    for lc in check.legs:
+        assert lc.ratio == pytest.approx(1.0, abs=0.05), lc
     again = fly(traj, wind_enu_m_s=(4.0, -3.0, 0.0), turbulence=turb)
     np.testing.assert_array_equal(log.pos_enu_m, again.pos_enu_m)
     other = fly(traj, wind_enu_m_s=(4.0, -3.0, 0.0), turbulence=Turbulence(7.5, 3, seed=8))

@@ -8,6 +8,7 @@ ArduCopter profile) through the command line, and for a failing one (the paper's
 from __future__ import annotations
 
 import base64
+import copy
 import json
 import re
 from html.parser import HTMLParser
@@ -155,6 +156,7 @@ def test_report_json_contents(report: tuple[Path, str, dict[str, Any]]) -> None:
     assert [lg["status"] for lg in data["legs"]] == ["ok"] * len(data["legs"])
     assert data["limits"]["arrival_radius_m"] == 0.3
     assert data["limits"]["arrival_speed_m_s"] == 0.25
+    assert data["limits"]["hover_radius_m"] == 0.3  # FlightLimits' None: the arrival radius
     # 'late' cannot be served in time (12 s): the plan leaves it out
     users = {u["id"]: u for u in data["users"]}
     assert users["late"]["served"] is False and users["late"]["planned_done_s"] is None
@@ -174,12 +176,19 @@ def test_html_is_self_contained(report: tuple[Path, str, dict[str, Any]]) -> Non
     assert '<div class="verdict pass" data-key="verdict">PASS</div>' in page
     assert "not served" in page
     assert "Arrival: within 0.3 m of the leg's end point and below 0.25 m/s" in page
+    assert "the vehicle must stay within 0.3 m of the point" in page
+    assert "<th>arrival test</th><td>within 0.3 m and below 0.25 m/s; hover circle 0.3 m" in page
 
 
 def test_html_is_rendered_from_the_json_alone(report: tuple[Path, str, dict[str, Any]]) -> None:
     path, page, data = report
     assert render_html(data) == page
     assert render_json(data) == json_path_for(path).read_text()
+    # a report written before limits.hover_radius_m existed still renders (the arrival
+    # radius was the hover circle then)
+    old = copy.deepcopy(data)
+    del old["limits"]["hover_radius_m"]
+    assert render_html(old) == page
 
 
 def test_failed_report_and_write(tmp_path: Path) -> None:
@@ -206,4 +215,5 @@ def test_formatting() -> None:
     assert fmt(None, "time") == "\u2013"
     assert fmt(24.1, "time") == "24.10"
     assert fmt(19.46, "angle") == "19.5"
+    assert fmt(-0.002, "time") == "0.00" and fmt(-0.02, "time") == "-0.02"
     assert json_path_for("a/b/report.html") == Path("a/b/report.json")

@@ -388,10 +388,31 @@ def test_cli_wind_and_turbulence(tmp_path: Path, small_yaml: Path) -> None:
     assert any("flown in wind" in n for n in data["notes"])
 
 
+def test_cli_arrival_limits(tmp_path: Path, small_yaml: Path) -> None:
+    """--arrival-radius, --arrival-speed and --hover-radius reach FlightLimits and the
+    report; a hover circle of 1 cm is more than any vehicle holds, and says so."""
+    out = tmp_path / "report.html"
+    rc = main([str(small_yaml), "-o", str(out), "-q", "--arrival-radius", "0.5",
+               "--arrival-speed", "0.3", "--hover-radius", "0.01"])
+    data = _report(out)
+    assert rc == 1 and data["verdict"] == "fail"
+    assert data["limits"]["arrival_radius_m"] == 0.5
+    assert data["limits"]["arrival_speed_m_s"] == 0.3
+    assert data["limits"]["hover_radius_m"] == 0.01
+    drifts = [r for r in data["reasons"] if " drifted " in r]
+    assert drifts and all(r.endswith("during the hover (limit 0.01 m)") for r in drifts)
+    page = out.read_text(encoding="utf-8")
+    assert "within 0.5 m of the leg's end point and below 0.3 m/s" in page
+    assert "the vehicle must stay within 0.01 m of the point" in page
+
+
 @pytest.mark.parametrize(
     "args",
     [
         ["--wind", "3,x"],
+        ["--arrival-radius", "0"],
+        ["--arrival-speed", "x"],
+        ["--hover-radius", "-1"],
         ["--wind", "1,2,3,4"],
         ["--turbulence", "gale"],
         ["--airframe", "nope"],
@@ -419,3 +440,5 @@ def test_cli_help_is_light() -> None:
     res = subprocess.run([sys.executable, "-m", "planner.cli.validate", "--help"],
                          capture_output=True, text=True, cwd=REPO, check=True)
     assert "validate-mission" in res.stdout and "--within-envelope" in res.stdout
+    for flag in ("--arrival-radius M", "--arrival-speed M/S", "--hover-radius M"):
+        assert flag in res.stdout

@@ -31,6 +31,7 @@ examples:
   validate-mission missions/example.yaml -o report.html
   validate-mission mission.plan -o report.html --wind 4,0 --turbulence light --seed 7
   validate-mission users.yaml -o report.html --within-envelope
+  validate-mission users.yaml -o report.html --turbulence severe --arrival-radius 0.5
 
 exit codes: 0 the mission passes, 1 it fails (the report says why), 2 bad input (the
 message names the file and the field; nothing is written).
@@ -91,6 +92,16 @@ def _parser() -> argparse.ArgumentParser:
                    help="longest a motor may stay saturated at a stretch (default 0.5 s)")
     g.add_argument("--max-tilt-deg", type=_positive, metavar="DEG",
                    help="tilt limit (default: the airframe's, 35 deg for quad_x)")
+    g.add_argument("--arrival-radius", type=_positive, metavar="M",
+                   help="arrival test: a leg has arrived when the vehicle is within this "
+                   "distance of its end point (3D) and slower than --arrival-speed "
+                   "(default 0.3 m)")
+    g.add_argument("--arrival-speed", type=_positive, metavar="M/S",
+                   help="arrival test: the speed below which the vehicle is at rest "
+                   "(default 0.25 m/s)")
+    g.add_argument("--hover-radius", type=_positive, metavar="M",
+                   help="after arriving, the vehicle must stay within this distance of a "
+                   "hover point until the hover's planned end (default: the arrival radius)")
     g.add_argument("--within-envelope", action="store_true",
                    help="cap c_U and the accelerations at the airframe's envelope, re-plan "
                    "(a users.yaml) or re-time (a mission.plan), then fly")
@@ -174,7 +185,15 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         parser.error(f"--airframe {args.airframe!r}: known airframes: "
                      f"{', '.join(sorted(AIRFRAMES))}")
     margin = DEFAULT_MARGIN if args.envelope_margin is None else args.envelope_margin
-    limits = FlightLimits(max_saturation_s=args.max_saturation_s, max_tilt_deg=args.max_tilt_deg)
+    arrival = {
+        name: value
+        for name, value in (("arrival_radius_m", args.arrival_radius),
+                            ("arrival_speed_m_s", args.arrival_speed),
+                            ("hover_radius_m", args.hover_radius))
+        if value is not None
+    }
+    limits = FlightLimits(max_saturation_s=args.max_saturation_s, max_tilt_deg=args.max_tilt_deg,
+                          **arrival)
     wind = args.wind
     turbulence_name, seed = args.turbulence, args.seed
 

@@ -49,6 +49,7 @@ __all__ = [
 ]
 
 _FT = 0.3048
+_TILT_WINDOW_S = 10.0  # how far back a tracking failure looks for the tilt limit
 _WGS84_A = 6378137.0
 _WGS84_E2 = 6.69437999014e-3
 
@@ -97,6 +98,8 @@ class FlightLog:
     vertical, `motor_cmd` the four throttles (0..1), `saturated` True where a rotor
     limit changed the allocation at any step since the previous sample.
     `saturated_s` and `longest_saturation_s` are counted at every control step.
+    `wind_estimate_m_s` is what the controller's disturbance observer had learnt of the
+    wind (east, north; m/s) at each sample; it is never told the wind itself.
     """
 
     airframe: str
@@ -114,6 +117,7 @@ class FlightLog:
     longest_saturation_s: float
     wind_enu_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     turbulence: Turbulence | None = None
+    wind_estimate_m_s: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         for f in (
@@ -128,6 +132,8 @@ class FlightLog:
             "saturated",
         ):
             getattr(self, f).setflags(write=False)
+        if self.wind_estimate_m_s is not None:
+            self.wind_estimate_m_s.setflags(write=False)
 
     @property
     def duration_s(self) -> float:
@@ -593,6 +599,7 @@ def _run_loop(
     tilt_log = np.empty(n_log)
     cmd_log = np.empty((n_log, 4))
     sat_log = np.zeros(n_log, dtype=bool)
+    wind_log = np.zeros((n_log, 2))
 
     ft = _FT
     sat_s = 0.0
@@ -646,7 +653,10 @@ def _run_loop(
             ctrl.idle()
         else:
             rates = (p_n.get_double_value(), q_n.get_double_value(), r_n.get_double_value())
-            ctrl.update(pos, vel, att, rates, ref_p, ref_v, ref_a, near_ground=height < 0.3)
+            # within 0.3 m the tilt is held small; below 5 cm the gear may touch, and
+            # the observer learns nothing from the ground's reaction
+            ctrl.update(pos, vel, att, rates, ref_p, ref_v, ref_a, near_ground=height < 0.3,
+                        on_ground=height < 0.05)
         for mn, value in zip(motor_nodes, throttle, strict=True):
             mn.set_double_value(value)
 
@@ -670,6 +680,7 @@ def _run_loop(
             tilt_log[j] = math.degrees(math.acos(c))
             cmd_log[j] = throttle
             sat_log[j] = sat_since_log
+            wind_log[j] = ctrl.wind_m_s
             sat_since_log = False
             j += 1
         if progress is not None and k % progress_every == 0:
@@ -693,6 +704,7 @@ def _run_loop(
         longest_saturation_s=longest,
         wind_enu_m_s=wind,
         turbulence=turbulence,
+        wind_estimate_m_s=wind_log[:j],
     )
 
 
@@ -895,20 +907,39 @@ def check_flight(
                 f"hover (limit {hover_radius:g} m)"
             )
 
-    err = np.linalg.norm(log.pos_enu_m - log.planned_pos_enu_m, axis=1)
+    # a vehicle that tipped over can take JSBSim's state to NaN: judge what came before
+    diverged = ~np.isfinite(log.pos_enu_m).all(axis=1) | ~np.isfinite(log.vel_enu_m_s).all(axis=1)
+    ok = ~diverged
+    if diverged.any():
+        reasons.append(
+            f"the simulation diverged at t={float(log.t_s[int(np.argmax(diverged))]):.1f} s: "
+            "the vehicle left controlled flight (a crash)"
+        )
+    err = np.linalg.norm(log.pos_enu_m[ok] - log.planned_pos_enu_m[ok], axis=1)
     err_max = float(err.max()) if err.size else 0.0
     err_rms = float(np.sqrt(np.mean(err**2))) if err.size else 0.0
-    tilt_max = float(log.tilt_deg.max()) if log.tilt_deg.size else 0.0
-    speed_max = float(speed.max()) if speed.size else 0.0
+    tilt_max = float(log.tilt_deg[ok].max()) if ok.any() else 0.0
+    speed_max = float(speed[ok].max()) if ok.any() else 0.0
     share = log.saturated_s / log.duration_s if log.duration_s > 0 else 0.0
     tilt_limit = lim.max_tilt_deg if lim.max_tilt_deg is not None else af.max_tilt_deg
 
     if err_max > lim.max_tracking_error_m:
-        t_worst = float(log.t_s[int(np.argmax(err))])
-        reasons.append(
+        t_worst = float(log.t_s[ok][int(np.argmax(err))])
+        reason = (
             f"tracking error reached {err_max:.1f} m at t={t_worst:.1f} s "
             f"(limit {lim.max_tracking_error_m:g} m)"
         )
+        # held at the tilt limit on the way there: the vehicle was flying as hard as it
+        # can, so the plan (in this wind) asks more than the airframe has
+        before = (log.t_s >= t_worst - _TILT_WINDOW_S) & (log.t_s <= t_worst)
+        at_limit = float(np.mean(log.tilt_deg[before] >= af.max_tilt_deg - 0.5))
+        if at_limit >= 0.25:
+            reason += (
+                f"; the tilt was at the airframe's {af.max_tilt_deg:g} deg limit for "
+                f"{100 * at_limit:.0f} % of the {_TILT_WINDOW_S:g} s before: in these "
+                "conditions the plan asks more than the airframe's envelope"
+            )
+        reasons.append(reason)
     if tilt_max > tilt_limit + lim.tilt_margin_deg:
         reasons.append(f"tilt reached {tilt_max:.1f} deg (limit {tilt_limit:g} deg)")
     if log.longest_saturation_s > lim.max_saturation_s:
