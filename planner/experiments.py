@@ -475,33 +475,42 @@ def _paired(store: ResultStore, setting: Setting, a: Variant, b: Variant,
 
 @dataclass(frozen=True)
 class Gain:
-    """'Up to' gain of a double Q over a baseline in one figure: max over points."""
+    """'Up to' gain of a double Q over a baseline in one figure, on paired runs.
+
+    The paper's measure: the max over points of (mean_dq - mean_base) / mean_base, with
+    the 95 % confidence half-width of that relative paired difference; and the min.
+    """
 
     figure: int
     learner: str
     baseline: str
-    max_gain: float  # max over points of (mean_dq - mean_base) / mean_base
+    max_gain: float
     at_x: float
-    runs: int  # paired runs at that point
+    ci95: float  # at the max point: 1.96 std(dq - base) / sqrt(n) / mean_base
+    min_gain: float
+    min_at_x: float
+    runs: int  # paired runs at the max point
 
 
 def gains(fig: Figure, store: ResultStore, budget: RunBudget,
           learners: Sequence[str] = ("double-q-paper", "double-q"),
           baselines: Sequence[str] = ("random", "q-learning-paper")) -> list[Gain]:
-    """Up-to gains, the paper's measure, on paired runs."""
+    """Up-to (and down-to) gains of each learner over each baseline, on paired runs."""
     out = []
     for learner in learners:
         for base in baselines:
-            best: tuple[float, float, int] | None = None
+            pts: list[tuple[float, float, float, int]] = []  # gain, x, ci95, runs
             for x, setting in fig.points:
                 dq, bl = _paired(store, setting, Variant(learner), Variant(base), budget)
                 if dq.size == 0 or bl.mean() <= 0:
                     continue
-                g = (dq.mean() - bl.mean()) / bl.mean()
-                if best is None or g > best[0]:
-                    best = (float(g), x, int(dq.size))
-            if best is not None:
-                out.append(Gain(fig.number, learner, base, *best))
+                ci = 1.96 * _std(dq - bl) / math.sqrt(dq.size) / bl.mean()
+                pts.append((float((dq.mean() - bl.mean()) / bl.mean()), x, ci, int(dq.size)))
+            if pts:
+                top = max(pts, key=lambda p: p[0])
+                low = min(pts, key=lambda p: p[0])
+                out.append(Gain(fig.number, learner, base, top[0], top[1], top[2], low[0],
+                                low[1], top[3]))
     return out
 
 

@@ -182,3 +182,40 @@ def test_convergence_episode_definition() -> None:
     assert convergence_episode(eps, trace) == 6
     assert convergence_episode(eps, np.full(10, 3.0)) == 1
     assert convergence_episode(eps, np.arange(10.0)) == 10  # still rising: the last one
+
+
+def test_run_budget_caps_only_the_expensive_solvers() -> None:
+    b = RunBudget(5000, runs_exact=200)
+    assert b.for_variant(Variant("exact")) == 200
+    assert b.for_variant(Variant("double-q")) == 5000
+    assert b.for_variant(Variant("random")) == 5000
+    assert RunBudget(3, 200, 200).for_variant(Variant("exact")) == 3
+    with pytest.raises(ValueError, match="runs_ours"):
+        RunBudget(10, runs_ours=0)
+
+
+def _chunk(setting: Setting, alg: str, values: list[int]) -> ChunkResult:
+    return ChunkResult(setting.key, alg, 0, tuple(values), tuple(0.0 for _ in values))
+
+
+def test_gains_and_optimality_by_hand() -> None:
+    from planner.experiments import gains, optimality
+
+    fig = FIGURES[3]
+    store = ResultStore()
+    for x, s in fig.points:
+        # random 4, 4 everywhere; double-q-paper +25 %, but +50 % at U = 10; exact 8, 8
+        store.add(_chunk(s, "random", [4, 4]))
+        store.add(_chunk(s, "double-q-paper", [4, 8] if x == 10 else [5, 5]))
+        store.add(_chunk(s, "exact", [8, 8]))
+    budget = RunBudget(2)
+    g = next(g for g in gains(fig, store, budget)
+             if (g.learner, g.baseline) == ("double-q-paper", "random"))
+    assert (g.max_gain, g.at_x, g.min_gain, g.runs) == pytest.approx((0.5, 10, 0.25, 2))
+    # paired differences 0 and 4: std 2 sqrt(2); 1.96 * 2 sqrt(2) / sqrt(2) / 4
+    assert g.ci95 == pytest.approx(0.98)
+    opt = {o.algorithm: o for o in optimality(fig, store, budget)}
+    assert (opt["random"].worst_ratio, opt["random"].mean_ratio) == pytest.approx((0.5, 0.5))
+    assert opt["double-q-paper"].worst_ratio == pytest.approx(5 / 8)
+    assert opt["double-q-paper"].mean_ratio == pytest.approx((3 * 5 / 8 + 6 / 8) / 4)
+    assert opt["double-q-paper"].exceed == 0

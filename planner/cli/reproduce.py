@@ -26,8 +26,8 @@ if TYPE_CHECKING:
 
 ALL_FIGURES = (2, 3, 4, 5, 6, 7, 8)
 # Runs per point of the two expensive solvers: all seven figures at 5000 runs for these
-# would take about 10 hours on two cores (bench/bench_reproduce.py); 200 paired runs
-# measure their means to about +-0.15 users (95 %).
+# would take about 9 hours on two cores (bench/bench_reproduce.py); 200 paired runs
+# measure their means to about +-0.12 users (95 %).
 DEFAULT_RUNS_HEAVY = 200
 CACHE_NAME = "runs-cache.jsonl"
 # Sources whose change can change a result: a cache written by other versions is ignored.
@@ -49,7 +49,7 @@ EPILOG = """\
 examples:
   reproduce-paper -o results/                      # all figures: 5000 runs, 200 for exact/ours
   reproduce-paper --figures 2,3 --runs 5000 -o results/
-  reproduce-paper --runs-exact 5000 --runs-ours 5000 -o results/   # all 5000 (~10 h, 2 cores)
+  reproduce-paper --runs-exact 5000 --runs-ours 5000 -o results/   # all 5000 (~9 h, 2 cores)
   reproduce-paper --runs 5 --figures 2,3,8 -o /tmp/smoke           # CI smoke run
 
 --runs-exact and --runs-ours cap the runs of the two expensive solvers (exact, our
@@ -388,12 +388,14 @@ def claims_markdown(summary: dict[str, Any]) -> str:
     """The summary as markdown tables (gains, distance to the optimum, convergence)."""
     from planner.experiments import LABELS, PAPER_CONVERGENCE
 
-    lines = ["| fig. | double Q | over | paper: up to | ours: up to | at x | paired runs |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| fig. | double Q | over | paper: up to | measured: up to (95 % CI) | at x | "
+             "measured: down to | at x | paired runs |", "|---|---|---|---|---|---|---|---|---|"]
     for g in summary["gains"]:
         paper = "" if g["paper"] is None else f"{100 * g['paper']:.1f} %"
         lines.append(f"| {g['figure']} | {LABELS[g['learner']]} | {LABELS[g['baseline']]} | "
-                     f"{paper} | {100 * g['max_gain']:+.1f} % | {g['at_x']:g} | {g['runs']} |")
+                     f"{paper} | {100 * g['max_gain']:+.1f} % (+-{100 * g['ci95']:.1f}) | "
+                     f"{g['at_x']:g} | {100 * g['min_gain']:+.1f} % | {g['min_at_x']:g} | "
+                     f"{g['runs']} |")
     lines += ["", "| fig. | algorithm | mean / exact, worst point | at x | average over points |"
               " paired runs | runs above exact |", "|---|---|---|---|---|---|---|"]
     for o in summary["optimality"]:
