@@ -37,7 +37,9 @@ class LearnerResult:
     order: tuple[int, ...]
     qa_trace: np.ndarray  # max_a Q^A(s0, a) after each episode
     qb_trace: np.ndarray  # max_a Q^B(s0, a) after each episode
-    return_trace: np.ndarray  # satisfied users in each training episode
+    # users satisfied in each training episode; in our double-q an episode stops at a
+    # dominated state, so this falls during training and is not the plan's count
+    return_trace: np.ndarray
 
 
 def _capacity(problem: Problem, episodes: int, literal: bool) -> int:
