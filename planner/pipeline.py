@@ -84,7 +84,7 @@ def plan(
     solution = run(problem, algorithm)
     optimum = None
     if problem.n_users <= cfg.exact_max_users:
-        note("exact optimum (dynamic programming)")
+        note("exact optimum (branch and bound)")
         optimum = len(solution.order) if algorithm == "exact" else len(
             run(problem, "exact").order)
     trajectory = None

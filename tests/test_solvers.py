@@ -90,3 +90,50 @@ def test_learners_record_convergence_traces() -> None:
 def test_unknown_algorithm_is_a_clear_error() -> None:
     with pytest.raises(ValueError, match="unknown algorithm 'dqn'"):
         solve(_random_problem(1, 3), "dqn")
+
+
+def _metric_problem(seed: int, n: int) -> Problem:
+    """Random points in a square (start included), per-user services and deadlines."""
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(0.0, 100.0, (n + 1, 2))
+    travel = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2) / 10.0
+    service = rng.uniform(0.5, 5.0, n)
+    deadline = rng.uniform(5.0, 40.0, n)
+    return Problem(tuple(f"u{i}" for i in range(n)), travel, service, deadline, "paper")
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(1, 7))
+def test_exact_equals_brute_force_with_own_deadlines(seed: int, n: int) -> None:
+    p = _metric_problem(seed, n)
+    sol = solve(p, "exact")
+    assert len(sol.order) == _brute_force(p)
+    assert all(v.satisfied for v in timeline(p, sol.order))
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(2, 7), data=st.data())
+def test_remaining_bound_never_below_what_can_still_be_done(
+    seed: int, n: int, data: st.DataObject
+) -> None:
+    """The exact search prunes with this bound: it must be admissible from any state."""
+    from planner.solvers.exact import predecessors, remaining_bound
+
+    p = _metric_problem(seed, n)
+    prefix = data.draw(st.permutations(range(n)))[: data.draw(st.integers(0, n - 1))]
+    served = list(skip_unsatisfiable(p, prefix))
+    t = timeline(p, served)[-1].done_s if served else 0.0
+    pos = served[-1] + 1 if served else 0
+    rest = [i for i in range(n) if i not in served]
+    best = 0
+    for perm in itertools.permutations(rest):
+        clock, here, k = t, pos, 0
+        for i in perm:
+            done = clock + p.travel_s[here, i + 1] + p.service_s[i]
+            if done <= p.deadline_s[i]:
+                clock, here, k = done, i + 1, k + 1
+        best = max(best, k)
+    mask = sum(1 << i for i in served)
+    bound = remaining_bound(mask, t, pos, p.travel_s, p.service_s, p.deadline_s,
+                            predecessors(p.travel_s), np.empty(n, np.bool_), np.empty(n))
+    assert bound >= best - 1e-9

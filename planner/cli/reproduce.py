@@ -37,7 +37,7 @@ DESCRIPTION = """\
 Regenerate figures 2-8 of the paper (section IV) in its setting: disc of radius 200 m,
 U = 20 users (half aerial), Table I, paper timing d / c_U, 5000 independent runs per
 point; curves for random, Q-learning (paper), double Q as the paper writes it, our double
-Q and the exact optimum (dynamic programming). Runs spread over all cores.
+Q and the exact optimum (branch and bound). Runs spread over all cores.
 
 Writes figN.csv and figN.png per figure, fig7_convergence.csv, summary.json and
 claims.md (the paper's claims beside ours) into OUTPUT. Per-chunk results are appended

@@ -1,14 +1,21 @@
-"""Exact optimum by dynamic programming over (set of served users, last served user).
+"""Exact optimum by depth-first branch and bound over (served set, last served user).
 
-For each pair the DP keeps the earliest completion time. Serving only satisfied users, an
-earlier completion never hurts (deadlines are upper bounds), so the DP is exact: the
-answer is a largest satisfiable set (and, when the DP finds it rather than the greedy
-start, the order of it finishing earliest).
+A search node is a set of satisfied users, the last of them and the time it finishes.
+Two rules keep the search small and exact:
 
-Subsets are visited in increasing numeric order (a subset before its supersets) over dense
-(2^U, U) tables. A state whose admissible bound (`users_bound`) cannot reach the best count
-known (a multi-start greedy order to begin with) is not expanded: branch and bound, which
-loses no optimum; when the greedy order already meets the bound, it is returned at once.
+* Dominance: of two nodes with the same set and last user, the one finishing later can
+  do nothing the earlier one cannot (deadlines are upper bounds), so it is dropped. A
+  hash table keeps the earliest finish seen per (set, last): the dynamic programme's
+  rule, applied lazily to the nodes the search reaches.
+* Bound: a node whose admissible bound on users still to come (`remaining_bound`)
+  cannot beat the best order found is not expanded. The search starts from a
+  multi-start greedy order and tries the user finishing soonest first, so good orders
+  come early and the bound prunes hard; it stops at once when an order meets the
+  root's bound.
+
+The answer is a largest satisfiable set, in an order that serves all of it in time.
+Legs must obey the triangle inequality (straight legs, times growing with distance), so
+a user that cannot finish in time now never can later.
 """
 
 from __future__ import annotations
@@ -17,9 +24,12 @@ import numpy as np
 from numba import njit
 
 from planner.solvers.env import DEADLINE_SLACK_S
-from planner.solvers.tabular import min_inbound, users_bound
 
-MAX_USERS = 24  # dense tables: 9 bytes * 2^U * U (189 MB at 20, 3.6 GB at 24)
+MAX_USERS = 24  # (set, last) keys are packed into one integer: 2^24 sets * 32
+_SAME_TIME = 1e-12
+_HASH_MULT = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing
+_KEY_SPAN = float(1 << 29)  # (set, last) keys: 24 bits of set, 5 of last user
+_MAX_GEN = 1 << 23  # generation * 2^29 + key stays exact in a float64 (2^53)
 
 
 @njit(cache=True)
@@ -61,96 +71,198 @@ def _greedy(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray) -> np
 
 
 @njit(cache=True)
-def _popcount(x: int) -> int:
-    c = 0
-    while x:
-        x &= x - 1
-        c += 1
-    return c
+def predecessors(travel: np.ndarray) -> np.ndarray:
+    """Row j: the positions (0 = start, i + 1 = user i) sorted by their leg to user j."""
+    u = travel.shape[0] - 1
+    out = np.empty((u, u), np.int64)
+    for j in range(u):
+        col = travel[:, j + 1].copy()
+        col[j + 1] = np.inf  # not its own predecessor
+        out[j] = np.argsort(col)[:u]
+    return out
 
 
 @njit(cache=True)
-def _dp(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, best_t: np.ndarray,
-        parent: np.ndarray) -> np.ndarray:
-    """The DP over dense (2^U, U) tables `best_t` (completion times) and `parent`."""
-    u = service.shape[0]
-    greedy = _greedy(travel, service, deadline)
-    lower = greedy.shape[0]
-    cost = min_inbound(travel, service)
-    by_cost = np.argsort(cost)
-    handled = np.zeros(u, np.bool_)
-    if lower == u or lower >= users_bound(handled, 0.0, 0, travel, service, deadline, cost,
-                                          by_cost):
-        return greedy  # provably optimal already: every user, or the bound is reached
-    n = 1 << u
-    best_t[:n, :u] = np.inf
-    for j in range(u):
-        tj = travel[0, j + 1] + service[j]
-        if tj <= deadline[j] + DEADLINE_SLACK_S:
-            best_t[1 << j, j] = tj
-    top_count, top_mask, top_last, top_time = 0, 0, -1, np.inf
-    for mask in range(1, n):  # a subset always comes before its supersets
-        count = -1
-        for last in range(u):
-            t = best_t[mask, last]
-            if t == np.inf:
-                continue
-            if count < 0:
-                count = _popcount(mask)
-                for j in range(u):
-                    handled[j] = (mask >> j) & 1
-            if count > top_count or (count == top_count and t < top_time):
-                top_count, top_mask, top_last, top_time = count, mask, last, t
-            # branch and bound: a state that cannot beat the greedy order nor reach the
-            # best count so far is not expanded (the bound is admissible: every state on
-            # an optimal path reaches the optimum, so none is lost)
-            if count + users_bound(handled, t, last + 1, travel, service, deadline, cost,
-                                   by_cost) < max(top_count, lower + 1):
-                continue
-            for j in range(u):
-                if handled[j]:
-                    continue
-                nt = t + travel[last + 1, j + 1] + service[j]
-                nm = mask | (1 << j)
-                if nt <= deadline[j] + DEADLINE_SLACK_S and nt < best_t[nm, j]:
-                    best_t[nm, j] = nt
-                    parent[nm, j] = last
-    if top_count <= lower:
-        return greedy  # nothing beats the greedy order: it is optimal
-    order = np.empty(top_count, np.int64)
-    mask, last = top_mask, top_last
-    for k in range(top_count - 1, -1, -1):
-        order[k] = last
-        prev = parent[mask, last]
-        mask ^= 1 << last
-        last = prev
-    return order
+def remaining_bound(mask: int, t: float, pos: int, travel: np.ndarray, service: np.ndarray,
+                    deadline: np.ndarray, preds: np.ndarray, feas: np.ndarray,
+                    cost: np.ndarray) -> float:
+    """Admissible bound on how many more users can be satisfied after (mask, pos, t).
 
-
-_TABLES: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-
-
-def _tables(u: int) -> tuple[np.ndarray, np.ndarray]:
-    """The DP tables for U users, kept between calls.
-
-    Fresh pages of a large allocation cost more than the DP itself (0.5 s for the
-    190 MB at U = 20 on the reference machine); refilling kept tables costs ~30 ms.
+    Only users feasible now can still be served. Each costs its service plus its
+    cheapest inbound leg from here or from another feasible user (the path's only
+    possible predecessors; `preds` from `predecessors`), the first leg its real length,
+    and all must finish by the latest deadline among them: count the cheapest that fit,
+    plus the fraction of the next (the LP relaxation of this knapsack, which breaks ties
+    between branches). `feas` (bool) and `cost` are scratch arrays of length U.
     """
-    if u not in _TABLES:
-        _TABLES.clear()
-        _TABLES[u] = (np.empty((1 << u, u)), np.empty((1 << u, u), np.int8))
-    return _TABLES[u]
+    u = service.shape[0]
+    latest = -np.inf
+    f = 0
+    for j in range(u):
+        feas[j] = not (mask >> j) & 1 and \
+            t + travel[pos, j + 1] + service[j] <= deadline[j] + DEADLINE_SLACK_S
+        if feas[j]:
+            latest = max(latest, deadline[j])
+            f += 1
+    if f == 0:
+        return 0.0
+    first = np.inf
+    a = 0
+    for j in range(u):
+        if not feas[j]:
+            continue
+        m = travel[pos, j + 1]
+        for i in preds[j]:  # the nearest position that can still precede j
+            if i == pos:
+                break
+            if i > 0 and feas[i - 1]:
+                m = travel[i, j + 1]
+                break
+        first = min(first, travel[pos, j + 1] - m)
+        c = m + service[j]
+        k = a  # insertion sort: cost[:a + 1] ascending
+        while k > 0 and cost[k - 1] > c:
+            cost[k] = cost[k - 1]
+            k -= 1
+        cost[k] = c
+        a += 1
+    budget = latest - t + DEADLINE_SLACK_S
+    acc = first
+    for a in range(f):
+        if acc + cost[a] > budget:
+            return max(1.0, a + max(0.0, (budget - acc) / cost[a]))
+        acc += cost[a]
+    return float(f)
+
+
+@njit(cache=True)
+def _children(mask: int, t: float, pos: int, travel: np.ndarray, service: np.ndarray,
+              deadline: np.ndarray, users: np.ndarray, done: np.ndarray) -> int:
+    """The users that can be served next and when they would finish, soonest first."""
+    n = 0
+    for j in range(service.shape[0]):
+        if (mask >> j) & 1:
+            continue
+        d = t + travel[pos, j + 1] + service[j]
+        if d > deadline[j] + DEADLINE_SLACK_S:
+            continue
+        k = n
+        while k > 0 and done[k - 1] > d:
+            done[k] = done[k - 1]
+            users[k] = users[k - 1]
+            k -= 1
+        done[k] = d
+        users[k] = j
+        n += 1
+    return n
+
+
+@njit(cache=True)
+def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
+            table: np.ndarray, gen: int, bits: int) -> np.ndarray:
+    """Branch and bound from the greedy order; `table` is the dominance hash table.
+
+    A slot holds (generation * 2^29 + key, earliest finish time), one cache line per
+    probe; the key packs (set, last) in 29 bits and all of it is exact in a float64.
+    Slots of earlier generations (calls) read as empty, so the table is reused without
+    clearing. When it is 70 % full, new nodes are no longer recorded: the search stays
+    exact, only slower.
+    """
+    u = service.shape[0]
+    best = _greedy(travel, service, deadline)
+    best_n = best.shape[0]
+    preds = predecessors(travel)
+    feas = np.empty(u, np.bool_)
+    cost = np.empty(u)
+    root = remaining_bound(0, 0.0, 0, travel, service, deadline, preds, feas, cost)
+    ceiling = int(np.floor(root + 1e-9))
+    if best_n >= ceiling:
+        return best  # provably optimal already: the bound is reached
+    cap = table.shape[0]
+    base = float(gen) * _KEY_SPAN
+    shift = np.uint64(64 - bits)
+    limit = cap * 7 // 10
+    stored = 0
+    users = np.empty((u + 1, u), np.int64)
+    done = np.empty((u + 1, u))
+    n_child = np.zeros(u + 1, np.int64)
+    next_child = np.zeros(u + 1, np.int64)
+    node_mask = np.zeros(u + 1, np.int64)
+    path = np.empty(u, np.int64)
+    n_child[0] = _children(0, 0.0, 0, travel, service, deadline, users[0], done[0])
+    d = 0
+    while d >= 0:
+        if next_child[d] == n_child[d]:
+            d -= 1
+            continue
+        k = next_child[d]
+        next_child[d] += 1
+        j = users[d, k]
+        t = done[d, k]
+        mask = node_mask[d] | (1 << j)
+        key = (mask << 5) | j
+        tagged = base + key
+        slot = np.int64((np.uint64(key) * _HASH_MULT) >> shift)
+        while table[slot, 0] >= base and table[slot, 0] != tagged:
+            slot = (slot + 1) & (cap - 1)
+        if table[slot, 0] == tagged:
+            if table[slot, 1] <= t + _SAME_TIME:
+                continue  # dominated: reached before, no later
+            table[slot, 1] = t
+        elif stored < limit:
+            table[slot, 0] = tagged
+            table[slot, 1] = t
+            stored += 1
+        path[d] = j
+        count = d + 1
+        if count > best_n:
+            best_n = count
+            best = path[:count].copy()
+            if best_n >= ceiling:
+                return best
+        if count == u:
+            continue
+        more = remaining_bound(mask, t, j + 1, travel, service, deadline, preds, feas, cost)
+        if count + more < best_n + 1 - 1e-9:
+            continue  # cannot beat the best order found
+        d += 1
+        node_mask[d] = mask
+        next_child[d] = 0
+        n_child[d] = _children(mask, t, j + 1, travel, service, deadline, users[d], done[d])
+    return best
+
+
+class _Table:
+    """The dominance hash table for U users, kept between calls (allocation is slow)."""
+
+    def __init__(self) -> None:
+        self.bits = 0
+        self.gen = 0
+        self.table = np.zeros((0, 2))
+
+    def arrays(self, u: int) -> tuple[np.ndarray, int, int]:
+        bits = min(22, max(10, u + 3))
+        if bits != self.bits or self.gen >= _MAX_GEN:
+            self.bits, self.gen = bits, 0
+            self.table = np.zeros((1 << bits, 2))
+        self.gen += 1
+        return self.table, self.gen, self.bits
+
+
+_TABLE = _Table()
 
 
 def exact_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray) -> tuple[int, ...]:
     """Optimal service order (user indices); every user in it is satisfied.
 
-    Raises ValueError above MAX_USERS users; time and memory grow quickly with U (fine
-    to about U = 20 at the paper's settings, see bench/bench_solvers.py).
+    Raises ValueError above MAX_USERS users. Time grows quickly with U and with how far
+    the bound is from the optimum (fine to about U = 20 at the paper's settings, see
+    bench/bench_solvers.py).
     """
     if service.shape[0] == 0:
         return ()
     u = service.shape[0]
     if u > MAX_USERS:
-        raise ValueError(f"the exact solver is limited to {MAX_USERS} users (memory 9 * 2^U * U)")
-    return tuple(int(i) for i in _dp(travel, service, deadline, *_tables(u)))
+        raise ValueError(f"the exact solver is limited to {MAX_USERS} users")
+    order = _search(travel, service, deadline, *_TABLE.arrays(u))
+    return tuple(int(i) for i in order)

@@ -18,7 +18,7 @@ ALGORITHMS: dict[str, str] = {
     "q-learning": "single-table Q-learning with the same states, actions and rewards as double-q",
     "q-learning-paper": "single-table Q-learning with the paper's states and rewards",
     "random": "the paper's random order (unsatisfiable users skipped)",
-    "exact": "the true optimum by dynamic programming (U <= 24)",
+    "exact": "the true optimum by branch and bound over (served set, last user) (U <= 24)",
 }
 
 
