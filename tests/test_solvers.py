@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from planner.examples import paper_scenario
 from planner.solvers import ALGORITHMS, solve
+from planner.solvers.literal import learn_literal
 from planner.timing import Problem, build_problem, satisfied_count, skip_unsatisfiable, timeline
 
 
@@ -137,3 +138,43 @@ def test_remaining_bound_never_below_what_can_still_be_done(
     bound = remaining_bound(mask, t, pos, p.travel_s, p.service_s, p.deadline_s,
                             predecessors(p.travel_s), np.empty(n, np.bool_), np.empty(n))
     assert bound >= best - 1e-9
+
+
+@pytest.mark.parametrize("two_tables", [False, True])
+def test_literal_kernel_one_user_hand_computed(two_tables: bool) -> None:
+    """One user, always served: every episode is one step with reward r = 1 and no next
+    state, so the updated table's Q(s0, 0) goes x -> (1 - alpha) x + alpha r = (x + 1) / 2
+    and the other table keeps its value (Q-learning has one table: Q^B stays 0)."""
+    travel = np.array([[0.0, 1.0], [1.0, 0.0]])
+    order, best, qa, qb, ret = learn_literal(
+        travel, np.ones(1), np.array([10.0]), 6, two_tables, 0.5, 0.8, 0.5, 3, 7
+    )
+    assert list(order) == [0] and best == 1
+    assert ret.tolist() == [1.0] * 6
+    if not two_tables:
+        assert qa.tolist() == [0.5, 0.75, 0.875, 0.9375, 0.96875, 0.984375]
+        assert qb.tolist() == [0.0] * 6
+        return
+    prev = (0.0, 0.0)
+    for a, b in zip(qa, qb, strict=True):
+        # exactly one table moved, by the update rule; the other is unchanged
+        assert (a, b) in (((prev[0] + 1) / 2, prev[1]), (prev[0], (prev[1] + 1) / 2))
+        prev = (a, b)
+    assert 0 < qa[-1] < 1 and 0 < qb[-1] < 1
+
+
+@pytest.mark.parametrize("algorithm", ["q-learning-paper", "double-q-paper"])
+def test_literal_learner_skips_a_user_that_cannot_finish(algorithm: str) -> None:
+    """User 1 needs 2 s but is due at 0.5 s: picking it skips it (not flown to, reward
+    unchanged), so every episode satisfies exactly user 0. The paper's reward is the count
+    so far: Q({0}, 1) -> 1 (the skip still earns 1) and Q(s0, 0) -> 1 + gamma * 1 = 1.8,
+    above Q(s0, 1) -> 0 + gamma * Q({1}, 0) = 0.8; both tables reach the same values."""
+    travel = np.array([[0.0, 1.0, 1.0], [1.0, 0.0, 1.0], [1.0, 1.0, 0.0]])
+    p = Problem(("a", "b"), travel, np.ones(2), np.array([10.0, 0.5]))
+    sol = solve(p, algorithm, seed=5, episodes=400)
+    assert sol.order == (0,)
+    assert sol.return_trace is not None and sol.return_trace.tolist() == [1.0] * 400
+    assert sol.qa_trace is not None and sol.qb_trace is not None
+    assert sol.qa_trace[-1] == pytest.approx(1.8, abs=1e-9)
+    assert sol.qb_trace[-1] == (pytest.approx(1.8, abs=1e-9) if algorithm == "double-q-paper"
+                                else 0.0)

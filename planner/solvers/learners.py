@@ -6,6 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.solvers.literal import learn_literal
 from planner.solvers.tabular import learn
 from planner.timing import Problem
 
@@ -42,14 +43,11 @@ class LearnerResult:
     return_trace: np.ndarray
 
 
-def _capacity(problem: Problem, episodes: int, literal: bool) -> int:
+def _capacity(problem: Problem, episodes: int) -> int:
     """Hash-table size: a power of two above 1.5x the most (state, action) pairs updated."""
-    u = problem.n_users
-    if literal:
-        steps = u
-    else:  # no episode serves more users than fit before the last deadline
-        fits = np.cumsum(np.sort(problem.service_s)) <= problem.deadline_s.max() + 1e-9
-        steps = max(1, int(fits.sum()))
+    # no episode serves more users than fit before the last deadline
+    fits = np.cumsum(np.sort(problem.service_s)) <= problem.deadline_s.max() + 1e-9
+    steps = max(1, int(fits.sum()))
     need = int(1.5 * episodes * steps) + 64
     return 1 << max(10, need.bit_length())
 
@@ -59,24 +57,34 @@ def run_learner(problem: Problem, config: LearnerConfig, seed: int) -> LearnerRe
     if problem.n_users == 0:
         empty = np.zeros(config.episodes)
         return LearnerResult((), empty, empty, empty)
-    if config.literal:
-        eps_start = eps_end = config.epsilon
-        decay = 0
-    else:  # epsilon decays linearly to 0 over the first 30 % of the episodes
-        eps_start, eps_end, decay = config.epsilon, 0.0, max(1, int(0.3 * config.episodes))
+    seed = int(seed) % (2**31 - 1)
+    if config.literal:  # every episode visits at most U new states after the first
+        order, _, qa, qb, ret = learn_literal(
+            problem.travel_s,
+            problem.service_s,
+            problem.deadline_s,
+            config.episodes,
+            config.two_tables,
+            config.alpha,
+            config.gamma,
+            config.epsilon,
+            seed,
+            config.episodes * problem.n_users + 1,
+        )
+        return LearnerResult(tuple(int(i) for i in order), qa, qb, ret)
+    # epsilon decays linearly to 0 over the first 30 % of the episodes
     order, _, qa, qb, ret = learn(
         problem.travel_s,
         problem.service_s,
         problem.deadline_s,
         config.episodes,
         config.two_tables,
-        config.literal,
         config.alpha,
         config.gamma,
-        eps_start,
-        eps_end,
-        decay,
-        int(seed) % (2**31 - 1),
-        _capacity(problem, config.episodes, config.literal),
+        config.epsilon,
+        0.0,
+        max(1, int(0.3 * config.episodes)),
+        seed,
+        _capacity(problem, config.episodes),
     )
     return LearnerResult(tuple(int(i) for i in order), qa, qb, ret)

@@ -1,23 +1,26 @@
-"""Tabular Q-learning and double Q-learning on the service-order environment (compiled).
+"""Our tabular Q-learning and double Q-learning on the service-order environment (compiled).
 
-One kernel, two flavours:
+The paper's literal variants are in `planner.solvers.literal`. Ours: the state is (served
+set, UAV position); actions are masked to users that can still finish in time; the reward
+is 1 per satisfied user; tables start optimistic (an admissible upper bound of the
+return); epsilon decays; the best episode seen is kept. The clock is not in the state
+key; instead each state keeps the earliest time it was reached (the exact search's
+dominance rule): Q-values are tagged with that time, a visit that reaches a state
+*earlier* starts it afresh (optimistic again), and a visit that reaches it *later* is
+dominated (everything it could still do, the earlier visit can do too), so the episode
+ends there with no bootstrap.
 
-* ``literal=True`` follows the paper: the state is the served-set vector w only, every
-  unhandled user is an action (a user that can no longer finish in time is skipped: it is
-  marked handled and not flown to), the reward is the number of users satisfied so far
-  (eq. 16), zero-initialised tables, constant epsilon, and in double Q the greedy action
-  of the *other* table is taken (Algorithm 1).
-* ``literal=False`` (our default): the state is (served set, UAV position); actions are
-  masked to users that can still finish in time; the reward is 1 per satisfied user;
-  tables start optimistic (an admissible upper bound of the return); epsilon decays; the
-  best episode seen is kept. The clock is not in the state key; instead each state keeps
-  the earliest time it was reached (the exact DP's rule): Q-values are tagged with that
-  time, a visit that reaches a state *earlier* starts it afresh (optimistic again), and a
-  visit that reaches it *later* is dominated (everything it could still do, the earlier
-  visit can do too), so the episode ends there with no bootstrap.
-
-Q-tables are sparse: open-addressing hash tables keyed by a Zobrist hash of (state,
-action), holding only the pairs that were updated; unseen pairs read their initial value.
+Storage: one hash table of states (Zobrist key; earliest arrival time = the tag) and, per
+state, a *row* in one growing pool: its users, each with Q^A, Q^B, a written flag and
+whether it is feasible. A state's values are one probe away, and each optimistic initial
+value (an O(U) bound, `users_bound`) is computed once per (state, tag), when the row is
+built. A row is rebuilt when the state is reached earlier (a new tag, everything
+optimistic again). Its users are those feasible at tag - 1 ns, the earliest clock a
+non-dominated visit can have, so that every visit's candidates are in it; a visit's clock
+may differ from the tag by float noise, so the row also remembers the clock its
+feasibility and initial values are for and redoes them (unwritten entries only) when
+another comes. The whole step is written out in one function: numba charges two atomic
+reference-count updates per array passed to a helper, which cost half the run time.
 """
 
 from __future__ import annotations
@@ -25,30 +28,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from planner.solvers.env import DEADLINE_SLACK_S, arrival_done, feasible_actions, random_keys
+from planner.solvers.env import DEADLINE_SLACK_S, random_keys
 
 _TIE = 1e-12
 _SAME_TIME = 1e-9
-
-
-@njit(cache=True)
-def _slot(keys: np.ndarray, used: np.ndarray, key: int) -> int:
-    """Open-addressing probe: the slot holding `key`, or the free slot where it would go."""
-    m = keys.shape[0] - 1
-    i = key & m
-    while used[i] and keys[i] != key:
-        i = (i + 1) & m
-    return i
-
-
-@njit(cache=True)
-def _discounted(n: float, gamma: float) -> float:
-    """Return of n more rewards of 1: 1 + gamma + ... + gamma^(n-1) (n may be fractional)."""
-    if gamma == 1.0:
-        return n
-    k = np.floor(n)
-    whole = (1.0 - gamma**k) / (1.0 - gamma)
-    return whole + (n - k) * gamma**k
 
 
 @njit(cache=True)
@@ -105,130 +88,113 @@ def users_bound(handled: np.ndarray, t: float, pos: int, travel: np.ndarray,
     return k + frac
 
 
-@njit(cache=True)
-def _action_init(handled, t, pos, a, travel, service, deadline, cost, by_cost, gamma):
-    """Optimistic initial Q(s, a): 1 now plus the discounted bound from the next state."""
-    done = t + travel[pos, a + 1] + service[a]
-    handled[a] = True
-    k = users_bound(handled, done, a + 1, travel, service, deadline, cost, by_cost)
-    handled[a] = False
-    return 1.0 + gamma * _discounted(k, gamma)
+# ----------------------------------------------------------------- ours: per-state rows
+# `learn` has its whole step in one function, with no array reassigned inside the
+# step loop: passing an array to a call (even an inlined one) or reassigning it counts
+# references, atomically, which cost more than the work itself. Its tables:
+#   states (open addressing on the Zobrist key, grown): sused, skey; sint[i] = (row offset
+#       or -1 for none, row length, entries feasible at the clock); sflt[i] = (earliest
+#       arrival = the tag, the clock the row's feasibility and initial values are for)
+#   rows (one pool, grown): pint[e] = (user, written since the row was built, feasible at
+#       the clock), pflt[e] = (Q^A, Q^B); a row lists a state's users in index order
+
+_USER, _WRITTEN, _ACTIVE = 0, 1, 2
+_QA, _QB = 0, 1
 
 
 @njit(cache=True)
-def _argmax(n, qa, qb, use_sum, tie_break):
-    """Index of the best of n actions by qa (+ qb); a random one among ties if asked."""
-    best = -np.inf
-    choice = 0
-    ties = 0
-    for k in range(n):
-        v = qa[k] + qb[k] if use_sum else qa[k]
-        if v > best + _TIE:
-            best, choice, ties = v, k, 1
-        elif v >= best - _TIE:
-            ties += 1
-            if tie_break and np.random.random() * ties < 1.0:
-                choice = k
-    return choice
+def _powers(gamma: float, m: int) -> np.ndarray:
+    """Rows gamma^k and 1 + gamma + ... + gamma^(k-1), k = 0..m-1 (one table, no pow calls).
 
-
-@njit(cache=True)
-def _argmax_soonest(n, qa, qb, use_sum, cand, t, pos, travel, service):
-    """Best action by qa (+ qb); among ties, the user that finishes soonest."""
-    best = -np.inf
-    choice = 0
-    soon = np.inf
-    for k in range(n):
-        v = qa[k] + qb[k] if use_sum else qa[k]
-        d = travel[pos, cand[k] + 1] + service[cand[k]]
-        if v > best + _TIE or (v >= best - _TIE and d < soon):
-            best, choice, soon = max(v, best), k, d
-    return choice
-
-
-@njit(cache=True)
-def _candidates(literal, handled, t, pos, travel, service, deadline, out):
-    """Actions at a state: every unhandled user (paper) or the feasible ones (ours)."""
-    if not literal:
-        return feasible_actions(handled, t, pos, travel, service, deadline, out)
-    n = 0
-    for j in range(handled.shape[0]):
-        if not handled[j]:
-            out[n] = j
-            n += 1
-    return n
-
-
-@njit(cache=True)
-def _visit(skeys, sused, stime, key, t, record):
-    """Earliest known arrival time at a state, lowered to `t` (and stored) if `record`."""
-    i = _slot(skeys, sused, key)
-    if not sused[i]:
-        if record:
-            sused[i] = True
-            skeys[i] = key
-            stime[i] = t
-        return t
-    if record and t < stime[i] - _SAME_TIME:
-        stime[i] = t
-    return stime[i]
-
-
-@njit(cache=True)
-def _q_values(literal, skey, tag, cand, n, handled, t, pos, travel, service, deadline, cost,
-              by_cost, gamma, act_z, keys, used, qa_v, qb_v, tags, qa, qb):
-    """Fill qa[:n], qb[:n] with both tables' values of the candidate actions.
-
-    Entries written for another arrival time of the state (`tags`) are stale: they read
-    as unseen, i.e. at their optimistic initial value.
+    The return of n more rewards of 1, n fractional, is then row1[k] + (n - k) row0[k]
+    with k = floor(n).
     """
-    for k in range(n):
-        i = _slot(keys, used, skey ^ act_z[cand[k]])
-        if used[i] and tags[i] == tag:
-            qa[k] = qa_v[i]
-            qb[k] = qb_v[i]
-        else:
-            init = 0.0 if literal else _action_init(handled, t, pos, cand[k], travel, service,
-                                                    deadline, cost, by_cost, gamma)
-            qa[k] = init
-            qb[k] = init
+    out = np.empty((2, m))
+    for k in range(m):
+        out[0, k] = gamma ** np.floor(float(k))
+        out[1, k] = (1.0 - out[0, k]) / (1.0 - gamma) if gamma != 1.0 else float(k)
+    return out
+
+
+@njit(cache=True)
+def _rehashed(sused: np.ndarray, skey: np.ndarray, sint: np.ndarray, sflt: np.ndarray,
+              size: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The state table moved into one of `size` slots (a power of two)."""
+    used2 = np.zeros(size, np.bool_)
+    key2 = np.empty(size, np.int64)
+    int2 = np.empty((size, 3), np.int64)
+    flt2 = np.empty((size, 2))
+    m = size - 1
+    for i in range(skey.shape[0]):
+        if sused[i]:
+            j = skey[i] & m
+            while used2[j]:
+                j = (j + 1) & m
+            used2[j] = True
+            key2[j] = skey[i]
+            int2[j] = sint[i]
+            flt2[j] = sflt[i]
+    return used2, key2, int2, flt2
+
+
+@njit(cache=True)
+def _grown(pint: np.ndarray, pflt: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
+    """The row pool copied into arrays of `size` entries."""
+    n = pint.shape[0]
+    pint2 = np.empty((size, 3), np.int16)
+    pflt2 = np.empty((size, 2))
+    pint2[:n] = pint
+    pflt2[:n] = pflt
+    return pint2, pflt2
 
 
 @njit(cache=True)
 def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episodes: int,
-          two_tables: bool, literal: bool, alpha: float, gamma: float, eps_start: float,
-          eps_end: float, eps_decay_episodes: int, seed: int, capacity: int):
-    """Train; return (order, best_episode_count, qa_trace, qb_trace, return_trace)."""
+          two_tables: bool, alpha: float, gamma: float, eps_start: float, eps_end: float,
+          eps_decay_episodes: int, seed: int, capacity: int
+          ) -> tuple[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray]:
+    """Train; return (order, best_episode_count, qa_trace, qb_trace, return_trace).
+
+    A step: arrive at a state (record the arrival time, get its row for this clock), finish
+    the pending update of the action that led here (bootstrapping from the row), then act.
+    `capacity` is the first size of the row pool (it grows between episodes if needed).
+    """
     u = service.shape[0]
+    if u >= 1 << 15:
+        raise ValueError("too many users for the row pool (int16)")
     user_z = random_keys(u, seed * 3 + 1)
     pos_z = random_keys(u + 1, seed * 3 + 2)
-    act_z = random_keys(u, seed * 3 + 3)
     np.random.seed(seed)
+    due = deadline + DEADLINE_SLACK_S
     cost = min_inbound(travel, service)
     by_cost = np.argsort(cost)
+    extra = np.empty((u + 1, u))  # the terms of `users_bound`'s `first`
+    for p in range(u + 1):
+        for j in range(u):
+            extra[p, j] = travel[p, j + 1] + service[j] - cost[j]
+    powers = _powers(gamma, u + 2)
 
-    keys = np.zeros(capacity, np.int64)  # Q-tables: (state, action) entries
-    used = np.zeros(capacity, np.bool_)
-    qa_v = np.zeros(capacity)
-    qb_v = np.zeros(capacity)
-    tags = np.zeros(capacity)
-    stored = 0
-    skeys = np.zeros(capacity, np.int64)  # earliest arrival time per state (ours)
-    sused = np.zeros(capacity, np.bool_)
-    stime = np.zeros(capacity)
+    size = 1 << 12
+    sused = np.zeros(size, np.bool_)  # the rest is read only where sused
+    skey = np.empty(size, np.int64)
+    sint = np.empty((size, 3), np.int64)
+    sflt = np.empty((size, 2))
+    n_states = 0
+    # `capacity` bounds the (state, action) pairs updated, about as many as the rows hold
+    # (grown if not); pages never written cost nothing
+    pool_cap = max(2 * capacity, 4 * (u + 1) * u)
+    pint = np.empty((pool_cap, 3), np.int16)
+    pflt = np.empty((pool_cap, 2))
+    pool_n = 0
 
     handled = np.zeros(u, np.bool_)
-    cand = np.empty(u, np.int64)
-    cand2 = np.empty(u, np.int64)
-    qa = np.empty(u)
-    qb = np.empty(u)
-    qa2 = np.empty(u)
-    qb2 = np.empty(u)
+    unhandled = np.empty(u, np.int64)  # cheapest first
+    fits = np.empty(u, np.int64)
     episode_actions = np.empty(u, np.int64)
     best_actions = np.empty(u, np.int64)
     greedy = np.empty(u, np.int64)
     best_n, best_count, best_time = 0, -1, np.inf
-    s0 = 0 if literal else pos_z[0]
+    s0 = pos_z[0]
 
     qa_hist = np.zeros(episodes)
     qb_hist = np.zeros(episodes)
@@ -244,85 +210,173 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
             eps = eps_start + (eps_end - eps_start) * ep / eps_decay_episodes
         else:
             eps = eps_end if eps_decay_episodes > 0 else eps_start
-        handled[:] = False
-        t, pos, skey, count, n_act = 0.0, 0, s0, 0, 0
-        tag = 0.0 if literal else _visit(skeys, sused, stime, skey, 0.0, True)
-        n = _candidates(literal, handled, t, pos, travel, service, deadline, cand)
-        cached = False  # qa, qb already hold this state's values (from the bootstrap)
-        while n > 0:
-            if not cached:
-                _q_values(literal, skey, tag, cand, n, handled, t, pos, travel, service,
-                          deadline, cost, by_cost, gamma, act_z, keys, used, qa_v, qb_v, tags,
-                          qa, qb)
-            update_a = (not two_tables) or np.random.random() < 0.5
-            # ties: a random one in the paper's variants (the paper does not say), the user
-            # finishing soonest in ours
-            if not rollout and np.random.random() < eps:
-                pick = np.random.randint(0, n)
-            elif literal and two_tables and not rollout:
-                # Algorithm 1: act greedily on the table that is *not* being updated
-                pick = _argmax(n, qb, qa, False, True) if update_a else \
-                    _argmax(n, qa, qb, False, True)
-            elif literal:
-                pick = _argmax(n, qa, qb, two_tables, True)
+        # room for an episode: at most u + 1 new states and rows (grown here, not in the
+        # step loop, where reassigning the arrays would count references at every step)
+        while pool_n + (u + 1) * u > pool_cap:
+            pool_cap *= 2
+            pint, pflt = _grown(pint, pflt, pool_cap)
+        while (n_states + u + 1) * 10 > size * 7:
+            size *= 2
+            sused, skey, sint, sflt = _rehashed(sused, skey, sint, sflt, size)
+        mask = size - 1
+        for j in range(u):
+            handled[j] = False
+        t, pos, key, count, n_act = 0.0, 0, s0, 0, 0
+        prev = -1  # pool entry of the action that led here, its update pending
+        update_a = True
+        while True:
+            # ---- arrive: the state's slot (`_visit`) and row
+            i = key & mask
+            while sused[i] and skey[i] != key:
+                i = (i + 1) & mask
+            dominated = False
+            fresh = False  # the row's feasibility and initial values are for another clock
+            off, end, n = 0, 0, 0
+            if rollout:
+                # recording nothing: the users feasible now as a scratch row at the pool's
+                # end, with the values written for the state's tag, if any
+                e, e_end = 0, 0
+                if sused[i] and sint[i, 0] >= 0:
+                    e, e_end = sint[i, 0], sint[i, 0] + sint[i, 1]
+                off = end = pool_n
+                for j in range(u):
+                    if not handled[j] and t + travel[pos, j + 1] + service[j] <= due[j]:
+                        while e < e_end and pint[e, _USER] < j:
+                            e += 1
+                        pint[end, _USER] = j
+                        pint[end, _WRITTEN] = 0
+                        if e < e_end and pint[e, _USER] == j and pint[e, _WRITTEN] == 1:
+                            pint[end, _WRITTEN] = 1
+                            pflt[end, _QA] = pflt[e, _QA]
+                            pflt[end, _QB] = pflt[e, _QB]
+                        end += 1
+                fresh = True
             else:
-                pick = _argmax_soonest(n, qa, qb, two_tables, cand, t, pos, travel, service)
-            a = cand[pick]
-            # transition: serve a if it finishes in time, else (paper only) skip it
-            done = arrival_done(t, pos, a, travel, service)
+                if not sused[i]:
+                    sused[i] = True
+                    skey[i] = key
+                    sflt[i, 0] = t
+                    sint[i, 0] = -1
+                    n_states += 1
+                elif t < sflt[i, 0] - _SAME_TIME:  # reached earlier: start it afresh
+                    sflt[i, 0] = t
+                    sint[i, 0] = -1
+                dominated = t > sflt[i, 0] + _SAME_TIME
+                if not dominated:
+                    if sint[i, 0] < 0:
+                        # a new tag: the users feasible at the earliest clock a visit with
+                        # this tag can have (tag - 1 ns), so every visit's are among them
+                        t_lo = sflt[i, 0] - _SAME_TIME
+                        sint[i, 0] = pool_n
+                        for j in range(u):
+                            if not handled[j] and \
+                                    t_lo + travel[pos, j + 1] + service[j] <= due[j]:
+                                pint[pool_n, _USER] = j
+                                pint[pool_n, _WRITTEN] = 0
+                                pool_n += 1
+                        sint[i, 1] = pool_n - sint[i, 0]
+                        sflt[i, 1] = np.nan  # equals no clock
+                    off = sint[i, 0]
+                    end = off + sint[i, 1]
+                    n = sint[i, 2]
+                    fresh = sflt[i, 1] != t
+            if fresh:
+                # the users feasible at this clock and the optimistic initial values of the
+                # unwritten ones: 1 + gamma * (discounted return of users_bound(after a)
+                # more users), in one pass over the users (the same float operations as
+                # `users_bound`, so the same values)
+                nub = 0
+                for q in range(u):
+                    if not handled[by_cost[q]]:
+                        unhandled[nub] = by_cost[q]
+                        nub += 1
+                n = 0
+                for e in range(off, end):
+                    a = pint[e, _USER]
+                    done = t + travel[pos, a + 1] + service[a]
+                    active = done <= due[a]
+                    pint[e, _ACTIVE] = active
+                    n += active
+                    if not active or pint[e, _WRITTEN] == 1:
+                        continue
+                    pa = a + 1
+                    latest, first, m = -np.inf, np.inf, 0
+                    for q in range(nub):
+                        j = unhandled[q]
+                        if j != a and done + travel[pa, j + 1] + service[j] <= due[j]:
+                            latest = max(latest, deadline[j])
+                            first = min(first, extra[pa, j])
+                            fits[m] = j
+                            m += 1
+                    bound = 0.0
+                    if m > 0:
+                        budget = latest - done + DEADLINE_SLACK_S
+                        k, acc, frac = 0, first, 0.0
+                        for q in range(m):
+                            c = cost[fits[q]]
+                            if acc + c > budget:
+                                frac = max(0.0, (budget - acc) / c)
+                                break
+                            acc += c
+                            k += 1
+                        bound = 1.0 if k == 0 else k + frac
+                    if gamma == 1.0:
+                        v = 1.0 + gamma * bound
+                    else:
+                        kf = np.floor(bound)
+                        v = 1.0 + gamma * (powers[1, int(kf)] + (bound - kf) * powers[0, int(kf)])
+                    pflt[e, _QA] = v
+                    pflt[e, _QB] = v
+                if not rollout:
+                    sflt[i, 1] = t
+                    sint[i, 2] = n
+            if prev >= 0 and not rollout:
+                # the pending update: the updated table selects a*, the other evaluates it
+                # (eqs. 17-18); no bootstrap from a dominated or a final state
+                target = 1.0
+                if n > 0:
+                    sel = _QA if update_a else _QB
+                    best, be = -np.inf, off
+                    for e in range(off, end):
+                        if pint[e, _ACTIVE] == 1 and pflt[e, sel] > best + _TIE:
+                            best, be = pflt[e, sel], e
+                    target = 1.0 + gamma * pflt[be, (_QB if update_a else _QA) if two_tables
+                                                else _QA]
+                col = _QA if update_a else _QB
+                pint[prev, _WRITTEN] = 1
+                pflt[prev, col] = (1.0 - alpha) * pflt[prev, col] + alpha * target
+            if dominated or n == 0:
+                break
+            # ---- act: epsilon-greedy, ties to the user finishing soonest
+            update_a = (not two_tables) or np.random.random() < 0.5
+            pe = off
+            if not rollout and np.random.random() < eps:
+                k = np.random.randint(0, n)
+                for e in range(off, end):
+                    if pint[e, _ACTIVE] == 1:
+                        if k == 0:
+                            pe = e
+                            break
+                        k -= 1
+            else:
+                best, soon = -np.inf, np.inf
+                for e in range(off, end):
+                    if pint[e, _ACTIVE] == 1:
+                        v = pflt[e, _QA] + pflt[e, _QB] if two_tables else pflt[e, _QA]
+                        d = travel[pos, pint[e, _USER] + 1] + service[pint[e, _USER]]
+                        if v > best + _TIE or (v >= best - _TIE and d < soon):
+                            best, pe, soon = max(v, best), e, d
+            prev = pe
+            a = pint[pe, _USER]
+            done = t + travel[pos, a + 1] + service[a]
             handled[a] = True
-            nkey = skey ^ user_z[a]
-            if done <= deadline[a] + DEADLINE_SLACK_S:
-                if not literal:
-                    nkey ^= pos_z[pos] ^ pos_z[a + 1]
+            key ^= user_z[a]
+            if done <= due[a]:  # always: the candidates are feasible
+                key ^= pos_z[pos] ^ pos_z[a + 1]
                 t, pos = done, a + 1
                 count += 1
                 episode_actions[n_act] = a
                 n_act += 1
-            r = float(count) if literal else 1.0
-            n2 = _candidates(literal, handled, t, pos, travel, service, deadline, cand2)
-            dominated = False
-            tag2 = 0.0
-            if not literal:
-                tag2 = _visit(skeys, sused, stime, nkey, t, not rollout)
-                dominated = t > tag2 + _SAME_TIME
-            cached = False
-            if not rollout:
-                target = r
-                if n2 > 0 and not dominated:
-                    cached = True
-                    _q_values(literal, nkey, tag2, cand2, n2, handled, t, pos, travel, service,
-                              deadline, cost, by_cost, gamma, act_z, keys, used, qa_v, qb_v,
-                              tags, qa2, qb2)
-                    # the updated table selects a*, the other evaluates it (eqs. 17-18)
-                    k = _argmax(n2, qa2 if update_a else qb2, qa2, False, False)
-                    if two_tables:
-                        target = r + gamma * (qb2[k] if update_a else qa2[k])
-                    else:
-                        target = r + gamma * qa2[k]
-                i = _slot(keys, used, skey ^ act_z[a])
-                if not used[i] or tags[i] != tag:  # new, or written for another arrival time
-                    if not used[i]:
-                        stored += 1
-                        if stored * 10 > capacity * 7:
-                            raise RuntimeError("Q-table capacity exceeded")
-                    used[i] = True
-                    keys[i] = skey ^ act_z[a]
-                    tags[i] = tag
-                    qa_v[i] = qa[pick]
-                    qb_v[i] = qb[pick]
-                if update_a:
-                    qa_v[i] = (1.0 - alpha) * qa_v[i] + alpha * target
-                else:
-                    qb_v[i] = (1.0 - alpha) * qb_v[i] + alpha * target
-            skey, tag = nkey, tag2
-            if dominated and not rollout:
-                break
-            n = n2
-            cand, cand2 = cand2, cand
-            if cached:  # the values of s' just computed are those of the next state
-                qa, qa2 = qa2, qa
-                qb, qb2 = qb2, qb
         if rollout:
             greedy[:n_act] = episode_actions[:n_act]
             break
@@ -330,14 +384,19 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
         if count > best_count or (count == best_count and t < best_time):
             best_count, best_time, best_n = count, t, n_act
             best_actions[:n_act] = episode_actions[:n_act]
-        # convergence trace: the greedy value at the initial state in each table
-        handled[:] = False
-        n0 = _candidates(literal, handled, 0.0, 0, travel, service, deadline, cand2)
-        _q_values(literal, s0, 0.0, cand2, n0, handled, 0.0, 0, travel, service, deadline,
-                  cost, by_cost, gamma, act_z, keys, used, qa_v, qb_v, tags, qa2, qb2)
-        qa_hist[ep] = qa2[:n0].max() if n0 > 0 else 0.0
-        qb_hist[ep] = qb2[:n0].max() if n0 > 0 else 0.0
+        # convergence trace: the greedy value at the initial state in each table (its row
+        # is current for clock 0, the clock of every visit)
+        i = s0 & mask
+        while sused[i] and skey[i] != s0:
+            i = (i + 1) & mask
+        qa_best, qb_best = -np.inf, -np.inf
+        for e in range(sint[i, 0], sint[i, 0] + sint[i, 1]):
+            if pint[e, _ACTIVE] == 1:
+                qa_best = max(qa_best, pflt[e, _QA])
+                qb_best = max(qb_best, pflt[e, _QB])
+        qa_hist[ep] = qa_best if qa_best > -np.inf else 0.0
+        qb_hist[ep] = qb_best if qb_best > -np.inf else 0.0
 
-    if literal or n_act > best_count or (n_act == best_count and t <= best_time):
+    if n_act > best_count or (n_act == best_count and t <= best_time):
         return greedy[:n_act].copy(), best_count, qa_hist, qb_hist, ret_hist
     return best_actions[:best_n].copy(), best_count, qa_hist, qb_hist, ret_hist

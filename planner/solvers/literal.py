@@ -1,0 +1,141 @@
+"""The paper's literal Q-learning and double Q-learning, with dense Q rows (compiled).
+
+Algorithm 1 as written: the state is the served-set vector w only, every unhandled user
+is an action (a user that can no longer finish in time is skipped: it is marked handled
+and not flown to), the reward is the number of users satisfied so far (eq. 16),
+zero-initialised tables, constant epsilon, and in double Q the greedy action of the
+*other* table is taken; ties go to a random one (the paper does not say). Every
+unhandled user being an action, one hash probe (the state's Zobrist key -> row) finds
+all of a state's Q-values. (It replaced sparse (state, action) tables, with bit-identical
+results on 1200 seeded runs, 4x faster.)
+
+A row is handed out, zeroed, on a state's first visit: Q^A(s, .) then (double Q) Q^B(s, .),
+one value per unhandled user in ascending order, i.e. per candidate of `tabular`. And
+the loop is written out in one function: in numba each call of a helper that takes an
+array costs two atomic reference-count updates, a fifth of the run time here.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from planner.solvers.env import DEADLINE_SLACK_S, arrival_done, random_keys
+from planner.solvers.tabular import _TIE
+
+
+@njit(cache=True)
+def learn_literal(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
+                  episodes: int, two_tables: bool, alpha: float, gamma: float,
+                  epsilon: float, seed: int, max_states: int):
+    """Train; return (order, best_episode_count, qa_trace, qb_trace, return_trace).
+
+    `max_states` bounds the states given a row (episodes * U + 1 always suffices).
+    """
+    u = service.shape[0]
+    user_z = random_keys(u, seed * 3 + 1)
+    np.random.seed(seed)
+
+    w = 2 if two_tables else 1
+    q = np.empty((max(max_states, 1) + 1) * w * u)  # rows, one after another
+    q[:2 * w * u] = 0.0  # row 0: all zero, read for states never trained; then s0's row
+    root = w * u  # offset of the initial state's row
+    used = 2 * w * u
+    n_states = 1
+    size = 1024  # hash table: a power of two above 1.5 * max_states
+    while 2 * size <= 3 * max_states:
+        size *= 2
+    mask = size - 1
+    table = np.zeros(2 * size, np.int64)  # (state key, row offset); offset 0: free slot
+    table[1] = root  # key 0 (nothing handled) sits in slot 0
+
+    cand = np.empty(u, np.int64)  # unhandled users, ascending
+    episode_actions = np.empty(u, np.int64)
+    best_count = -1
+    qa_hist = np.zeros(episodes)
+    qb_hist = np.zeros(episodes)
+    ret_hist = np.zeros(episodes)
+    n_act = 0
+
+    for ep in range(episodes + 1):
+        rollout = ep == episodes  # a last, purely greedy pass over the learned tables
+        for j in range(u):
+            cand[j] = j
+        n, t, pos, skey, base, count, n_act = u, 0.0, 0, 0, root, 0, 0
+        while n > 0:
+            update_a = (not two_tables) or np.random.random() < 0.5
+            if not rollout and np.random.random() < epsilon:
+                pick = np.random.randint(0, n)
+            else:
+                # Algorithm 1 acts greedily on the table that is *not* being updated, the
+                # rollout on the sum; ties go to a random one (`tabular._argmax`)
+                both = two_tables and rollout
+                off = base + n if two_tables and not rollout and update_a else base
+                best = -np.inf
+                pick = 0
+                ties = 0
+                for k in range(n):
+                    v = q[off + k] + q[off + n + k] if both else q[off + k]
+                    if v > best + _TIE:
+                        best, pick, ties = v, k, 1
+                    elif v >= best - _TIE:
+                        ties += 1
+                        if np.random.random() * ties < 1.0:
+                            pick = k
+            a = cand[pick]
+            # transition: serve a if it finishes in time, else skip it
+            done = arrival_done(t, pos, a, travel, service)
+            nkey = skey ^ user_z[a]
+            if done <= deadline[a] + DEADLINE_SLACK_S:
+                t, pos = done, a + 1
+                count += 1
+                episode_actions[n_act] = a
+                n_act += 1
+            r = float(count)
+            for k in range(pick, n - 1):
+                cand[k] = cand[k + 1]
+            n2 = n - 1
+            nbase = 0  # the next state's row (row 0 if terminal or never trained)
+            if n2 > 0:
+                i = nkey & mask
+                while table[2 * i + 1] != 0 and table[2 * i] != nkey:
+                    i = (i + 1) & mask
+                if table[2 * i + 1] != 0:
+                    nbase = table[2 * i + 1]
+                elif not rollout:
+                    if n_states == max_states:  # (then the rows fit in q, too)
+                        raise RuntimeError("Q-table capacity exceeded")
+                    n_states += 1
+                    table[2 * i], table[2 * i + 1] = nkey, used
+                    nbase = used
+                    used += w * n2
+                    for j in range(nbase, used):
+                        q[j] = 0.0
+            if not rollout:
+                target = r
+                if n2 > 0:
+                    # the updated table selects a*, the other evaluates it (eqs. 17-18)
+                    sel = nbase if update_a else nbase + n2
+                    best = -np.inf
+                    k = 0
+                    for kk in range(n2):
+                        if q[sel + kk] > best + _TIE:
+                            best, k = q[sel + kk], kk
+                    if two_tables:
+                        target = r + gamma * q[(nbase + n2 if update_a else nbase) + k]
+                    else:
+                        target = r + gamma * q[nbase + k]
+                j = (base if update_a else base + n) + pick
+                q[j] = (1.0 - alpha) * q[j] + alpha * target
+            skey, base, n = nkey, nbase, n2
+        if rollout:
+            break
+        ret_hist[ep] = count
+        best_count = max(best_count, count)
+        # convergence trace: the greedy value at the initial state in each table
+        if u > 0:
+            qa_hist[ep] = q[root:root + u].max()
+            if two_tables:
+                qb_hist[ep] = q[root + u:root + 2 * u].max()
+
+    return episode_actions[:n_act].copy(), best_count, qa_hist, qb_hist, ret_hist
