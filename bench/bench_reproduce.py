@@ -20,6 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from planner.cli.reproduce import DEFAULT_RUNS_HEAVY
 from planner.experiments import (
     RunBudget,
     Task,
@@ -100,9 +101,10 @@ def main() -> None:
     print(f"process pool: {args.jobs} workers give {speed:.2f}x the throughput of one")
 
     target_s = args.target_min * 60
-    budgets = [RunBudget(args.runs), RunBudget(args.runs, 500, 500),
-               RunBudget(args.runs, 200, 200), RunBudget(args.runs, 100, 100),
-               RunBudget(1000, 100, 100)]
+    heavy = DEFAULT_RUNS_HEAVY
+    budgets = [RunBudget(args.runs), RunBudget(args.runs, 1000, 1000),
+               RunBudget(args.runs, heavy, heavy), RunBudget(args.runs, 200, 200),
+               RunBudget(1000, 200, 200)]
     print(f"\nestimated wall time, figures 2-7, {args.jobs} jobs (fig. 8 adds ~2 s):")
     for b in budgets:
         est = _estimate(costs, b)

@@ -25,10 +25,10 @@ if TYPE_CHECKING:
     from planner.experiments import ChunkResult, ResultStore, RunBudget, Task
 
 ALL_FIGURES = (2, 3, 4, 5, 6, 7, 8)
-# Runs per point of the two expensive solvers: all seven figures at 5000 runs for these
-# would take about 9 hours on two cores (bench/bench_reproduce.py); 200 paired runs
-# measure their means to about +-0.12 users (95 %).
-DEFAULT_RUNS_HEAVY = 200
+# Runs per point of the two expensive solvers (exact, our double Q): the most that keeps
+# all seven figures within 20 minutes on two cores (docs/reproduce.md, "Runtime"); 800
+# paired runs measure their means to about +-0.06 users (95 %).
+DEFAULT_RUNS_HEAVY = 800
 CACHE_NAME = "runs-cache.jsonl"
 # Sources whose change can change a result: a cache written by other versions is ignored.
 FINGERPRINT_SOURCES = ("examples.py", "radio.py", "scenario.py", "timing.py", "solvers")
@@ -47,9 +47,9 @@ run recomputes nothing.
 
 EPILOG = """\
 examples:
-  reproduce-paper -o results/                      # all figures: 5000 runs, 200 for exact/ours
+  reproduce-paper -o results/                      # all figures: 5000 runs, 800 for exact/ours
   reproduce-paper --figures 2,3 --runs 5000 -o results/
-  reproduce-paper --runs-exact 5000 --runs-ours 5000 -o results/   # all 5000 (~9 h, 2 cores)
+  reproduce-paper --runs-exact 5000 --runs-ours 5000 -o results/   # all 5000 (~1 h, 2 cores)
   reproduce-paper --runs 5 --figures 2,3,8 -o /tmp/smoke           # CI smoke run
 
 --runs-exact and --runs-ours cap the runs of the two expensive solvers (exact, our
@@ -112,10 +112,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="independent runs per point (default 5000, the paper's)")
     p.add_argument("--runs-exact", type=_positive_int, default=DEFAULT_RUNS_HEAVY, metavar="N",
                    help=f"runs per point of the exact optimum, at most --runs (default "
-                   f"{DEFAULT_RUNS_HEAVY}: 0.1-1 s a run)")
+                   f"{DEFAULT_RUNS_HEAVY}: ~50 ms a run, up to 1 s)")
     p.add_argument("--runs-ours", type=_positive_int, default=DEFAULT_RUNS_HEAVY, metavar="N",
                    help=f"runs per point of our double Q, at most --runs (default "
-                   f"{DEFAULT_RUNS_HEAVY}: up to 0.5 s a run)")
+                   f"{DEFAULT_RUNS_HEAVY}: ~20 ms a run)")
     p.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1,
                    help="worker processes (default: all cores); 1 runs in this process")
     p.add_argument("--example-run", type=int, default=0, metavar="K",
