@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 
 ALL_FIGURES = (2, 3, 4, 5, 6, 7, 8)
 # Runs per point of the two expensive solvers (exact, our double Q): the most that keeps
-# all seven figures within 20 minutes on two cores (docs/reproduce.md, "Runtime"); 800
+# all seven figures within 20 minutes on two cores (16 min 40 s measured, docs/reproduce.md); 800
 # paired runs measure their means to about +-0.06 users (95 %).
 DEFAULT_RUNS_HEAVY = 800
 CACHE_NAME = "runs-cache.jsonl"
