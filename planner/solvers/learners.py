@@ -58,33 +58,12 @@ def run_learner(problem: Problem, config: LearnerConfig, seed: int) -> LearnerRe
         empty = np.zeros(config.episodes)
         return LearnerResult((), empty, empty, empty)
     seed = int(seed) % (2**31 - 1)
+    args = (problem.travel_s, problem.service_s, problem.deadline_s, config.episodes,
+            config.two_tables, config.alpha, config.gamma, config.epsilon)
     if config.literal:  # every episode visits at most U new states after the first
-        order, _, qa, qb, ret = learn_literal(
-            problem.travel_s,
-            problem.service_s,
-            problem.deadline_s,
-            config.episodes,
-            config.two_tables,
-            config.alpha,
-            config.gamma,
-            config.epsilon,
-            seed,
-            config.episodes * problem.n_users + 1,
-        )
-        return LearnerResult(tuple(int(i) for i in order), qa, qb, ret)
-    # epsilon decays linearly to 0 over the first 30 % of the episodes
-    order, _, qa, qb, ret = learn(
-        problem.travel_s,
-        problem.service_s,
-        problem.deadline_s,
-        config.episodes,
-        config.two_tables,
-        config.alpha,
-        config.gamma,
-        config.epsilon,
-        0.0,
-        max(1, int(0.3 * config.episodes)),
-        seed,
-        _capacity(problem, config.episodes),
-    )
+        out = learn_literal(*args, seed, config.episodes * problem.n_users + 1)
+    else:  # epsilon decays linearly to 0 over the first 30 % of the episodes
+        out = learn(*args, 0.0, max(1, int(0.3 * config.episodes)), seed,
+                    _capacity(problem, config.episodes))
+    order, _, qa, qb, ret = out
     return LearnerResult(tuple(int(i) for i in order), qa, qb, ret)

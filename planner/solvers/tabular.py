@@ -13,7 +13,7 @@ ends there with no bootstrap.
 Storage: one hash table of states (Zobrist key; earliest arrival time = the tag) and, per
 state, a *row* in one growing pool: its users, each with Q^A, Q^B, a written flag and
 whether it is feasible. A state's values are one probe away, and each optimistic initial
-value (an O(U) bound, `users_bound`) is computed once per (state, tag), when the row is
+value (an O(U) bound, described in `learn`) is computed once per (state, tag), when the row is
 built. A row is rebuilt when the state is reached earlier (a new tag, everything
 optimistic again). Its users are those feasible at tag - 1 ns, the earliest clock a
 non-dominated visit can have, so that every visit's candidates are in it; a visit's clock
@@ -46,46 +46,6 @@ def min_inbound(travel: np.ndarray, service: np.ndarray) -> np.ndarray:
                 m = travel[i + 1, j + 1]
         out[j] = m + service[j]
     return out
-
-
-@njit(cache=True)
-def users_bound(handled: np.ndarray, t: float, pos: int, travel: np.ndarray,
-                service: np.ndarray, deadline: np.ndarray, cost: np.ndarray,
-                by_cost: np.ndarray) -> float:
-    """Admissible bound on how many more users can be satisfied from a state.
-
-    Only users feasible now can ever be served (legs obey the triangle inequality),
-    each costs at least `cost[j]`, the next one its real leg from here, and all must
-    finish by the latest of their deadlines: count the cheapest that fit (`by_cost` =
-    users sorted by cost), plus the fraction of the next one that still fits (the LP
-    relaxation of this knapsack). The fraction breaks the ties a plain count leaves
-    between branches, which is what lets the optimistic search find the optimum.
-    """
-    latest = -np.inf
-    first = np.inf
-    n = 0
-    for j in range(service.shape[0]):
-        if not handled[j] and t + travel[pos, j + 1] + service[j] <= deadline[j] + DEADLINE_SLACK_S:
-            latest = max(latest, deadline[j])
-            first = min(first, travel[pos, j + 1] + service[j] - cost[j])
-            n += 1
-    if n == 0:
-        return 0.0
-    budget = latest - t + DEADLINE_SLACK_S
-    k = 0
-    acc = first
-    frac = 0.0
-    for j in by_cost:
-        if handled[j] or t + travel[pos, j + 1] + service[j] > deadline[j] + DEADLINE_SLACK_S:
-            continue
-        if acc + cost[j] > budget:
-            frac = max(0.0, (budget - acc) / cost[j])
-            break
-        acc += cost[j]
-        k += 1
-    if k == 0:
-        return 1.0  # the next user is feasible: at least one more
-    return k + frac
 
 
 # ----------------------------------------------------------------- ours: per-state rows
@@ -168,7 +128,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
     due = deadline + DEADLINE_SLACK_S
     cost = min_inbound(travel, service)
     by_cost = np.argsort(cost)
-    extra = np.empty((u + 1, u))  # the terms of `users_bound`'s `first`
+    extra = np.empty((u + 1, u))  # the first leg's extra over its cheapest, per position
     for p in range(u + 1):
         for j in range(u):
             extra[p, j] = travel[p, j + 1] + service[j] - cost[j]
@@ -282,9 +242,14 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                     fresh = sflt[i, 1] != t
             if fresh:
                 # the users feasible at this clock and the optimistic initial values of the
-                # unwritten ones: 1 + gamma * (discounted return of users_bound(after a)
-                # more users), in one pass over the users (the same float operations as
-                # `users_bound`, so the same values)
+                # unwritten ones: 1 + gamma * (discounted return of B more users), B an
+                # admissible bound on the users still possible after a. Only users
+                # feasible then can be served (legs obey the triangle inequality), each
+                # costs at least min_inbound, the next one its real leg, all must finish by
+                # the latest of their deadlines: count the cheapest that fit plus the
+                # fraction of the next (the LP relaxation of this knapsack; the fraction
+                # breaks ties a plain count leaves between branches). One pass over the
+                # users, cheapest first.
                 nub = 0
                 for q in range(u):
                     if not handled[by_cost[q]]:
