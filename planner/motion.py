@@ -55,6 +55,7 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 LegKind = Literal["climb", "cruise", "descent"]
+OverheadKind = Literal["takeoff", "waypoint", "loiter", "landing"]
 START_ID = "start"
 
 
@@ -361,10 +362,12 @@ class Overhead:
     """Time the autopilot spends at rest beyond pure motion (s), see VehicleProfile.
 
     kind "takeoff": on the ground at the start before the climb; kind "waypoint":
-    after a leg, at its end point, before the hover (or the descent after the RTL).
+    after a leg, at its end point, before the hover (or the loiter after the RTL);
+    "loiter": the RTL's wait above the start; "landing": on the ground after the
+    descent, until the autopilot detects the landing and disarms.
     """
 
-    kind: Literal["takeoff", "waypoint"]
+    kind: OverheadKind
     id: str
     start_s: float
     end_s: float
@@ -531,8 +534,10 @@ def build_trajectory(
 
     Climb at the start (after `takeoff_overhead_s` on the ground) to `altitude_m`; for
     each stop, a straight leg to it, the waypoint overhead at rest, then `hover_s`;
-    finally ("rtl") a leg back above the start, its overhead and the descent to the
-    start's z, or ("land") the descent at the last stop to the start's z. Each leg is
+    finally ("rtl") a climb to the profile's RTL altitude if below it, a leg back above
+    the start, its overhead and the RTL loiter, or ("land") nothing more; both then
+    land as the profile's land controller does (descent speed down to `land_alt_low_m`,
+    land speed below, `land_detect_s` on the ground until disarmed). Each leg is
     timed by ruckig along its path (`ruckig_segment`) under `path_limits`.
 
     Raises ValueError for bad inputs (duplicate stop ids, altitude below the start,
@@ -557,7 +562,8 @@ def build_trajectory(
     overheads: list[Overhead] = []
     arrivals: dict[str, float] = {}
 
-    def fly(
+    def fly_with(
+        prof: VehicleProfile,
         kind: LegKind,
         from_id: str,
         to_id: str,
@@ -569,7 +575,7 @@ def build_trajectory(
         distance = float(np.hypot(h, delta[2]))
         traj = None
         if distance > 0.0:
-            v, acc, jerk = (float(x) for x in path_limits(h, float(delta[2]), profile))
+            v, acc, jerk = (float(x) for x in path_limits(h, float(delta[2]), prof))
             traj = ruckig_segment(
                 distance, v, acc, jerk, otg=otg, what=f"{kind} leg {from_id!r} -> {to_id!r}"
             )
@@ -577,8 +583,17 @@ def build_trajectory(
         legs.append(Leg(kind, from_id, to_id, t0, t1, distance, a, b))
         return distance
 
+    def fly(
+        kind: LegKind,
+        from_id: str,
+        to_id: str,
+        a: tuple[float, float, float],
+        b: tuple[float, float, float],
+    ) -> float:
+        return fly_with(profile, kind, from_id, to_id, a, b)
+
     def wait(
-        kind: Literal["takeoff", "waypoint"],
+        kind: OverheadKind,
         stop_id: str,
         pos: tuple[float, float, float],
         duration_s: float,
@@ -586,6 +601,18 @@ def build_trajectory(
         if duration_s > 0.0:
             t0, t1 = pieces.rest(pos, duration_s)
             overheads.append(Overhead(kind, stop_id, t0, t1, pos))
+
+    def land(at_id: str, at: tuple[float, float, float]) -> None:
+        """The land controller: descent speed to LAND_ALT_LOW, land speed below it."""
+        low_z = min(at[2], start[2] + profile.land_alt_low_m)
+        low = (at[0], at[1], low_z)
+        fly("descent", at_id, at_id, at, low)
+        if low_z > start[2]:
+            slow = profile
+            if profile.land_speed_m_s is not None:
+                slow = profile_with(profile, descent_speed_m_s=profile.land_speed_m_s)
+            fly_with(slow, "descent", at_id, at_id, low, (at[0], at[1], start[2]))
+        wait("landing", at_id, (at[0], at[1], start[2]), profile.land_detect_s)
 
     above = (start[0], start[1], altitude)
     wait("takeoff", START_ID, start, profile.takeoff_overhead_s)
@@ -598,14 +625,21 @@ def build_trajectory(
         t0, t1 = pieces.rest(stop.pos_enu_m, stop.hover_s)
         hovers.append(Hover(stop.id, t0, t1, stop.pos_enu_m))
         here, here_id = stop.pos_enu_m, stop.id
+    ground = start[2]
     if end == "rtl":
+        # ArduCopter RTL: climb to RTL_ALT if below it, return, loiter, then land
+        rtl_z = max(altitude, ground + profile.rtl_alt_m)
+        if rtl_z > here[2]:
+            up = (here[0], here[1], rtl_z)
+            fly("climb", here_id, here_id, here, up)
+            here = up
+        above = (start[0], start[1], rtl_z)
         if fly("cruise", here_id, START_ID, here, above) > 0.0:
             wait("waypoint", START_ID, above, profile.waypoint_overhead_s)
         arrivals[START_ID] = pieces.t_s
-        fly("descent", START_ID, START_ID, above, start)
-    else:
-        fly("descent", here_id, here_id, here, (here[0], here[1], start[2]))
-
+        wait("loiter", START_ID, above, profile.rtl_loiter_s)
+        here, here_id = above, START_ID
+    land(here_id, here)
     return Trajectory(
         legs=tuple(legs),
         hovers=tuple(hovers),

@@ -24,7 +24,14 @@ _POSITIVE_FIELDS = (
     "vertical_accel_m_s2",
     "vertical_jerk_m_s3",
 )
-_NON_NEGATIVE_FIELDS = ("waypoint_overhead_s", "takeoff_overhead_s")
+_NON_NEGATIVE_FIELDS = (
+    "waypoint_overhead_s",
+    "takeoff_overhead_s",
+    "rtl_alt_m",
+    "rtl_loiter_s",
+    "land_alt_low_m",
+    "land_detect_s",
+)
 
 
 @dataclass(frozen=True)
@@ -41,6 +48,12 @@ class VehicleProfile:
     ground before the first climb (arming delay, spool-up, throttle ramp).
     `airframe` names the JSBSim model under `aircraft/` used by the flight check,
     or None when the profile has no physical airframe.
+
+    The end of the mission (RTL or LAND) as the autopilot flies it: the RTL returns at
+    no less than `rtl_alt_m` above the start, waits `rtl_loiter_s` above it, and both
+    end with the land controller: down at `descent_speed_m_s` to `land_alt_low_m`, then
+    at `land_speed_m_s` (None: the descent speed) to the ground, then `land_detect_s`
+    until the motors are disarmed. Zeros keep a plain descent at the descent speed.
     """
 
     name: str
@@ -53,6 +66,11 @@ class VehicleProfile:
     vertical_jerk_m_s3: float
     waypoint_overhead_s: float = 0.0
     takeoff_overhead_s: float = 0.0
+    rtl_alt_m: float = 0.0
+    rtl_loiter_s: float = 0.0
+    land_alt_low_m: float = 0.0
+    land_speed_m_s: float | None = None
+    land_detect_s: float = 0.0
     airframe: str | None = None
     source: str = ""
 
@@ -67,6 +85,15 @@ class VehicleProfile:
             value = getattr(self, field)
             if not _is_real(value) or not math.isfinite(value) or value < 0.0:
                 raise ValueError(f"{field} must be a finite number >= 0, got {value!r}")
+        if self.land_speed_m_s is not None and not (
+            _is_real(self.land_speed_m_s)
+            and math.isfinite(self.land_speed_m_s)
+            and self.land_speed_m_s > 0.0
+        ):
+            raise ValueError(
+                f"land_speed_m_s must be None or a positive finite number, "
+                f"got {self.land_speed_m_s!r}"
+            )
         if self.airframe is not None and (
             not isinstance(self.airframe, str) or not self.airframe.strip()
         ):
@@ -92,6 +119,10 @@ def profile_with(profile: VehicleProfile, **overrides: Any) -> VehicleProfile:
         raise ValueError(f"unknown VehicleProfile field(s): {', '.join(unknown)}")
     return dataclasses.replace(profile, **overrides)
 
+
+# The part of ArduCopter's landing (ground contact to disarm, and the slow-down at
+# LAND_ALT_LOW that a rest-to-rest model leaves out) measured on arducopter-sitl-A.
+LAND_DETECT_MEASURED_S = 0.37
 
 # Built-in profiles. Sources are in docs/motion.md; the short form is in `source`.
 PROFILES: dict[str, VehicleProfile] = {
@@ -128,6 +159,15 @@ PROFILES: dict[str, VehicleProfile] = {
         # 2.0 s ARMING_DELAY_SEC + 0.5 s MOT_SPOOL_TIME + 0.78 s throttle slew to hover
         # (MOT_THST_HOVER 0.39 x TKOFF_SLEW_TIME 2 s) + 0.35 s measured softer stop.
         takeoff_overhead_s=3.63,
+        # RTL and LAND (AC_WPNav, mode_rtl.cpp, mode_land.cpp defaults): RTL_ALT 1500 cm,
+        # RTL_LOIT_TIME 5000 ms, LAND_ALT_LOW 1000 cm, LAND_SPEED 50 cm/s; the descent
+        # above LAND_ALT_LOW at WPNAV_SPEED_DN (LAND_SPEED_HIGH 0). LAND_DETECT_S:
+        # 1 s land detector trigger + 0.5 s MOT_SPOOL_TIME + LAND_DETECT_MEASURED_S.
+        rtl_alt_m=15.0,
+        rtl_loiter_s=5.0,
+        land_alt_low_m=10.0,
+        land_speed_m_s=0.5,
+        land_detect_s=1.5 + LAND_DETECT_MEASURED_S,
         airframe="quad_x",
         source="ArduCopter 4.7 defaults (AC_WPNav, AC_PosControl), checked on a SITL log",
     ),

@@ -325,7 +325,8 @@ def test_leg_that_never_arrives_fails_with_a_reason(leg_200m):
     check = check_flight(traj, log, strict)
     assert not check.passed
     assert any("never arrived" in r for r in check.reasons)
-    assert [lc.status for lc in check.legs] == ["not arrived"] * 3
+    # climb, cruise, the landing's two descents (to LAND_ALT_LOW, then at LAND_SPEED)
+    assert [lc.status for lc in check.legs] == ["not arrived"] * 4
     _assert_timed_consistently(check)
 
 

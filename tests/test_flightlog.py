@@ -114,6 +114,29 @@ def test_trajectory_hold_starts_match_the_log(flight: dict[str, Any]) -> None:
         assert abs(traj.arrive_s(stop.id) - measured) <= TOLERANCE * measured
 
 
+def test_rtl_and_landing_timed_until_disarm(flight: dict[str, Any]) -> None:
+    """The RTL leg (return, RTL_LOIT_TIME, descent, LAND_SPEED, landing detection)."""
+    mission, result = flight["mission"], flight["result"]
+    params = result["params"]
+    p = PROFILES["arducopter"]
+    assert (p.rtl_alt_m, p.rtl_loiter_s) == (params["RTL_ALT"] / 100,
+                                              params["RTL_LOIT_TIME"] / 1000)
+    assert (p.land_alt_low_m, p.land_speed_m_s) == (params["LAND_ALT_LOW"] / 100,
+                                                     params["LAND_SPEED"] / 100)
+    stops = [Stop(f"wp{i + 1}", tuple(pt), w["hold"])
+             for i, (pt, w) in enumerate(zip(_hover_points(mission), mission["waypoints"],
+                                             strict=True))]
+    traj = build_trajectory((0.0, 0.0, 0.0), stops, float(mission["alt"]), p, end="rtl")
+    rtl_planned = traj.duration_s - traj.hovers[-1].end_s
+    rtl_flown = result["legs"][-1]["leg_s"]
+    print(f"\nRTL: predicted {rtl_planned:.2f} s, flown {rtl_flown:.3f} s; mission "
+          f"{traj.duration_s:.2f} s vs {result['total_mission_s']:.3f} s (AUTO to disarm)")
+    # the mission until disarm within 1 %, the RTL phase within 2 % (0.37 s of the
+    # landing detection is fitted on this log, the rest derived from parameters)
+    assert traj.duration_s == pytest.approx(result["total_mission_s"], rel=0.01)
+    assert rtl_planned == pytest.approx(rtl_flown, rel=0.02)
+
+
 # --- the dataflash log: the limits the autopilot actually flew ---------------------------
 
 

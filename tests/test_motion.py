@@ -339,10 +339,39 @@ def test_trajectory_arrivals_equal_matrix_timeline(
     arrivals, back = _timeline(m, [i + 1 for i in order], [users[i][2] for i in order])
     for stop, expected in zip(stops, arrivals, strict=True):
         assert traj.arrive_s(stop.id) == pytest.approx(expected, abs=1e-6)
-    assert traj.arrive_s("start") == pytest.approx(back, abs=1e-6)
-    descent = leg_duration_s((0.0, 0.0, -altitude), profile)
-    assert traj.duration_s == pytest.approx(back + descent, abs=1e-6)
+    if altitude >= profile.rtl_alt_m:  # the return leg is the matrix's leg home
+        assert traj.arrive_s("start") == pytest.approx(back, abs=1e-6)
+    assert traj.duration_s == pytest.approx(traj.arrive_s("start") + _landing_s(
+        max(altitude, profile.rtl_alt_m), profile), abs=1e-6)
     _check_tiling(traj)
+
+
+def _landing_s(height_m: float, profile: VehicleProfile) -> float:
+    """RTL loiter, descent to LAND_ALT_LOW, land-speed descent, landing detection."""
+    low = min(height_m, profile.land_alt_low_m)
+    slow = profile_with(profile, descent_speed_m_s=profile.land_speed_m_s
+                        or profile.descent_speed_m_s)
+    total = profile.rtl_loiter_s + leg_duration_s((0.0, 0.0, low - height_m), profile)
+    if low > 0.0:
+        total += leg_duration_s((0.0, 0.0, -low), slow)
+    return total + profile.land_detect_s
+
+
+def test_arducopter_landing_phases_by_hand() -> None:
+    # RTL from 50 m: 5 s loiter, 40 m at 1.5 m/s, 10 m at 0.5 m/s (vertical accel
+    # 1 m/s^2 and jerk 5 m/s^3 cost v/a + a/j over d/v: the acceleration limit is
+    # reached at both speeds, as sqrt(v j) > 1 m/s^2), then the landing detection.
+    p = PROFILES["arducopter"]
+    traj = build_trajectory((0, 0, 0), [Stop("a", (0.0, 100.0, 50.0), 2.0)], 50.0, p)
+    fast = 40.0 / 1.5 + 1.5 / 1.0 + 1.0 / 5.0
+    slow = 10.0 / 0.5 + 0.5 / 1.0 + 1.0 / 5.0
+    expected = 5.0 + fast + slow + p.land_detect_s
+    assert traj.duration_s - traj.arrive_s("start") == pytest.approx(expected, abs=1e-6)
+    assert [o.kind for o in traj.overheads][-2:] == ["loiter", "landing"]
+    # below RTL_ALT the RTL climbs to it first (ArduCopter's RTL_ALT 15 m)
+    low = build_trajectory((0, 0, 0), [Stop("a", (0.0, 100.0, 8.0), 2.0)], 8.0, p)
+    climbs = [lg for lg in low.legs if lg.kind == "climb"]
+    assert climbs[-1].from_id == "a" and climbs[-1].end_enu_m[2] == 15.0
 
 
 def _check_tiling(traj: Trajectory) -> None:
@@ -367,8 +396,10 @@ def test_trajectory_structure_rtl_and_land() -> None:
         ("cruise", "a", "b"),
         ("cruise", "b", "start"),
         ("descent", "start", "start"),
+        ("descent", "start", "start"),
     ]
-    assert [x.kind for x in rtl.overheads] == ["takeoff", "waypoint", "waypoint", "waypoint"]
+    assert [x.kind for x in rtl.overheads] == [
+        "takeoff", "waypoint", "waypoint", "waypoint", "loiter", "landing"]
     assert [h.id for h in rtl.hovers] == ["a", "b"]
     assert rtl.hovers[0].end_s - rtl.hovers[0].start_s == 5.0
     np.testing.assert_allclose(rtl.state_at(rtl.duration_s)[0], [0, 0, 0], atol=1e-9)
@@ -445,10 +476,10 @@ def test_build_trajectory_is_deterministic_and_handles_no_stops() -> None:
     two = build_trajectory((0, 0, 0), stops, 30.0, p)
     assert one.legs == two.legs and one.hovers == two.hovers and one.duration_s == two.duration_s
     empty = build_trajectory((0, 0, 0), [], 30.0, p)
-    assert [x.kind for x in empty.legs] == ["climb", "cruise", "descent"]
+    assert [x.kind for x in empty.legs] == ["climb", "cruise", "descent", "descent"]
     assert empty.legs[1].distance_m == 0.0
     assert empty.duration_s == pytest.approx(
-        p.takeoff_overhead_s + leg_duration_s((0, 0, 30), p) + leg_duration_s((0, 0, -30), p)
+        p.takeoff_overhead_s + leg_duration_s((0, 0, 30), p) + _landing_s(30.0, p)
     )
 
 

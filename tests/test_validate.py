@@ -108,8 +108,8 @@ def test_small_mission_passes(small_validation: Validation, small_planned: Any) 
     assert v.passed and v.verdict == "pass"
     assert v.reasons == () and v.envelope_reasons == () and v.hint is None
     assert v.airframe == "quad_x"
-    # climb, a leg to each user, the leg back, the descent
-    assert len(v.legs) == len(v.check.legs) == len(v.mission.order) + 3
+    # climb, a leg to each user, the leg back, the descent to LAND_ALT_LOW and below
+    assert len(v.legs) == len(v.check.legs) == len(v.mission.order) + 4
     # arrival at the point and at rest, timed like the plan: no leg is early any more
     # (with the old 1 m rule each cruise leg arrived ~1 s early)
     assert [lg.status for lg in v.legs] == ["ok"] * len(v.legs)
@@ -143,14 +143,19 @@ def test_legs_are_check_flights_own(small_validation: Validation) -> None:
     for lg, lc in zip(v.legs, v.check.legs, strict=True):
         assert (lg.planned_s, lg.flown_s, lg.lag_s, lg.status) == (
             lc.planned_s, lc.flown_s, lc.lag_s, lc.status)
-    # with arrival limits nothing can meet, every leg is "not arrived" and fails
+    # with arrival limits a short rest cannot meet, every leg to a user is "not
+    # arrived" and the mission fails; the leg home, followed by the 5 s RTL loiter,
+    # settles even to these limits, but late
     strict = FlightLimits(arrival_radius_m=1e-4, arrival_speed_m_s=1e-4)
     judged = evaluate(v.mission, v.log, strict)
     assert not judged.passed and judged.limits is strict
-    assert {lg.status for lg in judged.legs} == {"not arrived"}
-    assert all(lg.flown_s is None for lg in judged.legs)
+    to_users = [lg for lg in judged.legs if lg.to_id in v.mission.order]
+    assert {lg.status for lg in to_users} == {"not arrived"}
+    assert all(lg.status != "ok" for lg in judged.legs)
+    missed = [lg for lg in judged.legs if lg.status == "not arrived"]
+    assert all(lg.flown_s is None for lg in missed)
     assert set(judged.check.reasons) <= set(judged.reasons)
-    assert sum("never arrived" in r for r in judged.reasons) == len(judged.legs)
+    assert sum("never arrived" in r for r in judged.reasons) == len(missed)
 
 
 def test_flight_is_deterministic(small_validation: Validation) -> None:
