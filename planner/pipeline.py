@@ -18,11 +18,18 @@ from planner.errors import PlannerError, ScenarioError
 from planner.geo import GeoPoint, enu_to_geodetic
 from planner.mavlink.plan_file import MissionPlan, Waypoint, build_mission
 from planner.motion import Stop, Trajectory, build_trajectory
-from planner.profiles import VehicleProfile
+from planner.profiles import VehicleProfile, get_profile
 from planner.radio import hover_points, user_rates_bps
 from planner.scenario import Scenario
 from planner.solvers import Solution, solve
-from planner.timing import Problem, Visit, build_problem, timeline, vehicle_profile
+from planner.timing import (
+    Problem,
+    Visit,
+    build_problem,
+    timeline,
+    vehicle_profile,
+    with_commanded_holds,
+)
 
 SUMMARY_SCHEMA = "planner.summary/1"
 
@@ -43,6 +50,11 @@ class PlannedMission:
     profile: VehicleProfile
     trajectory: Trajectory | None  # ruckig timing only
     paper_order_check: tuple[tuple[int, ...], int] | None  # (paper-timing order, flown count)
+    # the transmission time each user's data needs (eq. 11); `problem.service_s` is the
+    # hold the autopilot is commanded and flies (ArduPilot: whole seconds, at least 1)
+    data_s: NDArray[np.float64]
+    autopilot: str
+    warnings: tuple[str, ...]  # c_U beyond the profile or the airframe (envelope_warnings)
 
     @property
     def satisfied(self) -> int:
@@ -57,8 +69,12 @@ def plan(
     timing: str | None = None,
     episodes: int | None = None,
     stage: Stage | None = None,
+    autopilot: str = "ardupilot",
 ) -> PlannedMission:
-    """Plan the service order of a scenario. Raises PlannerError for unusable settings."""
+    """Plan the service order of a scenario for `autopilot` (its holds are the service).
+
+    Raises PlannerError for unusable settings.
+    """
     cfg = scenario.planner
     algorithm = algorithm or cfg.algorithm
     seed = cfg.seed if seed is None else seed
@@ -68,7 +84,8 @@ def plan(
     pts = hover_points(scenario)
     rates = user_rates_bps(scenario, pts)
     try:
-        problem = build_problem(scenario, timing)
+        exact_problem = build_problem(scenario, timing)
+        problem = with_commanded_holds(exact_problem, autopilot)
         profile = vehicle_profile(scenario)
     except ValueError as exc:
         raise PlannerError(f"{scenario.source}: {exc}") from None
@@ -95,10 +112,41 @@ def plan(
         trajectory = build_trajectory(scenario.uav.start_enu_m, stops, scenario.uav.altitude_m,
                                       profile, scenario.planner.end)
         # what planning on the paper's d / c_U would have given, flown with real times
-        paper_order = run(build_problem(scenario, "paper"), algorithm).order
+        paper_order = run(with_commanded_holds(build_problem(scenario, "paper"), autopilot),
+                          algorithm).order
         paper_check = (paper_order, sum(v.satisfied for v in timeline(problem, paper_order)))
     return PlannedMission(scenario, problem, solution, timeline(problem, solution.order),
-                          optimum, rates, pts, profile, trajectory, paper_check)
+                          optimum, rates, pts, profile, trajectory, paper_check,
+                          data_s=exact_problem.service_s, autopilot=autopilot,
+                          warnings=envelope_warnings(scenario, profile))
+
+
+def envelope_warnings(scenario: Scenario, profile: VehicleProfile) -> tuple[str, ...]:
+    """Sentences for a c_U beyond the vehicle profile's speed or the airframe's envelope.
+
+    The mission commands c_U with DO_CHANGE_SPEED, and ArduCopter's AC_WPNav takes it
+    as it is (no clamp to WPNAV_SPEED), so a paper-sized 50 m/s reaches the vehicle.
+    """
+    c_u = scenario.uav.speed_m_s
+    base = get_profile(scenario.uav.profile)
+    out = []
+    if scenario.uav.profile != "paper" and c_u > base.max_speed_m_s:
+        out.append(
+            f"c_U = {c_u:g} m/s is above the {base.name} profile's cruise speed "
+            f"({base.max_speed_m_s:g} m/s); the mission commands it with DO_CHANGE_SPEED "
+            "and the autopilot does not clamp it"
+        )
+    if profile.airframe is not None:
+        from planner.flight import airframe_envelope
+
+        env = airframe_envelope(profile.airframe)
+        if c_u > env.max_speed_m_s:
+            out.append(
+                f"c_U = {c_u:g} m/s is beyond the {env.airframe} airframe's envelope (it "
+                f"holds {env.max_speed_m_s:.1f} m/s at {env.max_tilt_deg:.0f} deg tilt); "
+                "plan with --within-envelope or a lower uav.speed_m_s"
+            )
+    return tuple(out)
 
 
 def require_origin(sc: Scenario) -> GeoPoint:
@@ -128,7 +176,7 @@ def mission_plan(result: PlannedMission, autopilot: str = "ardupilot") -> Missio
                 p.lat_deg,
                 p.lon_deg,
                 float(result.hover_enu_m[v.index, 2] - start[2]),
-                float(result.problem.service_s[v.index]),
+                float(result.problem.service_s[v.index]),  # the commanded hold
             )
         )
     return build_mission(
@@ -154,7 +202,8 @@ def summary_dict(result: PlannedMission) -> dict[str, Any]:
             "data_mbit": u.data_mbit,
             "endurance_s": u.endurance_s,
             "rate_mbps": float(result.rates_bps[i] / 1e6),
-            "service_s": float(pb.service_s[i]),
+            "service_s": float(result.data_s[i]),  # what the data needs
+            "hold_s": float(pb.service_s[i]),  # what the autopilot is commanded
         }
         for i, u in enumerate(sc.users)
     ]
@@ -165,6 +214,8 @@ def summary_dict(result: PlannedMission) -> dict[str, Any]:
         "seed": sol.seed,
         "episodes": sol.episodes,
         "timing": pb.timing,
+        "autopilot": result.autopilot,
+        "warnings": list(result.warnings),
         "altitude_m": sc.uav.altitude_m,
         "speed_m_s": sc.uav.speed_m_s,
         "origin": None

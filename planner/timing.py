@@ -8,6 +8,7 @@ departs towards, arrives at and finishes each user, and whether the user is sati
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,6 +72,37 @@ class Visit:
     @property
     def margin_s(self) -> float:
         return self.deadline_s - self.done_s
+
+
+# The step in which each autopilot stores a NAV_WAYPOINT's hold (param1). ArduPilot
+# copies it into a uint16 of whole seconds (AP_Mission::mavlink_int_to_mission_cmd,
+# `cmd.p1 = packet.param1`) and ArduCopter ends the hold when that many whole seconds
+# have passed (ModeAuto::verify_nav_wp); a hold of 0 is no stop. PX4 keeps the float
+# (MissionBlock, `time_inside`). docs/mavlink.md has the source lines.
+HOLD_STEP_S: dict[str, float] = {"ardupilot": 1.0, "px4": 0.0}
+
+
+def commanded_holds(service_s: NDArray[np.float64], autopilot: str) -> NDArray[np.float64]:
+    """The hold each user gets from `autopilot`, covering its service time.
+
+    ArduPilot: the service time rounded up to whole seconds, at least 1 s (a 0 s hold
+    would fly through without stopping). PX4: the service time itself. A service time
+    within 1 ns above a whole second is taken as that second (float noise, not data).
+    """
+    try:
+        step = HOLD_STEP_S[autopilot]
+    except KeyError:
+        known = ", ".join(sorted(HOLD_STEP_S))
+        raise ValueError(f"unknown autopilot {autopilot!r}; known: {known}") from None
+    s = np.asarray(service_s, dtype=np.float64)
+    if step == 0.0:
+        return s.copy()
+    return np.maximum(np.ceil((s - DEADLINE_SLACK_S) / step) * step, step)
+
+
+def with_commanded_holds(problem: Problem, autopilot: str) -> Problem:
+    """`problem` with each service time replaced by the hold `autopilot` really flies."""
+    return dataclasses.replace(problem, service_s=commanded_holds(problem.service_s, autopilot))
 
 
 def vehicle_profile(scenario: Scenario) -> VehicleProfile:

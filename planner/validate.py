@@ -107,7 +107,8 @@ Progress = Callable[[float, float], None]
 class MissionUser:
     """One user of the scenario: where it is, where the UAV serves it, how long it takes.
 
-    Positions ENU metres; `service_s` the transmission time at the hover point;
+    Positions ENU metres; `service_s` the hover at the point: the hold the autopilot
+    is commanded, which covers the transmission time (ArduPilot: whole seconds);
     `endurance_s` the time (s from mission start) by which its download must be done.
     """
 
@@ -345,7 +346,9 @@ def mission_from_summary(
                 hover_enu_m=rd.point(u, "hover_enu_m", f"{where}.hover_enu_m"),
                 data_mbit=rd.number(u, "data_mbit", f"{where}.data_mbit", positive=True),
                 endurance_s=rd.number(u, "endurance_s", f"{where}.endurance_s", positive=True),
-                service_s=rd.number(u, "service_s", f"{where}.service_s", non_negative=True),
+                # the hold the autopilot flies (older summaries: the service time)
+                service_s=rd.number(u, "hold_s" if "hold_s" in u else "service_s",
+                                    f"{where}.hold_s", non_negative=True),
                 rate_mbps=rd.number(u, "rate_mbps", f"{where}.rate_mbps", non_negative=True),
             )
         )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import subprocess
 import sys
@@ -43,7 +44,10 @@ def test_plan_mission_writes_plan_and_summary(
         i = idx[uid]
         assert entry["depart_s"] == pytest.approx(t)
         assert entry["arrive_s"] == pytest.approx(t + summary["travel_s"][pos][i + 1])
-        t = entry["arrive_s"] + summary["users"][i]["service_s"]
+        # ArduPilot holds whole seconds (at least 1): the hold is the service flown
+        hold = summary["users"][i]["hold_s"]
+        assert hold == max(1, math.ceil(summary["users"][i]["service_s"]))
+        t = entry["arrive_s"] + hold
         assert entry["done_s"] == pytest.approx(t)
         assert entry["satisfied"] == (t <= entry["deadline_s"] + DEADLINE_SLACK_S)
         pos = i + 1
@@ -53,10 +57,10 @@ def test_plan_mission_writes_plan_and_summary(
     assert plan["fileType"] == "Plan" and plan["version"] == 1
     assert {"mission", "geoFence", "rallyPoints", "groundStation"} <= set(plan)
     items = plan["mission"]["items"]
-    # take-off, speed, one waypoint per served user with its service time, RTL
+    # take-off, speed, one waypoint per served user with its hold, RTL
     assert [it["command"] for it in items] == [22, 178] + [16] * len(summary["order"]) + [20]
     for it, uid in zip(items[2:-1], summary["order"], strict=True):
-        assert it["params"][0] == pytest.approx(summary["users"][idx[uid]]["service_s"])
+        assert it["params"][0] == summary["users"][idx[uid]]["hold_s"]
     mission = load_mission(out)
     assert len(mission.items) == len(items)
 

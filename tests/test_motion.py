@@ -444,7 +444,10 @@ def test_trajectory_samples_within_limits(
     for leg in traj.legs:  # every leg starts and ends at rest
         for ts in (leg.start_s, leg.end_s):
             _, v_, a_ = traj.state_at(ts)
-            assert np.linalg.norm(v_) <= 1e-9 * v and np.linalg.norm(a_) <= 1e-9 * a
+            # ruckig's float residue scales with the largest limit in play (a vertical
+            # leg's is the vertical one): d = 1229 m, a = 0.375 left 3.9e-10 m/s^2
+            scale = max(a, profile.vertical_accel_m_s2, 1.0)
+            assert np.linalg.norm(v_) <= 1e-9 * v and np.linalg.norm(a_) <= 1e-9 * scale
         assert leg.end_s - leg.start_s >= leg.distance_m / v * (1 - 1e-12)
 
 

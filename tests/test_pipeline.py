@@ -39,3 +39,31 @@ def test_mission_items_follow_the_order() -> None:
     for it, v in zip(wps, result.visits, strict=True):
         assert it.params[0] == pytest.approx(result.problem.service_s[v.index])
         assert it.z == pytest.approx(result.scenario.uav.altitude_m)
+
+
+def test_ardupilot_holds_are_whole_seconds_and_the_plan_uses_them() -> None:
+    # ArduPilot stores param1 as whole seconds: the planner commands the service time
+    # rounded up (at least 1 s) and plans with it; PX4 keeps the exact time
+    ardu = plan(load_scenario(EXAMPLE))
+    assert ardu.autopilot == "ardupilot"
+    for i in range(len(ardu.data_s)):
+        hold = float(ardu.problem.service_s[i])
+        assert hold == int(hold) >= 1 and 0.0 <= hold - ardu.data_s[i] < 1.0
+    # the example's served users need 2.39 / 1.60 / 4.59 / 4.64 s: holds 3 / 2 / 5 / 5
+    assert [float(ardu.problem.service_s[v.index]) for v in ardu.visits] == [3, 2, 5, 5]
+    for v in ardu.visits:
+        assert v.done_s == pytest.approx(v.arrive_s + float(ardu.problem.service_s[v.index]))
+    px4 = plan(load_scenario(EXAMPLE), autopilot="px4")
+    assert list(px4.problem.service_s) == list(px4.data_s) == list(ardu.data_s)
+    wps = [it for it in mission_plan(ardu).items if it.command == 16]
+    assert [it.params[0] for it in wps] == [3, 2, 5, 5]
+
+
+def test_c_u_beyond_the_profile_and_airframe_is_a_warning(tmp_path: Path) -> None:
+    fast = tmp_path / "fast.yaml"
+    fast.write_text(EXAMPLE.read_text().replace("speed_m_s: 10 ", "speed_m_s: 50 "))
+    result = plan(load_scenario(fast))
+    assert len(result.warnings) == 2
+    assert "above the arducopter profile's cruise speed (10 m/s)" in result.warnings[0]
+    assert "beyond the quad_x airframe's envelope (it holds 18.6 m/s" in result.warnings[1]
+    assert plan(load_scenario(EXAMPLE)).warnings == ()

@@ -61,3 +61,13 @@ def test_problem_rejects_bad_shapes() -> None:
         Problem(("a",), np.zeros((3, 3)), np.ones(1), np.ones(1))
     with pytest.raises(ValueError, match="non-negative"):
         Problem(("a",), -np.ones((2, 2)), np.ones(1), np.ones(1))
+
+
+def test_commanded_holds_by_hand() -> None:
+    from planner.timing import commanded_holds
+
+    service = np.array([0.0, 0.2, 1.0, 1.0 + 1e-12, 2.39, 4.0001])
+    assert commanded_holds(service, "ardupilot").tolist() == [1, 1, 1, 1, 3, 5]
+    assert commanded_holds(service, "px4").tolist() == service.tolist()
+    with pytest.raises(ValueError, match="unknown autopilot 'inav'"):
+        commanded_holds(service, "inav")

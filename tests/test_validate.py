@@ -265,7 +265,7 @@ def _set(path: tuple[Any, ...], value: Any) -> Any:
         (_set(("profile",), None), "profile: null: the mission was planned with paper timing"),
         (_set(("schema",), "other/1"), "schema: expected 'planner.summary/1'"),
         (_set(("users", 0, "hover_enu_m"), [1, 2]), "hover_enu_m: expected 3 finite numbers"),
-        (_set(("users", 0, "service_s"), -1), "service_s: must be >= 0"),
+        (_set(("users", 0, "hold_s"), -1), "hold_s: must be >= 0"),
         (_set(("order",), ["nobody"]), "order[0]: 'nobody' is not one of the summary's users"),
         (_set(("altitude_m",), KeyError), "altitude_m: required field is missing"),
         (_set(("profile", "max_speed_m_s"), 0), "profile: max_speed_m_s must be a positive"),

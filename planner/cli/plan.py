@@ -99,13 +99,14 @@ def _print_table(result: object) -> None:
     sc = result.scenario
     kinds = {u.id: u.kind for u in sc.users}
     print(
-        f"{'#':>3}  {'user':<10} {'kind':<7} {'arrive s':>9} {'done s':>9} "
-        f"{'deadline s':>10} {'margin s':>9}"
+        f"{'#':>3}  {'user':<10} {'kind':<7} {'arrive s':>9} {'data s':>7} {'hold s':>7} "
+        f"{'done s':>9} {'deadline s':>10} {'margin s':>9}"
     )
     for k, v in enumerate(result.visits, 1):
+        data, hold = result.data_s[v.index], result.problem.service_s[v.index]
         print(
-            f"{k:>3}  {v.id:<10} {kinds[v.id]:<7} {v.arrive_s:>9.2f} {v.done_s:>9.2f} "
-            f"{v.deadline_s:>10.2f} {v.margin_s:>9.2f}"
+            f"{k:>3}  {v.id:<10} {kinds[v.id]:<7} {v.arrive_s:>9.2f} {data:>7.2f} {hold:>7.2f} "
+            f"{v.done_s:>9.2f} {v.deadline_s:>10.2f} {v.margin_s:>9.2f}"
         )
     opt = "not computed" if result.optimum is None else str(result.optimum)
     print(
@@ -117,6 +118,8 @@ def _print_table(result: object) -> None:
         print(f"mission {result.trajectory.duration_s:.1f} s with the {prof.name} profile "
               f"({prof.max_speed_m_s:g} m/s, {prof.max_accel_m_s2:g} m/s^2, "
               f"{prof.max_jerk_m_s3:g} m/s^3)")
+    for w in result.warnings:
+        print(f"warning: {w}")
     if result.paper_order_check is not None:
         order, flown = result.paper_order_check
         print(f"an order planned on paper timing (d / c_U) would satisfy {flown} "
@@ -195,6 +198,7 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             seed=args.seed,
             timing=args.timing,
             episodes=args.episodes,
+            autopilot=args.autopilot,
             stage=stage,
         )
         stage("writing the mission")
