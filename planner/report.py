@@ -26,19 +26,26 @@ from typing import Any
 import numpy as np
 
 from planner.cli.common import atomic_write
+from planner.flightlog import FlownMission
+from planner.flown import FlownComparison
 from planner.profiles import VehicleProfile
-from planner.validate import Validation
+from planner.validate import FlyableMission, Validation
 
 __all__ = [
     "DECIMALS",
+    "FLOWN_SCHEMA",
     "REPORT_SCHEMA",
     "FigurePng",
+    "flown_report_data",
     "fmt",
     "json_path_for",
     "render_figures",
+    "render_flown_figures",
+    "render_flown_html",
     "render_html",
     "render_json",
     "report_data",
+    "write_flown_report",
     "write_report",
 ]
 
@@ -773,6 +780,215 @@ def write_report(path: str | Path, data: Mapping[str, Any]) -> tuple[Path, Path]
     json_path = json_path_for(html_path)
     page = render_html(data)
     text = render_json(data)
+    with atomic_write(json_path) as fh:
+        fh.write(text)
+    with atomic_write(html_path) as fh:
+        fh.write(page)
+    return html_path, json_path
+
+
+# --- the report of a flight on a real autopilot (validate-mission --sitl) ----------------
+
+FLOWN_SCHEMA = "planner.flown/1"
+
+
+def _rel(err: float | None, ref: float) -> float | None:
+    return None if err is None or ref <= 0 else 100.0 * err / ref
+
+
+def flown_report_data(cmp: FlownComparison, mission: FlyableMission, flown: FlownMission,
+                      *, input_path: str, autopilot: str, tlog: str,
+                      figures: Sequence[FigurePng] = (),
+                      extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The report of a real autopilot's flight as one JSON-ready dict (planner.flown/1)."""
+    users = [
+        {
+            "id": u.id,
+            "seq": u.seq,
+            "data_s": _r(u.data_s, "time"),
+            "hold_s": _r(u.hold_s, "time"),
+            "deadline_s": _r(u.deadline_s, "time"),
+            "planned_arrive_s": _r(u.planned_arrive_s, "time"),
+            "planned_done_s": _r(u.planned_done_s, "time"),
+            "flown_arrive_s": _r(u.flown_arrive_s, "time"),
+            "flown_done_s": _r(u.flown_done_s, "time"),
+            "error_s": _r(u.error_s, "time"),
+            "error_percent": _r(_rel(u.error_s, u.planned_done_s), "percent"),
+            "dwell_s": _r(u.dwell_s, "time"),
+            "service_covered": u.covered,
+            "satisfied_planned": u.satisfied_planned,
+            "satisfied_flown": u.satisfied_flown,
+        }
+        for u in cmp.users
+    ]
+    legs = [
+        {
+            "name": lg.name,
+            "planned_s": _r(lg.planned_s, "time"),
+            "flown_s": _r(lg.flown_s, "time"),
+            "error_s": _r(lg.error_s, "time"),
+            "error_percent": _r(_rel(lg.error_s, lg.planned_s), "percent"),
+        }
+        for lg in cmp.legs
+    ]
+    total_err = None if cmp.flown_total_s is None else cmp.flown_total_s - cmp.planned_total_s
+    return {
+        "schema": FLOWN_SCHEMA,
+        "input": input_path,
+        "autopilot": autopilot,
+        "tlog": tlog,
+        "verdict": "pass" if cmp.passed else "fail",
+        "reasons": list(cmp.reasons),
+        "profile": _profile_dict(mission.profile),
+        "speed_c_u_m_s": _r(mission.speed_m_s, "speed"),
+        "satisfied_planned": cmp.satisfied_planned,
+        "satisfied_flown": cmp.satisfied_flown,
+        "mission": {
+            "planned_s": _r(cmp.planned_total_s, "time"),
+            "flown_s": _r(cmp.flown_total_s, "time"),
+            "error_s": _r(total_err, "time"),
+            "error_percent": _r(_rel(total_err, cmp.planned_total_s), "percent"),
+            "landed_s": _r(flown.landed_s, "time"),
+            "definition": "first mission item started -> disarmed after landing "
+                          "(autopilot clock, time_boot_ms)",
+        },
+        "users": users,
+        "legs": legs,
+        "extra": dict(extra or {}),
+        "figures": [
+            {"name": f.name, "title": f.title, "caption": f.caption,
+             "png_base64": base64.b64encode(f.png).decode("ascii")}
+            for f in figures
+        ],
+    }
+
+
+def render_flown_figures(cmp: FlownComparison, mission: FlyableMission,
+                         flown: FlownMission) -> list[FigurePng]:
+    """Top view (planned and flown paths) and the service timeline, planned vs flown."""
+    fig = _new_figure(7.5, 6.0)
+    ax = fig.add_subplot()
+    _, pos, _, _ = mission.trajectory.sample(0.2)
+    ax.plot(flown.pos_enu_m[:, 0], flown.pos_enu_m[:, 1], "-", color=_FLOWN, lw=2.6,
+            alpha=0.9, label="flown (autopilot)")
+    ax.plot(pos[:, 0], pos[:, 1], "--", color=_PLANNED, lw=1.3, label="planned (ruckig)")
+    ax.plot(*mission.start_enu_m[:2], "s", color="black", ms=9, label="start")
+    for u in cmp.users:
+        mu = mission.user(u.id)
+        colour = _OK if u.satisfied_flown and u.covered else _BAD
+        ax.plot(*mu.hover_enu_m[:2], "o", ms=10, mfc=colour, mec="black")
+        ax.annotate(f"{mission.order.index(u.id) + 1}. {u.id}", mu.hover_enu_m[:2],
+                    xytext=(7, 6), textcoords="offset points", fontsize=9)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("east (m)")
+    ax.set_ylabel("north (m)")
+    ax.grid(alpha=0.3)
+    top = FigurePng("top-view", "Top view", "Hover points coloured by whether the user was "
+                    "served in time when flown; planned path dashed, flown path solid.",
+                    _png(fig))
+    fig = _new_figure(8.0, 0.6 * len(cmp.users) + 1.6)
+    ax = fig.add_subplot()
+    for k, u in enumerate(cmp.users):
+        y = len(cmp.users) - k
+        ax.barh(y + 0.18, u.planned_done_s - u.planned_arrive_s, left=u.planned_arrive_s,
+                height=0.32, color=_PLANNED, label="hold planned" if k == 0 else None)
+        if u.flown_arrive_s is not None and u.flown_done_s is not None:
+            ax.barh(y - 0.18, u.flown_done_s - u.flown_arrive_s, left=u.flown_arrive_s,
+                    height=0.32, color=_FLOWN, label="hold flown" if k == 0 else None)
+        ax.plot([u.deadline_s] * 2, [y - 0.4, y + 0.4], "-", color=_BAD, lw=2,
+                label="deadline" if k == 0 else None)
+    ax.set_yticks([len(cmp.users) - k for k in range(len(cmp.users))],
+                  [u.id for u in cmp.users])
+    ax.set_xlabel("time from mission start (s)")
+    ax.legend(loc="lower right", fontsize=8)
+    ax.grid(axis="x", alpha=0.3)
+    timeline = FigurePng("timeline", "Service timeline", "Each served user's hold, planned "
+                         "(blue) and flown (orange, from the autopilot's clock), against its "
+                         "deadline (red).", _png(fig))
+    return [top, timeline]
+
+
+def render_flown_html(data: Mapping[str, Any]) -> str:
+    """The flight report as one self-contained HTML page."""
+    m = data["mission"]
+    verdict = data["verdict"]
+    head = (f"<header><h1>Flown on {_e(data['autopilot'])} &mdash; {_e(data['input'])}</h1>"
+            f'<div class="verdict {_e(verdict)}" data-key="verdict">{_e(verdict.upper())}</div>'
+            f'<div class="sub">profile <b>{_e(data["profile"]["name"])}</b> &middot; c_U '
+            f'{_e(fmt(data["speed_c_u_m_s"], "speed"))} m/s &middot; telemetry '
+            f'{_e(data["tlog"])}</div></header>')
+    reasons = "<section><h2>Verdict</h2>"
+    if data["reasons"]:
+        reasons += "<ul class=\"reasons\">" + "".join(
+            f"<li>{_e(r)}</li>" for r in data["reasons"]) + "</ul>"
+    else:
+        reasons += ("<p>Every user promised as satisfied was served in time, and the vehicle "
+                    "stayed at each hover point as long as its data needs.</p>")
+    reasons += "</section>"
+    cards = ('<section class="cards">'
+             + _card("satisfied flown / planned",
+                     f"{data['satisfied_flown']} / {data['satisfied_planned']}",
+                     bad=data["satisfied_flown"] < data["satisfied_planned"])
+             + _card("mission flown s", _span("mission.flown_s", m["flown_s"], "time"),
+                     f"planned {_e(fmt(m['planned_s'], 'time'))} s, error "
+                     f"{_e(fmt(m['error_percent'], 'percent'))} %")
+             + "</section>")
+    head_u = ("<tr><th>user</th><th class=\"num\">data s</th><th class=\"num\">hold s</th>"
+              "<th class=\"num\">deadline s</th><th class=\"num\">planned arrival s</th>"
+              "<th class=\"num\">flown arrival s</th><th class=\"num\">planned done s</th>"
+              "<th class=\"num\">flown done s</th><th class=\"num\">error %</th>"
+              "<th class=\"num\">dwell s</th><th>satisfied planned</th>"
+              "<th>satisfied flown</th></tr>")
+    rows = []
+    for i, u in enumerate(data["users"]):
+        key = f"users.{i}"
+        rows.append("<tr>" + "".join([
+            f"<td>{_e(u['id'])}</td>",
+            _num(f"{key}.data_s", u["data_s"], "time"),
+            _num(f"{key}.hold_s", u["hold_s"], "time"),
+            _num(f"{key}.deadline_s", u["deadline_s"], "time"),
+            _num(f"{key}.planned_arrive_s", u["planned_arrive_s"], "time"),
+            _num(f"{key}.flown_arrive_s", u["flown_arrive_s"], "time"),
+            _num(f"{key}.planned_done_s", u["planned_done_s"], "time"),
+            _num(f"{key}.flown_done_s", u["flown_done_s"], "time"),
+            _num(f"{key}.error_percent", u["error_percent"], "percent"),
+            _num(f"{key}.dwell_s", u["dwell_s"], "time"),
+            _flag(u["satisfied_planned"]),
+            _flag(u["satisfied_flown"] and u["service_covered"]),
+        ]) + "</tr>")
+    users = ("<section><h2>Users</h2><p class=\"sub\">Flown done: the autopilot's report "
+             "that the waypoint is done (the end of its hold); flown arrival: that minus the "
+             "hold. Dwell: the time the telemetry shows the vehicle within 2 m of the hover "
+             "point and below 0.5 m/s; it must cover the data time.</p><table>"
+             + head_u + "".join(rows) + "</table></section>")
+    leg_rows = "".join(
+        "<tr>" + f"<td>{_e(lg['name'])}</td>"
+        + _num(f"legs.{i}.planned_s", lg["planned_s"], "time")
+        + _num(f"legs.{i}.flown_s", lg["flown_s"], "time")
+        + _num(f"legs.{i}.error_percent", lg["error_percent"], "percent") + "</tr>"
+        for i, lg in enumerate(data["legs"]))
+    legs = ("<section><h2>Legs</h2><table><tr><th>leg</th><th class=\"num\">planned s</th>"
+            "<th class=\"num\">flown s</th><th class=\"num\">error %</th></tr>"
+            + leg_rows + "</table></section>")
+    figs = "".join(
+        f'<section id="{_e(f["name"])}"><h2>{_e(f["title"])}</h2><img alt="{_e(f["title"])}" '
+        f'src="data:image/png;base64,{f["png_base64"]}"><p class="sub">{_e(f["caption"])}'
+        "</p></section>" for f in data["figures"])
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>{_e(verdict.upper())} - flown - {_e(data['input'])}</title>"
+            f"<style>{_CSS}</style></head><body><main>" + head + reasons + cards + users
+            + legs + figs + f"<footer>validate-mission --sitl &middot; {_e(data['schema'])}"
+            " &middot; the JSON beside this file holds the same numbers</footer></main>"
+            "</body></html>\n")
+
+
+def write_flown_report(path: str | Path, data: Mapping[str, Any]) -> tuple[Path, Path]:
+    """Write the flight report (HTML) and its JSON beside it, atomically."""
+    html_path = Path(path)
+    json_path = json_path_for(html_path)
+    page = render_flown_html(data)
+    text = json.dumps(data, indent=1, allow_nan=False) + "\n"
     with atomic_write(json_path) as fh:
         fh.write(text)
     with atomic_write(html_path) as fh:

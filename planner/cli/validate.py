@@ -33,8 +33,11 @@ examples:
   validate-mission users.yaml -o report.html --within-envelope
   validate-mission users.yaml -o report.html --turbulence severe --arrival-radius 0.5
 
-exit codes: 0 the mission passes, 1 it fails (the report says why), 2 bad input (the
-message names the file and the field; nothing is written).
+  validate-mission mission.plan -o flown.html --sitl ~/ardupilot/build/sitl/bin/arducopter
+
+exit codes: 0 the mission passes, 1 it fails (the report says why; with --sitl: a user
+promised as satisfied is late or cut short when flown, or the upload or flight failed),
+2 bad input (the message names the file and the field; nothing is written).
 """
 
 TURBULENCE_CHOICES = ("light", "moderate", "severe")
@@ -107,6 +110,17 @@ def _parser() -> argparse.ArgumentParser:
                    "(a users.yaml) or re-time (a mission.plan), then fly")
     g.add_argument("--envelope-margin", type=_positive, default=None, metavar="F",
                    help="share of the envelope --within-envelope plans with (default 0.9)")
+    g = p.add_argument_group("a real autopilot (ArduCopter SITL) instead of JSBSim")
+    g.add_argument("--sitl", nargs="?", const="", metavar="BINARY",
+                   help="fly the mission in ArduCopter SITL: start BINARY (default: "
+                   "$ARDUPILOT_SITL; build one with build-sitl) headless on loopback, upload "
+                   "with upload-mission's code and verify, arm, fly AUTO until disarm, and "
+                   "report planned against flown times by the autopilot's clock")
+    g.add_argument("--speedup", type=_positive, default=10.0,
+                   help="SITL speed-up over real time (default 10)")
+    g.add_argument("--tlog", type=Path,
+                   help="where to keep the flight's telemetry log (default: the report's "
+                   "name with .tlog)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no tables")
     return p
 
@@ -226,7 +240,12 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             requested = vehicle_profile(scenario)
             scenario = scenario_within_envelope(scenario, airframe_envelope(airframe), margin)
             notes.append(f"re-planned within {100 * margin:g} % of the {airframe} envelope")
-        mission = mission_from_planned(plan(scenario, timing="ruckig"))
+        planned = plan(scenario, timing="ruckig")
+        mission = mission_from_planned(planned)
+        if args.sitl is not None:
+            from planner.pipeline import mission_plan as build_plan
+
+            return _run_sitl(args, mission, build_plan(planned, "ardupilot"), path)
     elif suffix in (".plan", ".waypoints"):
         from planner.mavlink.plan_file import load_mission
 
@@ -234,6 +253,8 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         summary_path = _summary_path(path)
         mission = mission_from_summary(_load_summary(summary_path), mission_plan,
                                        source=str(summary_path), plan_source=str(path))
+        if args.sitl is not None:
+            return _run_sitl(args, mission, mission_plan, path)
         airframe = resolve_airframe(mission.profile, args.airframe)
         if args.within_envelope:
             requested = mission.profile
@@ -277,6 +298,80 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             print(f"hint: {v.hint}")
         print(f"wrote {html_path} and {json_path}")
     return EXIT_OK if v.passed else EXIT_FAIL
+
+
+def _sitl_binary(args: argparse.Namespace) -> Path:
+    import os
+
+    from planner.sitl import SITL_ENV
+
+    text = args.sitl or os.environ.get(SITL_ENV, "")
+    if not text:
+        raise MissionFileError(f"--sitl: give the arducopter SITL binary (--sitl BINARY) or "
+                               f"set {SITL_ENV}; build-sitl builds one from an ArduPilot tree")
+    binary = Path(text).expanduser()
+    if not (binary.is_file() and os.access(binary, os.X_OK)):
+        raise MissionFileError(f"--sitl {binary}: not an executable file")
+    return binary
+
+
+def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path) -> int:
+    """Fly `mission_plan` in ArduCopter SITL and write the planned-against-flown report."""
+    from tqdm import tqdm
+
+    from planner.flightlog import read_tlog
+    from planner.flown import compare_flown
+    from planner.report import flown_report_data, render_flown_figures, write_flown_report
+    from planner.sitl import fly_in_sitl, run_sitl
+
+    binary = _sitl_binary(args)
+    if mission_plan.autopilot != "ardupilot":
+        raise MissionFileError(f"{path}: a {mission_plan.autopilot} mission cannot fly on "
+                               "ArduCopter SITL; plan it with --autopilot ardupilot")
+    tlog = args.tlog or args.output.with_suffix(".tlog")
+    expected = mission.trajectory.duration_s
+    bar = tqdm(total=round(expected), desc="ArduCopter SITL", unit="s",
+               disable=args.quiet or None, file=sys.stderr, leave=False,
+               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n}/{total} s flown [{elapsed}]")
+
+    def progress(phase: str, done: float, total: float) -> None:
+        bar.set_description(f"ArduCopter SITL: {phase}")
+        bar.update(max(0, min(round(done), bar.total) - bar.n))
+
+    try:
+        with run_sitl(binary, home=mission_plan.home, speedup=args.speedup) as sitl:
+            flight = fly_in_sitl(mission_plan, sitl, tlog, expected_s=expected,
+                                 progress=progress)
+    finally:
+        bar.close()
+    flown = read_tlog(tlog, mission_plan.home)
+    cmp = compare_flown(mission, mission_plan, flown)
+    extra = {"sitl": str(binary), "speedup": args.speedup,
+             "upload": flight.upload.to_dict(), "wall_s": round(flight.wall_s, 1)}
+    data = flown_report_data(cmp, mission, flown, input_path=str(path), autopilot="ArduCopter "
+                             "SITL", tlog=str(tlog), figures=render_flown_figures(cmp, mission,
+                             flown), extra=extra)
+    html_path, json_path = write_flown_report(args.output, data)
+    if not args.quiet:
+        print(f"{'user':<12} {'hold s':>6} {'deadline':>8} {'planned done':>12} "
+              f"{'flown done':>10} {'error':>7} {'dwell s':>7}  satisfied")
+        for u in cmp.users:
+            err = "-" if u.error_s is None else f"{u.error_s:+.2f}"
+            flown_done = "-" if u.flown_done_s is None else f"{u.flown_done_s:.2f}"
+            dwell = "-" if u.dwell_s is None else f"{u.dwell_s:.2f}"
+            ok = "yes" if u.satisfied_flown and u.covered else "NO"
+            print(f"{u.id:<12} {u.hold_s:>6g} {u.deadline_s:>8.2f} {u.planned_done_s:>12.2f} "
+                  f"{flown_done:>10} {err:>7} {dwell:>7}  {ok}")
+        flown_total = "-" if cmp.flown_total_s is None else f"{cmp.flown_total_s:.2f}"
+        print(f"mission: planned {cmp.planned_total_s:.2f} s, flown {flown_total} s "
+              "(to disarm)")
+        print(f"satisfied when flown {cmp.satisfied_flown} of {len(cmp.users)} served "
+              f"(planned {cmp.satisfied_planned})")
+        print(f"verdict: {'PASS' if cmp.passed else 'FAIL'}")
+        for r in cmp.reasons:
+            print(f"  - {r}")
+        print(f"wrote {html_path}, {json_path} and {tlog}")
+    return EXIT_OK if cmp.passed else EXIT_FAIL
 
 
 def main(argv: list[str] | None = None) -> int:
