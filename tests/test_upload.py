@@ -19,6 +19,7 @@ import sys
 import threading
 import time
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -30,21 +31,26 @@ from udp_relay import FaultyRelay
 from planner.errors import UploadError
 from planner.geo import GeoPoint
 from planner.mavlink import (
+    FenceCircle,
+    FencePolygon,
     MissionPlan,
     Waypoint,
     WireItem,
     build_mission,
     load_mission,
+    plan_to_dict,
     save_mission,
     to_mavlink_items,
 )
 from planner.mavlink.upload import (
     MISSION_RESULT_MESSAGES,
     MissionMismatch,
+    UploadFailed,
     download_mission,
     mission_result_message,
     upload_mission,
 )
+from planner.mavlink.wire import fence_items, rally_items
 
 mav = mavutil.mavlink
 HERE = Path(__file__).parent
@@ -239,9 +245,15 @@ def test_total_loss_fails_with_no_heartbeat(mavsdk_server: MavsdkServer) -> None
 def test_total_mission_loss_fails_with_timeout(mavsdk_server: MavsdkServer) -> None:
     with FaultyRelay(mavsdk_server.port, drop=1.0, spare_heartbeats=True) as relay:
         t0 = time.monotonic()
-        with pytest.raises(UploadError, match=r"no answer to MISSION_COUNT .* after 2 resends"):
+        with pytest.raises(UploadError, match=r"cannot read the mission the vehicle holds.*"
+                                              r"nothing was uploaded.*after 2 resends"):
             upload_mission(f"udpout:127.0.0.1:{relay.port}", example_plan(), timeout_s=0.3,
                            retries=2)
+        assert time.monotonic() - t0 < 5.0
+        t0 = time.monotonic()
+        with pytest.raises(UploadError, match=r"no answer to MISSION_COUNT .* after 2 resends"):
+            upload_mission(f"udpout:127.0.0.1:{relay.port}", example_plan(), timeout_s=0.3,
+                           retries=2, restore=False)
         assert time.monotonic() - t0 < 5.0
     assert mavsdk_server.missions() == []
 
@@ -302,21 +314,33 @@ class ScriptedVehicle:
     (requests item `count`), "lost_ack" (never sends the final ACK), "liar" (reads back
     item 1 with z + 5 m), "silent" (heartbeats only), "dl_shuffle" (answers a download
     request with the previous item first), "dl_legacy" (download answered with
-    MISSION_ITEM floats).
+    MISSION_ITEM floats), "stall" (stops requesting after item 2 of the first upload),
+    "reject_all" (rejects every upload after item 2), "boot" (MAV_STATE_BOOT and NO_SPACE
+    for the first `boot_s` seconds), "no_space_once" (NO_SPACE to the first COUNT only),
+    "no_fence" (MAV_MISSION_UNSUPPORTED for fence and rally).
+
+    It stores what it is sent, per mission type, and by default says it is a
+    MAV_AUTOPILOT_GENERIC (so the read-back is compared exactly). Every MISSION_ACK the
+    ground station sends is recorded in `gcs_acks` as (result, mission_type).
     """
 
     def __init__(self, behaviour: str = "normal", *, code: int = 0,
-                 autopilot: int = mav.MAV_AUTOPILOT_ARDUPILOTMEGA,
-                 preload: list[WireItem] | None = None, lifetime_s: float = 60.0) -> None:
+                 autopilot: int = mav.MAV_AUTOPILOT_GENERIC,
+                 preload: list[WireItem] | None = None, lifetime_s: float = 60.0,
+                 boot_s: float = 1.0) -> None:
         self.behaviour, self.code, self.autopilot = behaviour, code, autopilot
         self.port = free_udp_port()
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.port}",
                                                source_system=1, source_component=1)
-        self.stored: list[WireItem] = list(preload or [])
+        self.store: dict[int, list[WireItem]] = {0: list(preload or []), 1: [], 2: []}
         self.received_counts = 0
+        self.uploads_started = 0
+        self.gcs_acks: list[tuple[int, int]] = []
         self._incoming: dict[int, WireItem] = {}
         self._count = 0
+        self._type = 0
         self._plan: list[int] = []
+        self._boot_until = time.monotonic() + boot_s
         self._stop = threading.Event()
         self._lifetime_s = lifetime_s
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -326,33 +350,43 @@ class ScriptedVehicle:
     def url(self) -> str:
         return f"udpout:127.0.0.1:{self.port}"
 
+    @property
+    def stored(self) -> list[WireItem]:
+        return self.store[0]
+
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=3)
         self.conn.close()
 
+    def _booting(self) -> bool:
+        return self.behaviour == "boot" and time.monotonic() < self._boot_until
+
     # --- helpers
     def _request(self, seq: int) -> None:
         if self.behaviour == "legacy":
-            self.conn.mav.mission_request_send(255, 190, seq, 0)
+            self.conn.mav.mission_request_send(255, 190, seq, self._type)
         else:
-            self.conn.mav.mission_request_int_send(255, 190, seq, 0)
+            self.conn.mav.mission_request_int_send(255, 190, seq, self._type)
 
-    def _ack(self, code: int) -> None:
-        self.conn.mav.mission_ack_send(255, 190, code, 0)
+    def _ack(self, code: int, mission_type: int | None = None) -> None:
+        mt = self._type if mission_type is None else mission_type
+        self.conn.mav.mission_ack_send(255, 190, code, mt)
 
-    def _send_stored(self, seq: int, legacy: bool = False) -> None:
-        w = self.stored[seq]
+    def _send_stored(self, seq: int, mission_type: int = 0, legacy: bool = False) -> None:
+        w = self.store[mission_type][seq]
         z = w.z + 5.0 if self.behaviour == "liar" and seq == 1 else w.z
         if legacy:
             scale = 1e7 if w.frame in (0, 3, 5, 6, 10, 11) else 1.0
             self.conn.mav.mission_item_send(255, 190, w.seq, w.frame, w.command, w.current,
                                             w.autocontinue, w.param1, w.param2, w.param3,
-                                            w.param4, w.x / scale, w.y / scale, z, 0)
+                                            w.param4, w.x / scale, w.y / scale, z,
+                                            mission_type)
         else:
             self.conn.mav.mission_item_int_send(255, 190, w.seq, w.frame, w.command,
                                                 w.current, w.autocontinue, w.param1,
-                                                w.param2, w.param3, w.param4, w.x, w.y, z, 0)
+                                                w.param2, w.param3, w.param4, w.x, w.y, z,
+                                                mission_type)
 
     def _run(self) -> None:
         deadline = time.monotonic() + self._lifetime_s
@@ -360,8 +394,9 @@ class ScriptedVehicle:
         while not self._stop.is_set() and time.monotonic() < deadline:
             now = time.monotonic()
             if now >= next_hb:
+                state = mav.MAV_STATE_BOOT if self._booting() else mav.MAV_STATE_STANDBY
                 self.conn.mav.heartbeat_send(mav.MAV_TYPE_QUADROTOR, self.autopilot, 0, 0,
-                                             mav.MAV_STATE_STANDBY)
+                                             state)
                 next_hb = now + 0.2
             msg = self.conn.recv_match(blocking=True, timeout=0.05)
             if msg is None or msg.get_srcSystem() != 255 or self.behaviour == "silent":
@@ -370,9 +405,27 @@ class ScriptedVehicle:
 
     def _handle(self, msg: Any) -> None:
         kind = msg.get_type()
+        mtype = int(getattr(msg, "mission_type", 0))
+        unsupported = self.behaviour == "no_fence" and mtype != 0
+        if kind == "MISSION_ACK":
+            self.gcs_acks.append((int(msg.type), mtype))
+            return
+        if kind == "MISSION_CLEAR_ALL":
+            self.store[mtype] = []
+            self._plan = []
+            self._ack(mav.MAV_MISSION_ACCEPTED, mtype)
+            return
         if kind == "MISSION_COUNT":
             self.received_counts += 1
-            self._count, self._incoming = int(msg.count), {}
+            self._count, self._incoming, self._type = int(msg.count), {}, mtype
+            if unsupported:
+                self._ack(mav.MAV_MISSION_UNSUPPORTED)
+                return
+            if self._booting() or (self.behaviour == "no_space_once"
+                                   and self.received_counts == 1):
+                self._ack(mav.MAV_MISSION_NO_SPACE)
+                return
+            self.uploads_started += 1
             if self.behaviour == "reject":
                 self._ack(self.code)
                 return
@@ -394,25 +447,34 @@ class ScriptedVehicle:
                 int(msg.seq), msg.frame, msg.command, msg.current, msg.autocontinue,
                 msg.param1, msg.param2, msg.param3, msg.param4, msg.x, msg.y, msg.z,
                 msg.mission_type)
-            if self.behaviour == "reject_mid" and int(msg.seq) == 2:
+            if int(msg.seq) == 2 and (
+                self.behaviour == "reject_all"
+                or (self.behaviour == "reject_mid" and self.uploads_started == 1)
+            ):
                 self._plan = []
-                self._ack(self.code)
+                self._ack(self.code or mav.MAV_MISSION_ERROR)
+                return
+            if self.behaviour == "stall" and int(msg.seq) == 2 and self.uploads_started == 1:
+                self._plan = []
                 return
             self._plan.pop(0)
             if self._plan:
                 self._request(self._plan[0])
             elif len(self._incoming) == self._count:
-                self.stored = [self._incoming[i] for i in range(self._count)]
+                self.store[self._type] = [self._incoming[i] for i in range(self._count)]
                 if self.behaviour != "lost_ack":
                     self._ack(mav.MAV_MISSION_ACCEPTED)
         elif kind == "MISSION_REQUEST_LIST":
-            self.conn.mav.mission_count_send(255, 190, len(self.stored), 0)
+            if unsupported:
+                self._ack(mav.MAV_MISSION_UNSUPPORTED, mtype)
+                return
+            self.conn.mav.mission_count_send(255, 190, len(self.store[mtype]), mtype)
         elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             seq = int(msg.seq)
-            if 0 <= seq < len(self.stored):
+            if 0 <= seq < len(self.store[mtype]):
                 if self.behaviour == "dl_shuffle" and seq > 0:
-                    self._send_stored(seq - 1)
-                self._send_stored(seq, legacy=self.behaviour == "dl_legacy")
+                    self._send_stored(seq - 1, mtype)
+                self._send_stored(seq, mtype, legacy=self.behaviour == "dl_legacy")
 
 
 @pytest.fixture
@@ -485,7 +547,7 @@ def test_rejection_in_the_middle(vehicle: ScriptedVehicle) -> None:
 
 @pytest.mark.parametrize("vehicle", [{"behaviour": "bad_seq"}], indirect=True)
 def test_request_beyond_the_mission_is_refused(vehicle: ScriptedVehicle) -> None:
-    with pytest.raises(UploadError, match="requested item 6 of a 6-item mission"):
+    with pytest.raises(UploadError, match="requested item 6 of a 6-item upload"):
         upload_mission(vehicle.url, example_plan())
 
 
@@ -493,14 +555,15 @@ def test_request_beyond_the_mission_is_refused(vehicle: ScriptedVehicle) -> None
 def test_lost_final_ack_is_settled_by_the_read_back(vehicle: ScriptedVehicle) -> None:
     report = upload_mission(vehicle.url, example_plan(), timeout_s=0.3, retries=2)
     assert report.ack is None and report.verified and report.ok
-    assert any("ACK was lost" in n for n in report.notes)
+    assert any("MISSION_ACK for the mission was lost" in n for n in report.notes)
     with pytest.raises(UploadError, match="MISSION_ACK never arrived"):
         upload_mission(vehicle.url, example_plan(), timeout_s=0.3, retries=2, verify=False)
 
 
 @pytest.mark.parametrize("vehicle", [{"behaviour": "liar"}], indirect=True)
 def test_read_back_mismatch_fails(vehicle: ScriptedVehicle) -> None:
-    with pytest.raises(MissionMismatch, match=r"item 1: z sent 20.0, read back 25.0") as err:
+    with pytest.raises(MissionMismatch,
+                       match=r"item 1 \(NAV_TAKEOFF\): z sent 20.0, read back 25.0") as err:
         upload_mission(vehicle.url, example_plan())
     assert err.value.report.verified is False and not err.value.report.ok
 
@@ -508,16 +571,19 @@ def test_read_back_mismatch_fails(vehicle: ScriptedVehicle) -> None:
 @pytest.mark.parametrize("vehicle", [{"behaviour": "silent"}], indirect=True)
 def test_silent_vehicle_times_out_within_bounds(vehicle: ScriptedVehicle) -> None:
     t0 = time.monotonic()
-    with pytest.raises(UploadError, match="no answer to MISSION_COUNT"):
+    with pytest.raises(UploadError, match=r"nothing was uploaded.*no MISSION_COUNT"):
         upload_mission(vehicle.url, example_plan(), timeout_s=0.2, retries=3)
-    assert time.monotonic() - t0 < 3.0
+    with pytest.raises(UploadError, match="no answer to MISSION_COUNT"):
+        upload_mission(vehicle.url, example_plan(), timeout_s=0.2, retries=3, restore=False)
+    assert time.monotonic() - t0 < 4.0
     assert vehicle.received_counts == 0
 
 
 @pytest.mark.parametrize("behaviour", ["normal", "dl_shuffle", "dl_legacy"])
 def test_download_from_ardupilot_uses_home_at_seq0(behaviour: str) -> None:
     plan = example_plan("ardupilot")
-    v = ScriptedVehicle(behaviour, preload=to_mavlink_items(plan))
+    v = ScriptedVehicle(behaviour, preload=to_mavlink_items(plan),
+                        autopilot=mav.MAV_AUTOPILOT_ARDUPILOTMEGA)
     try:
         back = download_mission(v.url)
     finally:
@@ -588,7 +654,7 @@ def test_cli_mismatch_exits_1_with_json_report(tmp_path: Path,
     assert code == 1
     payload = json.loads(capsys.readouterr().out)
     assert payload["ok"] is False and payload["report"]["verified"] is False
-    assert any("item 1: z" in m for m in payload["report"]["mismatches"])
+    assert any("item 1 (NAV_TAKEOFF): z" in m for m in payload["report"]["mismatches"])
 
 
 def test_cli_help_is_instant_and_explains_itself() -> None:
@@ -600,3 +666,312 @@ def test_cli_help_is_instant_and_explains_itself() -> None:
                          timeout=60, cwd=HERE.parent, check=True).stdout
     assert "--connect" in out and "--no-verify" in out and "exit codes" in out
     assert "mods False False" in out
+
+
+# --------------------------------------------------------------------------- transactions
+
+CANCELLED = mav.MAV_MISSION_OPERATION_CANCELLED
+
+
+def previous_plan() -> MissionPlan:
+    return build_mission(HOME, 15.0, 3.0, [Waypoint(47.3975, 8.5450, 25.0, 4.0)])
+
+
+@pytest.mark.parametrize("behaviour", ["reject_mid", "stall"])
+def test_failed_upload_restores_the_previous_mission(behaviour: str) -> None:
+    old = to_mavlink_items(previous_plan())
+    v = ScriptedVehicle(behaviour, preload=old)
+    try:
+        with pytest.raises(UploadFailed) as err:
+            upload_mission(v.url, big_plan(6, "ardupilot"), timeout_s=0.3, retries=2)
+        assert err.value.restore == {"mission": "restored"}
+        assert "previous mission was restored (5 items)" in str(err.value)
+        assert v.stored == old or all(
+            _same_wire_value(getattr(a, f), getattr(b, f))
+            for a, b in zip(old, v.stored, strict=True) for f in FIELDS if f != "current")
+        # The failed transaction was ended for the vehicle.
+        assert (CANCELLED, 0) in v.gcs_acks
+    finally:
+        v.close()
+
+
+def test_failed_restore_falls_back_to_clearing() -> None:
+    v = ScriptedVehicle("reject_all", preload=to_mavlink_items(previous_plan()))
+    try:
+        with pytest.raises(UploadFailed, match=r"could not be restored: the vehicle's mission "
+                                               r"was cleared") as err:
+            upload_mission(v.url, big_plan(6, "ardupilot"), timeout_s=0.3, retries=2)
+        assert err.value.restore == {"mission": "cleared"}
+        assert v.stored == []
+    finally:
+        v.close()
+
+
+def test_an_exception_mid_upload_cancels_and_restores(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Whatever breaks after MISSION_COUNT, the vehicle is told and gets its mission back."""
+    from planner.mavlink import link as link_mod
+
+    real = link_mod.Link.send_item
+    calls = {"n": 0}
+
+    def failing(self: Any, w: WireItem) -> None:
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise OverflowError("float too large to pack with f format")
+        real(self, w)
+
+    monkeypatch.setattr(link_mod.Link, "send_item", failing)
+    old = to_mavlink_items(previous_plan())
+    v = ScriptedVehicle(preload=old)
+    try:
+        with pytest.raises(UploadFailed, match=r"item 2 \(DO_CHANGE_SPEED\) cannot be encoded"):
+            upload_mission(v.url, example_plan(), timeout_s=0.3, retries=2)
+        assert (CANCELLED, 0) in v.gcs_acks
+        assert len(v.stored) == len(old)
+    finally:
+        v.close()
+
+
+def test_no_restore_says_the_mission_may_be_partial() -> None:
+    v = ScriptedVehicle("reject_mid", preload=to_mavlink_items(previous_plan()))
+    try:
+        with pytest.raises(UploadFailed, match="may hold a partial mission"):
+            upload_mission(v.url, example_plan(), timeout_s=0.3, retries=2, restore=False)
+    finally:
+        v.close()
+
+
+def test_booting_vehicle_is_waited_for() -> None:
+    """ArduPilot answers NO_SPACE while booting (MAV_STATE_BOOT): wait, then upload."""
+    v = ScriptedVehicle("boot", boot_s=1.5)
+    try:
+        report = upload_mission(v.url, example_plan())
+        assert report.ok and report.verified
+        assert v.received_counts == 1  # the first COUNT came after the boot
+    finally:
+        v.close()
+
+
+def test_no_space_once_is_retried_once() -> None:
+    v = ScriptedVehicle("no_space_once")
+    try:
+        report = upload_mission(v.url, example_plan())
+        assert report.ok and v.received_counts == 2
+        assert any("MAV_MISSION_NO_SPACE" in n for n in report.notes)
+    finally:
+        v.close()
+
+
+def fenced_plan() -> MissionPlan:
+    return replace(
+        example_plan(),
+        fence_circles=(FenceCircle(47.3977, 8.5456, 300.0, True),),
+        fence_polygons=(FencePolygon(((47.39, 8.54), (47.40, 8.54), (47.40, 8.55)), False),),
+        rally_points=(GeoPoint(47.398, 8.544, 538.0),),
+    )
+
+
+def test_fence_and_rally_are_uploaded_and_verified() -> None:
+    plan = fenced_plan()
+    v = ScriptedVehicle()
+    try:
+        report = upload_mission(v.url, plan)
+        assert report.verified and report.fence_items_sent == 4 and report.rally_items_sent == 1
+        assert v.store[1] == fence_items(plan) and v.store[2] == rally_items(plan)
+        back = download_mission(v.url, autopilot="ardupilot")
+    finally:
+        v.close()
+    assert back.fence_circles == plan.fence_circles
+    assert back.fence_polygons == plan.fence_polygons
+    assert back.rally_points[0].alt_amsl_m == pytest.approx(538.0)
+
+
+def test_a_vehicle_without_fence_support_is_refused_before_anything_changes() -> None:
+    v = ScriptedVehicle("no_fence", preload=to_mavlink_items(previous_plan()))
+    try:
+        with pytest.raises(UploadError, match=r"does not take geofence .*UNSUPPORTED.*nothing "
+                                              r"was uploaded"):
+            upload_mission(v.url, fenced_plan())
+        assert v.received_counts == 0
+        # A download still works and simply has no fence.
+        notes: list[str] = []
+        back = download_mission(v.url, autopilot="ardupilot", notes=notes)
+        assert back.fence_circles == () and any("geofence" in n for n in notes)
+    finally:
+        v.close()
+
+
+def test_values_the_wire_cannot_carry_fail_before_connecting() -> None:
+    from planner.mavlink.plan_file import MissionItem
+    from planner.mavlink.wire import WireRangeError
+
+    base = example_plan()
+    bad = MissionItem(16, 3, (0.0, 0.0, 0.0, 0.0), 47.0, 8.0, 1e308)
+    plan = replace(base, items=(*base.items[:2], bad))
+    t0 = time.monotonic()
+    with pytest.raises(WireRangeError, match=r"mission.items\[2\].params\[6\] \(z \(param7\)\): "
+                                             r"1e\+308 is outside the float32 range"):
+        upload_mission(f"udpout:127.0.0.1:{free_udp_port()}", plan, heartbeat_timeout_s=5)
+    assert time.monotonic() - t0 < 1.0
+
+
+@pytest.mark.parametrize(("url", "expected"), [
+    ("udpout:127.0.0.1:99999", "port 99999 outside 1..65535"),
+    ("udpin:127.0.0.1:0", "port 0 outside"),
+    ("tcp:localhost", "expected tcp:HOST:PORT"),
+    ("udpout:127.0.0.1:x", "is not a number"),
+    ("127.0.0.1:14550", "write udpin:HOST:PORT"),
+    ("ws:example:80", "unknown connection type"),
+    ("", "empty connection string"),
+    ("mission.tlog", "log file"),
+])
+def test_bad_connection_strings_are_refused(url: str, expected: str) -> None:
+    from planner.mavlink.link import parse_connection
+
+    with pytest.raises(ValueError, match=expected):
+        parse_connection(url)
+
+
+def test_a_regular_file_is_not_a_serial_device(tmp_path: Path) -> None:
+    from planner.mavlink.link import parse_connection
+
+    f = tmp_path / "script"
+    f.write_text("#!/bin/sh\n")
+    with pytest.raises(ValueError, match="regular file, not a serial device"):
+        parse_connection(str(f))
+    assert parse_connection("/dev/ttyUSB0").kind == "serial"
+    assert parse_connection("tcp:127.0.0.1:5760").port == 5760
+
+
+def test_missing_pyserial_is_a_clear_message(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "serial", None)
+    with pytest.raises(UploadError, match="serial links need pyserial: pip install pyserial"):
+        upload_mission("/dev/ttyUSB-absent", example_plan(), heartbeat_timeout_s=1.0)
+
+
+def test_closed_tcp_port_keeps_json_stdout_pure(tmp_path: Path) -> None:
+    """pymavlink prints '[Errno 111] Connection refused sleeping' on stdout when it retries."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # closed again when the block ends: nobody listens
+    plan_path = tmp_path / "m.plan"
+    save_mission(example_plan(), plan_path)
+    proc = subprocess.run(
+        [sys.executable, "-c", "import sys; from planner.cli.upload import upload_main; "
+         "sys.exit(upload_main(sys.argv[1:]))", str(plan_path), "--connect",
+         f"tcp:127.0.0.1:{port}", "--heartbeat-timeout", "1.5", "--json"],
+        capture_output=True, text=True, timeout=60, cwd=HERE.parent)
+    assert proc.returncode == 1
+    payload = json.loads(proc.stdout)  # nothing but the JSON object
+    assert payload["ok"] is False and "cannot open connection" in payload["error"]
+    assert "Traceback" not in proc.stderr
+
+
+def test_cli_bad_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from planner.cli.upload import upload_main
+
+    src = tmp_path / "huge.plan"
+    doc = plan_to_dict(example_plan())
+    doc["mission"]["items"][2]["params"][6] = 1e308
+    doc["mission"]["items"][2]["Altitude"] = 1e308
+    src.write_text(json.dumps(doc))
+    assert upload_main([str(src), "--connect", "udpout:127.0.0.1:9", "--json"]) == 2
+    captured = capsys.readouterr()
+    payload = json.loads(captured.out)
+    assert payload["exit_code"] == 2
+    assert f"{src}: mission.items[2].params[6] (z (param7)): 1e+308" in payload["error"]
+
+    deep = tmp_path / "deep.plan"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    assert upload_main([str(deep), "--connect", "udpout:127.0.0.1:9"]) == 2
+    err = capsys.readouterr().err
+    assert "nested too deeply" in err and "Traceback" not in err
+
+    with pytest.raises(SystemExit) as exit_info:
+        upload_main([str(src), "--connect", "udpout:127.0.0.1:99999"])
+    assert exit_info.value.code == 2
+    assert "port 99999 outside 1..65535" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- storage models
+
+
+def _w(command: int, frame: int, params: tuple[float, float, float, float], x: int = 0,
+       y: int = 0, z: float = 0.0, mission_type: int = 0, autocontinue: int = 1) -> WireItem:
+    return WireItem(1, frame, command, 0, autocontinue, *params, x, y, z, mission_type)
+
+
+def test_ardupilot_storage_hand_checked() -> None:
+    from planner.mavlink.dialect import stored_form
+
+    # NAV_WAYPOINT: p1 uint16 (2.5 s -> 2 s, with a warning), alt cm truncated.
+    s = stored_form("ardupilot", _w(16, 3, (2.5, 0.0, 0.0, 0.0), 473980000, 85460000, 20.005))
+    assert (s.item.param1, s.item.frame, s.item.z) == (2.0, 3, 20.0)
+    assert "stored by ArduPilot as 2 s" in s.warnings[0]
+    # RTL and DO_CHANGE_SPEED come back in frame 0 (MAV_FRAME_GLOBAL), x = y = z = 0.
+    rtl = stored_form("ardupilot", _w(20, 2, (0.0, 0.0, 0.0, 0.0))).item
+    assert (rtl.frame, rtl.x, rtl.z, rtl.autocontinue) == (0, 0, 0.0, 1)
+    spd = stored_form("ardupilot", _w(178, 2, (1.0, 5.0, -1.0, 7.0))).item
+    assert (spd.frame, spd.param1, spd.param2, spd.param3, spd.param4) == (0, 1.0, 5.0, -1.0, 0.0)
+    # NAV_TAKEOFF in the _INT relative frame is stored as relative: frame 3 on read-back.
+    assert stored_form("ardupilot", _w(22, 6, (0.0, 0.0, 0.0, 0.0), 1, 2, 20.0)).item.frame == 3
+    # NAV_LAND's param4 reads back as the sign of the (deepstall) yaw direction.
+    assert stored_form("ardupilot", _w(21, 3, (0.0, 0.0, 0.0, 0.0))).item.param4 == 1.0
+    # Fence: frame 0, z 0, autocontinue 0; rally: whole metres.
+    fence = stored_form("ardupilot", _w(5001, 0, (4.0, 0, 0, 0), 1, 2, 0.0, 1, 1)).item
+    assert (fence.frame, fence.param1, fence.autocontinue) == (0, 4.0, 0)
+    rally = stored_form("ardupilot", _w(5100, 3, (0, 0, 0, 0), 1, 2, 50.7, 2))
+    assert rally.item.z == 50.0 and "whole metres" in rally.warnings[0]
+
+
+def test_px4_storage_hand_checked() -> None:
+    from planner.mavlink.dialect import px4_yaw_deg, stored_form
+
+    wp = stored_form("px4", _w(16, 3, (10.0, 2.0, 3.0, -90.0), 1, 2, 30.0)).item
+    assert wp.frame == 6 and (wp.param1, wp.param2, wp.param3) == (10.0, 2.0, 0.0)
+    assert wp.param4 == pytest.approx(270.0, abs=1e-4)
+    assert math.isnan(px4_yaw_deg(math.nan))
+    assert stored_form("px4", _w(22, 0, (15.0, 0, 0, 0.0), 1, 2, 5.0)).item.frame == 5
+    assert stored_form("px4", _w(22, 3, (15.0, 0, 0, 0.0), 1, 2, 5.0)).item.param1 == 0.0
+    spd = _w(178, 2, (1.0, 5.0, -1.0, 0.0))
+    assert stored_form("px4", spd).item == spd
+
+
+def test_ardupilot_read_back_is_compared_as_stored() -> None:
+    """A read-back shaped the way ArduPilot returns it verifies; a real difference fails."""
+    from planner.mavlink.dialect import compare_items, stored_form
+
+    plan = build_mission(HOME, 20.0, 5.0, [Waypoint(47.398, 8.546, 30.0, 2.5)])
+    sent = to_mavlink_items(plan)
+    # As ArduPilot would answer (hand-written, not through stored_form).
+    got = [replace(w, frame=0, x=0, y=0, z=0.0, param4=0.0)
+           if w.command in (20, 178) else w for w in sent]
+    got[0] = replace(sent[0], x=sent[0].x + 55)  # home: ArduPilot's own, not compared
+    got[3] = replace(sent[3], param1=2.0)
+    assert compare_items(sent, got, model="ardupilot", skip_seq0=True) == []
+    assert compare_items(sent, got, model="exact", skip_seq0=True) != []
+    wrong = list(got)
+    wrong[3] = replace(got[3], x=got[3].x + 10)
+    diffs = compare_items(sent, wrong, model="ardupilot", skip_seq0=True)
+    assert diffs == ["item 3 (NAV_WAYPOINT): x (latitude degE7) sent 473980000, "
+                     "read back 473980010"]
+    missing = compare_items(sent, got[:-1], model="ardupilot", skip_seq0=True)
+    assert missing == ["the vehicle holds 4 items, 5 were sent"]
+    wrong_cmd = compare_items(sent, [*got[:4], replace(got[4], command=21)], model="ardupilot",
+                              skip_seq0=True)
+    assert wrong_cmd == ["item 4 (NAV_RETURN_TO_LAUNCH): command sent NAV_RETURN_TO_LAUNCH, "
+                         "read back NAV_LAND"]
+    assert stored_form("ardupilot", sent[3]).warnings
+
+
+def test_storage_problems_for_ardupilot() -> None:
+    from planner.mavlink.dialect import storage_problems
+
+    items = [_w(16, 3, (70000.0, 0, 0, 0), 1, 2, 10.0), _w(16, 3, (math.nan, 0, 0, 0), 1, 2),
+             _w(178, 2, (1.0, math.nan, -1.0, 0.0)), _w(16, 3, (0, 0, 0, 0), 1, 2, 90000.0)]
+    problems = storage_problems("ardupilot", items)
+    assert any("param1 70000 outside 0..65535" in p for p in problems)
+    assert any("param1 is NaN" in p and "INVALID_PARAM1" in p for p in problems)
+    assert any("param2 is NaN" in p for p in problems)
+    assert any("outside +-83000 m" in p for p in problems)
+    assert storage_problems("px4", items) == []

@@ -64,10 +64,33 @@ def _retries(text: str) -> int:
     return value
 
 
+def _connection(text: str) -> str:
+    # Imported on use (it loads pymavlink), so that --help stays instant.
+    from planner.mavlink.link import parse_connection
+
+    try:
+        parse_connection(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def _baud(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if not 50 <= value <= 20_000_000:
+        raise argparse.ArgumentTypeError(f"must be a baud rate in 50..20000000, got {value}")
+    return value
+
+
 def _link_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--connect", required=True, metavar="URL", help=_CONNECT_HELP)
-    parser.add_argument("--baud", type=int, default=57600,
-                        help="serial baud rate (default 57600; ignored for UDP/TCP)")
+    parser.add_argument("--connect", required=True, metavar="URL", type=_connection,
+                        help=_CONNECT_HELP)
+    parser.add_argument("--baud", type=_baud, default=57600,
+                        help="serial baud rate (default 57600; ignored for UDP/TCP; serial "
+                             "links use pyserial)")
     parser.add_argument("--timeout", type=_positive_float, default=1.5, metavar="S",
                         help="seconds to wait for each answer before resending (default 1.5)")
     parser.add_argument("--retries", type=_retries, default=5, metavar="N",
@@ -129,6 +152,9 @@ def upload_main(argv: Sequence[str] | None = None) -> int:
     _link_options(parser)
     parser.add_argument("--no-verify", action="store_true",
                         help="skip reading the mission back (success = the vehicle's ACK)")
+    parser.add_argument("--no-restore", action="store_true",
+                        help="do not read the vehicle's mission first, nor put it back if the "
+                             "upload fails (a failed upload may then leave a partial mission)")
     args = parser.parse_args(argv)
 
     def body() -> int:
@@ -140,31 +166,41 @@ def upload_main(argv: Sequence[str] | None = None) -> int:
             if args.json:
                 _emit_json({"ok": False, "error": str(exc), "exit_code": 2})
             raise
-        from planner.mavlink.upload import MissionMismatch, upload_mission
+        from planner.mavlink.upload import MissionMismatch, UploadFailed, upload_mission
 
         progress, close = _progress_bars(not args.json)
         try:
             report = upload_mission(
                 args.connect, plan, timeout_s=args.timeout, retries=args.retries,
-                verify=not args.no_verify, heartbeat_timeout_s=args.heartbeat_timeout,
-                baud=args.baud, progress=progress,
+                verify=not args.no_verify, restore=not args.no_restore,
+                heartbeat_timeout_s=args.heartbeat_timeout, baud=args.baud,
+                progress=progress,
             )
         except PlannerError as exc:
             close()
             if args.json:
-                payload: dict[str, Any] = {"ok": False, "error": str(exc), "exit_code": 1}
+                code = 2 if isinstance(exc, MissionFileError) else 1
+                payload: dict[str, Any] = {"ok": False, "error": str(exc), "exit_code": code}
                 if isinstance(exc, MissionMismatch):
                     payload["report"] = exc.report.to_dict()
+                if isinstance(exc, UploadFailed):
+                    payload["restore"] = exc.restore
                 _emit_json(payload)
             raise
         close()
+        if not args.json:
+            for warning in report.warnings:
+                print(f"warning: {warning}", file=sys.stderr)
         if args.json:
             _emit_json({"ok": True, "mission": args.mission, "exit_code": 0,
                         "report": report.to_dict()})
         else:
             check = ("read back and verified" if report.verified
                      else "not verified (--no-verify)")
-            print(f"uploaded {report.items_sent} items from {args.mission} to system "
+            extra = "".join(f" + {n} {what}" for n, what in (
+                (report.fence_items_sent, "fence items"),
+                (report.rally_items_sent, "rally points")) if n)
+            print(f"uploaded {report.items_sent} items{extra} from {args.mission} to system "
                   f"{report.target_system}/{report.target_component} "
                   f"({report.vehicle_autopilot}, {report.dialect} layout): "
                   f"{report.ack or 'ACK lost'}; {check}; {report.resends} resends")
@@ -203,11 +239,12 @@ def download_main(argv: Sequence[str] | None = None) -> int:
         from planner.mavlink.upload import download_mission
 
         progress, close = _progress_bars(not args.json)
+        notes: list[str] = []
         try:
             plan = download_mission(
                 args.connect, autopilot=args.autopilot, timeout_s=args.timeout,
                 retries=args.retries, heartbeat_timeout_s=args.heartbeat_timeout,
-                baud=args.baud, progress=progress,
+                baud=args.baud, progress=progress, notes=notes,
             )
             close()
             save_mission(plan, args.output)
@@ -217,13 +254,19 @@ def download_main(argv: Sequence[str] | None = None) -> int:
                 code = 2 if isinstance(exc, MissionFileError) else 1
                 _emit_json({"ok": False, "error": str(exc), "exit_code": code})
             raise
+        fence = len(plan.fence_circles) + len(plan.fence_polygons)
         if args.json:
             _emit_json({"ok": True, "output": args.output, "exit_code": 0,
                         "autopilot": plan.autopilot, "items": len(plan.items),
+                        "fences": fence, "rally_points": len(plan.rally_points),
+                        "notes": notes,
                         "home": [plan.home.lat_deg, plan.home.lon_deg, plan.home.alt_amsl_m]})
         else:
-            print(f"downloaded {len(plan.items)} items ({plan.autopilot} layout) to "
+            print(f"downloaded {len(plan.items)} items, {fence} geofence shapes and "
+                  f"{len(plan.rally_points)} rally points ({plan.autopilot} layout) to "
                   f"{args.output}")
+            for note in notes:
+                print(f"note: {note}")
         return EXIT_OK
 
     return run_guarded(body, bad_input=(MissionFileError,))

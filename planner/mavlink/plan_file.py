@@ -592,6 +592,29 @@ def _int_like(v: Any) -> bool:
     return _is_num(v) and float(v).is_integer()
 
 
+_DOUBLE_MAX = 1.7976931348623157e308
+
+
+def _numbers_beyond_double(d: Any, limit: int = 50) -> list[str]:
+    """Integers too large for a double (JSON allows them; float() would overflow).
+
+    Walks the document iteratively, so a deeply nested one cannot exhaust the stack.
+    """
+    out: list[str] = []
+    stack: list[tuple[str, Any]] = [("", d)]
+    while stack and len(out) < limit:
+        where, v = stack.pop()
+        if isinstance(v, dict):
+            stack.extend((f"{where}.{k}" if where else str(k), x) for k, x in v.items())
+        elif isinstance(v, list):
+            stack.extend((f"{where}[{i}]", x) for i, x in enumerate(v))
+        elif isinstance(v, int) and not isinstance(v, bool) and abs(v) > _DOUBLE_MAX:
+            digits = len(str(abs(v)))
+            out.append(f"{where or 'document'}: a {digits}-digit number is too large "
+                       "(beyond the double range)")
+    return sorted(out)
+
+
 def check_plan_dict(d: Any) -> list[str]:
     """Check a parsed .plan document against QGroundControl's loader rules.
 
@@ -603,6 +626,9 @@ def check_plan_dict(d: Any) -> list[str]:
     c = _Checker()
     if not isinstance(d, dict):
         return [f"document: must be a JSON object, got {_type_name(d)}"]
+    huge = _numbers_beyond_double(d)
+    if huge:
+        return huge
     c.key(d, "", "groundStation", "string")
     if c.key(d, "", "fileType", "string") and d["fileType"] != "Plan":
         c.add("fileType", f'must be "Plan", got {d["fileType"]!r}')
@@ -672,8 +698,12 @@ def _check_mission(c: _Checker, m: dict[str, Any]) -> None:
                     if not _is_num_or_null(p):
                         c.add(f"{iw}.params[{j}]", f"must be a number or null, got "
                                                    f"{_type_name(p)}")
-                if item.get("command") == mav.MAV_CMD_DO_JUMP and _is_num(params[0]):
-                    jumps.append((f"{iw}.params[0]", params[0]))
+                if item.get("command") == mav.MAV_CMD_DO_JUMP:
+                    if _is_num(params[0]):
+                        jumps.append((f"{iw}.params[0]", params[0]))
+                    else:
+                        c.add(f"{iw}.params[0]", "DO_JUMP needs its target doJumpId, "
+                                                 f"got {_type_name(params[0])}")
                 frame = item.get("frame")
                 if frame in GLOBAL_FRAMES and all(_is_num_or_null(p) for p in params):
                     lat, lon = params[4], params[5]
@@ -718,12 +748,16 @@ def _check_geofence(c: _Checker, g: dict[str, Any]) -> None:
             c.key(circ, cw, "inclusion", "bool")
             if c.key(circ, cw, "circle", "object"):
                 inner = circ["circle"]
-                if c.key(inner, f"{cw}.circle", "center", "array"):
-                    c.coord(inner["center"], f"{cw}.circle.center", 2)
-                if c.key(inner, f"{cw}.circle", "radius", "number") and not (
-                    _is_num(inner["radius"]) and inner["radius"] > 0
+                if c.key(inner, f"{cw}.circle", "center", "array") and c.coord(
+                    inner["center"], f"{cw}.circle.center", 2
                 ):
-                    c.add(f"{cw}.circle.radius", f"must be positive, got {inner['radius']!r}")
+                    _check_latlon(c, inner["center"], f"{cw}.circle.center")
+                if c.key(inner, f"{cw}.circle", "radius", "number") and not (
+                    _is_num(inner["radius"]) and math.isfinite(inner["radius"])
+                    and inner["radius"] > 0
+                ):
+                    c.add(f"{cw}.circle.radius", f"must be a positive number of metres, got "
+                                                 f"{inner['radius']!r}")
     if c.key(g, w, "polygons", "array"):
         for i, poly in enumerate(g["polygons"]):
             pw = f"geoFence.polygons[{i}]"
@@ -737,7 +771,8 @@ def _check_geofence(c: _Checker, g: dict[str, Any]) -> None:
             if c.key(poly, pw, "polygon", "array"):
                 verts = poly["polygon"]
                 for j, v in enumerate(verts):
-                    c.coord(v, f"{pw}.polygon[{j}]", 2)
+                    if c.coord(v, f"{pw}.polygon[{j}]", 2):
+                        _check_latlon(c, v, f"{pw}.polygon[{j}]")
                 if len(verts) < 3:
                     c.add(f"{pw}.polygon", f"needs at least 3 vertices, got {len(verts)}")
 
@@ -750,7 +785,17 @@ def _check_rally(c: _Checker, r: dict[str, Any]) -> None:
         c.add("rallyPoints.version", f"must be {PLAN_RALLY_VERSION}, got {r['version']!r}")
     if c.key(r, w, "points", "array"):
         for i, p in enumerate(r["points"]):
-            c.coord(p, f"rallyPoints.points[{i}]", 3)
+            if c.coord(p, f"rallyPoints.points[{i}]", 3):
+                _check_latlon(c, p, f"rallyPoints.points[{i}]")
+                if not math.isfinite(p[2]):
+                    c.add(f"rallyPoints.points[{i}][2]", f"altitude must be finite, got {p[2]}")
+
+
+def _check_latlon(c: _Checker, v: list[Any], where: str) -> None:
+    if not -90 <= v[0] <= 90:
+        c.add(f"{where}[0]", f"latitude {v[0]} outside [-90, 90]")
+    if not -180 <= v[1] <= 180:
+        c.add(f"{where}[1]", f"longitude {v[1]} outside [-180, 180]")
 
 
 def plan_from_dict(d: Any, source: str = "<plan>",
@@ -815,6 +860,10 @@ def plan_from_dict(d: Any, source: str = "<plan>",
         errors.append(f"{source}: {exc}")
     else:
         if not errors:
+            # Imported here: wire.py builds on this module.
+            from planner.mavlink.wire import check_wire
+
+            check_wire(plan, source)
             return plan
     raise MissionFileError("\n".join(errors))
 
@@ -911,7 +960,7 @@ def plan_from_waypoints_text(
         except ValueError as exc:
             bad(lineno, str(exc))
             continue
-        rows.append((index, item))
+        rows.append((lineno, item))
     if not rows and not problems:
         problems.append(f"{source}: no home line (index 0) after the header")
     if problems:
@@ -922,7 +971,7 @@ def plan_from_waypoints_text(
     speed = next((it.params[1] for it in items
                   if it.command == mav.MAV_CMD_DO_CHANGE_SPEED and it.params[1] > 0), None)
     try:
-        return MissionPlan(
+        plan = MissionPlan(
             home=home,
             items=items,
             autopilot=autopilot,
@@ -931,6 +980,17 @@ def plan_from_waypoints_text(
         )
     except ValueError as exc:
         raise MissionFileError(f"{source}: {exc}") from None
+    from planner.mavlink.wire import PARAM_FIELDS, WireProblem, check_wire
+
+    def where(p: WireProblem) -> str:
+        if p.section == "items":
+            return f"line {rows[p.index + 1][0]}: {PARAM_FIELDS[p.field]}"
+        if p.section == "home":
+            return f"line {rows[0][0]}: alt"
+        return "items"
+
+    check_wire(plan, source, where)
+    return plan
 
 
 # --------------------------------------------------------------------------- file I/O
@@ -994,4 +1054,7 @@ def load_mission(path: str | os.PathLike[str], *,
         ) from None
     except ValueError as exc:
         raise MissionFileError(f"{p}: {exc}") from None
+    except RecursionError:
+        raise MissionFileError(f"{p}: JSON nested too deeply to read (a .plan file is at "
+                               "most a few levels deep)") from None
     return plan_from_dict(doc, str(p), autopilot)

@@ -6,30 +6,45 @@ The ground-station side of the MAVLink mission protocol
 with MISSION_REQUEST_LIST -> MISSION_COUNT -> MISSION_REQUEST_INT -> MISSION_ITEM_INT ->
 MISSION_ACK. Every wait is bounded: `timeout_s` per message, `retries` resends.
 
+An upload is a transaction over up to three mission types (mission, geofence, rally):
+
+    check values -> connect -> read what the vehicle holds (backup) -> upload and verify
+    each type -> on any failure: cancel (MISSION_ACK), put every touched type back as it
+    was (or clear it), say which, raise
+
+so that a failure never leaves a silently mixed mission (ArduPilot truncates its mission
+on MISSION_COUNT and replaces items as they arrive). The read-back is compared with what
+the vehicle's autopilot stores of each item sent (`planner.mavlink.dialect`).
+
 This module (with `planner.cli`) is the only place that touches the network.
 """
 
 from __future__ import annotations
 
-import contextlib
 import math
-import os
+import struct
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
-import numpy as np
-
-# MAVLink 2 is needed for mission_type and MISSION_ITEM_INT extensions; pymavlink picks
-# the protocol version from this variable when it loads a dialect.
-os.environ["MAVLINK20"] = "1"
-from pymavlink import mavutil
-
-if getattr(mavutil.mavlink, "WIRE_PROTOCOL_VERSION", "1.0") != "2.0":
-    mavutil.set_dialect("ardupilotmega")
-
 from planner.errors import UploadError
+from planner.mavlink.dialect import (
+    StorageModel,
+    command_name,
+    compare_items,
+    storage_model_of,
+    storage_problems,
+    storage_warnings,
+)
+from planner.mavlink.link import (
+    GCS_COMPONENT_ID,
+    GCS_SYSTEM_ID,
+    Link,
+    mav,
+    parse_connection,
+    pymavlink_prints_to_stderr,
+)
 from planner.mavlink.plan_file import (
     GLOBAL_FRAMES,
     LOCAL_FRAMES,
@@ -39,22 +54,45 @@ from planner.mavlink.plan_file import (
     from_mavlink_items,
     to_mavlink_items,
 )
+from planner.mavlink.wire import (
+    WireRangeError,
+    check_wire,
+    fence_from_items,
+    fence_items,
+    rally_from_items,
+    rally_items,
+)
 
-mav = mavutil.mavlink
+__all__ = [
+    "GCS_COMPONENT_ID",
+    "GCS_SYSTEM_ID",
+    "MISSION_RESULT_MESSAGES",
+    "MissionMismatch",
+    "UploadFailed",
+    "UploadReport",
+    "compare_items",
+    "download_mission",
+    "mission_result_message",
+    "upload_mission",
+]
 
-GCS_SYSTEM_ID = 255
-GCS_COMPONENT_ID = mav.MAV_COMP_ID_MISSIONPLANNER
 DEFAULT_TIMEOUT_S = 1.5  # the mission protocol's recommended default
 DEFAULT_ITEM_TIMEOUT_S = 0.25  # recommended for item requests during download
 DEFAULT_RETRIES = 5  # the protocol's recommended maximum
 DEFAULT_HEARTBEAT_TIMEOUT_S = 10.0
-_HEARTBEAT_PERIOD_S = 1.0
-_PARAM_REL_TOL = 1e-6
-_PARAM_ABS_TOL = 1e-6
-_ALT_TOL_M = 1e-3
+DEFAULT_READY_TIMEOUT_S = 30.0
+BUSY_WAIT_S = 10.0  # ArduPilot frees a stalled upload after 8 s, PX4 after 5 s
+NO_SPACE_RETRY_WAIT_S = 2.0
+
+MISSION = mav.MAV_MISSION_TYPE_MISSION
+FENCE = mav.MAV_MISSION_TYPE_FENCE
+RALLY = mav.MAV_MISSION_TYPE_RALLY
+TYPE_NAMES = {MISSION: "mission", FENCE: "geofence", RALLY: "rally points"}
+_LABELS = {MISSION: "item", FENCE: "fence item", RALLY: "rally point"}
 
 ProgressCallback = Callable[[str, int, int], None]
-"""progress(stage, done, total); stage is "upload", "verify" or "download"."""
+"""progress(stage, done, total); stage is "backup", "upload", "verify", "restore" or
+"download"."""
 
 # What each MAV_MISSION_RESULT means for the person at the keyboard.
 MISSION_RESULT_MESSAGES: dict[int, str] = {
@@ -91,12 +129,29 @@ def mission_result_message(code: int) -> str:
     return f"{text} ({name or f'MAV_MISSION_RESULT {code}'})"
 
 
-class MissionMismatch(UploadError):
-    """The read-back mission differs from the one sent; `report` holds the details."""
+def _result_name(code: int) -> str:
+    entry = mav.enums["MAV_MISSION_RESULT"].get(code)
+    return entry.name if entry is not None else f"MAV_MISSION_RESULT {code}"
 
-    def __init__(self, message: str, report: UploadReport) -> None:
+
+class _Rejected(UploadError):
+    """The vehicle answered with an error MISSION_ACK; `code` is the MAV_MISSION_RESULT."""
+
+    def __init__(self, message: str, code: int) -> None:
         super().__init__(message)
-        self.report = report
+        self.code = code
+
+
+class UploadFailed(UploadError):
+    """An upload failed part way; `restore` says, per mission type, what the vehicle holds.
+
+    `restore` maps "mission" / "geofence" / "rally points" to "restored", "cleared",
+    "unchanged" or "unknown" (neither restore nor clear worked).
+    """
+
+    def __init__(self, message: str, restore: dict[str, str]) -> None:
+        super().__init__(message)
+        self.restore = dict(restore)
 
 
 @dataclass(frozen=True)
@@ -118,6 +173,10 @@ class UploadReport:
     upload_s: float = 0.0
     verify_s: float = 0.0
     notes: tuple[str, ...] = field(default=())
+    warnings: tuple[str, ...] = field(default=())
+    storage_model: str = "exact"
+    fence_items_sent: int = 0
+    rally_items_sent: int = 0
 
     @property
     def ok(self) -> bool:
@@ -127,13 +186,18 @@ class UploadReport:
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form (for --json)."""
         d = asdict(self)
-        d["mismatches"] = list(self.mismatches)
-        d["notes"] = list(self.notes)
+        for k in ("mismatches", "notes", "warnings"):
+            d[k] = list(d[k])
         d["ok"] = self.ok
         return d
 
 
-# --------------------------------------------------------------------------- the link
+class MissionMismatch(UploadError):
+    """The read-back mission differs from the one sent; `report` holds the details."""
+
+    def __init__(self, message: str, report: UploadReport) -> None:
+        super().__init__(message)
+        self.report = report
 
 
 def _autopilot_name(code: int) -> str:
@@ -141,109 +205,7 @@ def _autopilot_name(code: int) -> str:
     return entry.name if entry is not None else f"MAV_AUTOPILOT {code}"
 
 
-class _Link:
-    """A pymavlink connection bound to one vehicle (system/component from its heartbeat)."""
-
-    def __init__(self, conn_url: str, *, baud: int, heartbeat_timeout_s: float) -> None:
-        self.url = conn_url
-        try:
-            self.conn = mavutil.mavlink_connection(
-                conn_url, baud=baud, source_system=GCS_SYSTEM_ID,
-                source_component=GCS_COMPONENT_ID, autoreconnect=False,
-            )
-        except Exception as exc:  # pymavlink raises OSError, SerialException, ValueError...
-            raise UploadError(f"cannot open connection {conn_url!r}: {exc}") from None
-        self.conn.mav.srcSystem = GCS_SYSTEM_ID
-        self.conn.mav.srcComponent = GCS_COMPONENT_ID
-        self._next_heartbeat = 0.0
-        try:
-            hb = self._wait_heartbeat(heartbeat_timeout_s)
-        except BaseException:
-            self.close()
-            raise
-        self.target_system = hb.get_srcSystem()
-        self.target_component = hb.get_srcComponent()
-        self.autopilot_code = int(hb.autopilot)
-
-    def close(self) -> None:
-        # Closing a broken link must not mask the real error.
-        with contextlib.suppress(Exception):
-            self.conn.close()
-
-    def _heartbeat(self, now: float) -> None:
-        # Our own heartbeat lets udpin-style peers learn where to answer.
-        if now >= self._next_heartbeat:
-            self.conn.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0,
-                                         mav.MAV_STATE_ACTIVE)
-            self._next_heartbeat = now + _HEARTBEAT_PERIOD_S
-
-    def _wait_heartbeat(self, timeout_s: float) -> Any:
-        deadline = time.monotonic() + timeout_s
-        while True:
-            now = time.monotonic()
-            if now >= deadline:
-                raise UploadError(
-                    f"no heartbeat from {self.url} within {timeout_s:g} s; "
-                    "is the autopilot running and the URL right?"
-                )
-            self._heartbeat(now)
-            msg = self.conn.recv_match(type="HEARTBEAT", blocking=True,
-                                       timeout=min(0.2, deadline - now))
-            if msg is None or msg.get_srcSystem() == GCS_SYSTEM_ID:
-                continue
-            if msg.autopilot == mav.MAV_AUTOPILOT_INVALID or msg.type == mav.MAV_TYPE_GCS:
-                continue  # another ground station, not a vehicle
-            return msg
-
-    def recv(self, types: Sequence[str], timeout_s: float) -> Any:
-        """The next mission-protocol message of `types` from the vehicle to us, or None."""
-        deadline = time.monotonic() + timeout_s
-        while True:
-            now = time.monotonic()
-            if now >= deadline:
-                return None
-            self._heartbeat(now)
-            msg = self.conn.recv_match(type=list(types), blocking=True,
-                                       timeout=min(0.2, deadline - now))
-            if msg is None:
-                continue
-            if (msg.get_srcSystem(), msg.get_srcComponent()) != (
-                self.target_system, self.target_component
-            ):
-                continue
-            if getattr(msg, "target_system", 0) not in (0, GCS_SYSTEM_ID):
-                continue
-            if getattr(msg, "mission_type", 0) != mav.MAV_MISSION_TYPE_MISSION:
-                continue
-            return msg
-
-    # Senders -------------------------------------------------------------------------
-
-    def send_count(self, count: int) -> None:
-        self.conn.mav.mission_count_send(self.target_system, self.target_component, count,
-                                         mav.MAV_MISSION_TYPE_MISSION)
-
-    def send_item(self, w: WireItem) -> None:
-        self.conn.mav.mission_item_int_send(
-            self.target_system, self.target_component, w.seq, w.frame, w.command, w.current,
-            w.autocontinue, w.param1, w.param2, w.param3, w.param4, w.x, w.y, w.z,
-            w.mission_type,
-        )
-
-    def send_ack(self, result: int) -> None:
-        self.conn.mav.mission_ack_send(self.target_system, self.target_component, result,
-                                       mav.MAV_MISSION_TYPE_MISSION)
-
-    def send_request_list(self) -> None:
-        self.conn.mav.mission_request_list_send(self.target_system, self.target_component,
-                                                mav.MAV_MISSION_TYPE_MISSION)
-
-    def send_request(self, seq: int) -> None:
-        self.conn.mav.mission_request_int_send(self.target_system, self.target_component, seq,
-                                               mav.MAV_MISSION_TYPE_MISSION)
-
-
-def _dialect_of(link: _Link, autopilot: Autopilot | None) -> Autopilot:
+def _dialect_of(link: Link, autopilot: Autopilot | None) -> Autopilot:
     if autopilot is not None:
         return autopilot
     # Only ArduPilot keeps home at sequence 0; PX4 and others start with the first item.
@@ -262,22 +224,41 @@ class _UploadStats:
     ack_lost: bool = False
 
 
-def _send_items(link: _Link, wire: Sequence[WireItem], *, timeout_s: float, retries: int,
-                progress: ProgressCallback | None) -> _UploadStats:
+def _send_items(link: Link, wire: Sequence[WireItem], *, mission_type: int, timeout_s: float,
+                retries: int, progress: ProgressCallback | None,
+                stage: str = "upload") -> _UploadStats:
     """Run one upload transaction; returns counters. Raises UploadError on failure.
 
     When the vehicle requested every item but its final MISSION_ACK never arrived, the
-    stats say `ack_lost` instead of raising, so that a read-back can decide.
+    stats say `ack_lost` instead of raising, so that a read-back can decide. On any
+    failure after MISSION_COUNT the transaction is cancelled with a MISSION_ACK
+    (MAV_MISSION_OPERATION_CANCELLED), so that the vehicle is free again.
     """
     count = len(wire)
     stats = _UploadStats()
-    link.send_count(count)
+    link.send_count(count, mission_type)
+    try:
+        _serve_requests(link, wire, stats, mission_type=mission_type, timeout_s=timeout_s,
+                        retries=retries, progress=progress, stage=stage)
+    except BaseException:
+        # PX4 and MAVSDK leave their receiving state on this; ArduPilot ignores GCS ACKs
+        # and is freed by the next MISSION_COUNT or MISSION_CLEAR_ALL from us.
+        link.send_ack(mav.MAV_MISSION_OPERATION_CANCELLED, mission_type)
+        raise
+    return stats
+
+
+def _serve_requests(link: Link, wire: Sequence[WireItem], stats: _UploadStats, *,
+                    mission_type: int, timeout_s: float, retries: int,
+                    progress: ProgressCallback | None, stage: str) -> None:
+    count = len(wire)
+    label = _LABELS[mission_type]
     answered: set[int] = set()
     last_sent: int | None = None  # None: still waiting for the first request
     misses = 0
     types = ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK")
     while True:
-        msg = link.recv(types, timeout_s)
+        msg = link.recv(types, timeout_s, mission_type=mission_type)
         if msg is None:
             misses += 1
             if misses > retries:
@@ -288,40 +269,54 @@ def _send_items(link: _Link, wire: Sequence[WireItem], *, timeout_s: float, retr
                     )
                 if len(answered) == count and last_sent == count - 1:
                     stats.ack_lost = True
-                    return stats
+                    return
                 raise UploadError(
-                    f"upload stalled after item {last_sent} of {count}: no request or "
+                    f"upload stalled after {label} {last_sent} of {count}: no request or "
                     f"MISSION_ACK within {retries} resends ({timeout_s:g} s each)"
                 )
             stats.resends += 1
             if last_sent is None:
-                link.send_count(count)
+                link.send_count(count, mission_type)
             else:
-                link.send_item(wire[last_sent])
+                _send_one(link, wire[last_sent], label)
             continue
-        kind = msg.get_type()
-        if kind == "MISSION_ACK":
+        if msg.get_type() == "MISSION_ACK":
             if msg.type == mav.MAV_MISSION_ACCEPTED:
                 if count == 0 or count - 1 in answered:
-                    stats.ack = mav.enums["MAV_MISSION_RESULT"][msg.type].name
-                    return stats
+                    stats.ack = _result_name(msg.type)
+                    return
                 continue  # a stale ACK (duplicate of an earlier transaction): not for us
-            raise UploadError(f"upload rejected: {mission_result_message(msg.type)}")
+            if msg.type == mav.MAV_MISSION_INVALID_SEQUENCE and last_sent is not None:
+                # ArduPilot answers a duplicate of an item it already stored this way and
+                # keeps the transfer open (it re-requests the item it wants).
+                continue
+            where = ("in answer to MISSION_COUNT" if last_sent is None else
+                     f"after {label} {last_sent} ({command_name(wire[last_sent].command)})")
+            raise _Rejected(f"upload rejected: {mission_result_message(msg.type)}, {where}"
+                            f"{link.said()}", int(msg.type))
         seq = int(msg.seq)
         if not 0 <= seq < count:
-            link.send_ack(mav.MAV_MISSION_INVALID_SEQUENCE)
+            link.send_ack(mav.MAV_MISSION_INVALID_SEQUENCE, mission_type)
             raise UploadError(
-                f"the vehicle requested item {seq} of a {count}-item mission; upload cancelled"
+                f"the vehicle requested {label} {seq} of a {count}-item upload; upload cancelled"
             )
         misses = 0
         stats.requests += 1
         if seq in answered:
             stats.repeated += 1
         answered.add(seq)
-        link.send_item(wire[seq])
+        _send_one(link, wire[seq], label)
         last_sent = seq
         if progress is not None:
-            progress("upload", len(answered), count)
+            progress(stage, len(answered), count)
+
+
+def _send_one(link: Link, w: WireItem, label: str) -> None:
+    try:
+        link.send_item(w)
+    except (OverflowError, struct.error) as exc:  # check_wire should have caught it
+        raise UploadError(f"{label} {w.seq} ({command_name(w.command)}) cannot be encoded: "
+                          f"{exc}") from None
 
 
 def _wire_from_msg(msg: Any) -> WireItem:
@@ -340,14 +335,20 @@ def _wire_from_msg(msg: Any) -> WireItem:
     )
 
 
-def _receive_items(link: _Link, *, timeout_s: float, item_timeout_s: float, retries: int,
-                   progress: ProgressCallback | None, stage: str) -> tuple[list[WireItem], int]:
-    """Run one download transaction; returns (items, resends). Raises UploadError."""
+def _receive_items(link: Link, *, mission_type: int, timeout_s: float, item_timeout_s: float,
+                   retries: int, progress: ProgressCallback | None, stage: str,
+                   busy_wait_s: float = 0.0) -> tuple[list[WireItem], int]:
+    """Run one download transaction; returns (items, resends). Raises UploadError.
+
+    A MAV_MISSION_DENIED answer (the vehicle is busy with another transfer) is retried
+    for `busy_wait_s`; MAV_MISSION_UNSUPPORTED raises _Rejected at once.
+    """
     resends = 0
-    link.send_request_list()
+    link.send_request_list(mission_type)
     misses = 0
+    busy_until = time.monotonic() + busy_wait_s
     while True:
-        msg = link.recv(("MISSION_COUNT", "MISSION_ACK"), timeout_s)
+        msg = link.recv(("MISSION_COUNT", "MISSION_ACK"), timeout_s, mission_type=mission_type)
         if msg is None:
             misses += 1
             if misses > retries:
@@ -356,84 +357,179 @@ def _receive_items(link: _Link, *, timeout_s: float, item_timeout_s: float, retr
                     f"MISSION_REQUEST_LIST ({timeout_s:g} s each)"
                 )
             resends += 1
-            link.send_request_list()
+            link.send_request_list(mission_type)
             continue
         if msg.get_type() == "MISSION_ACK":
             if msg.type == mav.MAV_MISSION_ACCEPTED:
                 continue  # stale acceptance of the previous upload
-            raise UploadError(f"download refused: {mission_result_message(msg.type)}")
+            if msg.type == mav.MAV_MISSION_DENIED and time.monotonic() < busy_until:
+                time.sleep(0.5)  # busy with another (maybe our own stalled) transfer
+                link.send_request_list(mission_type)
+                continue
+            raise _Rejected(f"download refused: {mission_result_message(msg.type)}"
+                            f"{link.said()}", int(msg.type))
         count = int(msg.count)
         break
     items: list[WireItem] = []
     types = ("MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_ACK")
-    for seq in range(count):
-        link.send_request(seq)
-        misses = 0
-        while True:
-            msg = link.recv(types, item_timeout_s)
-            if msg is None:
-                misses += 1
-                if misses > retries:
-                    raise UploadError(
-                        f"download stalled at item {seq} of {count}: no MISSION_ITEM_INT "
-                        f"after {retries} resends ({item_timeout_s:g} s each)"
-                    )
-                resends += 1
-                link.send_request(seq)
-                continue
-            if msg.get_type() == "MISSION_ACK":
-                if msg.type == mav.MAV_MISSION_ACCEPTED:
+    try:
+        for seq in range(count):
+            link.send_request(seq, mission_type)
+            misses = 0
+            while True:
+                msg = link.recv(types, item_timeout_s, mission_type=mission_type)
+                if msg is None:
+                    misses += 1
+                    if misses > retries:
+                        raise UploadError(
+                            f"download stalled at {_LABELS[mission_type]} {seq} of {count}: "
+                            f"no MISSION_ITEM_INT after {retries} resends "
+                            f"({item_timeout_s:g} s each)"
+                        )
+                    resends += 1
+                    link.send_request(seq, mission_type)
                     continue
-                raise UploadError(f"download aborted by the vehicle at item {seq}: "
-                                  f"{mission_result_message(msg.type)}")
-            if int(msg.seq) != seq:
-                continue  # out-of-order or duplicate item: drop it, keep waiting
-            items.append(_wire_from_msg(msg))
-            break
-        if progress is not None:
-            progress(stage, seq + 1, count)
-    link.send_ack(mav.MAV_MISSION_ACCEPTED)
+                if msg.get_type() == "MISSION_ACK":
+                    if msg.type == mav.MAV_MISSION_ACCEPTED:
+                        continue
+                    raise _Rejected(f"download aborted by the vehicle at "
+                                    f"{_LABELS[mission_type]} {seq}: "
+                                    f"{mission_result_message(msg.type)}{link.said()}",
+                                    int(msg.type))
+                if int(msg.seq) != seq:
+                    continue  # out-of-order or duplicate item: drop it, keep waiting
+                items.append(_wire_from_msg(msg))
+                break
+            if progress is not None:
+                progress(stage, seq + 1, count)
+    except BaseException:
+        link.send_ack(mav.MAV_MISSION_OPERATION_CANCELLED, mission_type)
+        raise
+    link.send_ack(mav.MAV_MISSION_ACCEPTED, mission_type)
     return items, resends
 
 
-def _same_float(a: float, b: float, *, rel: float, abs_: float) -> bool:
-    if math.isnan(a) or math.isnan(b):
-        return math.isnan(a) and math.isnan(b)
-    return math.isclose(a, b, rel_tol=rel, abs_tol=abs_)
-
-
-def compare_items(sent: Sequence[WireItem], got: Sequence[WireItem], *,
-                  skip_seq0: bool = False) -> list[str]:
-    """Differences between sent and read-back items, one line each (empty: they match).
-
-    command, frame, autocontinue and mission_type must be equal; param1..4 equal within
-    float32 precision (NaN equals NaN); x/y (degE7) exactly; z within 1e-3 m.
-    `current` is not compared (vehicles rewrite it). `skip_seq0` ignores the ArduPilot
-    home item, which the vehicle replaces with its own home position.
-    """
-    problems: list[str] = []
-    if len(sent) != len(got):
-        problems.append(f"the vehicle holds {len(got)} items, {len(sent)} were sent")
-    for s, g in zip(sent, got, strict=False):
-        if skip_seq0 and s.seq == 0:
+def _clear(link: Link, mission_type: int, *, timeout_s: float, retries: int) -> None:
+    """MISSION_CLEAR_ALL for one mission type; raises UploadError unless ACCEPTED."""
+    for _ in range(retries + 1):
+        link.send_clear_all(mission_type)
+        msg = link.recv(("MISSION_ACK",), timeout_s, mission_type=mission_type)
+        if msg is None:
             continue
-        where = f"item {s.seq}"
-        for name in ("command", "frame", "autocontinue", "mission_type", "x", "y"):
-            if getattr(s, name) != getattr(g, name):
-                problems.append(f"{where}: {name} sent {getattr(s, name)}, "
-                                f"read back {getattr(g, name)}")
-        for i, name in enumerate(("param1", "param2", "param3", "param4"), start=1):
-            a = float(np.float32(getattr(s, name)))
-            b = getattr(g, name)
-            if not _same_float(a, b, rel=_PARAM_REL_TOL, abs_=_PARAM_ABS_TOL):
-                problems.append(f"{where}: param{i} sent {a!r}, read back {b!r}")
-        a = float(np.float32(s.z))
-        if not _same_float(a, g.z, rel=0.0, abs_=_ALT_TOL_M):
-            problems.append(f"{where}: z sent {a!r}, read back {g.z!r}")
-    return problems
+        if msg.type == mav.MAV_MISSION_ACCEPTED:
+            return
+        raise _Rejected(f"MISSION_CLEAR_ALL refused: {mission_result_message(msg.type)}",
+                        int(msg.type))
+    raise UploadError(f"no answer to MISSION_CLEAR_ALL after {retries} resends")
 
 
-# --------------------------------------------------------------------------- public API
+# --------------------------------------------------------------------------- transaction
+
+
+@dataclass
+class _Part:
+    """One mission type of an upload: what to send, and what the vehicle held before."""
+
+    mission_type: int
+    wire: list[WireItem]
+    previous: list[WireItem] | None = None
+    touched: bool = False
+
+    @property
+    def name(self) -> str:
+        return TYPE_NAMES[self.mission_type]
+
+    @property
+    def label(self) -> str:
+        return _LABELS[self.mission_type]
+
+
+@dataclass
+class _Options:
+    timeout_s: float
+    item_timeout_s: float
+    retries: int
+    progress: ProgressCallback | None
+
+
+def _upload_part(link: Link, part: _Part, opts: _Options, model: StorageModel,
+                 skip_seq0: bool, stage: str = "upload") -> tuple[_UploadStats, bool]:
+    """Send one part; retry once when an ArduPilot still booting answers NO_SPACE.
+
+    Returns (stats, retried_no_space).
+    """
+    part.touched = True
+    try:
+        return _send_items(link, part.wire, mission_type=part.mission_type,
+                           timeout_s=opts.timeout_s, retries=opts.retries,
+                           progress=opts.progress, stage=stage), False
+    except _Rejected as exc:
+        if exc.code != mav.MAV_MISSION_NO_SPACE:
+            raise
+        # ArduPilot answers MISSION_COUNT with NO_SPACE until AP_Mission::init() has set
+        # its capacity ("Only 0 items are supported"), which its boot can do after the
+        # first heartbeats. Wait for the heartbeat to leave MAV_STATE_BOOT, retry once.
+        time.sleep(NO_SPACE_RETRY_WAIT_S)
+        link.wait_ready(DEFAULT_READY_TIMEOUT_S)
+        link.statustexts.clear()
+    return _send_items(link, part.wire, mission_type=part.mission_type,
+                       timeout_s=opts.timeout_s, retries=opts.retries,
+                       progress=opts.progress, stage=stage), True
+
+
+def _verify_part(link: Link, part: _Part, wire: Sequence[WireItem], opts: _Options,
+                 model: StorageModel, skip_seq0: bool, stage: str) -> tuple[list[str], int]:
+    got, resends = _receive_items(link, mission_type=part.mission_type,
+                                  timeout_s=opts.timeout_s, item_timeout_s=opts.item_timeout_s,
+                                  retries=opts.retries, progress=opts.progress, stage=stage)
+    return compare_items(wire, got, model=model, skip_seq0=skip_seq0, label=part.label), resends
+
+
+def _restore(link: Link, parts: Sequence[_Part], opts: _Options, model: StorageModel,
+             skip_seq0: bool) -> dict[str, str]:
+    """Put every touched part back as it was, else clear it; returns the outcome per part."""
+    outcome: dict[str, str] = {}
+    for part in parts:
+        if not part.touched:
+            outcome[part.name] = "unchanged"
+            continue
+        prev = part.previous
+        try:
+            if prev:
+                back = _Part(part.mission_type, [replace(w, current=0) for w in prev])
+                _upload_part(link, back, opts, model, skip_seq0, stage="restore")
+                diffs, _ = _verify_part(link, back, back.wire, opts, model, skip_seq0,
+                                        "restore")
+                if diffs:
+                    raise UploadError("the restored copy reads back differently: "
+                                      + "; ".join(diffs[:3]))
+                outcome[part.name] = "restored"
+                continue
+        except UploadError:
+            pass
+        try:
+            _clear(link, part.mission_type, timeout_s=opts.timeout_s, retries=opts.retries)
+            outcome[part.name] = "restored" if prev == [] else "cleared"
+        except UploadError:
+            outcome[part.name] = "unknown"
+    return outcome
+
+
+def _restore_text(outcome: dict[str, str], parts: Sequence[_Part]) -> str:
+    lines = []
+    for part in parts:
+        state = outcome.get(part.name, "unchanged")
+        n = len(part.previous or [])
+        if state == "restored":
+            lines.append(f"the vehicle's previous {part.name} was restored ({n} items)"
+                         if n else f"the vehicle's {part.name} is empty again, as before")
+        elif state == "cleared":
+            lines.append(f"the previous {part.name} could not be restored: the vehicle's "
+                         f"{part.name} was cleared (MISSION_CLEAR_ALL)")
+        elif state == "unknown":
+            lines.append(f"the {part.name} could neither be restored nor cleared: the vehicle "
+                         "may hold a partial one; check it before flying")
+    return "\n".join(lines)
 
 
 def upload_mission(
@@ -444,68 +540,143 @@ def upload_mission(
     item_timeout_s: float = DEFAULT_ITEM_TIMEOUT_S,
     retries: int = DEFAULT_RETRIES,
     verify: bool = True,
+    restore: bool = True,
     heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S,
+    ready_timeout_s: float = DEFAULT_READY_TIMEOUT_S,
     baud: int = 57600,
     progress: ProgressCallback | None = None,
 ) -> UploadReport:
-    """Upload `plan` to the autopilot at `conn_url` and (by default) read it back.
+    """Upload `plan` (mission, and its geofence / rally points if any) and read it back.
 
-    `conn_url` is any pymavlink connection string: ``udpin:HOST:PORT``,
+    `conn_url` is a pymavlink connection string: ``udpin:HOST:PORT``,
     ``udpout:HOST:PORT``, ``tcp:HOST:PORT``, or a serial device (``/dev/ttyUSB0``, with
-    `baud`). The plan's own dialect decides the wire layout (ArduPilot: home at seq 0).
-    Timeouts are seconds per message; `retries` bounds resends of each message.
-    Returns an UploadReport; raises UploadError for no heartbeat, timeouts and vehicle
-    rejections (with the MAV_MISSION_RESULT explained), and MissionMismatch when the
-    read-back differs from what was sent.
+    `baud`). The plan's dialect decides the wire layout (ArduPilot: home at seq 0); the
+    vehicle's heartbeat decides how the read-back is compared (`planner.mavlink.dialect`).
+    Before uploading, the vehicle's current mission (and fence / rally, when the plan has
+    them) is read; if the upload then fails, it is put back (`restore`), else cleared.
+    A plan without fence / rally leaves the vehicle's fence / rally untouched.
+
+    Raises WireRangeError (a MissionFileError) before connecting when a value cannot go
+    on the wire or into the vehicle's storage; UploadError for no heartbeat, timeouts and
+    refusals (UploadFailed, with `restore` outcomes, once anything was changed); and
+    MissionMismatch when the read-back differs from what the vehicle should hold.
     """
     _check_timing(timeout_s, item_timeout_s, retries, heartbeat_timeout_s)
-    wire = to_mavlink_items(plan)
-    link = _Link(conn_url, baud=baud, heartbeat_timeout_s=heartbeat_timeout_s)
+    parse_connection(conn_url)  # ValueError for a malformed string, before anything else
+    check_wire(plan, "plan")
+    parts = [_Part(MISSION, to_mavlink_items(plan))]
+    if plan.fence_circles or plan.fence_polygons:
+        parts.append(_Part(FENCE, fence_items(plan)))
+    if plan.rally_points:
+        parts.append(_Part(RALLY, rally_items(plan)))
+    opts = _Options(timeout_s, item_timeout_s, retries, progress)
+    with pymavlink_prints_to_stderr():
+        link = Link(conn_url, baud=baud, heartbeat_timeout_s=heartbeat_timeout_s,
+                    ready_timeout_s=ready_timeout_s)
+        try:
+            return _upload_transaction(link, plan, parts, opts, verify=verify, restore=restore)
+        finally:
+            link.close()
+
+
+def _upload_transaction(link: Link, plan: MissionPlan, parts: list[_Part], opts: _Options, *,
+                        verify: bool, restore: bool) -> UploadReport:
+    model = storage_model_of(link.autopilot_code)
+    skip0 = plan.autopilot == "ardupilot"
+    problems = [p for part in parts
+                for p in storage_problems(model, part.wire, label=part.label)]
+    if problems:
+        raise WireRangeError("the vehicle cannot store this plan "
+                             f"({_autopilot_name(link.autopilot_code)}):\n"
+                             + "\n".join(f"  {p}" for p in problems))
+    warnings = [w for part in parts for w in storage_warnings(model, part.wire, label=part.label)]
+    notes: list[str] = []
+    if restore:
+        for part in parts:
+            try:
+                part.previous, _ = _receive_items(
+                    link, mission_type=part.mission_type, timeout_s=opts.timeout_s,
+                    item_timeout_s=opts.item_timeout_s, retries=opts.retries,
+                    progress=opts.progress, stage="backup", busy_wait_s=BUSY_WAIT_S)
+            except _Rejected as exc:
+                if part.mission_type != MISSION and exc.code == mav.MAV_MISSION_UNSUPPORTED:
+                    raise UploadError(f"the vehicle does not take {part.name} "
+                                      f"({mission_result_message(exc.code)}); nothing was "
+                                      "uploaded") from None
+                raise UploadError(f"cannot read the {part.name} the vehicle holds, so it "
+                                  f"could not be restored after a failure; nothing was "
+                                  f"uploaded: {exc}") from None
+            except UploadError as exc:
+                raise UploadError(f"cannot read the {part.name} the vehicle holds, so it "
+                                  f"could not be restored after a failure; nothing was "
+                                  f"uploaded: {exc}") from None
+    t0 = time.monotonic()
+    t_verify = 0.0
+    main: _UploadStats | None = None
+    resends = 0
+    mismatches: list[str] = []
     try:
-        t0 = time.monotonic()
-        stats = _send_items(link, wire, timeout_s=timeout_s, retries=retries,
-                            progress=progress)
-        t1 = time.monotonic()
-        notes: list[str] = []
-        if stats.ack_lost:
-            notes.append("the vehicle's final MISSION_ACK was lost; the read-back decides")
-            if not verify:
-                raise UploadError(
-                    "the vehicle requested every item but its MISSION_ACK never arrived; "
-                    "it may or may not hold the new mission (run again without --no-verify)"
-                )
-        verified: bool | None = None
-        mismatches: list[str] = []
-        resends = stats.resends
-        if verify:
-            got, dl_resends = _receive_items(link, timeout_s=timeout_s,
-                                             item_timeout_s=item_timeout_s, retries=retries,
-                                             progress=progress, stage="verify")
-            resends += dl_resends
-            skip0 = plan.autopilot == "ardupilot"
-            if skip0:
-                notes.append("home (seq 0) not compared: ArduPilot replaces it with its own")
-            mismatches = compare_items(wire, got, skip_seq0=skip0)
-            verified = not mismatches
-        report = UploadReport(
-            conn_url=conn_url,
-            target_system=link.target_system,
-            target_component=link.target_component,
-            vehicle_autopilot=_autopilot_name(link.autopilot_code),
-            dialect=plan.autopilot,
-            items_sent=len(wire),
-            item_requests=stats.requests,
-            repeated_requests=stats.repeated,
-            resends=resends,
-            ack=stats.ack,
-            verified=verified,
-            mismatches=tuple(mismatches),
-            upload_s=t1 - t0,
-            verify_s=time.monotonic() - t1,
-            notes=tuple(notes),
-        )
-    finally:
-        link.close()
+        for part in parts:
+            stats, retried = _upload_part(link, part, opts, model, skip0)
+            if retried:
+                notes.append(f"the vehicle first refused the {part.name} with "
+                             "MAV_MISSION_NO_SPACE while booting; the retry was accepted")
+            resends += stats.resends
+            if part.mission_type == MISSION:
+                main = stats
+            if stats.ack_lost:
+                notes.append(f"the vehicle's final MISSION_ACK for the {part.name} was lost; "
+                             "the read-back decides")
+                if not verify:
+                    raise UploadError(
+                        f"the vehicle requested every {part.label} but its MISSION_ACK never "
+                        f"arrived; it may or may not hold the new {part.name} (run again "
+                        "without --no-verify)"
+                    )
+            if verify:
+                tv = time.monotonic()
+                diffs, dl_resends = _verify_part(link, part, part.wire, opts, model,
+                                                 skip0 and part.mission_type == MISSION,
+                                                 "verify")
+                t_verify += time.monotonic() - tv
+                resends += dl_resends
+                mismatches += diffs
+    except BaseException as exc:
+        outcome = (_restore(link, parts, opts, model, skip0) if restore else
+                   {p.name: "unknown" if p.touched else "unchanged" for p in parts})
+        text = _restore_text(outcome, parts)
+        if not restore and any(p.touched for p in parts):
+            text = "--no-restore: the vehicle may hold a partial mission; check it before flying"
+        if not isinstance(exc, UploadError):
+            raise
+        raise UploadFailed(f"{exc}\n{text}" if text else str(exc), outcome) from None
+    if verify and skip0:
+        notes.append("home (seq 0) not compared: ArduPilot replaces it with its own")
+    if verify and model != "exact":
+        notes.append(f"read-back compared as {model} stores each item "
+                     "(see docs/mavlink.md, 'What the autopilots store')")
+    assert main is not None
+    report = UploadReport(
+        conn_url=link.url,
+        target_system=link.target_system,
+        target_component=link.target_component,
+        vehicle_autopilot=_autopilot_name(link.autopilot_code),
+        dialect=plan.autopilot,
+        items_sent=len(parts[0].wire),
+        item_requests=main.requests,
+        repeated_requests=main.repeated,
+        resends=resends,
+        ack=main.ack,
+        verified=(not mismatches) if verify else None,
+        mismatches=tuple(mismatches),
+        upload_s=time.monotonic() - t0 - t_verify,
+        verify_s=t_verify,
+        notes=tuple(notes),
+        warnings=tuple(warnings),
+        storage_model=model,
+        fence_items_sent=sum(len(p.wire) for p in parts if p.mission_type == FENCE),
+        rally_items_sent=sum(len(p.wire) for p in parts if p.mission_type == RALLY),
+    )
     if mismatches:
         shown = "\n".join(f"  {m}" for m in mismatches[:20])
         more = f"\n  ... and {len(mismatches) - 20} more" if len(mismatches) > 20 else ""
@@ -524,24 +695,46 @@ def download_mission(
     item_timeout_s: float = DEFAULT_ITEM_TIMEOUT_S,
     retries: int = DEFAULT_RETRIES,
     heartbeat_timeout_s: float = DEFAULT_HEARTBEAT_TIMEOUT_S,
+    ready_timeout_s: float = DEFAULT_READY_TIMEOUT_S,
     baud: int = 57600,
     progress: ProgressCallback | None = None,
+    notes: list[str] | None = None,
 ) -> MissionPlan:
-    """Download the mission held by the autopilot at `conn_url` as a MissionPlan.
+    """Download the mission, geofence and rally points held by the autopilot at `conn_url`.
 
     The dialect is `autopilot` when given, else ArduPilot when the heartbeat says
-    ARDUPILOTMEGA and PX4 layout (no home item) otherwise. Raises UploadError.
+    ARDUPILOTMEGA and PX4 layout (no home item) otherwise. A vehicle that does not answer
+    for fence or rally (refusal, or silence after one resend) gives a plan without them;
+    `notes`, when given, receives one line saying so. Raises UploadError.
     """
     _check_timing(timeout_s, item_timeout_s, retries, heartbeat_timeout_s)
-    link = _Link(conn_url, baud=baud, heartbeat_timeout_s=heartbeat_timeout_s)
+    parse_connection(conn_url)
+    extra: dict[int, list[WireItem]] = {}
+    with pymavlink_prints_to_stderr():
+        link = Link(conn_url, baud=baud, heartbeat_timeout_s=heartbeat_timeout_s,
+                    ready_timeout_s=ready_timeout_s)
+        try:
+            dialect = _dialect_of(link, autopilot)
+            got, _ = _receive_items(link, mission_type=MISSION, timeout_s=timeout_s,
+                                    item_timeout_s=item_timeout_s, retries=retries,
+                                    progress=progress, stage="download",
+                                    busy_wait_s=BUSY_WAIT_S)
+            for mt in (FENCE, RALLY):
+                try:
+                    extra[mt], _ = _receive_items(
+                        link, mission_type=mt, timeout_s=timeout_s,
+                        item_timeout_s=item_timeout_s, retries=min(retries, 1),
+                        progress=None, stage="download")
+                except UploadError as exc:
+                    if notes is not None:
+                        notes.append(f"no {TYPE_NAMES[mt]} read: {exc}")
+        finally:
+            link.close()
     try:
-        dialect = _dialect_of(link, autopilot)
-        got, _ = _receive_items(link, timeout_s=timeout_s, item_timeout_s=item_timeout_s,
-                                retries=retries, progress=progress, stage="download")
-    finally:
-        link.close()
-    try:
-        return from_mavlink_items(got, dialect)
+        plan = from_mavlink_items(got, dialect)
+        circles, polygons = fence_from_items(extra.get(FENCE, []))
+        rally = rally_from_items(extra.get(RALLY, []), plan.home)
+        return replace(plan, fence_circles=circles, fence_polygons=polygons, rally_points=rally)
     except ValueError as exc:
         raise UploadError(f"the vehicle's mission cannot be represented: {exc}") from None
 
