@@ -203,3 +203,25 @@ def test_takeoff_ground_phase_is_arming_delay_spool_and_throttle_slew(
     moving = d[-d[:, 1] > 0.01, 0]
     assert moving[0] - boot == pytest.approx(expected, abs=0.15)
     assert PROFILES["arducopter"].takeoff_overhead_s >= expected
+
+
+def test_tlog_reader_reproduces_the_measured_times(flight: dict[str, Any]) -> None:
+    """planner.flightlog on the tlog gives every time the flight's result.json measured."""
+    from planner.flightlog import read_tlog
+    from planner.geo import GeoPoint
+
+    result = flight["result"]
+    home = GeoPoint(result["home"]["lat"], result["home"]["lon"], result["home"]["alt_amsl"])
+    flown = read_tlog(FLIGHTLOGS / f"{NAME}.tlog", home)
+    assert flown.t0_boot_s == pytest.approx(result["auto_engaged_boot_s"], abs=1e-6)
+    for item in result["items"]:
+        assert flown.started[item["seq"]] == pytest.approx(item["started_s"], abs=1e-3)
+        assert flown.completed[item["seq"]] == pytest.approx(item["completed_s"], abs=1e-3)
+    assert flown.landed_s == pytest.approx(result["landed_s"], abs=1e-3)
+    assert flown.disarmed_s == pytest.approx(result["disarmed_s"], abs=1e-3)
+    # the path: at 50 m over each waypoint while it holds, back on the ground at the end
+    wps = [it for it in result["items"] if it["command"] == "NAV_WAYPOINT"]
+    for wp, (e, n, u) in zip(wps, _hover_points(flight["mission"]), strict=True):
+        dwell = flown.dwell_s((e, n, u), wp["started_s"], wp["completed_s"])
+        assert wp["hold_s"] <= dwell <= wp["hold_s"] + 3.0
+    assert abs(flown.pos_enu_m[-1, 2]) < 0.2
