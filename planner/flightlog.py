@@ -44,7 +44,8 @@ class FlownMission:
 
     `started` / `completed` map wire sequence numbers to times; `landed_s` is the
     first time on the ground after the flight, `disarmed_s` the disarm after it.
-    `t_s`, `pos_enu_m` (east, north, up from `home`) and `speed_m_s` are the path.
+    `t_s`, `pos_enu_m` (east, north, up from `home`) and `speed_m_s` are the path flown
+    (from arming on).
     """
 
     t0_boot_s: float
@@ -108,7 +109,8 @@ def flown_from_messages(messages: Iterable[Any], home: GeoPoint,
         t = getattr(msg, "time_boot_ms", None)
         if isinstance(t, int) and t > 0:
             boot = t / 1000.0
-        if kind == "GLOBAL_POSITION_INT":
+        if kind == "GLOBAL_POSITION_INT" and armed_at is not None and (msg.lat or msg.lon):
+            # the flight only: before arming (and before a fix, at 0, 0) it is not flown
             enu = geodetic_to_enu(GeoPoint(msg.lat / 1e7, msg.lon / 1e7, home.alt_amsl_m), home)
             path.append((boot, float(enu[0]), float(enu[1]), msg.relative_alt / 1000.0,
                          math.hypot(msg.vx, msg.vy, msg.vz) / 100.0))

@@ -900,8 +900,9 @@ def render_flown_figures(cmp: FlownComparison, mission: FlyableMission,
                 label="deadline" if k == 0 else None)
     ax.set_yticks([len(cmp.users) - k for k in range(len(cmp.users))],
                   [u.id for u in cmp.users])
+    ax.set_xlim(left=0.0)
     ax.set_xlabel("time from mission start (s)")
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="upper left", fontsize=8)
     ax.grid(axis="x", alpha=0.3)
     timeline = FigurePng("timeline", "Service timeline", "Each served user's hold, planned "
                          "(blue) and flown (orange, from the autopilot's clock), against its "
