@@ -562,13 +562,13 @@ def build_trajectory(
     overheads: list[Overhead] = []
     arrivals: dict[str, float] = {}
 
-    def fly_with(
-        prof: VehicleProfile,
+    def fly(
         kind: LegKind,
         from_id: str,
         to_id: str,
         a: tuple[float, float, float],
         b: tuple[float, float, float],
+        prof: VehicleProfile = profile,
     ) -> float:
         delta = np.subtract(b, a)
         h = float(np.hypot(delta[0], delta[1]))
@@ -582,15 +582,6 @@ def build_trajectory(
         t0, t1 = pieces.leg(a, b, traj, distance)
         legs.append(Leg(kind, from_id, to_id, t0, t1, distance, a, b))
         return distance
-
-    def fly(
-        kind: LegKind,
-        from_id: str,
-        to_id: str,
-        a: tuple[float, float, float],
-        b: tuple[float, float, float],
-    ) -> float:
-        return fly_with(profile, kind, from_id, to_id, a, b)
 
     def wait(
         kind: OverheadKind,
@@ -611,7 +602,7 @@ def build_trajectory(
             slow = profile
             if profile.land_speed_m_s is not None:
                 slow = profile_with(profile, descent_speed_m_s=profile.land_speed_m_s)
-            fly_with(slow, "descent", at_id, at_id, low, (at[0], at[1], start[2]))
+            fly("descent", at_id, at_id, low, (at[0], at[1], start[2]), slow)
         wait("landing", at_id, (at[0], at[1], start[2]), profile.land_detect_s)
 
     above = (start[0], start[1], altitude)
