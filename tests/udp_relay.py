@@ -5,8 +5,11 @@
 Each direction has its own seeded RNG and drops, duplicates or reorders (holds a packet
 back until the next one in that direction, or 50 ms) a fixed share of datagrams.
 `spare_heartbeats` lets MAVLink HEARTBEAT (msgid 0) through untouched, so a test can
-cut only the mission protocol. The relay runs on a daemon thread and stops by itself
-after `lifetime_s`.
+cut only the mission protocol. `outage(msgid, count, duration_s, direction)` cuts the
+link (both directions, heartbeats too) for `duration_s` once `count` datagrams of message
+`msgid` have passed in `direction` ("up": client -> server, "down", or None: either), to
+break a transfer part way. The relay runs on a daemon thread and stops
+by itself after `lifetime_s`.
 """
 
 from __future__ import annotations
@@ -69,6 +72,10 @@ class FaultyRelay:
         self._back.bind(("127.0.0.1", 0))
         self.port: int = self._front.getsockname()[1]
         self._client: tuple[str, int] | None = None
+        self._outage: tuple[int, int, float, str | None] | None = None
+        self._outage_seen = 0
+        self._outage_until = 0.0
+        self.outages = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="faulty-relay", daemon=True)
 
@@ -87,6 +94,29 @@ class FaultyRelay:
         self._front.close()
         self._back.close()
 
+    def outage(self, msgid: int, count: int, duration_s: float,
+               direction: str | None = None) -> None:
+        """Cut both directions for `duration_s` after `count` datagrams of `msgid`."""
+        if direction not in (None, "up", "down"):
+            raise ValueError(f"direction must be 'up', 'down' or None, got {direction!r}")
+        self._outage = (msgid, count, duration_s, direction)
+        self._outage_seen = 0
+
+    def _in_outage(self, direction: _Direction, data: bytes) -> bool:
+        now = time.monotonic()
+        if now < self._outage_until:
+            return True
+        name = "up" if direction is self.up else "down"
+        if (self._outage is not None and mavlink_msgid(data) == self._outage[0]
+                and self._outage[3] in (None, name)):
+            self._outage_seen += 1
+            if self._outage_seen == self._outage[1]:
+                self._outage_until = now + self._outage[2]
+                self._outage = None
+                self.outages += 1
+                return True
+        return False
+
     def _send(self, direction: _Direction, data: bytes) -> None:
         if direction is self.up:
             self._back.sendto(data, self.server_addr)
@@ -96,6 +126,9 @@ class FaultyRelay:
     def _forward(self, direction: _Direction, data: bytes) -> None:
         st = direction.stats
         st.seen += 1
+        if self._in_outage(direction, data):
+            st.dropped += 1
+            return
         if self.spare_heartbeats and mavlink_msgid(data) == 0:
             self._send(direction, data)
             return
