@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from planner.errors import ScenarioError
 from planner.geo import GeoPoint
-from planner.scenario import PlannerConfig, Scenario, Uav, User
+from planner.scenario import SEED_MAX, PlannerConfig, Scenario, Uav, User
 
 # ArduPilot SITL's default home (Canberra Model Aircraft Club), also the flight log's.
 DEFAULT_ORIGIN = GeoPoint(-35.363262, 149.165237, 584.0)
@@ -30,13 +31,23 @@ def paper_scenario(
     The paper gives neither data sizes nor aerial altitudes: A_i is uniform in
     `data_mbit` and aerial users fly uniformly in `aerial_alt_m` (its "typically greater
     than 50 m"). Seedable: the same arguments give the same scenario.
+
+    Raises ScenarioError for arguments a users.yaml could not hold (so that
+    `plan-mission --example paper` always prints a file that loads): fewer than one user,
+    n_aerial outside 0..n_users, a seed outside 0..SEED_MAX.
     """
-    if n_users < 1:
-        raise ValueError("n_users must be >= 1")
-    rng = np.random.default_rng(seed)
+    source = f"paper example (U={n_users}, seed={seed})"
     k_aerial = n_users // 2 if n_aerial is None else n_aerial
+    problems = []
+    if n_users < 1:
+        problems.append(f"users: at least 1 user, got {n_users}")
     if not 0 <= k_aerial <= n_users:
-        raise ValueError("n_aerial must be between 0 and n_users")
+        problems.append(f"n_aerial: between 0 and the {n_users} users, got {k_aerial}")
+    if not 0 <= seed <= SEED_MAX:
+        problems.append(f"seed: an integer from 0 to {SEED_MAX}, got {seed}")
+    if problems:
+        raise ScenarioError(source, problems)
+    rng = np.random.default_rng(seed)
     aerial = np.zeros(n_users, bool)
     aerial[rng.choice(n_users, k_aerial, replace=False)] = True
     r = radius_m * np.sqrt(rng.random(n_users))
@@ -58,5 +69,5 @@ def paper_scenario(
         uav=Uav(altitude_m=altitude_m, speed_m_s=speed_m_s, profile="paper"),
         planner=planner or PlannerConfig(seed=seed, timing="paper"),
         origin=origin,
-        source=f"paper example (U={n_users}, seed={seed})",
+        source=source,
     )

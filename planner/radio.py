@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from planner.errors import ScenarioError
 from planner.scenario import Radio, Scenario
 
 SPEED_OF_LIGHT_M_S = 299_792_458.0
@@ -93,15 +94,49 @@ def hover_points(scenario: Scenario) -> FloatArray:
 
 
 def user_rates_bps(scenario: Scenario, points_enu_m: FloatArray | None = None) -> FloatArray:
-    """Rate of each user's link from its hover point, bit/s (U,)."""
+    """Rate of each user's link from its hover point, bit/s (U,).
+
+    Raises ScenarioError when a link gives no positive finite rate, or a rate so low that
+    the service time A_i / c_i overflows (the SNR under- or overflows, e.g. a user at its
+    hover point); the planner never computes with such a link.
+    """
     pts = hover_points(scenario) if points_enu_m is None else points_enu_m
     pos = scenario.positions_enu_m()
-    d = np.linalg.norm(pts - pos, axis=1)
-    delta = np.abs(pts[:, 2] - pos[:, 2])
-    aerial = np.array([u.kind == "aerial" for u in scenario.users])
-    r = scenario.radio
-    snr = np.where(aerial, aerial_snr(d, r), ground_snr(d, delta, r))
-    return shannon_rate_bps(snr, r.bandwidth_hz)
+    # Out-of-range links under- or overflow here (0 m: d^-alpha = inf); they are
+    # reported below, with the user, instead of as numpy warnings.
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore", under="ignore"):
+        d = np.linalg.norm(pts - pos, axis=1)
+        delta = np.abs(pts[:, 2] - pos[:, 2])
+        aerial = np.array([u.kind == "aerial" for u in scenario.users])
+        r = scenario.radio
+        snr = np.where(aerial, aerial_snr(d, r), ground_snr(d, delta, r))
+        rates = shannon_rate_bps(snr, r.bandwidth_hz)
+        service = np.array([u.data_mbit for u in scenario.users]) * 1e6 / rates
+    _check_links(scenario, rates, service, d)
+    return rates
+
+
+def _check_links(scenario: Scenario, rates: FloatArray, service_s: FloatArray,
+                 distance_m: FloatArray) -> None:
+    """ScenarioError naming every user whose link cannot be used (see user_rates_bps)."""
+    usable = np.isfinite(rates) & (rates > 0.0) & np.isfinite(service_s)
+    if usable.all():
+        return
+    problems = []
+    for i in np.flatnonzero(~usable):
+        u, rate, d = scenario.users[i], float(rates[i]), float(distance_m[i])
+        where = f"users[{i}](id={u.id})"
+        if not np.isfinite(rate):
+            problems.append(
+                f"{where}: the link budget is not a finite number at {d:g} m from the "
+                "hover point (check the radio section, and that the user is not at the "
+                "service altitude uav.altitude_m)")
+        else:
+            problems.append(
+                f"{where}: the link gives {rate:.3g} bit/s at {d:g} m, so serving "
+                f"{u.data_mbit:g} Mbit would take longer than any number of seconds "
+                "(check radio.tx_power_w, noise_dbm, bandwidth_hz and the path loss)")
+    raise ScenarioError(scenario.source, problems)
 
 
 def transmission_delay_s(data_mbit: ArrayLike, rate_bps: ArrayLike) -> FloatArray:

@@ -1,36 +1,50 @@
 """The scenario: who the users are, what the UAV and the radio are, how to plan.
 
-`load_scenario(path)` reads a users.yaml file, validates it with pydantic v2 (one line
-per problem, naming the file and the field) and returns a frozen `Scenario`.
+`load_scenario(path)` reads a users.yaml file, validates it and returns a frozen
+`Scenario`. Validation has three layers, and every problem of the file is reported in
+one go, one line each, naming the file and the field (`ScenarioError`):
+
+1. types and ranges of every field (pydantic v2; the ranges below are in the schema);
+2. rules across fields (one position, one data size, unique ids, the altitude
+   conventions, geodetic positions need an origin), checked on every part of the file
+   that is valid on its own, so a bad field elsewhere does not hide them;
+3. the radio links: a rate and a service time A_i / c_i that are finite numbers.
+
 `scenario_json_schema()` gives the JSON Schema of the file format for editors.
 Defaults are the paper's Table I.
 """
 
 from __future__ import annotations
 
+import difflib
+import functools
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 import numpy as np
 import yaml
 from pydantic import (
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Field,
+    TypeAdapter,
     ValidationError,
     field_validator,
-    model_validator,
 )
 
 from planner.errors import ScenarioError
 from planner.geo import GeoPoint, geodetic_to_enu
 from planner.profiles import PROFILES
 
-Algorithm = Literal["double-q", "double-q-paper", "q-learning", "random", "exact"]
+Algorithm = Literal[
+    "double-q", "double-q-paper", "q-learning", "q-learning-paper", "random", "exact"
+]
 TimingMode = Literal["paper", "ruckig"]
-ALGORITHMS: tuple[str, ...] = ("double-q", "double-q-paper", "q-learning", "random", "exact")
+ALGORITHMS: tuple[str, ...] = get_args(Algorithm)
 
 # Data-size keys a user may give, with their factor to megabits.
 DATA_UNITS_TO_MBIT: dict[str, float] = {
@@ -41,10 +55,77 @@ DATA_UNITS_TO_MBIT: dict[str, float] = {
     "data_mbyte": 8.0,
     "data_gbyte": 8e3,
 }
+_BITS_PER_UNIT = {"kbit": 1e3, "mbit": 1e6, "gbit": 1e9, "kbyte": 8e3, "mbyte": 8e6,
+                  "gbyte": 8e9}
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+# Ranges of the physical quantities: generous, but physical. A value outside them is a
+# typo or a unit mistake, and far enough out it would overflow the radio model, the
+# timing or the mission file (1e300 m/s, 1e306 GB). pydantic enforces them and writes
+# them into the JSON Schema.
+HORIZONTAL_MAX_M = 100_000.0  # |east|, |north| of every position: 100 km from the origin
+UP_RANGE_M = (-1_000.0, 10_000.0)  # up of every position, geo alt_m, origin alt_amsl_m
+ALTITUDE_RANGE_M = (1.0, 10_000.0)  # service altitude H
+SPEED_RANGE_M_S = (0.1, 300.0)  # c_U, climb and descent speeds
+ACCEL_RANGE_M_S2 = (0.01, 1e4)  # 1e4 (and jerk 1e8): the paper profile's "unlimited"
+JERK_RANGE_M_S3 = (0.01, 1e8)
+DATA_MAX_BIT = 1e15  # A_i: 125 TB
+ENDURANCE_MAX_S = 100_000.0  # T_i: 27.8 h
+WIND_MAX_M_S = 100.0  # each component of the steady wind
+SEED_MAX = 2**31 - 1  # the learners use seeds modulo 2^31 - 1
+EXACT_MAX_USERS = 24  # planner.solvers.exact.MAX_USERS: (set, last) keys fill 29 bits
+
+
+def _not_bool(value: Any) -> Any:
+    """Refuse a boolean where a number is due (YAML 1.1 reads yes/no/on/off as booleans)."""
+    if isinstance(value, bool):
+        raise ValueError(
+            f"expected a number, got {str(value).lower()} (YAML reads yes, no, on, off, "
+            "true and false as booleans)"
+        )
+    return value
+
+
+def _whole(value: Any) -> Any:
+    """Like _not_bool, and a numeric string of a whole number ('1e3') as an int."""
+    value = _not_bool(value)
+    if isinstance(value, str):
+        try:
+            return int(value)
+        except ValueError:
+            try:
+                number = float(value)
+            except ValueError:
+                return value  # pydantic says what is wrong
+            if math.isfinite(number) and number.is_integer() and abs(number) <= 2**63:
+                return int(number)
+    return value
+
+
+_NUMBER = BeforeValidator(_not_bool)  # after Field(...), or the schema loses its ranges
+_WHOLE = BeforeValidator(_whole)
+
+
+def _real(lo: float | None = None, hi: float | None = None, *, lo_open: bool = False) -> Any:
+    """Field constraints of a finite real in [lo, hi] (or (lo, hi] with lo_open)."""
+    return Field(gt=lo if lo_open else None, ge=None if lo_open else lo, le=hi,
+                 allow_inf_nan=False)
+
+
+Horizontal = Annotated[float, _real(-HORIZONTAL_MAX_M, HORIZONTAL_MAX_M), _NUMBER]
+Up = Annotated[float, _real(*UP_RANGE_M), _NUMBER]
+Enu = tuple[Horizontal, Horizontal, Up]
+Speed = Annotated[float, _real(*SPEED_RANGE_M_S), _NUMBER]
+Accel = Annotated[float, _real(*ACCEL_RANGE_M_S2), _NUMBER]
+Jerk = Annotated[float, _real(*JERK_RANGE_M_S3), _NUMBER]
+Wind = Annotated[float, _real(-WIND_MAX_M_S, WIND_MAX_M_S), _NUMBER]
+Seed = Annotated[int, Field(ge=0, le=SEED_MAX), _WHOLE]
+Unit = Annotated[float, _real(0.0, 1.0), _NUMBER]
+
+
+def _data_size(key: str) -> Any:
+    """Type of one data_<unit> key: positive, at most DATA_MAX_BIT in that unit."""
+    hi = DATA_MAX_BIT / _BITS_PER_UNIT[key.removeprefix("data_")]
+    return Annotated[float, _real(0.0, hi, lo_open=True), _NUMBER]
 
 
 # --------------------------------------------------------------------------- file schema
@@ -57,39 +138,42 @@ class _Strict(BaseModel):
 class OriginModel(_Strict):
     """Geodetic home: where ENU (0, 0, 0) is; used for export to a map/autopilot."""
 
-    lat_deg: Annotated[float, Field(ge=-90, le=90, description="latitude, degrees WGS-84")]
-    lon_deg: Annotated[float, Field(ge=-180, le=180, description="longitude, degrees WGS-84")]
-    alt_amsl_m: Finite = Field(description="ground altitude of the home, metres above MSL")
+    lat_deg: Annotated[float, _real(-90, 90), _NUMBER] = Field(
+        description="latitude, degrees WGS-84")
+    lon_deg: Annotated[float, _real(-180, 180), _NUMBER] = Field(
+        description="longitude, degrees WGS-84")
+    alt_amsl_m: Up = Field(description="ground altitude of the home, metres above MSL")
 
 
 class GeoPositionModel(_Strict):
-    """A user position in geodetic form (needs `origin`)."""
+    """A user position in geodetic form (needs `origin`; within 100 km of it)."""
 
-    lat_deg: Annotated[float, Field(ge=-90, le=90)]
-    lon_deg: Annotated[float, Field(ge=-180, le=180)]
-    alt_m: Finite = Field(0.0, description="metres above the origin's ground level")
+    lat_deg: Annotated[float, _real(-90, 90), _NUMBER]
+    lon_deg: Annotated[float, _real(-180, 180), _NUMBER]
+    alt_m: Up = Field(0.0, description="metres above the origin's ground level")
 
 
 class UavModel(_Strict):
     """The UAV base station (Table I: H = 100 m, c_U = 50 m/s)."""
 
-    start_enu_m: tuple[Finite, Finite, Finite] = Field(
+    start_enu_m: Enu = Field(
         (0.0, 0.0, 0.0), description="take-off point (ENU metres; z = 0 is on the ground)"
     )
-    altitude_m: Positive = Field(100.0, description="service altitude H, metres above origin")
-    speed_m_s: Positive = Field(50.0, description="cruise speed c_U, m/s")
+    altitude_m: Annotated[float, _real(*ALTITUDE_RANGE_M), _NUMBER] = Field(
+        100.0, description="service altitude H, metres above origin")
+    speed_m_s: Speed = Field(50.0, description="cruise speed c_U, m/s")
     profile: str = Field(
         "arducopter",
         description="vehicle profile for ruckig timing: arducopter, px4 or paper (limits "
         "and autopilot overheads; the cruise speed is speed_m_s)",
     )
-    max_speed_m_s: Positive | None = Field(
+    max_speed_m_s: Speed | None = Field(
         None, description="same as speed_m_s (c_U, the most the vehicle flies); give one"
     )
-    max_accel_m_s2: Positive | None = Field(None, description="override of the profile")
-    max_jerk_m_s3: Positive | None = Field(None, description="override of the profile")
-    climb_speed_m_s: Positive | None = Field(None, description="override of the profile")
-    descent_speed_m_s: Positive | None = Field(None, description="override of the profile")
+    max_accel_m_s2: Accel | None = Field(None, description="override of the profile, m/s^2")
+    max_jerk_m_s3: Jerk | None = Field(None, description="override of the profile, m/s^3")
+    climb_speed_m_s: Speed | None = Field(None, description="override of the profile, m/s")
+    descent_speed_m_s: Speed | None = Field(None, description="override of the profile, m/s")
 
     @field_validator("profile")
     @classmethod
@@ -98,28 +182,29 @@ class UavModel(_Strict):
             raise ValueError(f"unknown profile {name!r}; known: {', '.join(sorted(PROFILES))}")
         return name
 
-    @model_validator(mode="after")
-    def _one_speed(self) -> UavModel:
-        if self.max_speed_m_s is not None and "speed_m_s" in self.model_fields_set \
-                and self.max_speed_m_s != self.speed_m_s:
-            raise ValueError("give speed_m_s or max_speed_m_s (the same c_U), not two values")
-        return self
-
 
 class RadioModel(_Strict):
     """Channel and link parameters (Table I)."""
 
-    tx_power_w: Positive = Field(5.0, description="UAV transmit power P, watts")
-    bandwidth_hz: Positive = Field(1e6, description="bandwidth B, Hz")
-    noise_dbm: Finite = Field(-74.0, description="noise power sigma^2, dBm")
-    carrier_hz: Positive = Field(35e9, description="mmWave carrier f for aerial links, Hz")
-    path_loss_exponent: Positive = Field(2.0, description="alpha, ground links")
-    eta_nlos: Annotated[float, Field(gt=0, le=1)] = Field(
+    tx_power_w: Annotated[float, _real(1e-6, 1e3), _NUMBER] = Field(
+        5.0, description="UAV transmit power P, watts")
+    bandwidth_hz: Annotated[float, _real(1e3, 1e11), _NUMBER] = Field(
+        1e6, description="bandwidth B, Hz")
+    noise_dbm: Annotated[float, _real(-200.0, 60.0), _NUMBER] = Field(
+        -74.0, description="noise power sigma^2, dBm")
+    carrier_hz: Annotated[float, _real(1e6, 1e12), _NUMBER] = Field(
+        35e9, description="mmWave carrier f for aerial links, Hz")
+    path_loss_exponent: Annotated[float, _real(1.0, 8.0), _NUMBER] = Field(
+        2.0, description="alpha, ground links")
+    eta_nlos: Annotated[float, _real(0.0, 1.0, lo_open=True), _NUMBER] = Field(
         0.3, description="NLoS attenuation factor (linear gain multiplier), ground links"
     )
-    eta_los_db: Finite = Field(2.0, description="extra LoS attenuation of aerial links, dB")
-    env_x: Positive = Field(11.95, description="environment parameter X of the LoS probability")
-    env_y: Positive = Field(0.136, description="environment parameter Y of the LoS probability")
+    eta_los_db: Annotated[float, _real(0.0, 100.0), _NUMBER] = Field(
+        2.0, description="extra LoS attenuation of aerial links, dB")
+    env_x: Annotated[float, _real(0.0, 100.0, lo_open=True), _NUMBER] = Field(
+        11.95, description="environment parameter X of the LoS probability")
+    env_y: Annotated[float, _real(0.0, 2.0, lo_open=True), _NUMBER] = Field(
+        0.136, description="environment parameter Y of the LoS probability")
     elevation_unit: Literal["deg", "rad"] = Field(
         "deg", description="unit of the elevation angle in the LoS probability (X, Y fit degrees)"
     )
@@ -128,13 +213,14 @@ class RadioModel(_Strict):
 class ServiceModel(_Strict):
     """Where the UAV hovers while it serves, and the paper's altitude conventions."""
 
-    aerial_min_separation_m: Positive = Field(
+    aerial_min_separation_m: Annotated[float, _real(1.0, 1000.0), _NUMBER] = Field(
         20.0,
         description="least UAV-to-aerial-user distance while serving; the hover point is "
         "moved horizontally when |H - h_i| is smaller",
     )
-    aerial_min_alt_m: NonNegative = Field(50.0, description="aerial users must fly at least this")
-    ground_alt_tolerance_m: NonNegative = Field(
+    aerial_min_alt_m: Annotated[float, _real(0.0, UP_RANGE_M[1]), _NUMBER] = Field(
+        50.0, description="aerial users must fly at least this")
+    ground_alt_tolerance_m: Annotated[float, _real(0.0, 100.0), _NUMBER] = Field(
         0.0, description="ground users must be within this of z = 0"
     )
 
@@ -146,19 +232,22 @@ class PlannerModel(_Strict):
     timing: TimingMode = Field(
         "ruckig", description="ruckig: jerk-limited legs of the vehicle profile; paper: d / c_U"
     )
-    seed: Annotated[int, Field(ge=0)] = 0
-    episodes: Annotated[int, Field(ge=1, le=10_000_000)] | None = Field(
+    seed: Seed = 0
+    episodes: Annotated[int, Field(ge=1, le=10_000_000), _WHOLE] | None = Field(
         None, description="learning episodes (default depends on the algorithm)"
     )
-    alpha: Annotated[float, Field(gt=0, le=1)] = Field(0.5, description="learning rate alpha_L")
-    gamma: Annotated[float, Field(ge=0, lt=1)] = Field(0.8, description="discount gamma")
-    epsilon: Annotated[float, Field(ge=0, le=1)] | None = Field(
+    alpha: Annotated[float, _real(0.0, 1.0, lo_open=True), _NUMBER] = Field(
+        0.5, description="learning rate alpha_L")
+    gamma: Annotated[float, Field(ge=0, lt=1, allow_inf_nan=False), _NUMBER] = Field(
+        0.8, description="discount gamma")
+    epsilon: Unit | None = Field(
         None,
         description="exploration epsilon (null: 0.5 as in Table I for the paper variants; "
         "double-q and q-learning start at 0.1 and decay to 0)",
     )
-    exact_max_users: Annotated[int, Field(ge=0, le=22)] = Field(
-        20, description="compute the exact optimum up to this many users"
+    exact_max_users: Annotated[int, Field(ge=0, le=EXACT_MAX_USERS), _WHOLE] = Field(
+        20, description="compute the exact optimum up to this many users (the exact "
+        f"solver's limit is {EXACT_MAX_USERS})"
     )
     end: Literal["rtl", "land"] = Field("rtl", description="how the mission ends")
 
@@ -167,51 +256,39 @@ class FlightModel(_Strict):
     """Conditions of the JSBSim flight check (validate-mission); the command line overrides."""
 
     airframe: str | None = Field(None, description="JSBSim airframe; null: the profile's")
-    wind_enu_m_s: tuple[Finite, Finite, Finite] = Field(
+    wind_enu_m_s: tuple[Wind, Wind, Wind] = Field(
         (0.0, 0.0, 0.0), description="steady wind: velocity of the air, east/north/up m/s"
     )
     turbulence: Literal["light", "moderate", "severe"] | None = Field(
         None, description="Dryden turbulence (MIL-F-8785C), null for none"
     )
-    turbulence_seed: Annotated[int, Field(ge=0)] = Field(1, description="turbulence seed")
+    turbulence_seed: Seed = Field(1, description="turbulence seed")
 
 
 class UserModel(_Strict):
-    """One user: where, what it downloads, how long it waits."""
+    """One user: where, what it downloads, how long it waits.
 
-    model_config = ConfigDict(extra="allow", frozen=True)  # data_<unit> keys are checked below
+    Exactly one of enu_m / geo and exactly one data_<unit> key: checked by the rules of
+    `scenario_from_dict`, so that they are reported even when a field is bad.
+    """
 
     id: Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.\-]+$")]
     kind: Literal["ground", "aerial"]
-    enu_m: tuple[Finite, Finite, Finite] | None = Field(None, description="east, north, up metres")
+    enu_m: Enu | None = Field(None, description="east, north, up metres")
     geo: GeoPositionModel | None = None
-    endurance_s: Positive = Field(description="endurance time T_i, seconds from mission start")
+    data_kbit: _data_size("data_kbit") | None = None
+    data_mbit: _data_size("data_mbit") | None = None
+    data_gbit: _data_size("data_gbit") | None = None
+    data_kbyte: _data_size("data_kbyte") | None = None
+    data_mbyte: _data_size("data_mbyte") | None = None
+    data_gbyte: _data_size("data_gbyte") | None = None
+    endurance_s: Annotated[float, _real(0.0, ENDURANCE_MAX_S, lo_open=True), _NUMBER] = Field(
+        description="endurance time T_i, seconds from mission start")
 
-    @model_validator(mode="after")
-    def _one_position_one_size(self) -> UserModel:
-        if (self.enu_m is None) == (self.geo is None):
-            raise ValueError("give exactly one position: enu_m: [e, n, u] or geo: {lat_deg, ...}")
-        extra = dict(self.model_extra or {})
-        sizes = {k: v for k, v in extra.items() if k in DATA_UNITS_TO_MBIT}
-        unknown = sorted(set(extra) - set(sizes))
-        if unknown:
-            hint = ""
-            if any(k.startswith("data") for k in unknown):
-                hint = f" (data size keys: {', '.join(DATA_UNITS_TO_MBIT)})"
-            raise ValueError(f"unknown key(s) {', '.join(map(repr, unknown))}{hint}")
-        if len(sizes) != 1:
-            raise ValueError(
-                "give the requested data exactly once, with its unit in the key, e.g. data_mbit: 40"
-            )
-        ((key, value),) = sizes.items()
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ValueError(f"{key} must be a number, got {value!r}")
-        if not math.isfinite(value) or value <= 0:
-            raise ValueError(f"{key} must be a positive number of {key[5:]}, got {value!r}")
-        return self
-
-    def data_mbit(self) -> float:
-        ((key, value),) = ((k, v) for k, v in (self.model_extra or {}).items())
+    def size_mbit(self) -> float:
+        """The requested data A_i in Mbit (the one data_<unit> key given)."""
+        ((key, value),) = ((k, getattr(self, k)) for k in DATA_UNITS_TO_MBIT
+                           if getattr(self, k) is not None)
         return float(value) * DATA_UNITS_TO_MBIT[key]
 
 
@@ -226,14 +303,11 @@ class ScenarioModel(_Strict):
     flight: FlightModel = FlightModel()
     users: list[UserModel] = Field(min_length=1)
 
-    @field_validator("users")
-    @classmethod
-    def _unique_ids(cls, users: list[UserModel]) -> list[UserModel]:
-        seen: set[str] = set()
-        dups = [u.id for u in users if u.id in seen or seen.add(u.id)]  # type: ignore[func-returns-value]
-        if dups:
-            raise ValueError(f"duplicate user id(s): {', '.join(sorted(set(dups)))}")
-        return users
+
+SECTIONS: dict[str, type[BaseModel]] = {
+    "origin": OriginModel, "uav": UavModel, "radio": RadioModel, "service": ServiceModel,
+    "planner": PlannerModel, "flight": FlightModel, "users": UserModel,
+}
 
 
 # --------------------------------------------------------------------------- frozen domain
@@ -321,83 +395,265 @@ class Scenario:
 
 # --------------------------------------------------------------------------- loading
 
+_Loc = tuple[Any, ...]
+_Problem = tuple[_Loc, str]  # where (a pydantic-style location) and what
 
-def _format_loc(loc: tuple[Any, ...], data: Any) -> str:
-    """Render a pydantic error location as users[3].data_mbit (with the id when known)."""
+# pydantic error types whose message gains ", got <the value>"
+_SHOW_INPUT = {"greater_than", "greater_than_equal", "less_than", "less_than_equal",
+               "finite_number", "float_parsing", "int_parsing", "float_type", "int_type",
+               "string_too_long", "string_type", "dict_type", "list_type", "tuple_type"}
+
+
+def _short(value: Any, limit: int = 40) -> str:
+    """A value for a message: its repr, on one line and cut to `limit` characters."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _key_text(part: Any) -> str:
+    """A key of a location as typed in the file, quoted when it is not a plain name."""
+    if isinstance(part, str) and part.replace("_", "a").replace("-", "a").isalnum():
+        return part
+    return _short(part)
+
+
+def _format_loc(loc: _Loc, data: Any) -> str:
+    """Render a location as users[3](id=g04).data_mbit (with the id when it is readable)."""
     out = ""
     node = data
     for part in loc:
-        if isinstance(part, int):
+        if isinstance(part, int) and isinstance(node, list):
             out += f"[{part}]"
-            try:
-                node = node[part]
-                if isinstance(node, dict) and "id" in node:
-                    out += f"(id={node['id']})"
-            except (IndexError, KeyError, TypeError):
-                node = None
+            node = node[part] if 0 <= part < len(node) else None
+            uid = node.get("id") if isinstance(node, dict) else None
+            if isinstance(uid, str) and uid and len(uid) <= 64 and uid.isprintable():
+                out += f"(id={uid})"
+        elif isinstance(part, int) and not isinstance(node, dict):
+            out += f"[{part}]"  # an item of a tuple, e.g. enu_m[2]
+            node = None
         else:
-            out += f".{part}" if out else str(part)
-            try:
-                node = node[part] if isinstance(node, dict) else None
-            except (KeyError, TypeError):
-                node = None
+            key = _key_text(part)
+            out += f".{key}" if out else key
+            node = node.get(part) if isinstance(node, dict) else None
     return out or "<top level>"
 
 
-def _messages(exc: ValidationError, data: Any) -> list[str]:
-    lines = []
+def _unknown_key_hint(loc: _Loc) -> str:
+    """' (did you mean ...?)' for a misspelt key, or the list of the data size keys."""
+    key = loc[-1]
+    section = loc[0] if len(loc) >= 2 else None
+    model: type[BaseModel] | None = ScenarioModel if len(loc) == 1 else SECTIONS.get(section)
+    if section == "users" and len(loc) != 3:
+        model = None
+    if model is None or not isinstance(key, str):
+        return ""
+    if model is UserModel and key.startswith("data"):
+        return f" (data size keys: {', '.join(DATA_UNITS_TO_MBIT)})"
+    close = difflib.get_close_matches(key, list(model.model_fields), n=1)
+    return f" (did you mean {close[0]}?)" if close else ""
+
+
+def _pydantic_problems(exc: ValidationError) -> list[_Problem]:
+    """One problem per pydantic error, in words a user of the file understands."""
+    out: list[_Problem] = []
     for err in exc.errors(include_url=False):
         loc = tuple(p for p in err["loc"] if p not in ("function-after", "tagged-union"))
         msg = err["msg"].removeprefix("Value error, ")
-        if err["type"] == "extra_forbidden":
-            msg = "unknown key"
-        elif err["type"] == "missing" and loc and isinstance(loc[-1], int):
-            msg = "a position needs 3 numbers [east, north, up] in metres"
+        kind = err["type"]
+        if kind == "extra_forbidden":
+            msg = "unknown key" + _unknown_key_hint(loc)
+        elif kind == "missing" and len(loc) > 1 and isinstance(loc[-1], int):
             loc = loc[:-1]
-        elif err["type"] == "missing":
+            msg = ("a wind needs 3 numbers [east, north, up] in m/s" if loc[-1] == "wind_enu_m_s"
+                   else "a position needs 3 numbers [east, north, up] in metres")
+        elif kind == "missing":
             msg = "required field is missing"
-        lines.append(f"{_format_loc(loc, data)}: {msg}")
-    return lines
+        elif kind == "model_type":
+            msg = f"expected a mapping (key: value, ...), got {_short(err.get('input'))}"
+        elif kind == "int_parsing_size":
+            msg = f"Input should be a whole number in range, got {_short(err.get('input'))}"
+        elif kind == "string_pattern_mismatch" and loc[-1:] == ("id",):
+            msg = ("an id is 1 to 64 letters, digits, '_', '.' or '-', got "
+                   f"{_short(err.get('input'))}")
+        elif kind in _SHOW_INPUT:
+            msg = f"{msg}, got {_short(err.get('input'))}"
+        out.append((loc, msg))
+    return out
 
 
-def _check_conventions(model: ScenarioModel) -> list[str]:
-    """Checks that need the whole file: geodetic positions need an origin; altitudes."""
-    problems = []
-    svc = model.service
-    for i, u in enumerate(model.users):
-        where = f"users[{i}](id={u.id})"
-        if u.geo is not None and model.origin is None:
-            problems.append(f"{where}.geo: a geodetic position needs a top-level 'origin'")
+_INVALID: Any = object()  # a field that is invalid (reported by the whole-file validation)
+
+
+@functools.cache
+def _adapter(model: type[BaseModel], name: str) -> TypeAdapter[Any]:
+    info = model.model_fields[name]
+    return TypeAdapter(Annotated[info.annotation, *info.metadata] if info.metadata
+                       else info.annotation)
+
+
+def _checked(model: type[BaseModel], name: str, section: Any) -> Any:
+    """Field `name` of a raw `section` of `model`, validated alone; its default when
+    absent; _INVALID when it is bad, required and missing, or the section is no mapping.
+
+    The rules read fields one by one like this, so that a bad field elsewhere in the same
+    section does not hide them; the errors themselves come from the whole-file validation.
+    """
+    info = model.model_fields[name]
+    if section is None or (isinstance(section, dict) and name not in section):
+        return _INVALID if info.is_required() else info.get_default(call_default_factory=True)
+    if not isinstance(section, dict):
+        return _INVALID
+    try:
+        return _adapter(model, name).validate_python(section[name])
+    except ValidationError:
+        return _INVALID
+
+
+def _valid(*values: Any) -> bool:
+    return all(v is not _INVALID for v in values)
+
+
+def _user_problems(i: int, raw: dict[str, Any], data: dict[str, Any]) -> list[_Problem]:
+    """The rules of one user: one position, one data size, altitudes, an origin for geo."""
+    loc: _Loc = ("users", i)
+    out: list[_Problem] = []
+    positions = [k for k in ("enu_m", "geo") if raw.get(k) is not None]
+    sizes = [k for k in DATA_UNITS_TO_MBIT if raw.get(k) is not None]
+    unknown = [k for k in raw if isinstance(k, str) and k not in UserModel.model_fields]
+    # a misspelt key is reported as unknown already, with the names to use
+    if not positions and any(k.startswith(("enu", "geo")) for k in unknown):
+        positions = ["<misspelt>"]
+    if not sizes and any(k.startswith("data") for k in unknown):
+        sizes = ["<misspelt>"]
+    if len(positions) != 1:
+        out.append((loc, "give exactly one position: enu_m: [e, n, u] or "
+                         "geo: {lat_deg, lon_deg, alt_m}"))
+    if len(sizes) != 1:
+        found = f" (found {', '.join(sizes)})" if sizes else ""
+        out.append((loc, "give the requested data exactly once, with its unit in the key, "
+                         f"e.g. data_mbit: 40{found}"))
+    if positions not in (["enu_m"], ["geo"]):
+        return out
+    kind = _checked(UserModel, "kind", raw)
+    place = _checked(UserModel, positions[0], raw)
+    if not _valid(place):
+        return out
+    z = place[2] if positions == ["enu_m"] else place.alt_m
+    if positions == ["geo"]:
+        origin_raw = data.get("origin")
+        if origin_raw is None:
+            return [*out, ((*loc, "geo"), "a geodetic position needs a top-level 'origin'")]
+        origin = _part(OriginModel, origin_raw)
+        if origin is not None:
+            e, n, _ = _geo_to_enu(place, origin)
+            if max(abs(e), abs(n)) > HORIZONTAL_MAX_M:
+                out.append(((*loc, "geo"), f"{math.hypot(e, n) / 1e3:.0f} km from the origin; "
+                            f"positions must be within {HORIZONTAL_MAX_M / 1e3:g} km of it "
+                            "(east and north)"))
+    where = (*loc, "enu_m" if positions == ["enu_m"] else "geo.alt_m")
+    service = data.get("service")
+    tolerance = _checked(ServiceModel, "ground_alt_tolerance_m", service)
+    if kind == "ground" and _valid(tolerance) and abs(z) > tolerance:
+        out.append((where, f"ground user at {z:g} m; ground users stand at 0 m (tolerance "
+                           f"service.ground_alt_tolerance_m = {tolerance:g})"))
+    lowest = _checked(ServiceModel, "aerial_min_alt_m", service)
+    if kind == "aerial" and _valid(lowest) and z < lowest:
+        out.append((where, f"aerial user at {z:g} m, below service.aerial_min_alt_m = "
+                           f"{lowest:g} m"))
+    return out
+
+
+def _part(model: type[BaseModel], raw: Any) -> Any:
+    """A whole section validated alone, or None when it has errors."""
+    try:
+        return model.model_validate(raw)
+    except ValidationError:
+        return None
+
+
+def _rule_problems(data: dict[str, Any]) -> list[_Problem]:
+    """Rules across fields, on every field that is valid on its own.
+
+    pydantic runs a model's own checks only once all its fields are valid; these run
+    regardless, so that one run reports every problem of the file.
+    """
+    out: list[_Problem] = []
+    uav = data.get("uav")
+    speed, top = _checked(UavModel, "speed_m_s", uav), _checked(UavModel, "max_speed_m_s", uav)
+    if _valid(speed, top) and top is not None and isinstance(uav, dict) \
+            and "speed_m_s" in uav and top != speed:
+        out.append((("uav", "max_speed_m_s"), "give speed_m_s or max_speed_m_s (the same "
+                    "c_U), not two values"))
+    start, altitude = _checked(UavModel, "start_enu_m", uav), _checked(UavModel, "altitude_m", uav)
+    if _valid(start, altitude) and start[2] > altitude:
+        out.append((("uav", "start_enu_m"), f"the start (up {start[2]:g} m) is above the "
+                    f"service altitude uav.altitude_m = {altitude:g} m"))
+    users = data.get("users")
+    if not isinstance(users, list):
+        return out
+    first: dict[str, int] = {}
+    for i, raw in enumerate(users):
+        if not isinstance(raw, dict):
             continue
-        z = u.enu_m[2] if u.enu_m is not None else u.geo.alt_m  # type: ignore[union-attr]
-        key = "enu_m" if u.enu_m is not None else "geo.alt_m"
-        if u.kind == "ground" and abs(z) > svc.ground_alt_tolerance_m:
-            problems.append(
-                f"{where}.{key}: ground user at {z:g} m; ground users stand at 0 m "
-                f"(tolerance service.ground_alt_tolerance_m = {svc.ground_alt_tolerance_m:g})"
-            )
-        if u.kind == "aerial" and z < svc.aerial_min_alt_m:
-            problems.append(
-                f"{where}.{key}: aerial user at {z:g} m, below "
-                f"service.aerial_min_alt_m = {svc.aerial_min_alt_m:g} m"
-            )
-    uav = model.uav
-    if uav.start_enu_m[2] > uav.altitude_m:
-        problems.append("uav.start_enu_m: the start is above the service altitude uav.altitude_m")
-    return problems
+        uid = raw.get("id")
+        if isinstance(uid, str) and uid in first:
+            out.append((("users", i, "id"), f"duplicate user id {_short(uid)} "
+                        f"(also users[{first[uid]}])"))
+        elif isinstance(uid, str):
+            first[uid] = i
+        out += _user_problems(i, raw, data)
+    return out
+
+
+def _sort_key(problem: _Problem) -> tuple[int, int]:
+    """File order: top-level keys, then the sections, then the users by index."""
+    loc = problem[0]
+    head = list(SECTIONS).index(loc[0]) + 1 if loc and loc[0] in SECTIONS else 0
+    user = loc[1] if loc[0] == "users" and len(loc) > 1 and isinstance(loc[1], int) else -1
+    return head, user
+
+
+def _lines(problems: Iterable[_Problem], data: Any) -> list[str]:
+    """The problems as `location: message` lines, in file order, each once and on one
+    line (a short tuple gives one pydantic error per missing item)."""
+    lines = (" ".join(f"{_format_loc(loc, data)}: {msg}".split())
+             for loc, msg in sorted(problems, key=_sort_key))
+    return list(dict.fromkeys(lines))
+
+
+def _geo_to_enu(geo: GeoPositionModel, origin: OriginModel) -> tuple[float, float, float]:
+    g = GeoPoint(geo.lat_deg, geo.lon_deg, origin.alt_amsl_m + geo.alt_m)
+    o = GeoPoint(origin.lat_deg, origin.lon_deg, origin.alt_amsl_m)
+    e, n, u = (float(v) for v in geodetic_to_enu(g, o))
+    return e, n, u
 
 
 def scenario_from_dict(data: Any, source: str = "<memory>") -> Scenario:
-    """Validate a parsed users.yaml mapping; raise ScenarioError listing every problem."""
+    """Validate a parsed users.yaml mapping; raise ScenarioError listing every problem.
+
+    Also checks the radio link of every user (a finite rate and service time), so that
+    a Scenario returned here never makes the planner compute with infinities.
+    """
     if not isinstance(data, dict):
         raise ScenarioError(source, ["<top level>: expected a mapping with a 'users' list"])
+    problems: list[_Problem] = []
+    model = None
     try:
         model = ScenarioModel.model_validate(data)
     except ValidationError as exc:
-        raise ScenarioError(source, _messages(exc, data)) from None
-    problems = _check_conventions(model)
-    if problems:
-        raise ScenarioError(source, problems)
+        problems += _pydantic_problems(exc)
+    problems += _rule_problems(data)
+    if problems or model is None:
+        raise ScenarioError(source, _lines(problems, data))
+    scenario = _build(model, source)
+    from planner.radio import user_rates_bps  # radio builds on this module's dataclasses
+
+    user_rates_bps(scenario)  # raises ScenarioError for a link that overflows
+    return scenario
+
+
+def _build(model: ScenarioModel, source: str) -> Scenario:
+    """The frozen Scenario of a model that passed every check."""
     origin = (
         GeoPoint(model.origin.lat_deg, model.origin.lon_deg, model.origin.alt_amsl_m)
         if model.origin
@@ -408,10 +664,9 @@ def scenario_from_dict(data: Any, source: str = "<memory>") -> Scenario:
         if u.enu_m is not None:
             enu = tuple(float(v) for v in u.enu_m)
         else:
-            assert u.geo is not None and origin is not None
-            g = GeoPoint(u.geo.lat_deg, u.geo.lon_deg, origin.alt_amsl_m + u.geo.alt_m)
-            enu = tuple(float(v) for v in geodetic_to_enu(g, origin))
-        users.append(User(u.id, u.kind, enu, u.data_mbit(), float(u.endurance_s)))  # type: ignore[arg-type]
+            assert u.geo is not None and model.origin is not None
+            enu = _geo_to_enu(u.geo, model.origin)
+        users.append(User(u.id, u.kind, enu, u.size_mbit(), float(u.endurance_s)))  # type: ignore[arg-type]
     overrides = {
         k: float(v)
         for k in ("max_accel_m_s2", "max_jerk_m_s3", "climb_speed_m_s", "descent_speed_m_s")
@@ -441,20 +696,48 @@ def scenario_from_dict(data: Any, source: str = "<memory>") -> Scenario:
     )
 
 
+def _yaml_problem(exc: yaml.YAMLError, text: str) -> str:
+    """One line for a YAML error: where (line, column) and what."""
+    mark = getattr(exc, "problem_mark", None)
+    if isinstance(exc, yaml.reader.ReaderError):
+        before = text[: exc.position]
+        line, col = before.count("\n") + 1, exc.position - before.rfind("\n")
+        char = exc.character if isinstance(exc.character, str) else chr(exc.character)
+        return (f"line {line}, column {col}: not valid YAML (character U+{ord(char):04X} "
+                "is not allowed)")
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
+    problem = getattr(exc, "problem", None) or getattr(exc, "context", None) or exc
+    return f"{where}not valid YAML ({problem})"
+
+
+def _decode(raw: bytes, path: Path) -> str:
+    """The file as UTF-8 text (a BOM is allowed); ScenarioError naming the first bad byte."""
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        before = raw[: exc.start]
+        line, col = before.count(b"\n") + 1, exc.start - before.rfind(b"\n")
+        raise ScenarioError(str(path), [
+            f"line {line}, column {col}: not UTF-8 text (byte 0x{raw[exc.start]:02x}); "
+            "save the file as UTF-8"]) from None
+
+
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a users.yaml file; raise ScenarioError naming file and field."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        raw = p.read_bytes()
     except OSError as exc:
         raise ScenarioError(str(p), [f"cannot read the file: {exc.strerror or exc}"]) from None
+    text = _decode(raw, p)
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
-        problem = getattr(exc, "problem", exc)
-        raise ScenarioError(str(p), [f"{where}not valid YAML ({problem})"]) from None
+        raise ScenarioError(str(p), [" ".join(_yaml_problem(exc, text).split())]) from None
+    except RecursionError:
+        raise ScenarioError(str(p), ["not valid YAML (nested too deeply)"]) from None
+    except (ValueError, OverflowError) as exc:  # e.g. a date 2024-13-45, a 5000-digit integer
+        raise ScenarioError(str(p), [f"not valid YAML ({' '.join(str(exc).split())})"]) from None
     return scenario_from_dict(data, source=str(p))
 
 
@@ -464,14 +747,15 @@ def scenario_json_schema() -> dict[str, Any]:
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     schema["title"] = "users.yaml (UAV mission planner scenario)"
     user = schema["$defs"]["UserModel"]
-    user["additionalProperties"] = False
     for key in DATA_UNITS_TO_MBIT:
-        user["properties"][key] = {
-            "type": "number",
-            "exclusiveMinimum": 0,
+        number = next(s for s in user["properties"][key]["anyOf"] if s.get("type") == "number")
+        user["properties"][key] = number | {
             "description": f"requested data A_i in {key[5:]} (give exactly one data_* key)",
         }
-    user["oneOf"] = [{"required": [k]} for k in DATA_UNITS_TO_MBIT]
+    user["allOf"] = [
+        {"oneOf": [{"required": [k]} for k in DATA_UNITS_TO_MBIT]},
+        {"oneOf": [{"required": ["enu_m"]}, {"required": ["geo"]}]},
+    ]
     return schema
 
 

@@ -1,0 +1,3 @@
+radio: {noise_dbm: 1.0e+300}
+users:
+  - {id: u1, kind: ground, enu_m: [0, 0, 0], data_mbit: 1, endurance_s: 5}

@@ -1,0 +1,3 @@
+uav: {max_jerk_m_s3: .inf}
+users:
+  - {id: u1, kind: ground, enu_m: [0, 0, 0], data_mbit: 1, endurance_s: 5}
