@@ -44,7 +44,10 @@ TURBULENCE_CHOICES = ("light", "moderate", "severe")
 
 
 def _wind(text: str) -> tuple[float, float, float]:
-    """argparse type of --wind: 'E,N' or 'E,N,U' in m/s."""
+    """argparse type of --wind: 'E,N' or 'E,N,U' in m/s, each within the range that
+    users.yaml allows for flight.wind_enu_m_s (planner.scenario.WIND_MAX_M_S)."""
+    from planner.scenario import WIND_MAX_M_S
+
     parts = [p.strip() for p in text.split(",")]
     try:
         values = [float(p) for p in parts]
@@ -55,6 +58,10 @@ def _wind(text: str) -> tuple[float, float, float]:
     if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(
             f"expected 2 or 3 finite numbers E,N[,U] in m/s, got {text!r}"
+        )
+    if any(abs(v) > WIND_MAX_M_S for v in values):
+        raise argparse.ArgumentTypeError(
+            f"each wind component must be within +-{WIND_MAX_M_S:g} m/s, got {text!r}"
         )
     if len(values) == 2:
         values.append(0.0)
