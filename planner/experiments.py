@@ -263,16 +263,46 @@ class ChunkResult:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> ChunkResult:
-        """Inverse of `to_dict`; raises KeyError / TypeError / ValueError on a bad record."""
-        sat = tuple(int(x) for x in d["satisfied"])
-        el = tuple(float(x) for x in d["elapsed_s"])
-        if len(el) != len(sat):
-            raise ValueError("satisfied and elapsed_s differ in length")
-        eps = tuple(int(x) for x in d.get("trace_episodes", ()))
-        sums = {str(k): tuple(float(x) for x in v) for k, v in d.get("trace_sums", {}).items()}
+        """Inverse of `to_dict`; raises KeyError / TypeError / ValueError on a bad record.
+
+        Checked as strictly as it is written (a cache line can be damaged on disk): run
+        counts and episodes are non-negative integers, times and sums finite numbers.
+        """
+        if not isinstance(d, dict):
+            raise TypeError("a record is a JSON object")
+        sat = _naturals(d["satisfied"], "satisfied")
+        el = _finite(d["elapsed_s"], "elapsed_s")
+        if len(el) != len(sat) or any(t < 0.0 for t in el):
+            raise ValueError("elapsed_s must be one time >= 0 per run of satisfied")
+        eps = _naturals(d.get("trace_episodes", []), "trace_episodes")
+        raw_sums = d.get("trace_sums", {})
+        if not isinstance(raw_sums, dict):
+            raise TypeError("trace_sums must be a JSON object")
+        sums = {str(k): _finite(v, f"trace_sums.{k}") for k, v in raw_sums.items()}
         if any(len(v) != len(eps) for v in sums.values()):
             raise ValueError("trace sums do not match trace_episodes")
-        return cls(str(d["setting"]), str(d["variant"]), int(d["first"]), sat, el, eps, sums)
+        (first,) = _naturals([d["first"]], "first")
+        setting, variant = d["setting"], d["variant"]
+        if not (isinstance(setting, str) and isinstance(variant, str)):
+            raise TypeError("setting and variant must be strings")
+        return cls(setting, variant, first, sat, el, eps, sums)
+
+
+def _naturals(values: Any, name: str) -> tuple[int, ...]:
+    """A JSON list of integers >= 0 (not booleans) as a tuple; ValueError otherwise."""
+    if not isinstance(values, list) or not all(
+            isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in values):
+        raise ValueError(f"{name} must be a list of integers >= 0")
+    return tuple(values)
+
+
+def _finite(values: Any, name: str) -> tuple[float, ...]:
+    """A JSON list of finite numbers as a tuple of floats; ValueError otherwise."""
+    if not isinstance(values, list) or not all(
+            isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+            for x in values):
+        raise ValueError(f"{name} must be a list of finite numbers")
+    return tuple(float(x) for x in values)
 
 
 def trace_episodes(n_episodes: int) -> np.ndarray:

@@ -219,3 +219,48 @@ def test_gains_and_optimality_by_hand() -> None:
     assert opt["double-q-paper"].worst_ratio == pytest.approx(5 / 8)
     assert opt["double-q-paper"].mean_ratio == pytest.approx((3 * 5 / 8 + 6 / 8) / 4)
     assert opt["double-q-paper"].exceed == 0
+
+
+def test_damaged_cache_lines_are_named_skipped_and_recomputed(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # a byte 0xff, a non-JSON constant and a record that is no object: each is a warning
+    # naming the file and the line, and its runs are computed again (issue 11)
+    args = ["--runs", "2", "--figures", "3", "-o", str(tmp_path), "--jobs", "1", "-q"]
+    assert main(args) == 0
+    cache = tmp_path / CACHE_NAME
+    lines = cache.read_bytes().splitlines(keepends=True)
+    first_csv = (tmp_path / "fig3.csv").read_text()
+    lost = sum(len(json.loads(lines[i])["satisfied"]) for i in (1, 2, 3))
+    lines[1] = lines[1][:10] + b"\xff" + lines[1][11:]
+    lines[2] = lines[2].replace(b'"satisfied":[', b'"satisfied":[Infinity,')
+    lines[3] = b"[1, 2, 3]\n"
+    cache.write_bytes(b"".join(lines))
+    capsys.readouterr()
+    for rerun in range(2):
+        assert main(args) == 0
+        err = capsys.readouterr().err
+        assert f"warning: {cache}:2: not UTF-8 (byte 0xff at column 11); line skipped" in err
+        assert f"warning: {cache}:3: bad record (Infinity is not a JSON number)" in err
+        assert f"warning: {cache}:4: bad record (a record is a JSON object)" in err
+        assert "Traceback" not in err
+        summary = json.loads((tmp_path / "summary.json").read_text())
+        assert summary["new_runs"] == (lost if rerun == 0 else 0)
+        assert (tmp_path / "fig3.csv").read_text() == first_csv
+
+
+@pytest.mark.parametrize("record", [
+    {"satisfied": [1, 2], "elapsed_s": [0.1]},
+    {"satisfied": [1e400], "elapsed_s": [0.1]},
+    {"satisfied": [True], "elapsed_s": [0.1]},
+    {"satisfied": [-1], "elapsed_s": [0.1]},
+    {"satisfied": [1], "elapsed_s": [float("nan")]},
+    {"satisfied": [1], "elapsed_s": ["0.1"]},
+    {"satisfied": [1], "elapsed_s": [0.1], "first": 1.5},
+    {"satisfied": [1], "elapsed_s": [0.1], "setting": 7},
+    {"satisfied": [1], "elapsed_s": [0.1], "trace_sums": [1]},
+    {"satisfied": [1], "elapsed_s": [0.1], "trace_episodes": [1], "trace_sums": {"qa": []}},
+])
+def test_chunk_records_are_checked_strictly(record: dict[str, object]) -> None:
+    d = {"setting": "U20-T50-A10-v50", "variant": "random", "first": 0} | record
+    with pytest.raises((ValueError, TypeError)):
+        ChunkResult.from_dict(d)

@@ -151,25 +151,62 @@ def code_fingerprint() -> str:
     return h.hexdigest()
 
 
-def load_cache(path: Path, fingerprint: str) -> tuple[list[ChunkResult], int, int]:
-    """Chunks recorded by this code version; also (records of other versions, bad lines)."""
+def load_cache(path: Path, fingerprint: str) -> tuple[list[ChunkResult], int, list[str]]:
+    """Chunks recorded by this code version; also the count of records of other versions
+    and one warning per unreadable line, `path:line: why`.
+
+    A damaged line (cut short by an interruption, a flipped byte, not UTF-8, not JSON, a
+    record that does not check) is skipped, so its runs are computed again and appended;
+    it never stops the run. Blank lines are ignored.
+    """
     from planner.experiments import ChunkResult
 
     chunks: list[ChunkResult] = []
-    stale = bad = 0
+    stale = 0
+    bad: list[str] = []
     if not path.exists():
         return chunks, stale, bad
-    with path.open() as fh:
-        for line in fh:
+    with path.open("rb") as fh:
+        for number, raw in enumerate(fh, 1):
+            if not raw.strip():
+                continue
             try:
-                d = json.loads(line)
-                if d.get("code") != fingerprint:
+                d = json.loads(raw.decode("utf-8"), parse_constant=_no_constant)
+                if isinstance(d, dict) and d.get("code") != fingerprint:
                     stale += 1
                     continue
                 chunks.append(ChunkResult.from_dict(d))
-            except (ValueError, KeyError, TypeError, AttributeError):
-                bad += 1  # e.g. a line cut short by an interruption
+            except UnicodeDecodeError as exc:
+                bad.append(f"{path}:{number}: not UTF-8 (byte 0x{raw[exc.start]:02x} at "
+                           f"column {exc.start + 1})")
+            except json.JSONDecodeError as exc:
+                bad.append(f"{path}:{number}: not a JSON record ({exc.msg}, column "
+                           f"{exc.colno}; a line cut short by an interruption?)")
+            except KeyError as exc:
+                bad.append(f"{path}:{number}: record without {exc}")
+            except (ValueError, TypeError, RecursionError) as exc:
+                bad.append(f"{path}:{number}: bad record ({exc})")
     return chunks, stale, bad
+
+
+def _no_constant(name: str) -> float:
+    """json.loads hook: NaN and Infinity are not JSON and never written to the cache."""
+    raise ValueError(f"{name} is not a JSON number")
+
+
+_SHOWN_BAD_LINES = 10  # warnings printed one by one; the rest are counted
+
+
+def _warn_bad_lines(bad: Sequence[str], path: Path) -> None:
+    """One warning line per unreadable cache line (the first few), on stderr."""
+    for line in bad[:_SHOWN_BAD_LINES]:
+        print(f"warning: {line}; line skipped", file=sys.stderr)
+    if len(bad) > _SHOWN_BAD_LINES:
+        print(f"warning: {path}: {len(bad) - _SHOWN_BAD_LINES} more unreadable lines "
+              "skipped", file=sys.stderr)
+    if bad:
+        print(f"warning: {path}: runs that only skipped lines held are computed again; "
+              "delete those lines (or the file) to silence these warnings", file=sys.stderr)
 
 
 def _append(fh: io.TextIOBase, chunk: ChunkResult, fingerprint: str) -> None:
@@ -434,9 +471,9 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     cache_path = out / CACHE_NAME
     chunks, stale, bad = load_cache(cache_path, fingerprint)
     store = ResultStore(chunks)
-    if not args.quiet and (stale or bad):
-        print(f"cache: ignored {stale} records of other code versions and {bad} unreadable "
-              "lines", file=sys.stderr)
+    _warn_bad_lines(bad, cache_path)  # even with -q: the cache is damaged
+    if not args.quiet and stale:
+        print(f"cache: ignored {stale} records of other code versions", file=sys.stderr)
     need = required([n for n in args.figures if FIGURES[n].kind != "trajectory"], budget)
     tasks = plan_tasks(need, store)
     cached_runs = sum(need.values()) - sum(t.n_runs for t in tasks)
