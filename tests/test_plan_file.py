@@ -27,6 +27,7 @@ from planner.mavlink import (
     load_mission,
     plan_from_dict,
     plan_to_dict,
+    plan_to_waypoints_text,
     save_mission,
     to_mavlink_items,
 )
@@ -439,3 +440,81 @@ def test_random_plans_wire_round_trip_within_degE7(plan: MissionPlan) -> None:
         assert abs(a.x - b.x) <= tol and abs(a.y - b.y) <= tol
         assert a.z == b.z and a == MissionItem(a.command, a.frame, b.params, a.x, a.y, b.z,
                                                 b.autocontinue)
+
+
+# --------------------------------------------------------------------------- wire range
+
+
+def _doc_text(path: str, value: Any, raw: str | None = None) -> str:
+    doc = _mutate(path, value)
+    text = json.dumps(doc)
+    return text.replace('"@RAW@"', raw) if raw is not None else text
+
+
+WIRE_BROKEN = [
+    # (document text, expected line after the file name)
+    (_doc_text("mission.items[2].params[6]", 1e308),
+     "mission.items[2].params[6] (z (param7)): 1e+308 is outside the float32 range"),
+    (_doc_text("mission.items[2].params[0]", 3.5e38),
+     "mission.items[2].params[0] (param1): 3.5e+38 is outside the float32 range"),
+    (_doc_text("mission.items[1].params[1]", "@RAW@", "1e400"),
+     "mission.items[1].params[1] (param2): inf is not finite"),
+    (_doc_text("mission.items[1].params[1]", "@RAW@", "1" + "0" * 400),
+     "mission.items[1].params[1]: a 401-digit number is too large"),
+    (_doc_text("mission.plannedHomePosition[2]", 1e39),
+     "mission.plannedHomePosition[2]: 1e+39 is outside the float32 range"),
+    (_doc_text("mission.items[0].frame", [3]), "mission.items[0].frame: must be a number"),
+    (_doc_text("mission.items[0].params[0]", "@RAW@", "[" * 100_000 + "]" * 100_000),
+     "JSON nested too deeply"),
+]
+
+
+@pytest.mark.parametrize(("text", "expected"), WIRE_BROKEN,
+                         ids=[e[:40] for _, e in WIRE_BROKEN])
+def test_values_the_wire_cannot_carry_are_refused_naming_file_item_field(
+    tmp_path: Path, text: str, expected: str
+) -> None:
+    f = tmp_path / "w.plan"
+    f.write_text(text)
+    with pytest.raises(MissionFileError) as err:
+        load_mission(f)
+    assert f"{f}: {expected}" in str(err.value)
+
+
+def test_fence_and_rally_values_are_checked(tmp_path: Path) -> None:
+    plan = MissionPlan(example_plan().home, example_plan().items, "ardupilot",
+                       fence_circles=(FenceCircle(47.3977, 8.5456, 300.0, True),),
+                       rally_points=(GeoPoint(47.398, 8.544, 538.0),))
+    doc = plan_to_dict(plan)
+    doc["geoFence"]["circles"][0]["circle"]["center"] = [95.0, 8.0]
+    doc["rallyPoints"]["points"][0][2] = 1e39
+    f = tmp_path / "f.plan"
+    problems = check_plan_dict(doc)
+    where = "geoFence.circles[0].circle.center[0]: latitude 95.0"
+    assert any(p.startswith(where) for p in problems)
+    doc["geoFence"]["circles"][0]["circle"]["center"] = [47.0, 8.0]
+    f.write_text(json.dumps(doc))
+    with pytest.raises(MissionFileError, match=r"rallyPoints.points\[0\]\[2\]: 1e\+39 is outside"):
+        load_mission(f)
+    doc["rallyPoints"]["points"][0][2] = 50.0
+    doc["geoFence"]["circles"][0]["circle"]["radius"] = float("inf")
+    assert any("circle.radius: must be a positive number" in p for p in check_plan_dict(doc))
+
+
+def test_do_jump_without_target_is_a_problem() -> None:
+    doc = _good_doc()
+    doc["mission"]["items"].append({"autoContinue": True, "command": 177, "doJumpId": 9,
+                                    "frame": 2, "params": [None, 1, 0, 0, 0, 0, 0],
+                                    "type": "SimpleItem"})
+    assert any("DO_JUMP needs its target" in p for p in check_plan_dict(doc))
+
+
+def test_waypoints_out_of_float32_names_the_line(tmp_path: Path) -> None:
+    lines = plan_to_waypoints_text(example_plan()).splitlines()
+    fields = lines[4].split("\t")
+    fields[10] = "1e39"
+    lines[4] = "\t".join(fields)
+    f = tmp_path / "w.waypoints"
+    f.write_text("\n".join(lines) + "\n")
+    with pytest.raises(MissionFileError, match=rf"{f}: line 5: z \(param7\): 1e\+39 is outside"):
+        load_mission(f)

@@ -705,7 +705,8 @@ def _check_mission(c: _Checker, m: dict[str, Any]) -> None:
                         c.add(f"{iw}.params[0]", "DO_JUMP needs its target doJumpId, "
                                                  f"got {_type_name(params[0])}")
                 frame = item.get("frame")
-                if frame in GLOBAL_FRAMES and all(_is_num_or_null(p) for p in params):
+                is_global = _is_num(frame) and frame in GLOBAL_FRAMES
+                if is_global and all(_is_num_or_null(p) for p in params):
                     lat, lon = params[4], params[5]
                     if lat is None or not -90 <= lat <= 90:
                         c.add(f"{iw}.params[4]", f"latitude must be within [-90, 90], got {lat}")
