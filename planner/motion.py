@@ -535,7 +535,8 @@ def build_trajectory(
     Climb at the start (after `takeoff_overhead_s` on the ground) to `altitude_m`; for
     each stop, a straight leg to it, the waypoint overhead at rest, then `hover_s`;
     finally ("rtl") a climb to the profile's RTL altitude if below it, a leg back above
-    the start, its overhead and the RTL loiter, or ("land") nothing more; both then
+    the start at its RTL speed, its overhead and the RTL loiter, or ("land") nothing
+    more; both then
     land as the profile's land controller does (descent speed down to `land_alt_low_m`,
     land speed below, `land_detect_s` on the ground until disarmed). Each leg is
     timed by ruckig along its path (`ruckig_segment`) under `path_limits`.
@@ -625,7 +626,9 @@ def build_trajectory(
             fly("climb", here_id, here_id, here, up)
             here = up
         above = (start[0], start[1], rtl_z)
-        if fly("cruise", here_id, START_ID, here, above) > 0.0:
+        home_speed = profile if profile.rtl_speed_m_s is None else profile_with(
+            profile, max_speed_m_s=profile.rtl_speed_m_s)
+        if fly("cruise", here_id, START_ID, here, above, home_speed) > 0.0:
             wait("waypoint", START_ID, above, profile.waypoint_overhead_s)
         arrivals[START_ID] = pieces.t_s
         wait("loiter", START_ID, above, profile.rtl_loiter_s)

@@ -50,7 +50,8 @@ class VehicleProfile:
     or None when the profile has no physical airframe.
 
     The end of the mission (RTL or LAND) as the autopilot flies it: the RTL returns at
-    no less than `rtl_alt_m` above the start, waits `rtl_loiter_s` above it, and both
+    no less than `rtl_alt_m` above the start at `rtl_speed_m_s` (None: the cruise speed;
+    ArduCopter's RTL ignores DO_CHANGE_SPEED), waits `rtl_loiter_s` above it, and both
     end with the land controller: down at `descent_speed_m_s` to `land_alt_low_m`, then
     at `land_speed_m_s` (None: the descent speed) to the ground, then `land_detect_s`
     until the motors are disarmed. Zeros keep a plain descent at the descent speed.
@@ -67,6 +68,7 @@ class VehicleProfile:
     waypoint_overhead_s: float = 0.0
     takeoff_overhead_s: float = 0.0
     rtl_alt_m: float = 0.0
+    rtl_speed_m_s: float | None = None
     rtl_loiter_s: float = 0.0
     land_alt_low_m: float = 0.0
     land_speed_m_s: float | None = None
@@ -85,15 +87,13 @@ class VehicleProfile:
             value = getattr(self, field)
             if not _is_real(value) or not math.isfinite(value) or value < 0.0:
                 raise ValueError(f"{field} must be a finite number >= 0, got {value!r}")
-        if self.land_speed_m_s is not None and not (
-            _is_real(self.land_speed_m_s)
-            and math.isfinite(self.land_speed_m_s)
-            and self.land_speed_m_s > 0.0
-        ):
-            raise ValueError(
-                f"land_speed_m_s must be None or a positive finite number, "
-                f"got {self.land_speed_m_s!r}"
-            )
+        for name in ("land_speed_m_s", "rtl_speed_m_s"):
+            value = getattr(self, name)
+            if value is not None and not (
+                _is_real(value) and math.isfinite(value) and value > 0.0
+            ):
+                raise ValueError(
+                    f"{name} must be None or a positive finite number, got {value!r}")
         if self.airframe is not None and (
             not isinstance(self.airframe, str) or not self.airframe.strip()
         ):
@@ -160,10 +160,12 @@ PROFILES: dict[str, VehicleProfile] = {
         # (MOT_THST_HOVER 0.39 x TKOFF_SLEW_TIME 2 s) + 0.35 s measured softer stop.
         takeoff_overhead_s=3.63,
         # RTL and LAND (AC_WPNav, mode_rtl.cpp, mode_land.cpp defaults): RTL_ALT 1500 cm,
+        # the return at RTL_SPEED, 0 = WPNAV_SPEED (AC_WPNav::wp_and_spline_init_cm),
         # RTL_LOIT_TIME 5000 ms, LAND_ALT_LOW 1000 cm, LAND_SPEED 50 cm/s; the descent
         # above LAND_ALT_LOW at WPNAV_SPEED_DN (LAND_SPEED_HIGH 0). LAND_DETECT_S:
         # 1 s land detector trigger + 0.5 s MOT_SPOOL_TIME + LAND_DETECT_MEASURED_S.
         rtl_alt_m=15.0,
+        rtl_speed_m_s=10.0,  # RTL_SPEED 0: WPNAV_SPEED, whatever DO_CHANGE_SPEED said
         rtl_loiter_s=5.0,
         land_alt_low_m=10.0,
         land_speed_m_s=0.5,

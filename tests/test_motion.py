@@ -519,3 +519,13 @@ def test_build_trajectory_rejects_bad_input(kwargs: dict, match: str) -> None:
 def test_stop_validation(args: tuple, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         Stop(*args)
+
+
+def test_arducopter_rtl_returns_at_wpnav_speed_whatever_c_u() -> None:
+    # RTL_SPEED 0 means WPNAV_SPEED (10 m/s): a mission flown at 6 m/s returns at 10
+    p = profile_with(PROFILES["arducopter"], max_speed_m_s=6.0)
+    traj = build_trajectory((0, 0, 0), [Stop("a", (0.0, 200.0, 50.0), 1.0)], 50.0, p)
+    out, back = (lg for lg in traj.legs if lg.kind == "cruise")
+    assert out.end_s - out.start_s == pytest.approx(leg_duration_s((0.0, 200.0, 0.0), p))
+    fast = profile_with(p, max_speed_m_s=10.0)
+    assert back.end_s - back.start_s == pytest.approx(leg_duration_s((0.0, -200.0, 0.0), fast))
