@@ -112,8 +112,11 @@ def plan(
         trajectory = build_trajectory(scenario.uav.start_enu_m, stops, scenario.uav.altitude_m,
                                       profile, scenario.planner.end)
         # what planning on the paper's d / c_U would have given, flown with real times
-        paper_order = run(with_commanded_holds(build_problem(scenario, "paper"), autopilot),
-                          algorithm).order
+        try:
+            paper_problem = with_commanded_holds(build_problem(scenario, "paper"), autopilot)
+        except ValueError as exc:
+            raise PlannerError(f"{scenario.source}: {exc}") from None
+        paper_order = run(paper_problem, algorithm).order
         paper_check = (paper_order, sum(v.satisfied for v in timeline(problem, paper_order)))
     return PlannedMission(scenario, problem, solution, timeline(problem, solution.order),
                           optimum, rates, pts, profile, trajectory, paper_check,

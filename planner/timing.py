@@ -51,6 +51,10 @@ class Problem:
             raise ValueError("service_s and deadline_s must have one entry per user")
         if not (np.all(np.isfinite(self.travel_s)) and np.all(self.travel_s >= 0)):
             raise ValueError("travel_s must be finite and non-negative")
+        for name in ("service_s", "deadline_s"):
+            a = getattr(self, name)
+            if not (np.all(np.isfinite(a)) and np.all(a >= 0)):
+                raise ValueError(f"{name} must be finite and non-negative")
 
     @property
     def n_users(self) -> int:
