@@ -452,8 +452,8 @@ class _Options:
     progress: ProgressCallback | None
 
 
-def _upload_part(link: Link, part: _Part, opts: _Options, model: StorageModel,
-                 skip_seq0: bool, stage: str = "upload") -> tuple[_UploadStats, bool]:
+def _upload_part(link: Link, part: _Part, opts: _Options,
+                 stage: str = "upload") -> tuple[_UploadStats, bool]:
     """Send one part; retry once when an ArduPilot still booting answers NO_SPACE.
 
     Returns (stats, retried_no_space).
@@ -497,7 +497,7 @@ def _restore(link: Link, parts: Sequence[_Part], opts: _Options, model: StorageM
         try:
             if prev:
                 back = _Part(part.mission_type, [replace(w, current=0) for w in prev])
-                _upload_part(link, back, opts, model, skip_seq0, stage="restore")
+                _upload_part(link, back, opts, stage="restore")
                 diffs, _ = _verify_part(link, back, back.wire, opts, model, skip_seq0,
                                         "restore")
                 if diffs:
@@ -617,7 +617,7 @@ def _upload_transaction(link: Link, plan: MissionPlan, parts: list[_Part], opts:
     mismatches: list[str] = []
     try:
         for part in parts:
-            stats, retried = _upload_part(link, part, opts, model, skip0)
+            stats, retried = _upload_part(link, part, opts)
             if retried:
                 notes.append(f"the vehicle first refused the {part.name} with "
                              "MAV_MISSION_NO_SPACE while booting; the retry was accepted")
