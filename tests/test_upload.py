@@ -975,3 +975,25 @@ def test_storage_problems_for_ardupilot() -> None:
     assert any("param2 is NaN" in p for p in problems)
     assert any("outside +-83000 m" in p for p in problems)
     assert storage_problems("px4", items) == []
+
+
+def test_cli_download_to_waypoints_says_what_it_leaves_out(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from planner.cli.upload import download_main
+
+    v = ScriptedVehicle()
+    try:
+        upload_mission(v.url, fenced_plan())
+        out = tmp_path / "onboard.waypoints"
+        assert download_main(["--connect", v.url, "-o", str(out), "--autopilot",
+                              "ardupilot"]) == 0
+        text = capsys.readouterr().out
+        assert "no place for the vehicle's geofence (1 circles, 1 polygons) and 1 rally" in text
+        assert len(load_mission(out).items) == len(fenced_plan().items)
+        plan_out = tmp_path / "onboard.plan"
+        assert download_main(["--connect", v.url, "-o", str(plan_out), "--json"]) == 0
+        payload = json.loads(capsys.readouterr().out)
+        assert (payload["fences"], payload["rally_points"]) == (2, 1)
+    finally:
+        v.close()

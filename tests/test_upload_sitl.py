@@ -201,3 +201,48 @@ def test_verified_plan_round_trips_through_a_plan_file(sitl: Sitl, tmp_path: Pat
     report = upload_mission(sitl.url, again)
     assert report.verified and not report.warnings
     assert len(to_mavlink_items(again)) == len(to_mavlink_items(plan))
+
+
+def test_an_upload_that_died_without_cancelling_does_not_block_the_next(sitl: Sitl) -> None:
+    """A ground station killed mid-upload never ends the transaction (issue 11 item 5).
+
+    ArduPilot keeps it open (and refuses reads with MAV_MISSION_DENIED) until its 8 s
+    upload timeout; the next upload waits for that instead of failing, and succeeds.
+    """
+    upload_mission(sitl.url, plan_a())
+    conn = mavutil.mavlink_connection(sitl.url, retries=0, source_system=255,
+                                      source_component=mav.MAV_COMP_ID_MISSIONPLANNER)
+    try:
+        conn.mav.mission_count_send(1, 1, 8, mav.MAV_MISSION_TYPE_MISSION)
+        req = conn.recv_match(type=["MISSION_REQUEST", "MISSION_REQUEST_INT"], blocking=True,
+                              timeout=10)
+        assert req is not None and req.seq == 0
+    finally:
+        conn.close()  # gone, without a MISSION_ACK: the vehicle is mid-transaction
+    report = upload_mission(sitl.url, plan_b())
+    assert report.ok and report.verified
+
+
+def test_an_exception_mid_upload_cancels_and_restores_on_the_vehicle(
+    sitl: Sitl, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from planner.mavlink import link as link_mod
+
+    upload_mission(sitl.url, plan_a())
+    before = held(sitl.url)
+    real = link_mod.Link.send_item
+    sent = {"n": 0}
+
+    def failing(self: link_mod.Link, w: object) -> None:
+        sent["n"] += 1
+        if sent["n"] == 3:
+            raise OverflowError("float too large to pack with f format")
+        real(self, w)
+
+    monkeypatch.setattr(link_mod.Link, "send_item", failing)
+    with pytest.raises(UploadFailed, match="cannot be encoded") as err:
+        upload_mission(sitl.url, plan_b())
+    monkeypatch.undo()
+    assert err.value.restore == {"mission": "restored"}
+    assert held(sitl.url) == before
+    assert upload_mission(sitl.url, plan_b()).verified  # and the vehicle is free at once

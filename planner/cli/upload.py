@@ -247,6 +247,16 @@ def download_main(argv: Sequence[str] | None = None) -> int:
                 baud=args.baud, progress=progress, notes=notes,
             )
             close()
+            if ext == ".waypoints" and (plan.fence_circles or plan.fence_polygons
+                                        or plan.rally_points):
+                from dataclasses import replace
+
+                notes.append(f"{args.output}: the .waypoints format has no place for the "
+                             f"vehicle's geofence ({len(plan.fence_circles)} circles, "
+                             f"{len(plan.fence_polygons)} polygons) and "
+                             f"{len(plan.rally_points)} rally points; save as .plan to "
+                             "keep them")
+                plan = replace(plan, fence_circles=(), fence_polygons=(), rally_points=())
             save_mission(plan, args.output)
         except PlannerError as exc:
             close()

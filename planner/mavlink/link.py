@@ -254,7 +254,8 @@ class Link:
                 if "HEARTBEAT" not in types:
                     continue
             elif kind == "STATUSTEXT":
-                self.statustexts.append(str(msg.text).rstrip("\x00"))
+                if msg.severity <= mav.MAV_SEVERITY_WARNING:  # not the INFO chatter
+                    self.statustexts.append(str(msg.text).rstrip("\x00"))
                 continue
             if getattr(msg, "target_system", 0) not in (0, GCS_SYSTEM_ID):
                 continue

@@ -366,6 +366,11 @@ def _receive_items(link: Link, *, mission_type: int, timeout_s: float, item_time
                 time.sleep(0.5)  # busy with another (maybe our own stalled) transfer
                 link.send_request_list(mission_type)
                 continue
+            if msg.type == mav.MAV_MISSION_OPERATION_CANCELLED and busy_wait_s > 0:
+                # The vehicle timed out a stalled upload of ours (ArduPilot: 8 s) and says
+                # so to its sender, us: that transaction is over, ask again.
+                link.send_request_list(mission_type)
+                continue
             raise _Rejected(f"download refused: {mission_result_message(msg.type)}"
                             f"{link.said()}", int(msg.type))
         count = int(msg.count)
