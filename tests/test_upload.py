@@ -997,3 +997,23 @@ def test_cli_download_to_waypoints_says_what_it_leaves_out(
         assert (payload["fences"], payload["rally_points"]) == (2, 1)
     finally:
         v.close()
+
+
+@pytest.mark.parametrize("vehicle", [{"behaviour": "dl_legacy"}], indirect=True)
+def test_legacy_mission_item_read_back_verifies_at_float32_precision(
+    vehicle: ScriptedVehicle,
+) -> None:
+    report = upload_mission(vehicle.url, big_plan(20, "ardupilot"))
+    assert report.verified  # float32 lat / lon: not degE7-exact, yet the same mission
+
+
+def test_legacy_read_back_still_catches_a_real_difference() -> None:
+    from planner.mavlink.dialect import compare_items
+
+    sent = _w(16, 3, (0.0, 0.0, 0.0, 0.0), 473980000, 85460000, 30.0)
+    close = replace(sent, x=sent.x + 30, float32_xy=True)   # float32 step at 47 deg: 38
+    far = replace(sent, x=sent.x + 10_000, float32_xy=True)  # 0.001 deg = 111 m
+    assert compare_items([sent], [close]) == []
+    assert compare_items([sent], [far]) == [
+        "item 1 (NAV_WAYPOINT): x (latitude degE7) sent 473980000, read back 473990000"]
+    assert compare_items([sent], [replace(close, float32_xy=False)]) != []

@@ -45,6 +45,11 @@ _ALT_TOL_M = 1e-3
 _YAW_TOL_DEG = 1e-3
 
 _REL_FRAMES = frozenset({mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT})
+_GLOBAL_FRAMES = frozenset({*_REL_FRAMES, mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT,
+                            mav.MAV_FRAME_GLOBAL_TERRAIN_ALT,
+                            mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT})
+_LOCAL_FRAMES = frozenset({mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_LOCAL_ENU,
+                           mav.MAV_FRAME_LOCAL_OFFSET_NED})
 _TERRAIN_FRAMES = frozenset({mav.MAV_FRAME_GLOBAL_TERRAIN_ALT,
                              mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT})
 
@@ -320,7 +325,11 @@ def compare_items(sent: Sequence[WireItem], got: Sequence[WireItem], *,
             f" ({model} storage of {command_name(s.command)} is not modelled; compared as sent)")
         for name in ("frame", "autocontinue", "mission_type", "x", "y"):
             want, have = getattr(e, name), getattr(g, name)
-            if want != have:
+            if name in ("x", "y") and g.float32_xy:
+                same = abs(want - have) <= _float32_xy_tolerance(want, g.frame)
+            else:
+                same = want == have
+            if not same:
                 problems.append(f"{where}: {_FIELD_NAMES.get(name, name)} "
                                 f"{_sent_text(getattr(s, name), want, model)}, "
                                 f"read back {have}{hint}")
@@ -340,6 +349,18 @@ def compare_items(sent: Sequence[WireItem], got: Sequence[WireItem], *,
             problems.append(f"{where}: z {_sent_text(_f32(s.z), e.z, model)}, "
                             f"read back {g.z!r}{hint}")
     return problems
+
+
+def _float32_xy_tolerance(value: int, frame: int) -> float:
+    """How far a legacy MISSION_ITEM's float32 x / y may be from the int32 value sent.
+
+    The vehicle turns its int32 into a float32 (ArduPilot: ``x * 1.0e-7f`` from a float32
+    of the integer, two roundings; PX4: ``(float)lat``), so allow two float32 steps of the
+    value in its own unit, plus the re-encoding's rounding.
+    """
+    scale = 1e7 if frame in _GLOBAL_FRAMES else 1e4 if frame in _LOCAL_FRAMES else 1.0
+    unit = abs(value) / scale
+    return 2.0 * float(np.spacing(np.float32(unit))) * scale + 1.0
 
 
 def _sent_text(sent: float | int, stored: float | int, model: str) -> str:

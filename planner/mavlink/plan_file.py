@@ -274,6 +274,9 @@ class WireItem:
     y: int
     z: float
     mission_type: int = mav.MAV_MISSION_TYPE_MISSION
+    # True for an item that arrived as the deprecated MISSION_ITEM: its x / y were float32
+    # (degrees in global frames) and are re-encoded here, so they carry float32 precision.
+    float32_xy: bool = False
 
 
 # --------------------------------------------------------------------------- building

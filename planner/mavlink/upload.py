@@ -332,6 +332,7 @@ def _wire_from_msg(msg: Any) -> WireItem:
         param1=float(msg.param1), param2=float(msg.param2), param3=float(msg.param3),
         param4=float(msg.param4), x=x, y=y, z=float(msg.z),
         mission_type=int(getattr(msg, "mission_type", 0)),
+        float32_xy=msg.get_type() == "MISSION_ITEM",
     )
 
 
