@@ -30,6 +30,7 @@ _SAME_TIME = 1e-12
 _HASH_MULT = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing
 _KEY_SPAN = float(1 << 29)  # (set, last) keys: 24 bits of set, 5 of last user
 _MAX_GEN = 1 << 23  # generation * 2^29 + key stays exact in a float64 (2^53)
+_CHECK_EVERY = 4096  # nodes between two looks at the control array (well under 10 ms)
 
 
 @njit(cache=True)
@@ -157,10 +158,15 @@ def _children(mask: int, t: float, pos: int, travel: np.ndarray, service: np.nda
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
-            table: np.ndarray, gen: int, bits: int) -> np.ndarray:
+            table: np.ndarray, gen: int, bits: int, control: np.ndarray) -> np.ndarray:
     """Branch and bound from the greedy order; `table` is the dominance hash table.
+
+    `control` (int64, 2) lets another thread watch and stop the search: every
+    `_CHECK_EVERY` nodes (and at the end) it writes the nodes taken so far to control[1],
+    and it returns at once (with the best order so far, which the caller discards) when
+    control[0] is set.
 
     A slot holds (generation * 2^29 + key, earliest finish time), one cache line per
     probe; the key packs (set, last) in 29 bits and all of it is exact in a float64.
@@ -191,7 +197,13 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     path = np.empty(u, np.int64)
     n_child[0] = _children(0, 0.0, 0, travel, service, deadline, users[0], done[0])
     d = 0
+    nodes = 0
     while d >= 0:
+        nodes += 1
+        if nodes % _CHECK_EVERY == 0:
+            control[1] = nodes
+            if control[0] != 0:
+                return best
         if next_child[d] == n_child[d]:
             d -= 1
             continue
@@ -219,6 +231,7 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
             best_n = count
             best = path[:count].copy()
             if best_n >= ceiling:
+                control[1] = nodes
                 return best
         if count == u:
             continue
@@ -229,6 +242,7 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         node_mask[d] = mask
         next_child[d] = 0
         n_child[d] = _children(mask, t, j + 1, travel, service, deadline, users[d], done[d])
+    control[1] = nodes
     return best
 
 
@@ -252,17 +266,21 @@ class _Table:
 _TABLE = _Table()
 
 
-def exact_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray) -> tuple[int, ...]:
+def exact_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
+                control: np.ndarray | None = None) -> tuple[int, ...]:
     """Optimal service order (user indices); every user in it is satisfied.
 
     Raises ValueError above MAX_USERS users. Time grows quickly with U and with how far
     the bound is from the optimum (fine to about U = 20 at the paper's settings, see
-    bench/bench_solvers.py).
+    bench/bench_solvers.py). `control` is `_search`'s (None: not watched); a stopped
+    search returns the best order found so far, not necessarily the optimum.
     """
     if service.shape[0] == 0:
         return ()
     u = service.shape[0]
     if u > MAX_USERS:
         raise ValueError(f"the exact solver is limited to {MAX_USERS} users")
-    order = _search(travel, service, deadline, *_TABLE.arrays(u))
+    if control is None:
+        control = np.zeros(2, np.int64)
+    order = _search(travel, service, deadline, *_TABLE.arrays(u), control)
     return tuple(int(i) for i in order)

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.solvers.literal import learn_literal
+from planner.solvers.literal import learn_literal_controlled
 from planner.solvers.tabular import learn
 from planner.timing import Problem
 
@@ -52,18 +52,27 @@ def _capacity(problem: Problem, episodes: int) -> int:
     return 1 << max(10, need.bit_length())
 
 
-def run_learner(problem: Problem, config: LearnerConfig, seed: int) -> LearnerResult:
-    """Train on the problem and return the service order it settles on."""
+def run_learner(problem: Problem, config: LearnerConfig, seed: int,
+                control: np.ndarray | None = None) -> LearnerResult:
+    """Train on the problem and return the service order it settles on.
+
+    `control` (int64, 2; None: not watched) is the kernels' link to a watching thread:
+    episodes done in control[1]; setting control[0] stops the training, and the result is
+    then meaningless (an empty order).
+    """
     if problem.n_users == 0:
         empty = np.zeros(config.episodes)
         return LearnerResult((), empty, empty, empty)
+    if control is None:
+        control = np.zeros(2, np.int64)
     seed = int(seed) % (2**31 - 1)
     args = (problem.travel_s, problem.service_s, problem.deadline_s, config.episodes,
             config.two_tables, config.alpha, config.gamma, config.epsilon)
     if config.literal:  # every episode visits at most U new states after the first
-        out = learn_literal(*args, seed, config.episodes * problem.n_users + 1)
+        out = learn_literal_controlled(*args, seed, config.episodes * problem.n_users + 1,
+                                       control)
     else:  # epsilon decays linearly to 0 over the first 30 % of the episodes
         out = learn(*args, 0.0, max(1, int(0.3 * config.episodes)), seed,
-                    _capacity(problem, config.episodes))
+                    _capacity(problem, config.episodes), control)
     order, _, qa, qb, ret = out
     return LearnerResult(tuple(int(i) for i in order), qa, qb, ret)

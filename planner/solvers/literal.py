@@ -32,6 +32,19 @@ def learn_literal(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
 
     `max_states` bounds the states given a row (episodes * U + 1 always suffices).
     """
+    return learn_literal_controlled(travel, service, deadline, episodes, two_tables, alpha,
+                                    gamma, epsilon, seed, max_states, np.zeros(2, np.int64))
+
+
+@njit(cache=True, nogil=True)
+def learn_literal_controlled(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
+                             episodes: int, two_tables: bool, alpha: float, gamma: float,
+                             epsilon: float, seed: int, max_states: int, control: np.ndarray):
+    """`learn_literal` that another thread can watch and stop through `control` (int64, 2).
+
+    Before each episode it writes the episodes done to control[1], and returns at once,
+    with an empty order and best count -1, when control[0] is non-zero.
+    """
     u = service.shape[0]
     user_z = random_keys(u, seed * 3 + 1)
     np.random.seed(seed)
@@ -58,6 +71,9 @@ def learn_literal(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     n_act = 0
 
     for ep in range(episodes + 1):
+        control[1] = ep
+        if control[0] != 0:  # stopped: the caller discards the result
+            return episode_actions[:0].copy(), -1, qa_hist, qb_hist, ret_hist
         rollout = ep == episodes  # a last, purely greedy pass over the learned tables
         for j in range(u):
             cand[j] = j

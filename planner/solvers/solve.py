@@ -1,9 +1,25 @@
-"""One entry point for every solver: problem in, ordered list of served users out."""
+"""One entry point for every solver: problem in, ordered list of served users out.
+
+The compiled kernels never run on the main thread. There, Ctrl-C runs Python's SIGINT
+handler at the next Python step, and a kernel's return value is turned into Python
+objects by numba code that calls back into Python (`_numba_unpickle`) and does not check
+for errors: a KeyboardInterrupt raised there leaves holes in the returned tuple, and
+unpacking it segfaults. So `solve` hands the work to a helper thread (signal handlers
+only ever run on the main thread), waits for it, and on Ctrl-C asks the kernel to stop
+through a shared control array, which it reads once per episode (or per few thousand
+search nodes). The same array carries the work done, which `report_progress` passes on.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import queue
+import threading
 import time
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator
+from contextvars import ContextVar
+from dataclasses import dataclass, field
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 
@@ -53,6 +69,107 @@ class Solution:
     return_trace: np.ndarray | None = None
 
 
+@dataclass(frozen=True)
+class SolverProgress:
+    """A report from a running solve: `done` of `total` (0: not known in advance) `unit`."""
+
+    algorithm: str
+    phase: Literal["start", "running", "end"]
+    done: int
+    total: int
+    unit: str  # "episodes" (learners) or "nodes" (exact search)
+
+
+ProgressCallback = Callable[[SolverProgress], None]
+
+_REPORT: ContextVar[ProgressCallback | None] = ContextVar("planner_solver_progress",
+                                                          default=None)
+_POLL_S = 0.1  # how often a waiting main thread reports progress
+_STOP_WAIT_S = 2.0  # how long Ctrl-C waits for the kernel to stop before giving up on it
+T = TypeVar("T")
+
+
+@contextlib.contextmanager
+def report_progress(callback: ProgressCallback) -> Iterator[None]:
+    """Within the block, every `solve` on this thread reports to `callback`.
+
+    A start, then about ten reports a second while it runs, then an end (not after an
+    error or Ctrl-C). The callback runs on the caller's thread; what it raises stops the
+    solve and propagates.
+    """
+    token = _REPORT.set(callback)
+    try:
+        yield
+    finally:
+        _REPORT.reset(token)
+
+
+@dataclass
+class _Job:
+    work: Callable[[], Any]
+    done: threading.Event = field(default_factory=threading.Event)
+    result: Any = None
+    error: BaseException | None = None
+
+
+class _Helper:
+    """One daemon thread that runs the main thread's kernels, one job at a time."""
+
+    def __init__(self) -> None:
+        self.jobs: queue.SimpleQueue[_Job] = queue.SimpleQueue()
+        self.thread: threading.Thread | None = None
+
+    def submit(self, work: Callable[[], Any]) -> _Job:
+        if self.thread is None or not self.thread.is_alive():  # first use, or forked
+            self.jobs = queue.SimpleQueue()
+            self.thread = threading.Thread(target=self._serve, name="planner-solver",
+                                           daemon=True)
+            self.thread.start()
+        job = _Job(work)
+        self.jobs.put(job)
+        return job
+
+    def _serve(self) -> None:
+        jobs = self.jobs
+        while True:
+            job = jobs.get()
+            try:
+                job.result = job.work()
+            except BaseException as exc:  # handed to the waiting thread
+                job.error = exc
+            finally:
+                job.done.set()
+
+
+_HELPER = _Helper()
+
+
+def _watched(work: Callable[[np.ndarray], T], algorithm: str, total: int, unit: str) -> T:
+    """Run `work(control)` off the main thread; report progress; stop it on Ctrl-C."""
+    control = np.zeros(2, np.int64)  # [stop request, work done]: see the kernels
+    if threading.current_thread() is not threading.main_thread():
+        return work(control)  # no signal handler can run on this thread
+    report = _REPORT.get()
+
+    def note(phase: Literal["start", "running", "end"], done: int) -> None:
+        if report is not None:
+            report(SolverProgress(algorithm, phase, done, total, unit))
+
+    job = _HELPER.submit(lambda: work(control))
+    try:
+        note("start", 0)
+        while not job.done.wait(_POLL_S):
+            note("running", int(control[1]))
+    except BaseException:  # Ctrl-C (or the callback failed): stop the kernel, then go
+        control[0] = 1
+        job.done.wait(_STOP_WAIT_S)
+        raise
+    if job.error is not None:
+        raise job.error
+    note("end", total or int(control[1]))
+    return job.result
+
+
 def solve(
     problem: Problem,
     algorithm: str = "double-q",
@@ -68,7 +185,9 @@ def solve(
         raise ValueError(f"unknown algorithm {algorithm!r}; choose one of {', '.join(ALGORITHMS)}")
     t0 = time.perf_counter()
     if algorithm == "exact":
-        order = exact_order(problem.travel_s, problem.service_s, problem.deadline_s)
+        order = _watched(lambda c: exact_order(problem.travel_s, problem.service_s,
+                                               problem.deadline_s, c),
+                         algorithm, 0, "nodes")
         return Solution(order, algorithm, seed, None, time.perf_counter() - t0)
     if algorithm == "random":
         return Solution(
@@ -83,7 +202,7 @@ def solve(
         two_tables=algorithm.startswith("double-q"),
         literal=algorithm.endswith("-paper"),
     )
-    res = run_learner(problem, cfg, seed)
+    res = _watched(lambda c: run_learner(problem, cfg, seed, c), algorithm, n_ep, "episodes")
     order = skip_unsatisfiable(problem, res.order)
     return Solution(
         order,

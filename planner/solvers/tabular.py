@@ -108,16 +108,19 @@ def _grown(pint: np.ndarray, pflt: np.ndarray, size: int) -> tuple[np.ndarray, n
     return pint2, pflt2
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episodes: int,
           two_tables: bool, alpha: float, gamma: float, eps_start: float, eps_end: float,
-          eps_decay_episodes: int, seed: int, capacity: int
+          eps_decay_episodes: int, seed: int, capacity: int, control: np.ndarray
           ) -> tuple[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray]:
     """Train; return (order, best_episode_count, qa_trace, qb_trace, return_trace).
 
     A step: arrive at a state (record the arrival time, get its row for this clock), finish
     the pending update of the action that led here (bootstrapping from the row), then act.
     `capacity` is the first size of the row pool (it grows between episodes if needed).
+    `control` (int64, 2) lets another thread watch and stop the run: before each episode
+    the kernel writes the episodes done to control[1] and returns at once, with an empty
+    order and best count -1, when control[0] is non-zero.
     """
     u = service.shape[0]
     if u >= 1 << 15:
@@ -163,6 +166,9 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
     n_act = 0
 
     for ep in range(episodes + 1):
+        control[1] = ep
+        if control[0] != 0:  # stopped: the caller discards the result
+            return best_actions[:0].copy(), -1, qa_hist, qb_hist, ret_hist
         rollout = ep == episodes  # a last, purely greedy pass over the learned tables
         if rollout:
             eps = 0.0
