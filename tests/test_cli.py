@@ -164,5 +164,143 @@ def test_unwritable_output_is_a_clear_error(tmp_path: Path,
     blocker.write_text("")
     code = main([str(REPO / "missions" / "example.yaml"), "-o", str(blocker / "m.plan"), "-q"])
     err = capsys.readouterr().err
-    assert code in (1, 2) and "Traceback" not in err and str(blocker) in err
+    assert code == 1 and "Traceback" not in err and str(blocker) in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["not-a-dir"]
+
+
+# --- writing: the plan and its summary together, write failures exit 1 -------------
+
+EXAMPLE = REPO / "missions" / "example.yaml"
+
+
+def _plan_mission(args: list[str], fsize_limit: int | None = None
+                  ) -> subprocess.CompletedProcess[str]:
+    """plan-mission in a child process, its file sizes capped at `fsize_limit` bytes.
+
+    RLIMIT_FSIZE makes a write beyond the cap fail with EFBIG (Python ignores SIGXFSZ):
+    a real failed write, as on a full disk, for the child only.
+    """
+    import resource
+
+    def cap() -> None:
+        if fsize_limit is not None:
+            resource.setrlimit(resource.RLIMIT_FSIZE, (fsize_limit, fsize_limit))
+
+    return subprocess.run([sys.executable, "-m", "planner.cli.plan", *args],
+                          capture_output=True, text=True, preexec_fn=cap, timeout=300)
+
+
+def _snapshot(path: Path) -> tuple[int, bytes]:
+    return path.stat().st_ino, path.read_bytes()
+
+
+def test_replan_with_summary_blocked_keeps_the_old_mission(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The plan is renamed into place first; when the summary's rename then fails (a
+    directory in the way), the old plan comes back: same file, same bytes."""
+    out, summary = tmp_path / "m.plan", tmp_path / "m.summary.json"
+    assert main([str(EXAMPLE), "-o", str(out), "-q"]) == 0
+    summary.unlink()
+    summary.mkdir()
+    (summary / "keep.txt").write_text("not a summary")
+    old_plan = _snapshot(out)
+    capsys.readouterr()
+    # a different plan (paper timing), so that a replaced file could not pass as the old
+    assert main([str(EXAMPLE), "-o", str(out), "-q", "--timing", "paper"]) == 1
+    err = capsys.readouterr().err
+    assert f"{summary}: cannot write" in err and ".tmp" not in err and "Traceback" not in err
+    assert _snapshot(out) == old_plan
+    assert [p.name for p in summary.iterdir()] == ["keep.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.plan", "m.summary.json"]
+
+
+def test_replan_whose_summary_cannot_be_written_keeps_plan_and_summary(tmp_path: Path) -> None:
+    """The same re-plan with files capped between the plan's size and the summary's: the
+    new plan is written, its summary fails (EFBIG), and neither old file is replaced."""
+    out, summary = tmp_path / "m.plan", tmp_path / "m.summary.json"
+    assert _plan_mission([str(EXAMPLE), "-o", str(out), "-q"]).returncode == 0
+    old = _snapshot(out), _snapshot(summary)
+    plan_size, summary_size = (p.stat().st_size for p in (out, summary))
+    assert plan_size < summary_size
+    r = _plan_mission([str(EXAMPLE), "-o", str(out), "-q"], (plan_size + summary_size) // 2)
+    assert r.returncode == 1, r.stderr
+    assert f"{summary}: cannot write: File too large" in r.stderr
+    assert ".tmp" not in r.stderr and "Traceback" not in r.stderr
+    assert (_snapshot(out), _snapshot(summary)) == old
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.plan", "m.summary.json"]
+
+
+def test_failed_write_exits_1_naming_the_file(tmp_path: Path) -> None:
+    """A full disk (here: a file size cap below the plan's size) is not bad input."""
+    out = tmp_path / "m.plan"
+    r = _plan_mission([str(EXAMPLE), "-o", str(out), "-q"], 1000)
+    assert r.returncode == 1, r.stderr
+    assert r.stderr.strip() == f"error: {out}: cannot write: File too large"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_output_that_is_a_directory_exits_1(tmp_path: Path,
+                                            capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "m.plan"
+    out.mkdir()
+    assert main([str(EXAMPLE), "-o", str(out), "-q"]) == 1
+    err = capsys.readouterr().err
+    assert f"{out}: cannot write: Is a directory" in err and ".tmp" not in err
+    assert [p.name for p in tmp_path.iterdir()] == ["m.plan"] and out.is_dir()
+
+
+@pytest.mark.slow
+def test_validate_mission_write_failure_exits_1(tmp_path: Path) -> None:
+    """validate-mission writes its report through the same helper: exit 1, file named."""
+    report = tmp_path / "r.html"
+    (tmp_path / "r.json").mkdir()  # written first
+    r = subprocess.run([sys.executable, "-m", "planner.cli.validate", str(EXAMPLE),
+                        "-o", str(report), "-q"], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 1, r.stderr
+    assert f"{tmp_path / 'r.json'}: cannot write: Is a directory" in r.stderr
+    assert ".tmp" not in r.stderr and "Traceback" not in r.stderr
+    assert [p.name for p in tmp_path.iterdir()] == ["r.json"]
+
+
+def test_atomic_write_files_replaces_all_or_none(tmp_path: Path) -> None:
+    from planner.cli.common import OutputError, atomic_write_files
+
+    a, b, c = tmp_path / "a.txt", tmp_path / "b.txt", tmp_path / "c.txt"
+    atomic_write_files([(a, "a1"), (b, "b1")])
+    assert (a.read_text(), b.read_text()) == ("a1", "b1")
+    assert oct(a.stat().st_mode & 0o777) == oct(0o666 & ~_umask())
+    old_a = _snapshot(a)
+    b.unlink()
+    b.mkdir()  # the second rename fails
+    with pytest.raises(OutputError, match=f"^{b}: cannot write"):
+        atomic_write_files([(a, "a2"), (c, "c2"), (b, "b2")])
+    assert _snapshot(a) == old_a  # put back, the same file
+    assert not c.exists()  # did not exist before: removed again
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "b.txt"]
+
+
+def _umask() -> int:
+    import os
+
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def test_download_write_path_is_an_output_error_not_bad_input(tmp_path: Path) -> None:
+    """download-mission saves with save_mission: a directory in the way is exit 1, not 2."""
+    from planner.cli.common import OutputError, run_guarded
+    from planner.errors import MissionFileError
+    from planner.mavlink.plan_file import save_mission
+
+    src = tmp_path / "m.plan"
+    assert main([str(EXAMPLE), "-o", str(src), "-q"]) == 0
+    plan = load_mission(src)
+    target = tmp_path / "onboard.plan"
+    target.mkdir()
+    with pytest.raises(OutputError, match=f"^{target}: cannot write") as info:
+        save_mission(plan, target)
+    assert not isinstance(info.value, MissionFileError)
+    assert run_guarded(lambda: save_mission(plan, target) or 0,
+                       bad_input=(MissionFileError,)) == 1

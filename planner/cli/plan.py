@@ -6,9 +6,13 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from planner.cli.common import EXIT_BAD_INPUT, EXIT_OK, atomic_write, run_guarded
+from planner.cli.common import EXIT_BAD_INPUT, EXIT_OK, atomic_write_files, run_guarded
 from planner.errors import MissionFileError, PlannerError, ScenarioError
+
+if TYPE_CHECKING:
+    from planner.mavlink.plan_file import MissionPlan
 
 ALGORITHM_CHOICES = (
     "double-q",
@@ -130,6 +134,18 @@ def _summary_path(output: Path) -> Path:
     return output.with_name(output.stem + ".summary.json")
 
 
+def _mission_text(mission: MissionPlan, path: Path) -> str:
+    """The mission as the text of a .plan (QGC JSON) or .waypoints file (`save_mission`'s)."""
+    from planner.mavlink.plan_file import plan_to_dict, plan_to_waypoints_text
+
+    if path.suffix.lower() == ".plan":
+        return json.dumps(plan_to_dict(mission), indent=4, allow_nan=False) + "\n"
+    try:
+        return plan_to_waypoints_text(mission)
+    except MissionFileError as exc:
+        raise MissionFileError(f"{path}: {exc}") from None
+
+
 def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if args.schema:
         from planner.scenario import scenario_json_schema
@@ -159,7 +175,6 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
     from tqdm import tqdm
 
-    from planner.mavlink.plan_file import save_mission
     from planner.pipeline import mission_plan, plan, require_origin, summary_dict
     from planner.scenario import load_scenario
 
@@ -208,14 +223,11 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         summary["autopilot"] = args.autopilot
     finally:
         bar.close()
-    save_mission(mission, args.output)
-    try:
-        with atomic_write(_summary_path(args.output)) as fh:
-            json.dump(summary, fh, indent=2)
-            fh.write("\n")
-    except BaseException:
-        args.output.unlink(missing_ok=True)  # a plan without its summary is half the output
-        raise
+    # the plan and its summary are one output: both are replaced, or neither
+    atomic_write_files([
+        (args.output, _mission_text(mission, args.output)),
+        (_summary_path(args.output), json.dumps(summary, indent=2) + "\n"),
+    ])
     if not args.quiet:
         _print_table(result)
         print(f"wrote {args.output} and {_summary_path(args.output)}")
