@@ -17,7 +17,7 @@ import sys
 import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 from planner.errors import PlannerError
 
@@ -153,6 +153,28 @@ def atomic_write_files(files: Sequence[tuple[PathLike, str]]) -> None:
         for _, _, old in olds:
             if old is not None and old not in stranded:
                 _discard(old)
+
+
+def stderr_bar(**options: Any) -> Any:
+    """A tqdm progress bar on stderr that goes when closed; `options` are tqdm's.
+
+    Disabled when stderr is not a terminal (unless `disable` says otherwise). A
+    terminal that reports no size (a pseudo-terminal nobody sized, as under `script`)
+    is taken as 80 x 24: tqdm would otherwise draw nothing there.
+    """
+    from tqdm import tqdm
+
+    options.setdefault("disable", None)
+    try:
+        size = os.get_terminal_size(sys.stderr.fileno())
+    except (OSError, ValueError):  # not a terminal, or no file descriptor
+        size = os.terminal_size((0, 0))
+    if size.columns > 0 and size.lines > 0:
+        options.setdefault("dynamic_ncols", True)
+    else:
+        options.setdefault("ncols", 80)
+        options.setdefault("nrows", 24)
+    return tqdm(file=sys.stderr, leave=False, **options)
 
 
 def run_guarded(body: Callable[[], int], *, bad_input: tuple[type[BaseException], ...] = ()) -> int:

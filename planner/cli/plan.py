@@ -5,14 +5,23 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Literal
 
-from planner.cli.common import EXIT_BAD_INPUT, EXIT_OK, atomic_write_files, run_guarded
+from planner.cli.common import (
+    EXIT_BAD_INPUT,
+    EXIT_OK,
+    atomic_write_files,
+    run_guarded,
+    stderr_bar,
+)
 from planner.errors import MissionFileError, PlannerError, ScenarioError
 
 if TYPE_CHECKING:
     from planner.mavlink.plan_file import MissionPlan
+    from planner.scenario import Scenario
+    from planner.solvers.solve import SolverProgress
 
 ALGORITHM_CHOICES = (
     "double-q",
@@ -146,6 +155,90 @@ def _mission_text(mission: MissionPlan, path: Path) -> str:
         raise MissionFileError(f"{path}: {exc}") from None
 
 
+LINE_EVERY_S = 10.0  # a plain progress line at least this often during a long stage
+
+
+class _Progress:
+    """plan-mission's progress on stderr: a bar on a terminal, plain lines otherwise.
+
+    Stages are the pipeline's notes plus two of our own: the paper-timing comparison
+    (the pipeline's last solve under ruckig timing, which it does not announce) and
+    writing the files. `count` is how many stages the run will have, so the bar ends
+    at count/count. While a solver runs, its work done (episodes, search nodes) is shown
+    beside the stage. Without a terminal (a log), each stage prints one line and a long
+    stage another every LINE_EVERY_S seconds; `mode` "off" (-q) prints nothing.
+    """
+
+    def __init__(self, count: int, comparison_solve: int | None,
+                 mode: Literal["bar", "lines", "off"]) -> None:
+        self.count = count
+        self.comparison_solve = comparison_solve  # which solve (1, 2, ...) is the comparison
+        self.mode = mode
+        self.begun = 0  # stages begun
+        self.name = ""
+        self.solves = 0
+        self.last_line = 0.0
+        self.t0 = time.monotonic()
+        self.bar: Any = None
+        if mode == "bar":
+            # the stage's name and work last: on a narrow terminal, they are what is cut
+            self.bar = stderr_bar(total=count, desc="planning", disable=False,
+                                  bar_format="{n_fmt}/{total_fmt} |{bar:8}| {elapsed} "
+                                  "{desc}{postfix}")
+
+    def stage(self, name: str) -> None:
+        """A new stage begins (the one before it is done)."""
+        self.begun += 1
+        self.name = name
+        if self.bar is not None:
+            self.bar.n = self.begun - 1
+            self.bar.set_postfix_str("", refresh=False)
+            self.bar.set_description_str(name)  # refreshes
+        elif self.mode == "lines":
+            self._line(name)
+
+    def solver(self, p: SolverProgress) -> None:
+        """A solver's report (planner.solvers.solve.report_progress)."""
+        if p.phase == "start":
+            self.solves += 1
+            if self.solves == self.comparison_solve:
+                self.stage("paper-timing order (for comparison)")
+        work = f"{p.done}/{p.total} {p.unit}" if p.total else f"{p.done} {p.unit}"
+        if self.bar is not None:
+            self.bar.set_postfix_str(work)  # tqdm limits the redraws
+        elif self.mode == "lines" and time.monotonic() - self.last_line >= LINE_EVERY_S:
+            self._line(f"{self.name}: {work}")
+
+    def finish(self) -> None:
+        """Every stage is done: the bar shows count/count before it goes."""
+        if self.bar is not None:
+            self.bar.n = self.count
+            self.bar.refresh()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+    def _line(self, text: str) -> None:
+        self.last_line = time.monotonic()
+        print(f"plan-mission: [{self.begun}/{self.count}] {text} "
+              f"({self.last_line - self.t0:.1f} s)", file=sys.stderr, flush=True)
+
+
+def _progress_for(scenario: Scenario, args: argparse.Namespace) -> _Progress:
+    """The progress display of this run, its stages counted as `pipeline.plan` goes."""
+    algorithm = args.algorithm or scenario.planner.algorithm
+    timing = args.timing or scenario.planner.timing
+    exact = len(scenario.users) <= scenario.planner.exact_max_users
+    # stages: radio, learning, [exact optimum], [paper-timing comparison], writing
+    count = 3 + exact + (timing == "ruckig")
+    # solves: the plan's, the optimum's (unless the plan is exact), the comparison's
+    comparison = (2 + (exact and algorithm != "exact")) if timing == "ruckig" else None
+    mode: Literal["bar", "lines", "off"] = (
+        "off" if args.quiet else "bar" if sys.stderr.isatty() else "lines")
+    return _Progress(count, comparison, mode)
+
+
 def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if args.schema:
         from planner.scenario import scenario_json_schema
@@ -173,10 +266,9 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if args.episodes is not None and args.episodes < 1:
         parser.error("--episodes must be >= 1")
 
-    from tqdm import tqdm
-
     from planner.pipeline import mission_plan, plan, require_origin, summary_dict
     from planner.scenario import load_scenario
+    from planner.solvers.solve import report_progress
 
     scenario = load_scenario(args.scenario)
     require_origin(scenario)  # fail before the work, not after
@@ -193,41 +285,31 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         if not args.quiet:
             print(f"within the {airframe} envelope: c_U {before:g} -> "
                   f"{scenario.uav.speed_m_s:g} m/s", file=sys.stderr)
-    bar = tqdm(
-        total=5,
-        desc="planning",
-        unit="step",
-        disable=args.quiet or None,
-        file=sys.stderr,
-        leave=False,
-    )
-
-    def stage(name: str) -> None:
-        bar.set_description(name)
-        bar.update(1)
-
+    progress = _progress_for(scenario, args)
     try:
-        result = plan(
-            scenario,
-            algorithm=args.algorithm,
-            seed=args.seed,
-            timing=args.timing,
-            episodes=args.episodes,
-            autopilot=args.autopilot,
-            stage=stage,
-        )
-        stage("writing the mission")
+        with report_progress(progress.solver):
+            result = plan(
+                scenario,
+                algorithm=args.algorithm,
+                seed=args.seed,
+                timing=args.timing,
+                episodes=args.episodes,
+                autopilot=args.autopilot,
+                stage=progress.stage,
+            )
+        progress.stage("writing the mission")
         mission = mission_plan(result, args.autopilot)
         summary = summary_dict(result)
         summary["mission_file"] = args.output.name
         summary["autopilot"] = args.autopilot
+        # the plan and its summary are one output: both are replaced, or neither
+        atomic_write_files([
+            (args.output, _mission_text(mission, args.output)),
+            (_summary_path(args.output), json.dumps(summary, indent=2) + "\n"),
+        ])
+        progress.finish()
     finally:
-        bar.close()
-    # the plan and its summary are one output: both are replaced, or neither
-    atomic_write_files([
-        (args.output, _mission_text(mission, args.output)),
-        (_summary_path(args.output), json.dumps(summary, indent=2) + "\n"),
-    ])
+        progress.close()
     if not args.quiet:
         _print_table(result)
         print(f"wrote {args.output} and {_summary_path(args.output)}")

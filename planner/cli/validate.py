@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from planner.cli.common import EXIT_FAIL, EXIT_OK, run_guarded
+from planner.cli.common import EXIT_FAIL, EXIT_OK, run_guarded, stderr_bar
 from planner.errors import MissionFileError, ScenarioError
 
 DESCRIPTION = """\
@@ -187,8 +187,6 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if args.envelope_margin is not None and args.envelope_margin > 1.0:
         parser.error("--envelope-margin must be in (0, 1]")
 
-    from tqdm import tqdm
-
     from planner.flight import AIRFRAMES, FlightLimits, airframe_envelope
     from planner.report import render_figures, report_data, write_report
     from planner.validate import (
@@ -275,13 +273,16 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     wind = wind if wind is not None else (0.0, 0.0, 0.0)
     turbulence = None if turbulence_name is None else turbulence_preset(
         turbulence_name, 1 if seed is None else seed)
-    bar = tqdm(total=None, desc=f"flying {airframe} in JSBSim", unit="s", unit_scale=False,
-               disable=args.quiet or None, file=sys.stderr, leave=False,
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/{total:.0f} s simulated "
-               "[{elapsed}<{remaining}]")
+    bars: list[Any] = []  # made at the first report, when the flight's length is known
 
     def progress(t_s: float, total_s: float) -> None:
-        if bar.total is None or bar.total != total_s:
+        if not bars:
+            bars.append(stderr_bar(total=total_s, desc=f"flying {airframe} in JSBSim",
+                                   disable=True if args.quiet else None,
+                                   bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.0f}/"
+                                   "{total:.0f} s simulated [{elapsed}<{remaining}]"))
+        bar = bars[0]
+        if bar.total != total_s:
             bar.total = total_s
         bar.update(t_s - bar.n)
 
@@ -289,7 +290,8 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         v = fly_mission(mission, airframe, wind_enu_m_s=wind, turbulence=turbulence,
                         limits=limits, progress=progress, notes=notes)
     finally:
-        bar.close()
+        for bar in bars:
+            bar.close()
     figures = render_figures(v)
     data = report_data(v, figures, input_path=str(path), requested_profile=requested,
                        margin=margin if requested is not None else None)
