@@ -13,8 +13,9 @@ Built-in airframes (`AIRFRAMES`):
   loops stay disengaged; the planner's controller drives its four ESC inputs.
 
 The aircraft directory of the planner's own models is, in order: the environment
-variable ``PLANNER_AIRCRAFT_DIR``, else ``aircraft/`` beside the ``planner`` package
-(the repository checkout; an editable install keeps it there).
+variable ``PLANNER_AIRCRAFT_DIR``, else ``planner/aircraft`` inside the installed package
+(where a wheel puts the repository's ``aircraft/``), else ``aircraft/`` beside the
+``planner`` package (the repository checkout; an editable install keeps it there).
 """
 
 from __future__ import annotations
@@ -274,8 +275,11 @@ def throttle_coefficients(
 def aircraft_dir() -> Path:
     """The directory holding the planner's own JSBSim models (``<name>/<name>.xml``).
 
-    ``PLANNER_AIRCRAFT_DIR`` if set, else ``aircraft/`` beside the ``planner`` package.
-    Raises FlightCheckError when neither exists.
+    ``PLANNER_AIRCRAFT_DIR`` if set, else the installed copy ``planner/aircraft`` (a
+    wheel's), else ``aircraft/`` beside the ``planner`` package (a checkout's). The
+    installed copy comes first: beside an installed package is site-packages, where an
+    ``aircraft`` directory would be some other distribution's.
+    Raises FlightCheckError when none exists.
     """
     env = os.environ.get("PLANNER_AIRCRAFT_DIR")
     if env:
@@ -283,13 +287,13 @@ def aircraft_dir() -> Path:
         if not path.is_dir():
             raise FlightCheckError(f"PLANNER_AIRCRAFT_DIR={env!r} is not a directory")
         return path
-    # planner/flight/model.py -> repository root (same as planner.__file__'s parents[1])
-    repo = Path(__file__).resolve().parents[2] / "aircraft"
-    if repo.is_dir():
-        return repo
+    package = Path(__file__).resolve().parents[1]  # planner/flight/model.py -> planner/
+    for path in (package / "aircraft", package.parent / "aircraft"):
+        if path.is_dir():
+            return path
     raise FlightCheckError(
-        f"no aircraft directory at {repo} (installed without the repository?); "
-        "set PLANNER_AIRCRAFT_DIR to the repository's aircraft/ directory"
+        f"no aircraft directory in {package} nor beside it (an incomplete install?); "
+        "reinstall the package, or set PLANNER_AIRCRAFT_DIR to the repository's aircraft/"
     )
 
 
