@@ -148,15 +148,19 @@ def _stage_lines(stderr: str) -> list[tuple[int, int, str]]:
     return [(int(m[1]), int(m[2]), m[3]) for m in lines if m]
 
 
-def test_plan_mission_with_stderr_to_a_log_prints_one_line_per_stage(tmp_path: Path) -> None:
+@pytest.mark.parametrize("algorithm", ["double-q", "exact", "random"])
+def test_plan_mission_with_stderr_to_a_log_prints_one_line_per_stage(
+    tmp_path: Path, algorithm: str
+) -> None:
     r = subprocess.run([sys.executable, "-m", "planner.cli.plan", str(EXAMPLE), "-o",
-                        str(tmp_path / "m.plan")], capture_output=True, text=True, timeout=600)
+                        str(tmp_path / "m.plan"), "--algorithm", algorithm],
+                       capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr
     assert "\r" not in r.stderr and "\x1b" not in r.stderr  # no bar drawing in a log
     stages = [(k, n, name) for k, n, name in _stage_lines(r.stderr) if ": " not in name]
     assert [(k, n) for k, n, _ in stages] == [(k, 5) for k in range(1, 6)]
     assert [name for *_, name in stages] == [
-        "radio model and travel times", "learning the service order (double-q)",
+        "radio model and travel times", f"learning the service order ({algorithm})",
         "exact optimum (branch and bound)", "paper-timing order (for comparison)",
         "writing the mission"]
     # -q: silent

@@ -189,10 +189,14 @@ def solve(
                                                problem.deadline_s, c),
                          algorithm, 0, "nodes")
         return Solution(order, algorithm, seed, None, time.perf_counter() - t0)
-    if algorithm == "random":
-        return Solution(
-            random_order(problem, seed), algorithm, seed, None, time.perf_counter() - t0
-        )
+    if algorithm == "random":  # plain numpy, nothing to watch: only a start and an end
+        note = _REPORT.get()
+        if note is not None:
+            note(SolverProgress(algorithm, "start", 0, 1, "orders"))
+        order = random_order(problem, seed)
+        if note is not None:
+            note(SolverProgress(algorithm, "end", 1, 1, "orders"))
+        return Solution(order, algorithm, seed, None, time.perf_counter() - t0)
     n_ep = episodes or default_episodes(algorithm, problem.n_users)
     cfg = LearnerConfig(
         episodes=n_ep,
