@@ -920,6 +920,8 @@ def test_ardupilot_storage_hand_checked() -> None:
     # Fence: frame 0, z 0, autocontinue 0; rally: whole metres.
     fence = stored_form("ardupilot", _w(5001, 0, (4.0, 0, 0, 0), 1, 2, 0.0, 1, 1)).item
     assert (fence.frame, fence.param1, fence.autocontinue) == (0, 4.0, 0)
+    stop = stored_form("ardupilot", _w(16, 3, (0, 0, 0, 0), 1, 2, 5.0, autocontinue=0))
+    assert stop.item.autocontinue == 1 and "autocontinue 0 is not stored" in stop.warnings[0]
     rally = stored_form("ardupilot", _w(5100, 3, (0, 0, 0, 0), 1, 2, 50.7, 2))
     assert rally.item.z == 50.0 and "whole metres" in rally.warnings[0]
 

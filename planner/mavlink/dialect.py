@@ -177,6 +177,9 @@ def _ardupilot(w: WireItem) -> Stored:
     cmd = w.command
     p = [_f32(w.param1), _f32(w.param2), _f32(w.param3), _f32(w.param4)]
     modelled = cmd in AP_MODELLED
+    if not w.autocontinue and w.seq != 0:
+        warnings.append("autocontinue 0 is not stored by ArduPilot (it reads back 1 and "
+                        "continues)")
     if cmd in AP_UINT16_P1_COMMANDS:
         p1 = _trunc_uint(p[0], 16)
         if cmd == mav.MAV_CMD_NAV_WAYPOINT and p1 != p[0]:
