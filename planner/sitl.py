@@ -15,12 +15,13 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import tempfile
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,7 @@ __all__ = [
     "SitlProcess",
     "default_params_for",
     "fly_in_sitl",
+    "free_instance",
     "run_sitl",
 ]
 
@@ -68,18 +70,22 @@ def default_params_for(binary: Path) -> Path:
     return path
 
 
-def _free_instance() -> int:
-    """An instance number whose SITL ports (5760 + 10 N .. + 9) are free on loopback."""
-    for inst in range(0, 50):
-        port = BASE_PORT + 10 * inst
-        with socket.socket() as s:
-            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            try:
-                s.bind(("127.0.0.1", port))
-            except OSError:
-                continue
-        return inst
-    raise SitlError("no free SITL instance (ports 5760-6250 are all taken)")
+def _port_free(port: int) -> bool:
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def free_instance(first: int = 0, last: int = 60) -> int:
+    """An instance number whose SITL TCP ports (5760 + 10 N .. + 3) are free on loopback."""
+    for inst in range(first, last + 1):
+        if all(_port_free(BASE_PORT + 10 * inst + k) for k in range(4)):
+            return inst
+    raise SitlError(f"no free SITL instance in {first}..{last} (their TCP ports are taken)")
 
 
 @dataclass
@@ -109,23 +115,36 @@ class SitlProcess:
 @contextlib.contextmanager
 def run_sitl(binary: str | os.PathLike[str], *, home: GeoPoint, speedup: float = 10.0,
              instance: int | None = None, defaults: Path | None = None,
+             params: Mapping[str, float] | None = None, serial1: str | None = None,
              model: str = "quad", start_timeout_s: float = 60.0) -> Iterator[SitlProcess]:
     """Start `binary` headless (home, speed-up, default parameters), stop it on exit.
 
-    Waits until its SERIAL0 TCP port accepts connections. Raises SitlError when the
-    binary is missing or does not come up within `start_timeout_s` (wall clock).
+    `params` are written to an extra parameter file loaded after the defaults; `serial1`
+    is a SITL serial device for SERIAL1 (e.g. ``udpclient:127.0.0.1:14550``). Waits until
+    its SERIAL0 TCP port accepts connections. Raises SitlError when the binary is missing
+    or does not come up within `start_timeout_s` (wall clock). The simulator's whole
+    process group is stopped on exit.
     """
     exe = Path(binary)
     if not (exe.is_file() and os.access(exe, os.X_OK)):
         raise SitlError(f"{exe}: not an executable SITL binary (build one with build-sitl)")
-    params = defaults if defaults is not None else default_params_for(exe)
-    inst = _free_instance() if instance is None else instance
-    workdir = Path(tempfile.mkdtemp(prefix="sitl-"))
+    parm_file = defaults if defaults is not None else default_params_for(exe)
+    if not parm_file.is_file():
+        raise SitlError(f"SITL defaults {parm_file} not found; set {DEFAULTS_ENV}")
+    inst = free_instance() if instance is None else instance
+    workdir = Path(tempfile.mkdtemp(prefix=f"sitl{inst}-"))
     log_path = workdir / "sitl.log"
+    files = [str(parm_file.resolve())]
+    if params:
+        extra = workdir / "extra.parm"
+        extra.write_text("".join(f"{k} {v}\n" for k, v in params.items()))
+        files.append(str(extra))
     cmd = [str(exe.resolve()), "--model", model, "--speedup", f"{speedup:g}",
-           "--defaults", str(params.resolve()),
+           "--defaults", ",".join(files),
            "--home", f"{home.lat_deg:.8f},{home.lon_deg:.8f},{home.alt_amsl_m:.2f},0",
            "-I", str(inst)]
+    if serial1:
+        cmd += ["--serial1", serial1]
     with open(log_path, "wb") as log:
         proc = subprocess.Popen(cmd, cwd=workdir, stdout=log, stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL, start_new_session=True)
@@ -147,13 +166,14 @@ def run_sitl(binary: str | os.PathLike[str], *, home: GeoPoint, speedup: float =
             time.sleep(0.2)
         yield sitl
     finally:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=5)
         shutil.rmtree(workdir, ignore_errors=True)
 
 
