@@ -112,6 +112,7 @@ def plan(
         trajectory = build_trajectory(scenario.uav.start_enu_m, stops, scenario.uav.altitude_m,
                                       profile, scenario.planner.end)
         # what planning on the paper's d / c_U would have given, flown with real times
+        note("paper-timing order (for comparison)")
         try:
             paper_problem = with_commanded_holds(build_problem(scenario, "paper"), autopilot)
         except ValueError as exc:

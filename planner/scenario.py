@@ -72,6 +72,7 @@ DATA_MAX_BIT = 1e15  # A_i: 125 TB
 ENDURANCE_MAX_S = 100_000.0  # T_i: 27.8 h
 WIND_MAX_M_S = 100.0  # each component of the steady wind
 SEED_MAX = 2**31 - 1  # the learners use seeds modulo 2^31 - 1
+EPISODES_MAX = 10_000_000  # learning episodes: beyond this a plan takes hours
 EXACT_MAX_USERS = 24  # planner.solvers.exact.MAX_USERS: (set, last) keys fill 29 bits
 
 
@@ -233,7 +234,7 @@ class PlannerModel(_Strict):
         "ruckig", description="ruckig: jerk-limited legs of the vehicle profile; paper: d / c_U"
     )
     seed: Seed = 0
-    episodes: Annotated[int, Field(ge=1, le=10_000_000), _WHOLE] | None = Field(
+    episodes: Annotated[int, Field(ge=1, le=EPISODES_MAX), _WHOLE] | None = Field(
         None, description="learning episodes (default depends on the algorithm)"
     )
     alpha: Annotated[float, _real(0.0, 1.0, lo_open=True), _NUMBER] = Field(

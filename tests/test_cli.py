@@ -304,3 +304,31 @@ def test_download_write_path_is_an_output_error_not_bad_input(tmp_path: Path) ->
     assert not isinstance(info.value, MissionFileError)
     assert run_guarded(lambda: save_mission(plan, target) or 0,
                        bad_input=(MissionFileError,)) == 1
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--seed", "-1"], "argument --seed: must be within 0..2147483647, got -1"),
+    (["--seed", "1.5"], "argument --seed: expected a whole number, got '1.5'"),
+    (["--episodes", "99999999999999999999"], "argument --episodes: must be within 1..10000000"),
+    (["--episodes", "0"], "argument --episodes: must be within 1..10000000, got 0"),
+])
+def test_out_of_range_options_are_usage_errors(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], message: str
+) -> None:
+    out = tmp_path / "m.plan"
+    with pytest.raises(SystemExit) as info:
+        main([str(REPO / "missions" / "example.yaml"), "-o", str(out), "-q", *args])
+    assert info.value.code == 2
+    assert message in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_exact_beyond_its_limit_is_bad_input(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    users = tmp_path / "u30.yaml"
+    assert main(["--example", "paper", "--users", "30", "--seed", "1"]) == 0
+    users.write_text(capsys.readouterr().out)
+    assert main([str(users), "-o", str(tmp_path / "m.plan"), "--algorithm", "exact"]) == 2
+    assert "exact handles at most 24 users, the scenario has 30" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["u30.yaml"]

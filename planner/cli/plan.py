@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -17,9 +18,9 @@ from planner.cli.common import (
     stderr_bar,
 )
 from planner.errors import MissionFileError, PlannerError, ScenarioError
+from planner.scenario import EPISODES_MAX, EXACT_MAX_USERS, SEED_MAX
 
 if TYPE_CHECKING:
-    from planner.mavlink.plan_file import MissionPlan
     from planner.scenario import Scenario
     from planner.solvers.solve import SolverProgress
 
@@ -51,6 +52,21 @@ exit codes: 0 planned, 2 bad input (the message names the file and the field), 1
 """
 
 
+def _int_in(lo: int, hi: int) -> Callable[[str], int]:
+    """argparse type: a whole number within [lo, hi]."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be within {lo}..{hi}, got {value}")
+        return value
+
+    return parse
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="plan-mission",
@@ -71,7 +87,8 @@ def _parser() -> argparse.ArgumentParser:
         choices=ALGORITHM_CHOICES,
         help="service-order solver (overrides planner.algorithm; default double-q)",
     )
-    p.add_argument("--seed", type=int, help="random seed (overrides planner.seed)")
+    p.add_argument("--seed", type=_int_in(0, SEED_MAX),
+                   help=f"random seed, 0..{SEED_MAX} (overrides planner.seed)")
     p.add_argument(
         "--timing",
         choices=("ruckig", "paper"),
@@ -79,7 +96,8 @@ def _parser() -> argparse.ArgumentParser:
         "jerk-limited legs of the vehicle profile with its autopilot overheads; "
         "paper = d / c_U as in the paper",
     )
-    p.add_argument("--episodes", type=int, help="learning episodes (overrides planner.episodes)")
+    p.add_argument("--episodes", type=_int_in(1, EPISODES_MAX),
+                   help=f"learning episodes, 1..{EPISODES_MAX} (overrides planner.episodes)")
     p.add_argument(
         "--autopilot",
         choices=("ardupilot", "px4"),
@@ -101,7 +119,8 @@ def _parser() -> argparse.ArgumentParser:
         choices=("paper",),
         help="print a random scenario of the paper's setting as users.yaml and exit",
     )
-    g.add_argument("--users", type=int, default=20, help="users in --example (default 20)")
+    g.add_argument("--users", type=_int_in(1, 100_000), default=20,
+                   help="users in --example (default 20)")
     return p
 
 
@@ -143,40 +162,24 @@ def _summary_path(output: Path) -> Path:
     return output.with_name(output.stem + ".summary.json")
 
 
-def _mission_text(mission: MissionPlan, path: Path) -> str:
-    """The mission as the text of a .plan (QGC JSON) or .waypoints file (`save_mission`'s)."""
-    from planner.mavlink.plan_file import plan_to_dict, plan_to_waypoints_text
-
-    if path.suffix.lower() == ".plan":
-        return json.dumps(plan_to_dict(mission), indent=4, allow_nan=False) + "\n"
-    try:
-        return plan_to_waypoints_text(mission)
-    except MissionFileError as exc:
-        raise MissionFileError(f"{path}: {exc}") from None
-
-
 LINE_EVERY_S = 10.0  # a plain progress line at least this often during a long stage
 
 
 class _Progress:
     """plan-mission's progress on stderr: a bar on a terminal, plain lines otherwise.
 
-    Stages are the pipeline's notes plus two of our own: the paper-timing comparison
-    (the pipeline's last solve under ruckig timing, which it does not announce) and
-    writing the files. `count` is how many stages the run will have, so the bar ends
+    Stages are the pipeline's notes plus our own last one, writing the files. `count`
+    is how many stages the run will have, so the bar ends
     at count/count. While a solver runs, its work done (episodes, search nodes) is shown
     beside the stage. Without a terminal (a log), each stage prints one line and a long
     stage another every LINE_EVERY_S seconds; `mode` "off" (-q) prints nothing.
     """
 
-    def __init__(self, count: int, comparison_solve: int | None,
-                 mode: Literal["bar", "lines", "off"]) -> None:
+    def __init__(self, count: int, mode: Literal["bar", "lines", "off"]) -> None:
         self.count = count
-        self.comparison_solve = comparison_solve  # which solve (1, 2, ...) is the comparison
         self.mode = mode
         self.begun = 0  # stages begun
         self.name = ""
-        self.solves = 0
         self.last_line = 0.0
         self.t0 = time.monotonic()
         self.bar: Any = None
@@ -199,10 +202,6 @@ class _Progress:
 
     def solver(self, p: SolverProgress) -> None:
         """A solver's report (planner.solvers.solve.report_progress)."""
-        if p.phase == "start":
-            self.solves += 1
-            if self.solves == self.comparison_solve:
-                self.stage("paper-timing order (for comparison)")
         work = f"{p.done}/{p.total} {p.unit}" if p.total else f"{p.done} {p.unit}"
         if self.bar is not None:
             self.bar.set_postfix_str(work)  # tqdm limits the redraws
@@ -227,16 +226,13 @@ class _Progress:
 
 def _progress_for(scenario: Scenario, args: argparse.Namespace) -> _Progress:
     """The progress display of this run, its stages counted as `pipeline.plan` goes."""
-    algorithm = args.algorithm or scenario.planner.algorithm
     timing = args.timing or scenario.planner.timing
     exact = len(scenario.users) <= scenario.planner.exact_max_users
     # stages: radio, learning, [exact optimum], [paper-timing comparison], writing
     count = 3 + exact + (timing == "ruckig")
-    # solves: the plan's, the optimum's (unless the plan is exact), the comparison's
-    comparison = (2 + (exact and algorithm != "exact")) if timing == "ruckig" else None
     mode: Literal["bar", "lines", "off"] = (
         "off" if args.quiet else "bar" if sys.stderr.isatty() else "lines")
-    return _Progress(count, comparison, mode)
+    return _Progress(count, mode)
 
 
 def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
@@ -251,8 +247,6 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         from planner.examples import paper_scenario
         from planner.scenario import scenario_to_dict
 
-        if args.users < 1:
-            parser.error("--users must be >= 1")
         sc = paper_scenario(args.users, 0 if args.seed is None else args.seed)
         print(f"# {sc.source}: disc r = 200 m, half aerial, Table I, T_i = 50 s")
         print(
@@ -263,15 +257,19 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         parser.error("give a users.yaml scenario (or --schema / --example)")
     if args.output.suffix.lower() not in (".plan", ".waypoints"):
         raise MissionFileError(f"{args.output}: unknown extension; use .plan or .waypoints")
-    if args.episodes is not None and args.episodes < 1:
-        parser.error("--episodes must be >= 1")
 
+    from planner.mavlink.plan_file import mission_text
     from planner.pipeline import mission_plan, plan, require_origin, summary_dict
     from planner.scenario import load_scenario
     from planner.solvers.solve import report_progress
 
     scenario = load_scenario(args.scenario)
     require_origin(scenario)  # fail before the work, not after
+    if (args.algorithm or scenario.planner.algorithm) == "exact" and \
+            len(scenario.users) > EXACT_MAX_USERS:
+        raise ScenarioError(str(args.scenario), [
+            f"planner.algorithm: exact handles at most {EXACT_MAX_USERS} users, the scenario "
+            f"has {len(scenario.users)}; use double-q (the default)"])
     if args.within_envelope:
         from planner.flight import AIRFRAMES, airframe_envelope
         from planner.timing import vehicle_profile
@@ -304,8 +302,8 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         summary["autopilot"] = args.autopilot
         # the plan and its summary are one output: both are replaced, or neither
         atomic_write_files([
-            (args.output, _mission_text(mission, args.output)),
-            (_summary_path(args.output), json.dumps(summary, indent=2) + "\n"),
+            (args.output, mission_text(mission, args.output)),
+            (_summary_path(args.output), json.dumps(summary, indent=2, allow_nan=False) + "\n"),
         ])
         progress.finish()
     finally:

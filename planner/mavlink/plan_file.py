@@ -1004,23 +1004,31 @@ def _reject_constant(name: str) -> float:
     raise ValueError(f"{name} is not valid JSON (use null for a missing value)")
 
 
-def save_mission(plan: MissionPlan, path: str | os.PathLike[str]) -> None:
-    """Write `plan` atomically as .plan (QGC JSON) or .waypoints, chosen by extension.
+def mission_text(plan: MissionPlan, path: str | os.PathLike[str]) -> str:
+    """The text of `plan` as a .plan (QGC JSON) or .waypoints file, chosen by extension.
 
     Raises MissionFileError for an unknown extension or a plan the format cannot hold.
     """
     p = Path(path)
     ext = p.suffix.lower()
     if ext == ".plan":
-        text = json.dumps(plan_to_dict(plan), indent=4, allow_nan=False) + "\n"
-    elif ext == ".waypoints":
+        return json.dumps(plan_to_dict(plan), indent=4, allow_nan=False) + "\n"
+    if ext == ".waypoints":
         try:
-            text = plan_to_waypoints_text(plan)
+            return plan_to_waypoints_text(plan)
         except MissionFileError as exc:
             raise MissionFileError(f"{p}: {exc}") from None
-    else:
-        raise MissionFileError(f"{p}: unknown extension {ext or '(none)'!r}; "
-                               "use .plan or .waypoints")
+    raise MissionFileError(f"{p}: unknown extension {ext or '(none)'!r}; "
+                           "use .plan or .waypoints")
+
+
+def save_mission(plan: MissionPlan, path: str | os.PathLike[str]) -> None:
+    """Write `plan` atomically as .plan (QGC JSON) or .waypoints, chosen by extension.
+
+    Raises MissionFileError for an unknown extension or a plan the format cannot hold.
+    """
+    p = Path(path)
+    text = mission_text(plan, p)
     try:
         with atomic_write(p) as fh:
             fh.write(text)
