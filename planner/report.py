@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from planner.cli.common import atomic_write
+from planner.cli.common import atomic_write_files
 from planner.flightlog import FlownMission
 from planner.flown import FlownComparison
 from planner.profiles import VehicleProfile
@@ -774,16 +774,12 @@ def render_html(data: Mapping[str, Any]) -> str:
 def write_report(path: str | Path, data: Mapping[str, Any]) -> tuple[Path, Path]:
     """Write the HTML report to `path` and its JSON beside it (same stem), atomically.
 
-    Both texts are rendered before anything is written. Returns (html path, json path).
+    Both texts are rendered before anything is written, and both files are replaced
+    together or not at all. Returns (html path, json path).
     """
     html_path = Path(path)
     json_path = json_path_for(html_path)
-    page = render_html(data)
-    text = render_json(data)
-    with atomic_write(json_path) as fh:
-        fh.write(text)
-    with atomic_write(html_path) as fh:
-        fh.write(page)
+    atomic_write_files([(json_path, render_json(data)), (html_path, render_html(data))])
     return html_path, json_path
 
 
@@ -988,10 +984,6 @@ def write_flown_report(path: str | Path, data: Mapping[str, Any]) -> tuple[Path,
     """Write the flight report (HTML) and its JSON beside it, atomically."""
     html_path = Path(path)
     json_path = json_path_for(html_path)
-    page = render_flown_html(data)
-    text = json.dumps(data, indent=1, allow_nan=False) + "\n"
-    with atomic_write(json_path) as fh:
-        fh.write(text)
-    with atomic_write(html_path) as fh:
-        fh.write(page)
+    atomic_write_files([(json_path, json.dumps(data, indent=1, allow_nan=False) + "\n"),
+                        (html_path, render_flown_html(data))])
     return html_path, json_path
