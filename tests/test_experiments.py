@@ -96,6 +96,9 @@ def test_interrupted_cache_line_is_ignored(tmp_path: Path) -> None:
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["new_runs"] == 2
     assert (tmp_path / "fig3.csv").read_text() == first_csv
+    # the recomputed chunk went on a line of its own, not glued to the broken one
+    assert main(args) == 0
+    assert json.loads((tmp_path / "summary.json").read_text())["new_runs"] == 0
 
 
 @pytest.mark.parametrize(("argv", "message"), [
@@ -114,14 +117,15 @@ def test_bad_arguments_exit_2_with_a_message(argv: list[str], message: str, tmp_
     assert "Traceback" not in err
 
 
-def test_output_that_is_a_file_exits_2(tmp_path: Path,
+def test_output_that_is_a_file_exits_1(tmp_path: Path,
                                        capsys: pytest.CaptureFixture[str]) -> None:
+    # an output that cannot be written is a failure (1), like every command's; 2 is input
     target = tmp_path / "taken"
     target.write_text("")
-    with pytest.raises(SystemExit) as exc:
-        main(["--figures", "8", "-o", str(target)])
-    assert exc.value.code == 2
-    assert "output directory" in capsys.readouterr().err
+    assert main(["--figures", "8", "-o", str(target)]) == 1
+    err = capsys.readouterr().err
+    assert f"{target}: cannot use it as the output directory" in err
+    assert "Traceback" not in err
 
 
 def test_seed_depends_on_setting_and_run_only() -> None:

@@ -19,7 +19,7 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from planner.cli.common import EXIT_OK, atomic_write, run_guarded
+from planner.cli.common import EXIT_OK, OutputError, atomic_write, run_guarded
 
 if TYPE_CHECKING:
     from planner.experiments import ChunkResult, ResultStore, RunBudget, Task
@@ -248,6 +248,7 @@ def run_tasks(tasks: Sequence[Task], store: ResultStore, cache_path: Path, finge
     bar = tqdm(total=total, unit="run", desc="runs", file=sys.stderr, smoothing=0.02,
                disable=quiet or None, dynamic_ncols=True)
     done = 0
+    _end_last_line(cache_path)
     with cache_path.open("a") as fh, bar:
         def record(chunk: ChunkResult) -> None:
             nonlocal done
@@ -264,6 +265,17 @@ def run_tasks(tasks: Sequence[Task], store: ResultStore, cache_path: Path, finge
                   file=sys.stderr)
             raise
     return done
+
+
+def _end_last_line(path: Path) -> None:
+    """A cache cut short by an interruption gets its newline, so the next append is a
+    line of its own (not glued to the broken one, which would lose it as well)."""
+    if not path.is_file() or path.stat().st_size == 0:
+        return
+    with path.open("rb+") as fh:
+        fh.seek(-1, os.SEEK_END)
+        if fh.read(1) != b"\n":
+            fh.write(b"\n")
 
 
 def _compute(tasks: Sequence[Task], jobs: int, record: Callable[[ChunkResult], None]) -> None:
@@ -465,8 +477,9 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     out: Path = args.output
     try:
         out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        parser.error(f"cannot use {out} as the output directory: {exc.strerror}")
+    except OSError as exc:  # an output problem, not bad input: exit 1 like every write
+        raise OutputError(f"{out}: cannot use it as the output directory: "
+                          f"{exc.strerror or exc}") from None
     fingerprint = code_fingerprint()
     cache_path = out / CACHE_NAME
     chunks, stale, bad = load_cache(cache_path, fingerprint)
