@@ -110,7 +110,7 @@ def _progress_bars(enabled: bool) -> tuple[Callable[[str, int, int], None] | Non
     """A progress callback drawing one tqdm bar per stage on stderr, and a closer."""
     if not enabled:
         return None, lambda: None
-    from tqdm import tqdm
+    from planner.cli.common import stderr_bar
 
     bars: dict[str, Any] = {}
 
@@ -119,8 +119,7 @@ def _progress_bars(enabled: bool) -> tuple[Callable[[str, int, int], None] | Non
         if bar is None:
             for other in bars.values():
                 other.close()
-            bar = bars[stage] = tqdm(total=total, desc=stage, unit="item", file=sys.stderr,
-                                     leave=True, dynamic_ncols=True)
+            bar = bars[stage] = stderr_bar(total=total, desc=stage, unit="item", leave=True)
         if bar.total != total:
             bar.total = total
             bar.refresh()
