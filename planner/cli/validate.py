@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
 from pathlib import Path
 from typing import Any
@@ -347,11 +348,16 @@ def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: P
         bar.set_description(f"ArduCopter SITL: {phase}")
         bar.update(max(0, min(round(done), bar.total) - bar.n))
 
+    def terminated(signum: int, frame: object) -> None:
+        raise SystemExit(128 + signum)  # unwinds: the simulator is stopped, no tlog is left
+
+    previous = signal.signal(signal.SIGTERM, terminated)
     try:
         with run_sitl(binary, home=mission_plan.home, speedup=args.speedup) as sitl:
             flight = fly_in_sitl(mission_plan, sitl, tlog, expected_s=expected,
                                  progress=progress)
     finally:
+        signal.signal(signal.SIGTERM, previous)
         bar.close()
     flown = read_tlog(tlog, mission_plan.home)
     cmp = compare_flown(mission, mission_plan, flown)
