@@ -1,12 +1,15 @@
-"""What a vehicle really flew, read from its MAVLink telemetry log (tlog).
+"""What a vehicle really flew, read from its flight log (MAVLink tlog or dataflash).
 
-`read_tlog(path)` reads a tlog with pymavlink's own reader; `flown_from_messages`
+`read_flight_log(path)` picks the reader by the name: a MAVLink telemetry log (.tlog)
+through pymavlink's mavutil (`read_tlog`), an ArduPilot dataflash log (.bin, .bin.xz)
+through pymavlink's DFReader (`read_dataflash`). Both feed one `FlightEvents`, which
 turns the vehicle's messages into a `FlownMission`: when each mission item started and
-was completed, landing and disarm, and the flown path, all timed by the autopilot's
-clock (time_boot_ms), never by the recorder's wall clock. Events that carry no time of
-their own (STATUSTEXT, MISSION_CURRENT, MISSION_ITEM_REACHED, HEARTBEAT) take the boot
-time of the last timed message before them: with the position streamed at 20 Hz that is
-within 50 ms.
+was completed, landing and disarm, the flown path, and the mission the log holds, all
+timed by the autopilot's clock (time_boot_ms, TimeUS), never by the recorder's wall
+clock. In a tlog, events that carry no time of their own (STATUSTEXT, MISSION_CURRENT,
+MISSION_ITEM_REACHED, HEARTBEAT) take the boot time of the last timed message before
+them: with the position streamed at 20 Hz that is within 50 ms; every dataflash message
+has its own TimeUS. `monitor-mission` feeds the same `FlightEvents` from a live link.
 
 ArduPilot announces "Mission: N <cmd>" when item N starts and "Reached command #N" when
 it is done (after its hold); it keeps only one pending MISSION_ITEM_REACHED, so a
@@ -16,26 +19,65 @@ the next item starts.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import itertools
+import lzma
 import math
+import os
 import re
-from collections.abc import Iterable, Mapping
+import shutil
+import tempfile
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pymap3d
 from numpy.typing import NDArray
 
 from planner.errors import MissionFileError
-from planner.geo import GeoPoint, geodetic_to_enu
+from planner.geo import GeoPoint
 
-__all__ = ["FlownMission", "flown_from_messages", "read_tlog"]
+__all__ = [
+    "LOG_SUFFIXES",
+    "FlightEvents",
+    "FlownMission",
+    "LoggedItem",
+    "flown_from_messages",
+    "read_dataflash",
+    "read_flight_log",
+    "read_tlog",
+]
+
+LOG_SUFFIXES = (".tlog", ".bin", ".bin.xz")
+Progress = Callable[[float], None]  # share of the log read, 0..1
 
 _STARTED = re.compile(r"^Mission: (\d+) ")
 _REACHED = re.compile(r"^Reached command #(\d+)")
 _ARMED_FLAG = 128  # MAV_MODE_FLAG_SAFETY_ARMED
 _ON_GROUND = 1  # MAV_LANDED_STATE_ON_GROUND
+_EV_ARMED, _EV_DISARMED, _EV_LAND_COMPLETE = 10, 11, 18  # ArduPilot LogEvent ids
+_COPTER_AUTO = 3
+
+
+@dataclass(frozen=True)
+class LoggedItem:
+    """One mission item as the log holds it (tlog MISSION_ITEM_INT, dataflash CMD).
+
+    Wire numbering (ArduPilot: 0 is home). `alt_m` is as stored: above home for
+    frame 3 (GLOBAL_RELATIVE_ALT), AMSL for home (frame 0).
+    """
+
+    seq: int
+    command: int
+    frame: int
+    param1: float
+    param2: float
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,7 +87,9 @@ class FlownMission:
     `started` / `completed` map wire sequence numbers to times; `landed_s` is the
     first time on the ground after the flight, `disarmed_s` the disarm after it.
     `t_s`, `pos_enu_m` (east, north, up from `home`) and `speed_m_s` are the path flown
-    (from arming on).
+    (from arming on). `items` is the mission the log holds (empty when it holds none:
+    a tlog records the mission only when a ground station downloaded it on that link),
+    `home` the home the positions are relative to, `source` the log's name.
     """
 
     t0_boot_s: float
@@ -57,6 +101,15 @@ class FlownMission:
     pos_enu_m: NDArray[np.float64]
     speed_m_s: NDArray[np.float64]
     texts: tuple[tuple[float, str], ...]
+    items: tuple[LoggedItem, ...] = ()
+    home: GeoPoint | None = None
+    source: str = ""
+
+    def position_at(self, t_s: float) -> NDArray[np.float64]:
+        """The flown position (ENU m) at `t_s`, interpolated (NaN without a path)."""
+        if len(self.t_s) == 0:
+            return np.full(3, np.nan)
+        return np.array([np.interp(t_s, self.t_s, self.pos_enu_m[:, k]) for k in range(3)])
 
     def dwell_s(self, point_enu_m: tuple[float, float, float], start_s: float, end_s: float,
                 radius_m: float = 2.0, speed_m_s: float = 0.5) -> float:
@@ -82,103 +135,325 @@ def _is_auto(autopilot: int, custom_mode: int) -> bool:
     """True in the mission mode: ArduCopter AUTO (3); PX4 AUTO (main 4) / MISSION (sub 4)."""
     if autopilot == 12:  # MAV_AUTOPILOT_PX4
         return (custom_mode >> 16) & 0xFF == 4 and (custom_mode >> 24) & 0xFF == 4
-    return custom_mode == 3
+    return custom_mode == _COPTER_AUTO
 
 
-def flown_from_messages(messages: Iterable[Any], home: GeoPoint,
+class FlightEvents:
+    """The events of one flight as they come, message by message (tlog, dataflash, live).
+
+    `add_mavlink` takes pymavlink MAVLink messages, `add_dataflash` DFReader messages;
+    `flown(home)` makes the FlownMission. `t0_boot_s` and `completed_boot` are there
+    while the flight goes on, for a live monitor. Mutable by design: it is the one
+    accumulating object; what leaves it is the frozen FlownMission.
+    """
+
+    def __init__(self) -> None:
+        self.boot_s = 0.0
+        self.started: dict[int, float] = {}  # boot s
+        self.completed_boot: dict[int, float] = {}
+        self.texts: list[tuple[float, str]] = []
+        self._path: list[tuple[float, float, float, float, float]] = []
+        self.armed_at: float | None = None
+        self.disarmed_at: float | None = None
+        self.landed_at: float | None = None
+        self._current: int | None = None
+        self._in_auto = False
+        self._airborne = False  # above 1 m since arming: a later "on ground" is the landing
+        self._speed = 0.0  # the latest EKF speed (dataflash XKF1)
+        self.items: dict[int, LoggedItem] = {}
+        self.home: GeoPoint | None = None
+        self.messages = 0
+
+    @property
+    def t0_boot_s(self) -> float | None:
+        """Boot time of the first item's start (the mission's t = 0), None before it."""
+        return min(self.started.values()) if self.started else None
+
+    @property
+    def ended(self) -> bool:
+        """The vehicle disarmed after the mission started."""
+        return self.disarmed_at is not None and bool(self.started)
+
+    # --- events, shared by both log kinds ---------------------------------------------
+
+    def _text(self, text: str) -> None:
+        self.texts.append((self.boot_s, text))
+        if self.disarmed_at is not None:
+            return  # the flight is over; a later mission is another flight
+        if m := _STARTED.match(text):
+            self.started.setdefault(int(m.group(1)), self.boot_s)
+        elif m := _REACHED.match(text):
+            self.completed_boot.setdefault(int(m.group(1)), self.boot_s)
+        elif text.startswith("Arming motors") and self.armed_at is None:
+            self.armed_at = self.boot_s
+        elif text.startswith("Disarming motors") and self.armed_at is not None:
+            self._disarm()
+
+    def _disarm(self) -> None:
+        if self.armed_at is not None and self.disarmed_at is None:
+            self.disarmed_at = self.boot_s
+
+    def _position(self, lat: float, lon: float, rel_alt_m: float, speed_m_s: float) -> None:
+        # the flight only: before arming (and before a fix, at 0, 0) it is not flown
+        if self.armed_at is None or not (lat or lon):
+            return
+        self._path.append((self.boot_s, lat, lon, rel_alt_m, speed_m_s))
+        self._airborne |= rel_alt_m > 1.0
+
+    def _landed(self) -> None:
+        if self._airborne and self.landed_at is None:
+            self.landed_at = self.boot_s
+
+    # --- MAVLink (tlog or live link) ------------------------------------------------------
+
+    def add_mavlink(self, msg: Any) -> None:
+        """Take one pymavlink message; the vehicle's only (a GCS, sysid 255, is skipped)."""
+        kind = msg.get_type()
+        if kind == "BAD_DATA" or msg.get_srcSystem() == 255:
+            return
+        self.messages += 1
+        t = getattr(msg, "time_boot_ms", None)
+        if isinstance(t, int) and t > 0:
+            self.boot_s = t / 1000.0
+        if kind == "GLOBAL_POSITION_INT":
+            self._position(msg.lat / 1e7, msg.lon / 1e7, msg.relative_alt / 1000.0,
+                           math.hypot(msg.vx, msg.vy, msg.vz) / 100.0)
+        elif kind == "STATUSTEXT":
+            self._text(str(msg.text))
+        elif kind == "MISSION_CURRENT":
+            if self.armed_at is not None and self._in_auto and self.disarmed_at is None and \
+                    msg.seq != self._current:
+                self._current = int(msg.seq)
+                self.started.setdefault(self._current, self.boot_s)
+        elif kind == "MISSION_ITEM_REACHED":
+            if self.armed_at is not None and self.disarmed_at is None:
+                self.completed_boot.setdefault(int(msg.seq), self.boot_s)
+        elif kind == "HEARTBEAT":
+            if msg.get_srcComponent() != 1:
+                return
+            armed = bool(msg.base_mode & _ARMED_FLAG)
+            self._in_auto = _is_auto(msg.autopilot, msg.custom_mode)
+            if armed and self.armed_at is None:
+                self.armed_at = self.boot_s
+            elif not armed:
+                self._disarm()
+        elif kind == "EXTENDED_SYS_STATE":
+            if msg.landed_state == _ON_GROUND:
+                self._landed()
+        elif kind == "MISSION_ITEM_INT":
+            if getattr(msg, "mission_type", 0) == 0:
+                self.items[int(msg.seq)] = LoggedItem(
+                    int(msg.seq), int(msg.command), int(msg.frame), float(msg.param1),
+                    float(msg.param2), msg.x / 1e7, msg.y / 1e7, float(msg.z))
+        elif kind == "HOME_POSITION":
+            self.home = GeoPoint(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
+
+    # --- ArduPilot dataflash ----------------------------------------------------------
+
+    def add_dataflash(self, msg: Any) -> None:
+        """Take one DFReader message (MSG, EV, POS, XKF1, CMD, ORGN; others ignored)."""
+        kind = msg.get_type()
+        t = getattr(msg, "TimeUS", None)
+        if t is None:
+            return
+        self.messages += 1
+        self.boot_s = t / 1e6
+        if kind == "POS":
+            self._position(float(msg.Lat), float(msg.Lng), float(msg.RelHomeAlt), self._speed)
+        elif kind == "XKF1":
+            if msg.C == 0:  # the primary EKF core
+                self._speed = math.sqrt(msg.VN ** 2 + msg.VE ** 2 + msg.VD ** 2)
+        elif kind == "MSG":
+            self._text(str(msg.Message))
+        elif kind == "EV":
+            if msg.Id == _EV_ARMED and self.armed_at is None:
+                self.armed_at = self.boot_s
+            elif msg.Id == _EV_DISARMED:
+                self._disarm()
+            elif msg.Id == _EV_LAND_COMPLETE:
+                self._landed()
+        elif kind == "CMD":
+            self.items[int(msg.CNum)] = LoggedItem(
+                int(msg.CNum), int(msg.CId), int(msg.Frame), float(msg.Prm1), float(msg.Prm2),
+                float(msg.Lat), float(msg.Lng), float(msg.Alt))
+            if msg.CNum == 0 and self.home is None and (msg.Lat or msg.Lng):
+                self.home = GeoPoint(float(msg.Lat), float(msg.Lng), float(msg.Alt))
+        elif kind == "ORGN" and msg.Type == 1 and self.home is None:
+            self.home = GeoPoint(float(msg.Lat), float(msg.Lng), float(msg.Alt))
+
+    # --- the result -------------------------------------------------------------------
+
+    def flown(self, home: GeoPoint | None = None, source: str = "<log>") -> FlownMission:
+        """The FlownMission so far; positions relative to `home` (default: the log's).
+
+        Raises MissionFileError naming `source` when the log holds no mission start, or
+        no home while `home` is not given.
+        """
+        nav = sorted(self.started, key=lambda k: (self.started[k], k))
+        if not nav:
+            raise MissionFileError(f"{source}: no mission start in this log (no 'Mission: N' "
+                                   "text or MISSION_CURRENT while armed in AUTO)")
+        where = home if home is not None else self.home
+        if where is None:
+            raise MissionFileError(f"{source}: the log holds no home position "
+                                   "(HOME_POSITION, CMD 0, ORGN); give the plan")
+        t0 = self.started[nav[0]]
+        completed = dict(self.completed_boot)
+        # an item never reported completed is done when the next one starts
+        for a, b in itertools.pairwise(nav):
+            completed.setdefault(a, self.started[b])
+        if self.disarmed_at is not None:
+            # the last item (RTL, LAND) ends with the disarm; a dataflash log has no
+            # "Reached command" for it
+            completed.setdefault(nav[-1], self.disarmed_at)
+        arr = np.array(self._path, dtype=np.float64).reshape(-1, 5)
+        pos = np.zeros((len(arr), 3))
+        if len(arr):
+            e, n, _ = pymap3d.geodetic2enu(arr[:, 1], arr[:, 2], where.alt_amsl_m,
+                                           where.lat_deg, where.lon_deg, where.alt_amsl_m)
+            pos = np.column_stack([e, n, arr[:, 3]])
+        return FlownMission(
+            t0_boot_s=t0,
+            started={k: v - t0 for k, v in self.started.items()},
+            completed={k: v - t0 for k, v in completed.items()},
+            landed_s=None if self.landed_at is None else self.landed_at - t0,
+            disarmed_s=None if self.disarmed_at is None else self.disarmed_at - t0,
+            t_s=arr[:, 0] - t0,
+            pos_enu_m=pos,
+            speed_m_s=arr[:, 4],
+            texts=tuple((t - t0, s) for t, s in self.texts),
+            items=tuple(self.items[k] for k in sorted(self.items)),
+            home=where,
+            source=source,
+        )
+
+
+def flown_from_messages(messages: Iterable[Any], home: GeoPoint | None,
                         source: str = "<log>") -> FlownMission:
     """A FlownMission from pymavlink messages of one flight (the vehicle's, sysid 1).
 
-    Raises MissionFileError naming `source` when the log holds no mission start.
+    `home` None takes the log's HOME_POSITION. Raises MissionFileError naming `source`
+    when the log holds no mission start.
     """
-    boot = 0.0
-    started: dict[int, float] = {}
-    completed: dict[int, float] = {}
-    texts: list[tuple[float, str]] = []
-    path: list[tuple[float, float, float, float, float]] = []
-    armed_at: float | None = None
-    disarmed: float | None = None
-    landed: float | None = None
-    current: int | None = None
-    in_auto = False
-    airborne = False  # above 1 m since arming: a later "on ground" is the landing
+    events = FlightEvents()
     for msg in messages:
-        kind = msg.get_type()
-        if kind == "BAD_DATA" or msg.get_srcSystem() == 255:
-            continue
-        t = getattr(msg, "time_boot_ms", None)
-        if isinstance(t, int) and t > 0:
-            boot = t / 1000.0
-        if kind == "GLOBAL_POSITION_INT" and armed_at is not None and (msg.lat or msg.lon):
-            # the flight only: before arming (and before a fix, at 0, 0) it is not flown
-            enu = geodetic_to_enu(GeoPoint(msg.lat / 1e7, msg.lon / 1e7, home.alt_amsl_m), home)
-            path.append((boot, float(enu[0]), float(enu[1]), msg.relative_alt / 1000.0,
-                         math.hypot(msg.vx, msg.vy, msg.vz) / 100.0))
-            airborne |= armed_at is not None and msg.relative_alt > 1000
-        elif kind == "STATUSTEXT":
-            text = str(msg.text)
-            texts.append((boot, text))
-            if disarmed is not None:
-                continue  # the flight is over; a later mission is another flight
-            if m := _STARTED.match(text):
-                started.setdefault(int(m.group(1)), boot)
-            elif m := _REACHED.match(text):
-                completed.setdefault(int(m.group(1)), boot)
-            elif text.startswith("Disarming motors") and armed_at is not None:
-                disarmed = disarmed if disarmed is not None else boot
-        elif kind == "MISSION_CURRENT" and armed_at is not None and in_auto and \
-                disarmed is None:
-            if msg.seq != current:
-                current = int(msg.seq)
-                started.setdefault(current, boot)
-        elif kind == "MISSION_ITEM_REACHED" and armed_at is not None and disarmed is None:
-            completed.setdefault(int(msg.seq), boot)
-        elif kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
-            armed = bool(msg.base_mode & _ARMED_FLAG)
-            in_auto = _is_auto(msg.autopilot, msg.custom_mode)
-            if armed and armed_at is None:
-                armed_at = boot
-            elif not armed and armed_at is not None and disarmed is None:
-                disarmed = boot
-        elif (kind == "EXTENDED_SYS_STATE" and msg.landed_state == _ON_GROUND
-              and airborne and landed is None):
-            landed = boot
-    nav = sorted(started, key=lambda k: (started[k], k))
-    if not nav:
-        raise MissionFileError(f"{source}: no mission start in this log (no 'Mission: N' text "
-                               "or MISSION_CURRENT while armed)")
-    t0 = started[nav[0]]
-    # an item never reported completed is done when the next one starts
-    for a, b in itertools.pairwise(nav):
-        completed.setdefault(a, started[b])
-    arr = np.array(path, dtype=np.float64).reshape(-1, 5)
-    return FlownMission(
-        t0_boot_s=t0,
-        started={k: v - t0 for k, v in started.items()},
-        completed={k: v - t0 for k, v in completed.items()},
-        landed_s=None if landed is None else landed - t0,
-        disarmed_s=None if disarmed is None else disarmed - t0,
-        t_s=arr[:, 0] - t0,
-        pos_enu_m=arr[:, 1:4],
-        speed_m_s=arr[:, 4],
-        texts=tuple((t - t0, s) for t, s in texts),
-    )
+        events.add_mavlink(msg)
+    return events.flown(home, source)
 
 
-def read_tlog(path: str | Path, home: GeoPoint) -> FlownMission:
-    """Read a MAVLink telemetry log (.tlog) with pymavlink; see `flown_from_messages`."""
-    from pymavlink import mavutil
-
+def _checked_file(path: str | Path) -> Path:
     p = Path(path)
     if not p.is_file():
         raise MissionFileError(f"{p}: no such log file")
+    return p
+
+
+def read_tlog(path: str | Path, home: GeoPoint | None = None,
+              progress: Progress | None = None) -> FlownMission:
+    """Read a MAVLink telemetry log (.tlog) with pymavlink; see `flown_from_messages`."""
+    from pymavlink import mavutil
+
+    p = _checked_file(path)
     log = mavutil.mavlink_connection(str(p), robust_parsing=True)
-
-    def messages() -> Iterable[Any]:
-        while (msg := log.recv_msg()) is not None:
-            yield msg
-
+    events = FlightEvents()
     try:
-        return flown_from_messages(messages(), home, str(p))
+        k = 0
+        while (msg := log.recv_msg()) is not None:
+            events.add_mavlink(msg)
+            k += 1
+            if progress is not None and k % 20000 == 0:
+                progress(getattr(log, "percent", 0.0) / 100.0)
     finally:
         log.close()
+    if events.messages == 0:
+        raise MissionFileError(f"{p}: not a MAVLink telemetry log (no MAVLink message "
+                               "from a vehicle in it)")
+    return events.flown(home, str(p))
+
+
+_DATAFLASH_TYPES = ["MSG", "EV", "POS", "XKF1", "CMD", "ORGN"]
+
+
+@contextlib.contextmanager
+def _plain_dataflash(p: Path) -> Iterator[Path]:
+    """The log as a plain .bin file: itself, or an .xz decompressed to a temporary file."""
+    if not p.name.lower().endswith(".xz"):
+        yield p
+        return
+    fd, tmp = tempfile.mkstemp(suffix=".bin", prefix="flightlog-")
+    try:
+        with os.fdopen(fd, "wb") as out, lzma.open(p) as src:
+            shutil.copyfileobj(src, out, 1 << 20)
+        yield Path(tmp)
+    except (lzma.LZMAError, EOFError) as exc:
+        raise MissionFileError(f"{p}: not a readable .xz file ({exc}); truncated?") from None
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+
+
+def read_dataflash(path: str | Path, home: GeoPoint | None = None,
+                   progress: Progress | None = None) -> FlownMission:
+    """Read an ArduPilot dataflash log (.bin, or .bin.xz) with pymavlink's DFReader.
+
+    Item starts and completions from MSG ("Mission: N", "Reached command #N"), arming,
+    disarm and landing from EV (10, 11, 18) and MSG, the path from POS with the speed of
+    the primary EKF core (XKF1), the mission from CMD, home from CMD 0 or ORGN.
+    """
+    from pymavlink import DFReader
+
+    p = _checked_file(path)
+    events = FlightEvents()
+    with _plain_dataflash(p) as plain:
+        if plain.stat().st_size == 0:
+            raise MissionFileError(f"{p}: empty file, not a dataflash log")
+        # DFReader prints every bad header it skips on stdout: keep stdout for our output
+        with contextlib.redirect_stdout(io.StringIO()):
+            _read_dataflash_file(DFReader, p, plain, events, progress)
+    if events.messages == 0:
+        raise MissionFileError(f"{p}: not an ArduPilot dataflash log (no MSG, EV, POS or "
+                               "CMD message in it)")
+    return events.flown(home, str(p))
+
+
+def _read_dataflash_file(dfreader: Any, p: Path, plain: Path, events: FlightEvents,
+                         progress: Progress | None) -> None:
+    """Feed the messages of a plain .bin file to `events` (errors name `p`)."""
+    try:
+        log = dfreader.DFReader_binary(str(plain), zero_time_base=True)
+    except Exception as exc:  # DFReader raises what it meets: wrap at the boundary
+        raise MissionFileError(f"{p}: not a readable dataflash log ({exc})") from None
+    try:
+        k = 0
+        while True:
+            try:
+                msg = log.recv_match(type=_DATAFLASH_TYPES)
+            except Exception as exc:
+                raise MissionFileError(f"{p}: damaged dataflash log after "
+                                       f"{events.messages} messages ({exc})") from None
+            if msg is None:
+                break
+            events.add_dataflash(msg)
+            k += 1
+            if progress is not None and k % 5000 == 0:
+                progress(float(log.percent) / 100.0)
+    finally:
+        log.close()
+
+
+def read_flight_log(path: str | Path, home: GeoPoint | None = None,
+                    progress: Progress | None = None) -> FlownMission:
+    """Read a flight log by its name: .tlog, .bin, .bin.xz (see the module docstring).
+
+    Raises MissionFileError for a missing, unknown, unreadable or mission-less log.
+    """
+    p = Path(path)
+    name = p.name.lower()
+    if name.endswith(".tlog"):
+        return read_tlog(p, home, progress)
+    if name.endswith((".bin", ".bin.xz")):
+        return read_dataflash(p, home, progress)
+    if name.endswith(".ulg"):
+        raise MissionFileError(f"{p}: PX4 ULog is not read yet; give a .tlog recorded by the "
+                               "ground station, or an ArduPilot .bin")
+    raise MissionFileError(f"{p}: unknown flight log kind; give a .tlog, .bin or .bin.xz")

@@ -15,12 +15,15 @@ needs, less the telemetry's resolution.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from planner.flightlog import FlownMission
 from planner.geo import GeoPoint, geodetic_to_enu
-from planner.mavlink.plan_file import MissionPlan, mav, to_mavlink_items
+from planner.mavlink.plan_file import MissionPlan, WireItem, mav, to_mavlink_items
 from planner.timing import DEADLINE_SLACK_S
 from planner.validate import FlyableMission
 
@@ -30,10 +33,17 @@ __all__ = [
     "FlownLeg",
     "FlownUser",
     "compare_flown",
+    "match_log_mission",
     "prediction_errors",
 ]
 
 DWELL_RESOLUTION_S = 0.1  # two samples of the 20 Hz position stream
+# how far the log's waypoint may be from the plan's: the wire's 1e-7 deg (1 cm), the
+# dataflash CMD's float32 degrees (~0.2 m at 35 deg), and margin
+ITEM_TOLERANCE_M = 1.0
+# how far the vehicle may be from a waypoint at the end of its hold (WPNAV_RADIUS is 2 m)
+HOVER_TOLERANCE_M = 5.0
+_EARTH_M_PER_DEG = 111_320.0
 
 
 @dataclass(frozen=True)
@@ -164,3 +174,77 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan,
 def prediction_errors(cmp: FlownComparison) -> Sequence[float]:
     """Relative errors of every served user's completion (flown / planned - 1)."""
     return [u.error_s / u.planned_done_s for u in cmp.users if u.error_s is not None]
+
+
+def _mission_wire(plan: MissionPlan) -> list[WireItem]:
+    wire = to_mavlink_items(plan)
+    return wire[1:] if plan.autopilot == "ardupilot" else wire
+
+
+def _apart_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
+    """Horizontal distance (m) of two nearby points (equirectangular: fine below 10 km)."""
+    dn = (lat2 - lat1) * _EARTH_M_PER_DEG
+    de = (lon2 - lon1) * _EARTH_M_PER_DEG * math.cos(math.radians(lat1))
+    return math.hypot(dn, de)
+
+
+def match_log_mission(plan: MissionPlan, flown: FlownMission) -> tuple[str, ...]:
+    """Every way the mission of the log differs from `plan`; empty when it is the same.
+
+    With the log's own mission (tlog MISSION_ITEM_INT, dataflash CMD): item by item,
+    the command, a waypoint's position (ITEM_TOLERANCE_M), altitude (0.5 m) and hold,
+    DO_CHANGE_SPEED's speed. Without it: the flown position at the end of each
+    waypoint's hold against the plan's waypoint (HOVER_TOLERANCE_M), and that the log
+    ran the plan's items. Pure.
+    """
+    wire = _mission_wire(plan)
+    problems: list[str] = []
+    logged = {it.seq: it for it in flown.items if not (it.seq == 0 and it.frame == 0)}
+    if logged:
+        if len(logged) != len(wire):
+            problems.append(f"the log's mission has {len(logged)} items, the plan "
+                            f"{len(wire)}")
+        for w in wire:
+            it = logged.get(w.seq)
+            name = mav.enums["MAV_CMD"][w.command].name.removeprefix("MAV_CMD_") \
+                if w.command in mav.enums["MAV_CMD"] else str(w.command)
+            if it is None:
+                continue
+            if it.command != w.command:
+                problems.append(f"item {w.seq}: the log has command {it.command}, the plan "
+                                f"{name} ({w.command})")
+                continue
+            if w.command == mav.MAV_CMD_NAV_WAYPOINT:
+                apart = _apart_m(w.x / 1e7, w.y / 1e7, it.lat_deg, it.lon_deg)
+                if apart > ITEM_TOLERANCE_M:
+                    problems.append(f"item {w.seq} ({name}): the log's waypoint is "
+                                    f"{apart:.1f} m from the plan's")
+                if abs(it.alt_m - w.z) > 0.5:
+                    problems.append(f"item {w.seq} ({name}): altitude {it.alt_m:g} m in the "
+                                    f"log, {w.z:g} m in the plan")
+                if abs(it.param1 - w.param1) > 0.5:
+                    problems.append(f"item {w.seq} ({name}): hold {it.param1:g} s in the log, "
+                                    f"{w.param1:g} s in the plan")
+            elif w.command == mav.MAV_CMD_DO_CHANGE_SPEED and abs(it.param2 - w.param2) > 0.01:
+                problems.append(f"item {w.seq} ({name}): speed {it.param2:g} m/s in the log, "
+                                f"{w.param2:g} m/s in the plan")
+        return tuple(problems)
+    # no mission in the log: the flown hover positions against the plan's waypoints
+    last = max(flown.started, default=0)
+    if flown.disarmed_s is not None and last != wire[-1].seq:  # else: a truncated log
+        problems.append(f"the log's mission ran items up to {last}, the plan has "
+                        f"{wire[-1].seq}")
+    home = plan.home
+    for w in wire:
+        if w.command != mav.MAV_CMD_NAV_WAYPOINT or w.seq not in flown.completed:
+            continue
+        pt = geodetic_to_enu(GeoPoint(w.x / 1e7, w.y / 1e7, home.alt_amsl_m), home)
+        at = flown.position_at(flown.completed[w.seq] - 0.2)  # just before it moves on
+        apart = float(np.hypot(at[0] - pt[0], at[1] - pt[1]))
+        if not apart <= HOVER_TOLERANCE_M:
+            problems.append(f"item {w.seq}: at the end of its hold the vehicle was "
+                            f"{apart:.1f} m from the plan's waypoint")
+        elif abs(at[2] - w.z) > HOVER_TOLERANCE_M:
+            problems.append(f"item {w.seq}: at the end of its hold the vehicle was at "
+                            f"{at[2]:.1f} m, the plan's waypoint at {w.z:g} m")
+    return tuple(problems)

@@ -1,6 +1,10 @@
-"""The `arducopter` profile against a real ArduCopter SITL flight (shared/flightlogs).
+"""The `arducopter` profile and the flight-log readers against real ArduCopter SITL flights.
 
-The log lives beside the repository (../shared/flightlogs); the tests skip without it.
+The reference flight A lives beside the repository (../shared/flightlogs); the tests on
+its whole logs skip without it. tests/data/flightlogs holds small fixtures (flight A
+cut down by make_fixtures.py there; flights B, C, D flown by bench/bench_calibrate.py
+--fly, each as a filtered tlog and dataflash log with its plan and summary): the tests
+on them run in any clone.
 `python -m pytest tests/test_flightlog.py -s` prints the predicted-vs-measured table.
 """
 
@@ -14,6 +18,11 @@ from typing import Any
 import numpy as np
 import pytest
 
+from planner.cli.validate import main as validate_main
+from planner.errors import MissionFileError
+from planner.flightlog import read_flight_log
+from planner.flown import match_log_mission
+from planner.mavlink.plan_file import load_mission
 from planner.motion import (
     PROFILES,
     Stop,
@@ -26,14 +35,14 @@ FLIGHTLOGS = Path(__file__).resolve().parents[2] / "shared" / "flightlogs"
 NAME = "arducopter-sitl-A"
 TOLERANCE = 0.05  # the brief: every leg within 5 %
 
-pytestmark = pytest.mark.skipif(
-    not (FLIGHTLOGS / f"{NAME}.result.json").is_file(),
-    reason=f"flight log {NAME} not found in {FLIGHTLOGS} (the shared/ folder beside the repo)",
-)
+SHARED_MISSING = f"flight log {NAME} not found in {FLIGHTLOGS} (the shared/ folder beside " \
+    "the repo)"
 
 
 @pytest.fixture(scope="module")
 def flight() -> dict[str, Any]:
+    if not (FLIGHTLOGS / f"{NAME}.result.json").is_file():
+        pytest.skip(SHARED_MISSING)
     mission = json.loads((FLIGHTLOGS / f"{NAME}.mission.json").read_text())
     result = json.loads((FLIGHTLOGS / f"{NAME}.result.json").read_text())
     return {"mission": mission, "result": result}
@@ -225,3 +234,149 @@ def test_tlog_reader_reproduces_the_measured_times(flight: dict[str, Any]) -> No
         dwell = flown.dwell_s((e, n, u), wp["started_s"], wp["completed_s"])
         assert wp["hold_s"] <= dwell <= wp["hold_s"] + 3.0
     assert abs(flown.pos_enu_m[-1, 2]) < 0.2
+
+
+# --- every reader against the flight's result.json, on whole logs and on the fixtures ----
+
+DATA = Path(__file__).resolve().parent / "data" / "flightlogs"
+READER_TOLERANCE_S = 0.2  # the issue: the readers recover result.json's times within 0.2 s
+
+
+def _result_a() -> dict[str, Any]:
+    return json.loads((DATA / f"{NAME}.result.json").read_text())
+
+
+def _reader_errors(path: Path) -> dict[str, float]:
+    """Largest |read - result.json| per kind of time (s) for one of flight A's logs."""
+    from planner.flightlog import read_flight_log
+
+    result = _result_a()
+    flown = read_flight_log(path)
+    items = result["items"]
+    return {
+        "started": max(abs(flown.started[i["seq"]] - i["started_s"]) for i in items),
+        "completed": max(abs(flown.completed[i["seq"]] - i["completed_s"]) for i in items),
+        "landed": abs(flown.landed_s - result["landed_s"]),
+        "disarmed": abs(flown.disarmed_s - result["disarmed_s"]),
+    }
+
+
+@pytest.mark.parametrize("path", [
+    pytest.param(FLIGHTLOGS / f"{NAME}.tlog", id="shared-tlog"),
+    pytest.param(FLIGHTLOGS / f"{NAME}.bin.xz", id="shared-dataflash"),
+])
+def test_both_readers_recover_result_json_on_the_whole_logs(path: Path) -> None:
+    if not path.is_file():
+        pytest.skip(SHARED_MISSING)
+    errors = _reader_errors(path)
+    print(f"\n{path.name}: " + ", ".join(f"{k} {v * 1000:.0f} ms" for k, v in errors.items()))
+    assert max(errors.values()) <= READER_TOLERANCE_S, errors
+
+
+def test_the_dataflash_log_holds_the_mission_and_its_home() -> None:
+    from planner.flightlog import read_flight_log
+
+    mission = json.loads((DATA / f"{NAME}.mission.json").read_text())
+    flown = read_flight_log(DATA / f"{NAME}.bin.xz")
+    assert flown.home is not None and flown.home.lat_deg == pytest.approx(mission["home"][0])
+    wps = [it for it in flown.items if it.command == 16 and it.seq > 0]
+    assert [it.param1 for it in wps] == [w["hold"] for w in mission["waypoints"]]
+    speed = next(it for it in flown.items if it.command == 178)
+    assert speed.param2 == mission["speed"]
+
+
+# --- the fixtures (any clone) ---------------------------------------------------------
+
+FLIGHTS = ("sitl-B", "sitl-C", "sitl-D")
+
+
+@pytest.mark.parametrize("suffix", [".tlog", ".bin.xz"])
+def test_fixture_readers_recover_result_json_within_0_2_s(suffix: str) -> None:
+    result = _result_a()
+    flown = read_flight_log(DATA / f"{NAME}{suffix}")
+    for item in result["items"]:
+        assert flown.started[item["seq"]] == pytest.approx(item["started_s"], abs=0.2)
+        assert flown.completed[item["seq"]] == pytest.approx(item["completed_s"], abs=0.2)
+    assert flown.landed_s == pytest.approx(result["landed_s"], abs=0.2)
+    assert flown.disarmed_s == pytest.approx(result["disarmed_s"], abs=0.2)
+    # the path: on the ground at home at the end, at 50 m and 10 m/s in between
+    assert abs(flown.pos_enu_m[-1]).max() < 0.5
+    assert flown.pos_enu_m[:, 2].max() == pytest.approx(50.0, abs=1.0)
+    assert flown.speed_m_s.max() == pytest.approx(10.0, abs=0.2)
+
+
+@pytest.mark.parametrize("name", FLIGHTS)
+def test_tlog_and_dataflash_of_one_flight_agree(name: str) -> None:
+    """Two recorders of one flight (the GCS link and the autopilot's own log)."""
+    tlog = read_flight_log(DATA / f"{name}.tlog")
+    df = read_flight_log(DATA / f"{name}.bin.xz")
+    assert set(tlog.completed) == set(df.completed)
+    for seq, t in tlog.completed.items():
+        assert df.completed[seq] == pytest.approx(t, abs=0.2)
+    assert df.disarmed_s == pytest.approx(tlog.disarmed_s, abs=0.2)
+    assert tlog.items == () and len(df.items) > 0  # only the dataflash holds the mission
+
+
+@pytest.mark.parametrize("name", FLIGHTS)
+@pytest.mark.parametrize("suffix", [".tlog", ".bin.xz"])
+def test_the_log_matches_its_own_plan_and_no_other(name: str, suffix: str) -> None:
+    flown = read_flight_log(DATA / f"{name}{suffix}")
+    assert match_log_mission(load_mission(DATA / f"{name}.plan"), flown) == ()
+    for other in FLIGHTS:
+        if other != name:
+            assert match_log_mission(load_mission(DATA / f"{other}.plan"), flown) != ()
+
+
+@pytest.mark.parametrize("suffix", [".tlog", ".bin.xz"])
+def test_validate_mission_log_writes_the_flown_report(tmp_path: Path, suffix: str,
+                                                      capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "flown.html"
+    rc = validate_main([str(DATA / "sitl-D.plan"), "-o", str(out), "--log",
+                        str(DATA / f"sitl-D{suffix}")])
+    assert rc == 0
+    data = json.loads(out.with_suffix(".json").read_text())
+    assert data["schema"] == "planner.flown/1" and data["verdict"] == "pass"
+    assert [lg["name"] for lg in data["legs"]] == [
+        "take-off", *(f"to u{k}" for k in range(1, 7)), "RTL and landing"]
+    for u in data["users"]:
+        assert u["satisfied_flown"] and abs(u["error_percent"]) < 2.0
+        assert u["flown_arrive_s"] == pytest.approx(u["flown_done_s"] - u["hold_s"])
+    assert abs(data["mission"]["error_percent"]) < 1.0
+    assert "RTL and landing" in capsys.readouterr().out
+
+
+def _truncated(tmp: Path, src: Path, keep: int) -> Path:
+    dst = tmp / src.name
+    dst.write_bytes(src.read_bytes()[:keep])
+    return dst
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda t: t / "missing.tlog", "no such log file"),
+    (lambda t: (t / "x.tlog").write_text("not a log\n") and t / "x.tlog",
+     "not a MAVLink telemetry log"),
+    (lambda t: (t / "x.bin").write_bytes(b"\x00" * 4096) and t / "x.bin",
+     "not an ArduPilot dataflash log"),
+    (lambda t: (t / "e.bin").write_bytes(b"") is not None and t / "e.bin", "empty file"),
+    (lambda t: _truncated(t, DATA / "sitl-B.bin.xz", 20_000), "truncated?"),
+    (lambda t: _truncated(t, DATA / "sitl-B.tlog", 200_000), "ends before the mission did"),
+    (lambda t: DATA / "sitl-C.bin.xz", "holds a different mission"),
+    (lambda t: DATA / "sitl-C.tlog", "holds a different mission"),
+    (lambda t: t / "flight.ulg", "PX4 ULog is not read yet"),
+    (lambda t: t / "flight.csv", "unknown flight log kind"),
+])
+def test_bad_logs_exit_2_naming_the_file(tmp_path: Path, make: Any, message: str,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    log = make(tmp_path)
+    out = tmp_path / "flown.html"
+    rc = validate_main([str(DATA / "sitl-B.plan"), "-o", str(out), "--log", str(log), "-q"])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert str(log) in err and message in err and "Traceback" not in err
+    assert not out.exists() and not out.with_suffix(".json").exists()
+
+
+def test_reader_errors_are_mission_file_errors(tmp_path: Path) -> None:
+    (tmp_path / "x.tlog").write_bytes(bytes(range(256)) * 8)
+    with pytest.raises(MissionFileError, match=r"x\.tlog"):
+        read_flight_log(tmp_path / "x.tlog")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import signal
@@ -35,10 +36,12 @@ examples:
   validate-mission users.yaml -o report.html --turbulence severe --arrival-radius 0.5
 
   validate-mission mission.plan -o flown.html --sitl ~/ardupilot/build/sitl/bin/arducopter
+  validate-mission mission.plan -o flown.html --log flight.tlog      # or a .bin / .bin.xz
 
 exit codes: 0 the mission passes, 1 it fails (the report says why; with --sitl: a user
 promised as satisfied is late or cut short when flown, or the upload or flight failed),
-2 bad input (the message names the file and the field; nothing is written).
+2 bad input (the message names the file and the field; nothing is written; with --log
+also a log that is not a log, ends before the mission did, or holds another mission).
 """
 
 TURBULENCE_CHOICES = ("light", "moderate", "severe")
@@ -129,6 +132,12 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--tlog", type=Path,
                    help="where to keep the flight's telemetry log (default: the report's "
                    "name with .tlog)")
+    g = p.add_argument_group("a flight already flown")
+    g.add_argument("--log", type=Path, metavar="FLIGHT",
+                   help="instead of flying, read the flight log of this mission: a MAVLink "
+                   "telemetry log (.tlog) or an ArduPilot dataflash log (.bin, .bin.xz); "
+                   "its mission must be the plan's (exit 2 otherwise); report planned "
+                   "against flown times by the autopilot's clock, as --sitl does")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no tables")
     return p
 
@@ -187,6 +196,8 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         parser.error(f"--output {args.output}: the report is HTML; give a name ending in .html")
     if args.envelope_margin is not None and args.envelope_margin > 1.0:
         parser.error("--envelope-margin must be in (0, 1]")
+    if args.log is not None and args.sitl is not None:
+        parser.error("--log and --sitl exclude each other: report a flight flown, or fly one")
 
     from planner.flight import AIRFRAMES, FlightLimits, airframe_envelope
     from planner.report import render_figures, report_data, write_report
@@ -252,6 +263,10 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             from planner.pipeline import mission_plan as build_plan
 
             return _run_sitl(args, mission, build_plan(planned, "ardupilot"), path)
+        if args.log is not None:
+            from planner.pipeline import mission_plan as build_plan
+
+            return _run_log(args, mission, build_plan(planned, "ardupilot"), path)
     elif suffix in (".plan", ".waypoints"):
         from planner.mavlink.plan_file import load_mission
 
@@ -261,6 +276,8 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
                                        source=str(summary_path), plan_source=str(path))
         if args.sitl is not None:
             return _run_sitl(args, mission, mission_plan, path)
+        if args.log is not None:
+            return _run_log(args, mission, mission_plan, path)
         airframe = resolve_airframe(mission.profile, args.airframe)
         if args.within_envelope:
             requested = mission.profile
@@ -330,8 +347,6 @@ def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: P
     from tqdm import tqdm
 
     from planner.flightlog import read_tlog
-    from planner.flown import compare_flown
-    from planner.report import flown_report_data, render_flown_figures, write_flown_report
     from planner.sitl import fly_in_sitl, run_sitl
 
     binary = _sitl_binary(args)
@@ -360,11 +375,55 @@ def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: P
         signal.signal(signal.SIGTERM, previous)
         bar.close()
     flown = read_tlog(tlog, mission_plan.home)
-    cmp = compare_flown(mission, mission_plan, flown)
     extra = {"sitl": str(binary), "speedup": args.speedup,
              "upload": flight.upload.to_dict(), "wall_s": round(flight.wall_s, 1)}
-    data = flown_report_data(cmp, mission, flown, input_path=str(path), autopilot="ArduCopter "
-                             "SITL", tlog=str(tlog), figures=render_flown_figures(cmp, mission,
+    return write_flown(args, mission, mission_plan, path, flown, autopilot="ArduCopter SITL",
+                       tlog=tlog, extra=extra)
+
+
+def _run_log(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path) -> int:
+    """Read the flight log of `mission_plan` and write the planned-against-flown report."""
+    from planner.flightlog import read_flight_log
+    from planner.flown import match_log_mission
+
+    log: Path = args.log
+    bar = stderr_bar(total=100, desc=f"reading {log.name}", disable=True if args.quiet else None,
+                     bar_format="{desc}: {percentage:3.0f}%|{bar}| [{elapsed}]")
+    try:
+        flown = read_flight_log(log, mission_plan.home,
+                                progress=lambda f: bar.update(round(100 * f) - bar.n))
+    finally:
+        bar.close()
+    problems = match_log_mission(mission_plan, flown)
+    if problems:
+        raise MissionFileError(f"{log}: holds a different mission than {path}: "
+                               + "; ".join(problems[:6])
+                               + (f" (and {len(problems) - 6} more)" if len(problems) > 6
+                                  else ""))
+    if flown.disarmed_s is None:
+        raise MissionFileError(f"{log}: the log ends before the mission did (no disarm after "
+                               "the flight); truncated?")
+    return write_flown(args, mission, mission_plan, path, flown,
+                       autopilot="ArduPilot (flight log)", tlog=log,
+                       extra={"log": str(log), "log_kind": "tlog" if log.name.lower()
+                              .endswith(".tlog") else "dataflash"})
+
+
+def write_flown(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,
+                flown: Any, *, autopilot: str, tlog: Path,
+                extra: dict[str, Any]) -> int:
+    """Compare planned with flown, write the report (HTML + JSON), print the tables.
+
+    Shared by --sitl, --log and monitor-mission; exit 0 when it passes, 1 otherwise.
+    """
+    from planner.flown import compare_flown
+    from planner.report import flown_report_data, render_flown_figures, write_flown_report
+
+    cmp = compare_flown(mission, mission_plan, flown)
+    if extra.get("partial"):
+        cmp = dataclasses.replace(cmp, reasons=(str(extra["partial"]), *cmp.reasons))
+    data = flown_report_data(cmp, mission, flown, input_path=str(path), autopilot=autopilot,
+                             tlog=str(tlog), figures=render_flown_figures(cmp, mission,
                              flown), extra=extra)
     html_path, json_path = write_flown_report(args.output, data)
     if not args.quiet:
@@ -377,6 +436,12 @@ def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: P
             ok = "yes" if u.satisfied_flown and u.covered else "NO"
             print(f"{u.id:<12} {u.hold_s:>6g} {u.deadline_s:>8.2f} {u.planned_done_s:>12.2f} "
                   f"{flown_done:>10} {err:>7} {dwell:>7}  {ok}")
+        print(f"{'leg':<20} {'planned s':>9} {'flown s':>8} {'error':>7}")
+        for lg in cmp.legs:
+            fl = "-" if lg.flown_s is None else f"{lg.flown_s:.2f}"
+            er = "-" if lg.error_s is None or lg.planned_s <= 0 else \
+                f"{100 * lg.error_s / lg.planned_s:+.1f}%"
+            print(f"{lg.name:<20} {lg.planned_s:>9.2f} {fl:>8} {er:>7}")
         flown_total = "-" if cmp.flown_total_s is None else f"{cmp.flown_total_s:.2f}"
         print(f"mission: planned {cmp.planned_total_s:.2f} s, flown {flown_total} s "
               "(to disarm)")
@@ -385,7 +450,7 @@ def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: P
         print(f"verdict: {'PASS' if cmp.passed else 'FAIL'}")
         for r in cmp.reasons:
             print(f"  - {r}")
-        print(f"wrote {html_path}, {json_path} and {tlog}")
+        print(f"wrote {html_path} and {json_path} (telemetry: {tlog})")
     return EXIT_OK if cmp.passed else EXIT_FAIL
 
 
