@@ -1,0 +1,202 @@
+"""monitor-mission: read only, against a replayed tlog (UDP on loopback) and a SITL.
+
+The replay sends the messages of a recorded flight (tests/data/flightlogs/sitl-D.tlog)
+over UDP to the monitor, paced by the recorder's timestamps at a speed-up, from a
+thread of the test, on a socket of its own: whatever the monitor sent would arrive
+there, and the tests check that nothing does. The SITL test flies a mission with the
+product's `fly_in_sitl` on SERIAL0 and SERIAL1 while the monitor listens on SERIAL2.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from planner.cli.monitor import main as monitor_main
+from planner.flightlog import read_flight_log
+
+DATA = Path(__file__).resolve().parent / "data" / "flightlogs"
+FLIGHT = "sitl-D"
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class Replay(threading.Thread):
+    """Send a tlog's messages to 127.0.0.1:port at `speedup` times the recorder's pace."""
+
+    def __init__(self, tlog: Path, port: int, speedup: float, delay_s: float = 0.5) -> None:
+        super().__init__(daemon=True)
+        self.tlog, self.port, self.speedup, self.delay_s = tlog, port, speedup, delay_s
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sent = 0
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        from pymavlink import mavutil
+
+        time.sleep(self.delay_s)
+        log = mavutil.mavlink_connection(str(self.tlog))
+        first: float | None = None
+        start = time.monotonic()
+        while not self.stop.is_set() and (msg := log.recv_msg()) is not None:
+            first = msg._timestamp if first is None else first
+            wait = (msg._timestamp - first) / self.speedup - (time.monotonic() - start)
+            if wait > 0:
+                time.sleep(wait)
+            self.sock.sendto(msg.get_msgbuf(), ("127.0.0.1", self.port))
+            self.sent += 1
+        log.close()
+
+    def received(self) -> bytes:
+        """Whatever came back to the replay's socket (the monitor must send nothing)."""
+        self.sock.setblocking(False)
+        got = b""
+        try:
+            while True:
+                got += self.sock.recv(65536)
+        except BlockingIOError:
+            return got
+
+
+def test_monitor_follows_a_replayed_flight_and_sends_nothing(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    port = _free_udp_port()
+    replay = Replay(DATA / f"{FLIGHT}.tlog", port, speedup=10.0)
+    replay.start()
+    out = tmp_path / "flown.html"
+    rc = monitor_main(["--connect", f"udpin:127.0.0.1:{port}", "--plan",
+                       str(DATA / f"{FLIGHT}.plan"), "-o", str(out), "--idle-timeout", "20"])
+    replay.stop.set()
+    replay.join(timeout=10)
+    assert rc == 0
+    assert replay.received() == b""  # read only: not one byte went back
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if " served at " in ln]
+    assert [ln.split()[0] for ln in lines] == [f"u{k}" for k in range(1, 7)]
+    assert all("on time" in ln for ln in lines)
+    data = json.loads(out.with_suffix(".json").read_text())
+    assert data["verdict"] == "pass" and "partial" not in data["extra"]
+    # the report's times are the log's (autopilot clock), whatever the replay's pace
+    logged = read_flight_log(DATA / f"{FLIGHT}.tlog")
+    for u in data["users"]:  # the report rounds to 0.01 s
+        assert u["flown_done_s"] == pytest.approx(logged.completed[u["seq"]], abs=0.006)
+    assert data["mission"]["flown_s"] == pytest.approx(logged.disarmed_s, abs=0.006)
+    recorded = read_flight_log(out.with_suffix(".tlog"))
+    assert recorded.completed == pytest.approx(logged.completed, abs=1e-3)
+
+
+def test_ctrl_c_writes_a_partial_report_and_exits_130(tmp_path: Path) -> None:
+    port = _free_udp_port()
+    out = tmp_path / "flown.html"
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "planner.cli.monitor", "--connect", f"udpin:127.0.0.1:{port}",
+         "--plan", str(DATA / f"{FLIGHT}.plan"), "-o", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO)
+    replay = Replay(DATA / f"{FLIGHT}.tlog", port, speedup=2.0, delay_s=3.0)
+    replay.start()
+    try:
+        assert proc.stdout is not None
+        for line in proc.stdout:  # the first user served, then Ctrl-C
+            if " served at " in line:
+                break
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        replay.stop.set()
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert replay.received() == b""
+    data = json.loads(out.with_suffix(".json").read_text())
+    assert data["extra"]["partial"].startswith("partial: interrupted")
+    assert data["reasons"][0] == data["extra"]["partial"] and data["verdict"] == "fail"
+    assert data["users"][0]["flown_done_s"] is not None
+    assert data["users"][-1]["flown_done_s"] is None  # the flight was cut short
+    assert out.with_suffix(".tlog").is_file() and out.is_file()
+
+
+def test_bad_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc = monitor_main(["--connect", "udpout:127.0.0.1:14550", "-o", str(tmp_path / "m.html")])
+    assert rc == 2 and "never sends" in capsys.readouterr().err
+    rc = monitor_main(["--connect", "udpin:127.0.0.1:0", "--plan", str(tmp_path / "no.plan"),
+                       "-o", str(tmp_path / "m.html")])
+    assert rc == 2 and "no.plan" in capsys.readouterr().err
+
+
+# --- against ArduCopter SITL -------------------------------------------------------------
+
+BINARY = os.environ.get("ARDUPILOT_SITL", "")
+
+
+@pytest.mark.sitl
+@pytest.mark.skipif(not (BINARY and Path(BINARY).is_file()),
+                    reason="ARDUPILOT_SITL does not name an arducopter SITL binary")
+def test_monitor_on_sitl_serial2_while_another_link_flies(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from pymavlink import mavutil
+
+    from planner.mavlink.plan_file import load_mission
+    from planner.sitl import BASE_PORT, fly_in_sitl, run_sitl
+
+    plan = load_mission(DATA / "sitl-B.plan")
+    summary = json.loads((DATA / "sitl-B.summary.json").read_text())
+    # the monitor asks for nothing: SERIAL2 streams by its own SR2_* rates
+    params = {"SR2_POSITION": 20, "SR2_EXT_STAT": 5, "SR2_EXTRA3": 2}
+    written: list[tuple[Any, int]] = []
+    real_write = mavutil.mavtcp.write
+
+    def spy(self: Any, buf: bytes) -> Any:
+        written.append((self.destination_addr, len(buf)))
+        return real_write(self, buf)
+
+    monkeypatch.setattr(mavutil.mavtcp, "write", spy)
+    out = tmp_path / "monitored.html"
+    result: dict[str, int] = {}
+    with run_sitl(BINARY, home=plan.home, speedup=10, params=params) as sitl:
+        port = BASE_PORT + 10 * sitl.instance + 3
+        url = f"tcp:127.0.0.1:{port}"
+
+        def watch() -> None:
+            # SITL opens SERIAL1 and SERIAL2 only once a client took SERIAL0 (the flyer)
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline:
+                try:
+                    socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                    break
+                except OSError:
+                    time.sleep(0.2)
+            result.update(rc=monitor_main(["--connect", url, "--plan",
+                                           str(DATA / "sitl-B.plan"), "-o", str(out),
+                                           "--idle-timeout", "120"]))
+
+        monitor = threading.Thread(target=watch, daemon=True)
+        monitor.start()
+        flight = fly_in_sitl(plan, sitl, tmp_path / "flyer.tlog",
+                             expected_s=summary["mission_duration_s"])
+        monitor.join(timeout=60)
+    assert result.get("rc") == 0, capsys.readouterr().err
+    monitor_port = BASE_PORT + 10 * sitl.instance + 3
+    assert [w for w in written if w[0][1] == monitor_port] == []  # not one byte sent
+    data = json.loads(out.with_suffix(".json").read_text())
+    flyer = read_flight_log(flight.tlog, plan.home)
+    for u in data["users"]:
+        assert u["flown_done_s"] == pytest.approx(flyer.completed[u["seq"]], abs=0.2)
+    assert data["mission"]["flown_s"] == pytest.approx(flyer.disarmed_s, abs=0.2)
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if " served at " in ln]
+    assert len(lines) == len(data["users"])
