@@ -8,6 +8,8 @@ unpacking it segfaults. So `solve` hands the work to a helper thread (signal han
 only ever run on the main thread), waits for it, and on Ctrl-C asks the kernel to stop
 through a shared control array, which it reads once per episode (or per few thousand
 search nodes). The same array carries the work done, which `report_progress` passes on.
+A time limit uses the same array: a timer thread sets the stop request, and the
+heuristic, which reads it once per iteration, returns its best order so far.
 """
 
 from __future__ import annotations
@@ -24,6 +26,12 @@ from typing import Any, Literal, TypeVar
 import numpy as np
 
 from planner.solvers.exact import exact_order
+from planner.solvers.heuristic import (
+    candidate_users,
+    default_iterations,
+    heuristic_order,
+    nearest_users,
+)
 from planner.solvers.learners import LearnerConfig, run_learner
 from planner.solvers.random_order import random_order
 from planner.timing import Problem, skip_unsatisfiable
@@ -35,7 +43,14 @@ ALGORITHMS: dict[str, str] = {
     "q-learning-paper": "single-table Q-learning with the paper's states and rewards",
     "random": "the paper's random order (unsatisfiable users skipped)",
     "exact": "the true optimum by branch and bound over (served set, last user) (U <= 24)",
+    "heuristic": "cheapest insertion, then ruin and recreate over candidate lists (any U)",
 }
+
+# Above this many users, double-q starts from the heuristic's order (its incumbent) and
+# learns on the candidate users only (the order's users and their nearest neighbours,
+# at most SUBPROBLEM_USERS): a learner's episode costs O(U^2), the heuristic's O(U K).
+LARGE_USERS = 100
+SUBPROBLEM_USERS = 60
 
 
 def default_episodes(algorithm: str, n_users: int) -> int:
@@ -67,6 +82,9 @@ class Solution:
     qa_trace: np.ndarray | None = None
     qb_trace: np.ndarray | None = None
     return_trace: np.ndarray | None = None
+    # what really ran, in words ("heuristic (1000 iterations)", "double-q on ... users")
+    method: str = ""
+    stopped_by_time_limit: bool = False
 
 
 @dataclass(frozen=True)
@@ -77,7 +95,7 @@ class SolverProgress:
     phase: Literal["start", "running", "end"]
     done: int
     total: int
-    unit: str  # "episodes" (learners) or "nodes" (exact search)
+    unit: str  # "episodes" (learners), "nodes" (exact search), "iterations" (heuristic)
 
 
 ProgressCallback = Callable[[SolverProgress], None]
@@ -144,9 +162,32 @@ class _Helper:
 _HELPER = _Helper()
 
 
-def _watched(work: Callable[[np.ndarray], T], algorithm: str, total: int, unit: str) -> T:
-    """Run `work(control)` off the main thread; report progress; stop it on Ctrl-C."""
+_TIME_UP = 2  # control[0] when the time limit (not Ctrl-C) asked the kernel to stop
+
+
+def _watched(work: Callable[[np.ndarray], T], algorithm: str, total: int, unit: str,
+             time_limit_s: float | None = None) -> tuple[T, bool]:
+    """Run `work(control)` off the main thread; report progress; stop it on Ctrl-C.
+
+    With `time_limit_s`, a timer asks the kernel to stop after that many seconds (only
+    the heuristic then returns a usable result). Returns (result, the timer fired).
+    """
     control = np.zeros(2, np.int64)  # [stop request, work done]: see the kernels
+    timer = None
+    if time_limit_s is not None:
+        timer = threading.Timer(time_limit_s, control.__setitem__, (0, _TIME_UP))
+        timer.daemon = True
+        timer.start()
+    try:
+        result = _run_watched(work, control, algorithm, total, unit)
+    finally:
+        if timer is not None:
+            timer.cancel()
+    return result, int(control[0]) == _TIME_UP
+
+
+def _run_watched(work: Callable[[np.ndarray], T], control: np.ndarray, algorithm: str,
+                 total: int, unit: str) -> T:
     if threading.current_thread() is not threading.main_thread():
         return work(control)  # no signal handler can run on this thread
     report = _REPORT.get()
@@ -179,16 +220,30 @@ def solve(
     alpha: float = 0.5,
     gamma: float = 0.8,
     epsilon: float | None = None,
+    time_limit_s: float | None = None,
 ) -> Solution:
-    """Plan a service order. Deterministic for a given seed. Raises ValueError on bad names."""
+    """Plan a service order. Deterministic for a given seed. Raises ValueError on bad names.
+
+    For the heuristic, `episodes` is its number of ruin-and-recreate iterations.
+    `time_limit_s` bounds the heuristic's search (it returns its best order so far; the
+    result then depends on the machine's speed), also within double-q above
+    LARGE_USERS users; the learners and the exact search ignore it.
+    """
     if algorithm not in ALGORITHMS:
         raise ValueError(f"unknown algorithm {algorithm!r}; choose one of {', '.join(ALGORITHMS)}")
+    if time_limit_s is not None and not time_limit_s > 0:
+        raise ValueError(f"time_limit_s must be positive, got {time_limit_s!r}")
     t0 = time.perf_counter()
     if algorithm == "exact":
-        order = _watched(lambda c: exact_order(problem.travel_s, problem.service_s,
-                                               problem.deadline_s, c),
-                         algorithm, 0, "nodes")
-        return Solution(order, algorithm, seed, None, time.perf_counter() - t0)
+        order, _ = _watched(lambda c: exact_order(problem.travel_s, problem.service_s,
+                                                  problem.deadline_s, c),
+                            algorithm, 0, "nodes")
+        return Solution(order, algorithm, seed, None, time.perf_counter() - t0,
+                        method="exact")
+    if algorithm == "heuristic" or (algorithm == "double-q"
+                                    and problem.n_users > LARGE_USERS):
+        return _solve_large(problem, algorithm, seed, episodes, alpha, gamma, epsilon,
+                            time_limit_s, t0)
     if algorithm == "random":  # plain numpy, nothing to watch: only a start and an end
         note = _REPORT.get()
         if note is not None:
@@ -196,7 +251,8 @@ def solve(
         order = random_order(problem, seed)
         if note is not None:
             note(SolverProgress(algorithm, "end", 1, 1, "orders"))
-        return Solution(order, algorithm, seed, None, time.perf_counter() - t0)
+        return Solution(order, algorithm, seed, None, time.perf_counter() - t0,
+                        method="random")
     n_ep = episodes or default_episodes(algorithm, problem.n_users)
     cfg = LearnerConfig(
         episodes=n_ep,
@@ -206,7 +262,8 @@ def solve(
         two_tables=algorithm.startswith("double-q"),
         literal=algorithm.endswith("-paper"),
     )
-    res = _watched(lambda c: run_learner(problem, cfg, seed, c), algorithm, n_ep, "episodes")
+    res, _ = _watched(lambda c: run_learner(problem, cfg, seed, c), algorithm, n_ep,
+                      "episodes")
     order = skip_unsatisfiable(problem, res.order)
     return Solution(
         order,
@@ -217,4 +274,44 @@ def solve(
         res.qa_trace,
         res.qb_trace,
         res.return_trace,
+        method=f"{algorithm} ({n_ep} episodes)",
     )
+
+
+def _solve_large(problem: Problem, algorithm: str, seed: int, episodes: int | None,
+                 alpha: float, gamma: float, epsilon: float | None,
+                 time_limit_s: float | None, t0: float) -> Solution:
+    """The heuristic; for double-q, then the learner on the candidate users.
+
+    double-q keeps the learner's order only when it serves more users than the
+    heuristic's (its incumbent), so it is never worse than the heuristic.
+    """
+    its = episodes if algorithm == "heuristic" and episodes else default_iterations(
+        problem.n_users)
+    nbr = nearest_users(problem.travel_s, None)
+    order, timed_out = _watched(
+        lambda c: heuristic_order(problem.travel_s, problem.service_s, problem.deadline_s,
+                                  seed, its, c, nbr),
+        "heuristic", its, "iterations", time_limit_s)
+    order = skip_unsatisfiable(problem, order)
+    method = f"heuristic ({its} iterations{', stopped by the time limit' if timed_out else ''})"
+    if algorithm == "heuristic":
+        return Solution(order, algorithm, seed, its, time.perf_counter() - t0,
+                        method=method, stopped_by_time_limit=timed_out)
+    sub = candidate_users(problem.travel_s, problem.service_s, problem.deadline_s, order,
+                          nbr, SUBPROBLEM_USERS)
+    keep = np.concatenate(([0], sub + 1))
+    sub_problem = Problem(tuple(problem.ids[i] for i in sub),
+                          problem.travel_s[np.ix_(keep, keep)], problem.service_s[sub],
+                          problem.deadline_s[sub], problem.timing)
+    learned = solve(sub_problem, algorithm, seed=seed, episodes=episodes, alpha=alpha,
+                    gamma=gamma, epsilon=epsilon)
+    learned_order = skip_unsatisfiable(problem, tuple(int(sub[i]) for i in learned.order))
+    method += (f", then double-q on {len(sub)} candidate users ({learned.episodes} "
+               "episodes): ")
+    if len(learned_order) > len(order):
+        order, method = learned_order, method + "its order kept"
+    else:
+        method += "the heuristic's order kept"
+    return Solution(order, algorithm, seed, learned.episodes, time.perf_counter() - t0,
+                    method=method, stopped_by_time_limit=timed_out)

@@ -1,0 +1,119 @@
+"""The heuristic solver and double-q's large-U path: feasible, deterministic, near exact."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planner.examples import paper_scenario
+from planner.solvers import solve
+from planner.solvers.heuristic import candidate_users, nearest_users
+from planner.solvers.solve import LARGE_USERS, SUBPROBLEM_USERS
+from planner.timing import Problem, build_problem, skip_unsatisfiable, timeline
+
+
+def _metric_problem(seed: int, n: int, horizon_s: float = 40.0) -> Problem:
+    """Random points in a square (start included), per-user services and deadlines."""
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(0.0, 100.0, (n + 1, 2))
+    travel = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2) / 10.0
+    service = rng.uniform(0.5, 5.0, n)
+    deadline = rng.uniform(0.0, horizon_s, n)
+    return Problem(tuple(f"u{i}" for i in range(n)), travel, service, deadline, "paper")
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(0, 60),
+       horizon=st.floats(1.0, 200.0))
+def test_every_order_is_feasible_under_the_timeline(seed: int, n: int, horizon: float) -> None:
+    p = _metric_problem(seed, n, horizon)
+    order = solve(p, "heuristic", seed=seed, episodes=50).order
+    assert len(set(order)) == len(order)
+    assert all(v.satisfied for v in timeline(p, order))
+    assert skip_unsatisfiable(p, order) == order
+
+
+def test_meets_the_exact_optimum_on_most_small_instances() -> None:
+    """U = 12..20, own deadlines: the optimum on at least 90 %, within 1 % in total."""
+    hits, got, best = 0, 0, 0
+    for seed in range(30):
+        p = _metric_problem(seed, 12 + seed % 9, 60.0)
+        h = len(solve(p, "heuristic", seed=seed).order)
+        e = len(solve(p, "exact").order)
+        assert h <= e
+        hits += h == e
+        got, best = got + h, best + e
+    assert hits >= 27
+    assert got >= 0.99 * best
+
+
+def test_paper_scenarios_within_one_percent_of_exact() -> None:
+    got, best = 0, 0
+    for seed in range(10):
+        p = build_problem(paper_scenario(20, 1000 + seed, origin=None))
+        got += len(solve(p, "heuristic", seed=seed).order)
+        best += len(solve(p, "exact").order)
+    assert got >= 0.99 * best
+
+
+def test_same_seed_same_order_and_seeds_matter_only_through_the_search() -> None:
+    p = _metric_problem(5, 300, 150.0)
+    a = solve(p, "heuristic", seed=3)
+    b = solve(p, "heuristic", seed=3)
+    assert a.order == b.order
+    assert a.method == b.method == f"heuristic ({a.episodes} iterations)"
+
+
+def test_time_limit_stops_a_long_search_with_a_feasible_order() -> None:
+    """A behaviour, not a speed target: 10^7 iterations would take hours."""
+    p = _metric_problem(2, 400, 300.0)
+    t0 = time.perf_counter()
+    sol = solve(p, "heuristic", seed=1, episodes=10_000_000, time_limit_s=0.5)
+    assert time.perf_counter() - t0 < 10.0
+    assert sol.stopped_by_time_limit and "stopped by the time limit" in sol.method
+    assert sol.order and all(v.satisfied for v in timeline(p, sol.order))
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan")])
+def test_time_limit_must_be_positive(bad: float) -> None:
+    with pytest.raises(ValueError, match="time_limit_s"):
+        solve(_metric_problem(1, 3), "heuristic", time_limit_s=bad)
+
+
+def test_double_q_above_large_users_is_never_worse_than_the_heuristic() -> None:
+    p = build_problem(paper_scenario(LARGE_USERS + 50, 4, origin=None), "paper")
+    dq = solve(p, "double-q", seed=4)
+    h = solve(p, "heuristic", seed=4)
+    assert len(dq.order) >= len(h.order)
+    assert dq.method.startswith("heuristic (") and "then double-q on" in dq.method
+    assert all(v.satisfied for v in timeline(p, dq.order))
+
+
+def test_double_q_at_small_u_is_the_learner() -> None:
+    p = build_problem(paper_scenario(10, 4, origin=None), "paper")
+    assert solve(p, "double-q", seed=4).method == "double-q (3000 episodes)"
+
+
+def test_nearest_users_against_a_direct_sort() -> None:
+    p = _metric_problem(9, 700)  # more rows than one block
+    nbr = nearest_users(p.travel_s, 5)
+    both = p.travel_s[1:, 1:] + p.travel_s[1:, 1:].T
+    np.fill_diagonal(both, np.inf)
+    for j in (0, 255, 256, 699):
+        assert np.allclose(both[j, nbr[j]], np.sort(both[j])[:5])
+        assert j not in nbr[j]
+
+
+def test_candidate_users_start_with_the_order_and_stay_servable() -> None:
+    p = _metric_problem(4, 200, 60.0)
+    order = solve(p, "heuristic", seed=0).order
+    nbr = nearest_users(p.travel_s)
+    sub = candidate_users(p.travel_s, p.service_s, p.deadline_s, order, nbr,
+                          SUBPROBLEM_USERS)
+    assert len(sub) == len(set(sub.tolist())) <= SUBPROBLEM_USERS
+    assert set(order) <= set(sub.tolist())
+    assert np.all(p.travel_s[0, sub + 1] + p.service_s[sub] <= p.deadline_s[sub] + 1e-9)
