@@ -103,8 +103,9 @@ def _keep_old(target: Path, tmp: str) -> str | None:
     return backup
 
 
-def atomic_write_files(files: Sequence[tuple[PathLike, str]]) -> None:
-    """Write texts to files that belong together: all of them are replaced, or none.
+def atomic_write_files(files: Sequence[tuple[PathLike, str | bytes]]) -> None:
+    """Write texts (str, as UTF-8) or bytes to files that belong together: all of them
+    are replaced, or none.
 
     Every text goes to a temporary file beside its target first; a failure there leaves
     all the targets untouched. Then the temporary files are renamed onto the targets one
@@ -121,8 +122,9 @@ def atomic_write_files(files: Sequence[tuple[PathLike, str]]) -> None:
             fd, tmp = _new_temp(target)
             temps.append(tmp)
             try:
-                with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                    fh.write(text)
+                data = text.encode("utf-8") if isinstance(text, str) else text
+                with os.fdopen(fd, "wb") as fh:
+                    fh.write(data)
                     _seal(fh, tmp)
             except OSError as exc:
                 raise _cannot_write(target, exc) from exc
@@ -174,7 +176,8 @@ def stderr_bar(**options: Any) -> Any:
     else:
         options.setdefault("ncols", 80)
         options.setdefault("nrows", 24)
-    return tqdm(file=sys.stderr, leave=False, **options)
+    options.setdefault("leave", False)
+    return tqdm(file=sys.stderr, **options)
 
 
 def run_guarded(body: Callable[[], int], *, bad_input: tuple[type[BaseException], ...] = ()) -> int:

@@ -119,7 +119,9 @@ def _progress_bars(enabled: bool) -> tuple[Callable[[str, int, int], None] | Non
         if bar is None:
             for other in bars.values():
                 other.close()
-            bar = bars[stage] = stderr_bar(total=total, desc=stage, unit="item", leave=True)
+            # drawn in a log too (disable=False): an upload is short and its end matters
+            bar = bars[stage] = stderr_bar(total=total, desc=stage, unit="item", leave=True,
+                                           disable=False)
         if bar.total != total:
             bar.total = total
             bar.refresh()
