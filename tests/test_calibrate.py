@@ -1,0 +1,140 @@
+"""calibrate-profile: the closed form equals the planned trajectory, the fit recovers a
+known profile, and a profile fitted on some SITL flights predicts another (leave-one-out).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import yaml
+
+from planner.calibrate import (
+    FITTED,
+    CalibrationLeg,
+    fit_profile,
+    flight_legs,
+    items_from_plan,
+    leave_one_out,
+    predict_s,
+)
+from planner.cli.calibrate import main as calibrate_main
+from planner.flightlog import read_flight_log
+from planner.mavlink.plan_file import load_mission
+from planner.profiles import PROFILES, profile_with
+from planner.validate import mission_from_summary
+
+DATA = Path(__file__).resolve().parent / "data" / "flightlogs"
+FLIGHTS = ("sitl-B", "sitl-C", "sitl-D")
+
+
+def _legs(name: str, suffix: str = ".bin.xz") -> tuple[CalibrationLeg, ...]:
+    flown = read_flight_log(DATA / f"{name}{suffix}")
+    return flight_legs(flown, flown.items, name)
+
+
+@pytest.mark.parametrize("name", FLIGHTS)
+def test_predicted_legs_add_up_to_the_planned_trajectory(name: str) -> None:
+    """predict_s is build_trajectory's timing: the planned mission, leg for leg."""
+    plan = load_mission(DATA / f"{name}.plan")
+    mission = mission_from_summary(json.loads((DATA / f"{name}.summary.json").read_text()),
+                                   plan)
+    flown = read_flight_log(DATA / f"{name}.bin.xz", plan.home)
+    legs = flight_legs(flown, items_from_plan(plan), name)
+    traj = mission.trajectory
+    total = sum(predict_s(lg, mission.profile) for lg in legs)
+    assert total == pytest.approx(traj.duration_s, abs=0.01)
+    arrivals = [traj.arrive_s(uid) + mission.user(uid).service_s for uid in mission.order]
+    t = 0.0
+    for lg, done in zip(legs[1:], arrivals, strict=False):
+        t_prev = t
+        t = done
+        assert predict_s(lg, mission.profile) == pytest.approx(t - t_prev if t_prev else
+                                                               t - predict_s(legs[0],
+                                                                             mission.profile),
+                                                               abs=0.01)
+
+
+def test_the_legs_of_a_log_and_of_its_plan_are_the_same() -> None:
+    plan = load_mission(DATA / "sitl-D.plan")
+    flown = read_flight_log(DATA / "sitl-D.bin.xz")
+    from_log = flight_legs(flown, flown.items)
+    from_plan = flight_legs(flown, items_from_plan(plan))
+    assert [lg.kind for lg in from_log] == ["takeoff", *["cruise"] * 6, "rtl"]
+    for a, b in zip(from_log, from_plan, strict=True):
+        assert a.flown_s == b.flown_s and a.hold_s == b.hold_s and a.speed_m_s == b.speed_m_s
+        assert a.end_enu_m == pytest.approx(b.end_enu_m, abs=0.5)
+
+
+def test_the_fit_recovers_a_known_profile_from_its_own_timing() -> None:
+    """Legs timed by a known profile (other accel, jerk, climb, overheads): the fit, from
+    the arducopter defaults, predicts them to 0.1 % and finds the fields they tell."""
+    truth = profile_with(PROFILES["arducopter"], max_accel_m_s2=2.0, max_jerk_m_s3=1.3,
+                         climb_speed_m_s=2.0, descent_speed_m_s=1.2, rtl_speed_m_s=8.0,
+                         waypoint_overhead_s=1.2, takeoff_overhead_s=2.5, land_detect_s=1.0)
+    legs = [CalibrationLeg(lg.flight, lg.name, lg.kind, lg.start_enu_m, lg.end_enu_m,
+                           lg.speed_m_s, lg.hold_s, predict_s(lg, truth))
+            for name in FLIGHTS for lg in _legs(name)]
+    fit = fit_profile(legs, PROFILES["arducopter"])
+    for lg in legs:
+        assert predict_s(lg, fit.profile) == pytest.approx(lg.flown_s, rel=1e-3), lg.name
+    # three take-off altitudes (30, 80, 60 m) tell the climb from the take-off overhead,
+    # the short and long legs the acceleration; jerk and the waypoint overhead trade off
+    # (a/j + overhead is what a leg that reaches cruise shows), and so do the RTL speed,
+    # descent and landing detection over three RTLs: those are not asserted
+    assert fit.profile.climb_speed_m_s == pytest.approx(2.0, rel=0.02)
+    assert fit.profile.takeoff_overhead_s == pytest.approx(2.5, abs=0.1)
+    assert fit.profile.max_accel_m_s2 == pytest.approx(2.0, rel=0.05)
+
+
+def test_fit_is_deterministic_and_checks_its_fields() -> None:
+    legs = _legs("sitl-B")
+    assert fit_profile(legs, PROFILES["arducopter"]).profile == \
+        fit_profile(legs, PROFILES["arducopter"]).profile
+    with pytest.raises(ValueError, match="cannot fit"):
+        fit_profile(legs, PROFILES["arducopter"], fields=("name",))
+    with pytest.raises(ValueError, match="no legs"):
+        fit_profile([], PROFILES["arducopter"])
+
+
+def test_leave_one_out_predicts_each_held_out_flight() -> None:
+    """The issue's target on flights of other distances, speeds (5-9 m/s) and altitudes
+    (30-80 m): each leg within 3 %, the mission total within 2 %."""
+    flights = {name: _legs(name) for name in FLIGHTS}
+    for ho in leave_one_out(flights, PROFILES["arducopter"]):
+        errors = ho.errors()
+        print(f"\n{ho.flight}: worst leg {100 * max(map(abs, errors)):.2f} %, total "
+              f"{100 * ho.total_error():+.2f} %")
+        assert max(abs(e) for e in errors) <= 0.03
+        assert abs(ho.total_error()) <= 0.02
+        assert ho.flight not in {lg.flight for lg in ho.fit.legs}  # never fitted on itself
+
+
+def test_cli_prints_users_yaml_and_a_profile_block(tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "fitted.yaml"
+    rc = calibrate_main(["--log", str(DATA / "sitl-B.bin.xz"), "--log",
+                         str(DATA / "sitl-C.tlog"), "--plan", str(DATA / "sitl-B.plan"),
+                         "--plan", str(DATA / "sitl-C.plan"), "-o", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0
+    doc = yaml.safe_load(out.read_text())
+    assert set(doc["uav"]) == {"profile", "max_accel_m_s2", "max_jerk_m_s3",
+                               "climb_speed_m_s", "descent_speed_m_s"}
+    assert set(doc["profile"]) == {"name", *(f for f in FITTED if f not in doc["uav"])}
+    assert "leave-one-out" in text and "held out sitl-C.tlog" in text
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--log", str(DATA / "sitl-B.tlog")], "holds no mission"),
+    (["--log", str(DATA / "sitl-B.bin.xz"), "--plan", str(DATA / "sitl-C.plan")],
+     "holds a different mission"),
+    (["--log", str(DATA / "sitl-B.plan")], "unknown flight log kind"),
+    (["--log", str(DATA / "sitl-B.bin.xz"), "--profile", "nope"], "unknown vehicle profile"),
+])
+def test_cli_bad_input_exits_2(args: list[str], message: str,
+                               capsys: pytest.CaptureFixture[str]) -> None:
+    assert calibrate_main([*args, "-q"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
