@@ -50,7 +50,7 @@ class PlannedMission:
     profile: VehicleProfile
     trajectory: Trajectory | None  # ruckig timing only
     paper_order_check: tuple[tuple[int, ...], int] | None  # (paper-timing order, flown count)
-    # the transmission time each user's data needs (eq. 11); `problem.service_s` is the
+    # the transmission time each user's data needs (eq. (10)); `problem.service_s` is the
     # hold the autopilot is commanded and flies (ArduPilot: whole seconds, at least 1)
     data_s: NDArray[np.float64]
     autopilot: str

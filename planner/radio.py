@@ -1,8 +1,9 @@
-"""Radio model of the paper (eqs. 4-12): channel gains, SNR, rates, transmission delays.
+"""Radio model of the paper (eqs. (4)-(10)): channel gains, SNR, rates, transmission delays.
 
-Ground users: probabilistic LoS/NLoS average gain d^-alpha (eqs. 4-8). Aerial users:
-mmWave free-space path loss plus eta_LoS in dB (eqs. 9-10). Rates B log2(1 + SNR) (eqs.
-7, 10), transmission delay A_i / c_i (eq. 11). All functions are pure and vectorised.
+Ground users: probabilistic LoS/NLoS average gain d^-alpha (eqs. (4)-(6)). Aerial users:
+mmWave free-space path loss plus eta_LoS in dB (eq. (8)). Rates B log2(1 + SNR) (eqs.
+(7), (9)), transmission delay A_i / c_i (eq. (10)); numbers as in the paper's own text.
+All functions are pure and vectorised.
 """
 
 from __future__ import annotations
@@ -24,19 +25,19 @@ def dbm_to_w(dbm: ArrayLike) -> FloatArray:
 
 
 def elevation_angle(delta_m: ArrayLike, distance_m: ArrayLike, unit: str = "deg") -> FloatArray:
-    """Elevation angle phi = asin(Delta / d) (eq. 5), in degrees or radians."""
+    """Elevation angle phi = asin(Delta / d) (below eq. (5)), in degrees or radians."""
     ratio = np.clip(np.asarray(delta_m, float) / np.asarray(distance_m, float), -1.0, 1.0)
     phi = np.arcsin(ratio)
     return np.degrees(phi) if unit == "deg" else phi
 
 
 def los_probability(phi: ArrayLike, x: float, y: float) -> FloatArray:
-    """Pr(LoS) = 1 / (1 + X exp(-Y (phi - X))) (eq. 5), phi in the unit X, Y were fit for."""
+    """Pr(LoS) = 1 / (1 + X exp(-Y (phi - X))) (eq. (5)), phi in the unit X, Y were fit for."""
     return 1.0 / (1.0 + x * np.exp(-y * (np.asarray(phi, float) - x)))
 
 
 def ground_gain(distance_m: ArrayLike, delta_m: ArrayLike, radio: Radio) -> FloatArray:
-    """Average channel gain to a ground user (eqs. 4, 6): LoS and NLoS weighted by Pr(LoS)."""
+    """Average channel gain to a ground user (eqs. (4), (6)): LoS and NLoS weighted by Pr(LoS)."""
     d = np.asarray(distance_m, float)
     p_los = los_probability(
         elevation_angle(delta_m, d, radio.elevation_unit), radio.env_x, radio.env_y
@@ -46,7 +47,7 @@ def ground_gain(distance_m: ArrayLike, delta_m: ArrayLike, radio: Radio) -> Floa
 
 
 def aerial_path_loss_db(distance_m: ArrayLike, radio: Radio) -> FloatArray:
-    """mmWave path loss to an aerial user, dB: 20 log10(4 pi d f / c) + eta_LoS (eq. 9)."""
+    """mmWave path loss to an aerial user, dB: 20 log10(4 pi d f / c) + eta_LoS (eq. (8))."""
     d = np.asarray(distance_m, float)
     return (
         20.0 * np.log10(4.0 * np.pi * d * radio.carrier_hz / SPEED_OF_LIGHT_M_S) + radio.eta_los_db
@@ -65,7 +66,7 @@ def aerial_snr(distance_m: ArrayLike, radio: Radio) -> FloatArray:
 
 
 def shannon_rate_bps(snr: ArrayLike, bandwidth_hz: float) -> FloatArray:
-    """Downlink rate c = B log2(1 + SNR), bit/s (eqs. 7, 10)."""
+    """Downlink rate c = B log2(1 + SNR), bit/s (eqs. (7), (9))."""
     return bandwidth_hz * np.log2(1.0 + np.asarray(snr, float))
 
 
@@ -140,7 +141,7 @@ def _check_links(scenario: Scenario, rates: FloatArray, service_s: FloatArray,
 
 
 def transmission_delay_s(data_mbit: ArrayLike, rate_bps: ArrayLike) -> FloatArray:
-    """t^T = A_i / c_i (eq. 11), seconds."""
+    """t^T = A_i / c_i (eq. (10)), seconds."""
     return np.asarray(data_mbit, float) * 1e6 / np.asarray(rate_bps, float)
 
 

@@ -1,4 +1,4 @@
-"""The service problem and its timeline (eqs. 1-3, 13-14 of the paper).
+"""The service problem and its timeline (eqs. (1)-(3), (11)-(13) of the paper).
 
 A `Problem` holds what every solver needs, as arrays: the travel-time matrix (index 0 =
 the start, i + 1 = user i; row = from), each user's service (transmission) time and
@@ -67,11 +67,11 @@ class Visit:
 
     index: int
     id: str
-    depart_s: float  # t^S: the UAV leaves the previous point (eq. 2)
-    arrive_s: float  # t^S + t^F (eq. 3)
-    done_s: float  # t_i = t^W + t^T (eq. 12)
+    depart_s: float  # t^S: the UAV leaves the previous point (eq. (2))
+    arrive_s: float  # t^S + t^F (eq. (3))
+    done_s: float  # t_i = t^W + t^T (eq. (11))
     deadline_s: float  # T_i
-    satisfied: bool  # 1{t_i <= T_i} (eq. 13)
+    satisfied: bool  # 1{t_i <= T_i} (eq. (12))
 
     @property
     def margin_s(self) -> float:
@@ -118,7 +118,7 @@ def vehicle_profile(scenario: Scenario) -> VehicleProfile:
 def build_problem(scenario: Scenario, timing: str | None = None) -> Problem:
     """Problem of a scenario: rates from the radio model, travel times by timing mode.
 
-    `paper`: t^F = d / c_U (eq. 1), the start taken at altitude H (no take-off).
+    `paper`: t^F = d / c_U (eq. (1)), the start taken at altitude H (no take-off).
     `ruckig`: jerk-limited rest-to-rest legs under the vehicle profile's limits, with its
     autopilot overheads, the take-off climb included in the first leg.
     """
@@ -174,5 +174,5 @@ def skip_unsatisfiable(problem: Problem, order: tuple[int, ...] | list[int]) -> 
 
 
 def satisfied_count(problem: Problem, order: tuple[int, ...] | list[int]) -> int:
-    """Number of satisfied users (eq. 14's objective) when serving `order`."""
+    """Number of satisfied users (the objective of (13)) when serving `order`."""
     return sum(v.satisfied for v in timeline(problem, order))

@@ -1,4 +1,4 @@
-"""Every radio equation (eqs. 4-11) against values computed by hand at Table I."""
+"""Every radio equation (the paper's eqs. (4)-(10)) against values computed by hand at Table I."""
 
 from __future__ import annotations
 
@@ -53,7 +53,7 @@ def test_ground_rate_eq7() -> None:
     assert shannon_rate_bps(snr, 1e6) == pytest.approx(23.5819718e6, rel=1e-8)
 
 
-def test_aerial_path_loss_eq9() -> None:
+def test_aerial_path_loss_eq8() -> None:
     # 20 log10(4 pi 20 m 35 GHz / c) + 2 dB = 89.3497 + 2
     assert aerial_path_loss_db(20.0, TABLE_I) == pytest.approx(91.349744, abs=1e-5)
     # free-space loss grows 6.02 dB per doubling of distance
@@ -62,7 +62,7 @@ def test_aerial_path_loss_eq9() -> None:
     )
 
 
-def test_aerial_rate_eq10() -> None:
+def test_aerial_rate_eq9() -> None:
     snr = aerial_snr(20.0, TABLE_I)
     assert snr == pytest.approx(92.044025, rel=1e-6)
     assert shannon_rate_bps(snr, 1e6) == pytest.approx(6.5398416e6, rel=1e-7)
@@ -75,7 +75,7 @@ def test_table_i_literally_gives_aerial_users_a_lower_rate() -> None:
     assert aerial < ground / 3
 
 
-def test_transmission_delay_eq11() -> None:
+def test_transmission_delay_eq10() -> None:
     assert transmission_delay_s(47.163943, 23.581971e6) == pytest.approx(2.0, rel=1e-6)
 
 

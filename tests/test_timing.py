@@ -1,4 +1,4 @@
-"""Flight, start, waiting and total times, and satisfaction (eqs. 1-3, 12-13)."""
+"""Flight, start, waiting and total times, and satisfaction (eqs. (1)-(3), (11)-(12))."""
 
 from __future__ import annotations
 
@@ -41,10 +41,10 @@ def test_paper_flight_time_is_distance_over_speed() -> None:
 def test_timeline_start_waiting_total_times() -> None:
     p = _line_problem()
     v0, v1 = timeline(p, [0, 1])
-    # eq. 2: first user starts at 0; eq. 3: t^W = t^F + t^S; eq. 12: t = t^T + t^W
+    # (2): first user starts at 0; (3): t^W = t^F + t^S; (11): t = t^T + t^W
     assert (v0.depart_s, v0.arrive_s, v0.done_s) == pytest.approx((0.0, 2.0, 4.0), rel=1e-6)
     assert (v1.depart_s, v1.arrive_s, v1.done_s) == pytest.approx((4.0, 8.0, 10.0), rel=1e-6)
-    assert v0.satisfied and not v1.satisfied  # eq. 13: 10 s > T = 7 s
+    assert v0.satisfied and not v1.satisfied  # (12): 10 s > T = 7 s
     assert satisfied_count(p, [0, 1]) == 1
     # the other way round: u1 done at 6 + 2 = 8 > 7, then u0 at 8 + 4 + 2 = 14 > 10
     assert satisfied_count(p, [1, 0]) == 0

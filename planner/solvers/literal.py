@@ -2,7 +2,7 @@
 
 Algorithm 1 as written: the state is the served-set vector w only, every unhandled user
 is an action (a user that can no longer finish in time is skipped: it is marked handled
-and not flown to), the reward is the number of users satisfied so far (eq. 16),
+and not flown to), the reward is the number of users satisfied so far (eq. (14)),
 zero-initialised tables, constant epsilon, and in double Q the greedy action of the
 *other* table is taken; ties go to a random one (the paper does not say). Every
 unhandled user being an action, one hash probe (the state's Zobrist key -> row) finds
@@ -130,7 +130,7 @@ def learn_literal_controlled(travel: np.ndarray, service: np.ndarray, deadline: 
             if not rollout:
                 target = r
                 if n2 > 0:
-                    # the updated table selects a*, the other evaluates it (eqs. 17-18)
+                    # the updated table selects a*, the other evaluates it (eqs. (16)-(17))
                     sel = nbase if update_a else nbase + n2
                     best = -np.inf
                     k = 0

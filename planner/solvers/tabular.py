@@ -303,7 +303,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                     sint[i, 2] = n
             if prev >= 0 and not rollout:
                 # the pending update: the updated table selects a*, the other evaluates it
-                # (eqs. 17-18); no bootstrap from a dominated or a final state
+                # (eqs. (16)-(17)); no bootstrap from a dominated or a final state
                 target = 1.0
                 if n > 0:
                     sel = _QA if update_a else _QB
