@@ -7,6 +7,7 @@ Scenario -> Problem (rates, service and travel times) -> Solution (service order
 from __future__ import annotations
 
 import dataclasses
+import io
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -22,6 +23,7 @@ from planner.profiles import VehicleProfile, get_profile
 from planner.radio import hover_points, user_rates_bps
 from planner.scenario import Scenario
 from planner.solvers import Solution, solve
+from planner.solvers.solve import LARGE_USERS
 from planner.timing import (
     Problem,
     Visit,
@@ -32,6 +34,10 @@ from planner.timing import (
 )
 
 SUMMARY_SCHEMA = "planner.summary/1"
+# Above this many users the summary's `travel_s` is null and the matrix goes to a binary
+# sidecar (`travel_s_file`, a .npy beside the summary): at U = 5000 the JSON matrix alone
+# is 600 MB, the .npy 200 MB and read back exactly.
+SUMMARY_INLINE_TRAVEL_MAX_USERS = 100
 
 Stage = Callable[[str], None]
 
@@ -70,15 +76,19 @@ def plan(
     episodes: int | None = None,
     stage: Stage | None = None,
     autopilot: str = "ardupilot",
+    time_limit_s: float | None = None,
 ) -> PlannedMission:
     """Plan the service order of a scenario for `autopilot` (its holds are the service).
 
+    `time_limit_s` (default: the scenario's planner.time_limit_s) bounds the heuristic's
+    search, for `heuristic` and for double-q above LARGE_USERS users.
     Raises PlannerError for unusable settings.
     """
     cfg = scenario.planner
     algorithm = algorithm or cfg.algorithm
     seed = cfg.seed if seed is None else seed
     timing = timing or cfg.timing
+    limit = cfg.time_limit_s if time_limit_s is None else time_limit_s
     note = stage or (lambda _s: None)
     note("radio model and travel times")
     pts = hover_points(scenario)
@@ -89,12 +99,19 @@ def plan(
         profile = vehicle_profile(scenario)
     except ValueError as exc:
         raise PlannerError(f"{scenario.source}: {exc}") from None
-    note(f"learning the service order ({algorithm})")
+    if algorithm == "heuristic":
+        note("planning the service order (heuristic)")
+    elif algorithm == "double-q" and problem.n_users > LARGE_USERS:
+        note(f"learning the service order (double-q above {LARGE_USERS} users: the "
+             "heuristic, then the learner on its candidate users)")
+    else:
+        note(f"learning the service order ({algorithm})")
 
     def run(pb: Problem, alg: str) -> Solution:
         try:
             return solve(pb, alg, seed=seed, episodes=episodes or cfg.episodes,
-                         alpha=cfg.alpha, gamma=cfg.gamma, epsilon=cfg.epsilon)
+                         alpha=cfg.alpha, gamma=cfg.gamma, epsilon=cfg.epsilon,
+                         time_limit_s=limit)
         except ValueError as exc:
             raise PlannerError(str(exc)) from None
 
@@ -193,8 +210,24 @@ def mission_plan(result: PlannedMission, autopilot: str = "ardupilot") -> Missio
     )  # type: ignore[arg-type]
 
 
-def summary_dict(result: PlannedMission) -> dict[str, Any]:
-    """The mission.summary.json content (schema planner.summary/1)."""
+def travel_sidecar(result: PlannedMission) -> bytes | None:
+    """The travel matrix as .npy bytes when the summary leaves it out; else None."""
+    if result.problem.n_users <= SUMMARY_INLINE_TRAVEL_MAX_USERS:
+        return None
+    buf = io.BytesIO()
+    np.save(buf, np.asarray(result.problem.travel_s, np.float64), allow_pickle=False)
+    return buf.getvalue()
+
+
+def summary_dict(result: PlannedMission, travel_s_file: str | None = None) -> dict[str, Any]:
+    """The mission.summary.json content (schema planner.summary/1).
+
+    Up to SUMMARY_INLINE_TRAVEL_MAX_USERS users `travel_s` holds the matrix; above, it is
+    null and `travel_s_file` names the .npy sidecar (`travel_sidecar`) beside the summary.
+    """
+    inline = result.problem.n_users <= SUMMARY_INLINE_TRAVEL_MAX_USERS
+    if not inline and travel_s_file is None:
+        raise ValueError("a summary of this many users needs the name of its travel_s_file")
     sc, pb, sol = result.scenario, result.problem, result.solution
     traj, check = result.trajectory, result.paper_order_check
     users = [
@@ -231,7 +264,9 @@ def summary_dict(result: PlannedMission) -> dict[str, Any]:
         },
         "users": users,
         "start_enu_m": list(sc.uav.start_enu_m),
-        "travel_s": [[float(x) for x in row] for row in pb.travel_s],
+        "travel_s": [[float(x) for x in row] for row in pb.travel_s] if inline else None,
+        "travel_s_file": None if inline else travel_s_file,
+        "travel_s_shape": list(pb.travel_s.shape),
         "order": [v.id for v in result.visits],
         "timeline": [
             {
@@ -254,4 +289,6 @@ def summary_dict(result: PlannedMission) -> dict[str, Any]:
         "unserved": [u.id for u in sc.users if u.id not in {v.id for v in result.visits}],
         "optimum": result.optimum,
         "solve_s": sol.elapsed_s,
+        "solver": sol.method,  # what ran: e.g. the heuristic, then double-q on candidates
+        "stopped_by_time_limit": sol.stopped_by_time_limit,
     }

@@ -41,8 +41,10 @@ from planner.geo import GeoPoint, geodetic_to_enu
 from planner.profiles import PROFILES
 
 Algorithm = Literal[
-    "double-q", "double-q-paper", "q-learning", "q-learning-paper", "random", "exact"
+    "double-q", "double-q-paper", "q-learning", "q-learning-paper", "random", "exact",
+    "heuristic",
 ]
+TIME_LIMIT_MAX_S = 86_400.0  # planner.time_limit_s: a day
 TimingMode = Literal["paper", "ruckig"]
 ALGORITHMS: tuple[str, ...] = get_args(Algorithm)
 
@@ -251,6 +253,10 @@ class PlannerModel(_Strict):
         f"solver's limit is {EXACT_MAX_USERS})"
     )
     end: Literal["rtl", "land"] = Field("rtl", description="how the mission ends")
+    time_limit_s: Annotated[float, _real(0.0, TIME_LIMIT_MAX_S, lo_open=True),
+                            _NUMBER] | None = Field(
+        None, description="seconds the heuristic may search (the heuristic, and double-q "
+        "above 100 users); null: its iteration count alone; --time-limit overrides")
 
 
 class FlightModel(_Strict):
@@ -366,6 +372,7 @@ class PlannerConfig:
     epsilon: float | None = None
     exact_max_users: int = 20
     end: Literal["rtl", "land"] = "rtl"
+    time_limit_s: float | None = None
 
 
 @dataclass(frozen=True)

@@ -332,3 +332,91 @@ def test_exact_beyond_its_limit_is_bad_input(
     assert main([str(users), "-o", str(tmp_path / "m.plan"), "--algorithm", "exact"]) == 2
     assert "exact handles at most 24 users, the scenario has 30" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["u30.yaml"]
+
+
+def _paper_example(tmp_path: Path, users: int, seed: int) -> Path:
+    from planner.examples import paper_scenario
+    from planner.scenario import scenario_to_dict
+
+    path = tmp_path / f"u{users}.yaml"
+    path.write_text(yaml.safe_dump(scenario_to_dict(paper_scenario(users, seed))))
+    return path
+
+
+def test_large_summary_keeps_the_matrix_in_a_npy_sidecar(tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str]
+                                                         ) -> None:
+    """Above 100 users: travel_s null, the .npy beside it; its legs explain the timeline."""
+    from planner.timing import build_problem, with_commanded_holds
+
+    scenario = _paper_example(tmp_path, 130, 3)
+    out = tmp_path / "big.plan"
+    assert main([str(scenario), "-o", str(out)]) == 0
+    assert "travel times in" in capsys.readouterr().out
+    summary = json.loads((tmp_path / "big.summary.json").read_text())
+    assert summary["travel_s"] is None and summary["travel_s_file"] == "big.travel_s.npy"
+    assert summary["travel_s_shape"] == [131, 131]
+    assert summary["solver"].startswith("heuristic (") and "then double-q" in summary["solver"]
+    travel = np.load(tmp_path / summary["travel_s_file"], allow_pickle=False)
+    expected = with_commanded_holds(build_problem(load_scenario(scenario), "paper"),
+                                    "ardupilot").travel_s
+    assert np.array_equal(travel, expected)  # bit for bit
+    idx = {u["id"]: i for i, u in enumerate(summary["users"])}
+    t, pos = 0.0, 0
+    for entry in summary["timeline"]:
+        i = idx[entry["id"]]
+        assert entry["arrive_s"] == pytest.approx(t + travel[pos, i + 1])
+        t, pos = entry["done_s"], i + 1
+        assert t <= summary["users"][i]["endurance_s"] + DEADLINE_SLACK_S
+
+
+def test_small_summary_keeps_the_matrix_inline(tmp_path: Path) -> None:
+    out = tmp_path / "m.plan"
+    assert main([str(_paper_example(tmp_path, 12, 1)), "-o", str(out), "-q"]) == 0
+    summary = json.loads((tmp_path / "m.summary.json").read_text())
+    assert summary["travel_s_file"] is None and len(summary["travel_s"]) == 13
+    assert not (tmp_path / "m.travel_s.npy").exists()
+    assert summary["solver"] == "double-q (3600 episodes)"
+
+
+def test_sidecar_joins_the_all_or_nothing_write(tmp_path: Path) -> None:
+    """A sidecar that cannot be written leaves the old plan and summary as they were."""
+    scenario = _paper_example(tmp_path, 110, 2)
+    out = tmp_path / "m.plan"
+    assert main([str(scenario), "-o", str(out), "-q"]) == 0
+    before = [_snapshot(tmp_path / n) for n in ("m.plan", "m.summary.json")]
+    (tmp_path / "m.travel_s.npy").unlink()
+    (tmp_path / "m.travel_s.npy").mkdir()  # in the way
+    assert main([str(scenario), "-o", str(out), "-q", "--seed", "5"]) == 1
+    assert [_snapshot(tmp_path / n) for n in ("m.plan", "m.summary.json")] == before
+
+
+def test_atomic_write_files_writes_bytes_as_they_are(tmp_path: Path) -> None:
+    from planner.cli.common import atomic_write_files
+
+    blob = bytes(range(256)) * 4
+    atomic_write_files([(tmp_path / "a.txt", "é\n"), (tmp_path / "b.bin", blob)])
+    assert (tmp_path / "a.txt").read_bytes() == "é\n".encode()
+    assert (tmp_path / "b.bin").read_bytes() == blob
+
+
+def test_time_limit_on_the_command_line_and_in_the_scenario(tmp_path: Path) -> None:
+    scenario = _paper_example(tmp_path, 12, 1)
+    data = yaml.safe_load(scenario.read_text())
+    data["planner"].update(algorithm="heuristic", time_limit_s=30)
+    scenario.write_text(yaml.safe_dump(data))
+    assert load_scenario(scenario).planner.time_limit_s == 30
+    out = tmp_path / "m.plan"
+    assert main([str(scenario), "-o", str(out), "-q", "--time-limit", "20"]) == 0
+    summary = json.loads((tmp_path / "m.summary.json").read_text())
+    assert summary["algorithm"] == "heuristic" and summary["stopped_by_time_limit"] is False
+
+
+@pytest.mark.parametrize("bad", ["0", "-1", "nan", "1e9", "soon"])
+def test_bad_time_limit_is_a_usage_error(bad: str, tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main([str(_paper_example(tmp_path, 3, 1)), "-o", str(tmp_path / "m.plan"),
+              "--time-limit", bad])
+    assert exc.value.code == 2
+    assert "--time-limit" in capsys.readouterr().err

@@ -18,7 +18,7 @@ from planner.cli.common import (
     stderr_bar,
 )
 from planner.errors import MissionFileError, PlannerError, ScenarioError
-from planner.scenario import EPISODES_MAX, EXACT_MAX_USERS, SEED_MAX
+from planner.scenario import EPISODES_MAX, EXACT_MAX_USERS, SEED_MAX, TIME_LIMIT_MAX_S
 
 if TYPE_CHECKING:
     from planner.scenario import Scenario
@@ -31,6 +31,7 @@ ALGORITHM_CHOICES = (
     "q-learning-paper",
     "random",
     "exact",
+    "heuristic",
 )
 
 DESCRIPTION = """\
@@ -38,13 +39,15 @@ Plan which users a UAV base station serves, and in what order, so that as many a
 get their download before their endurance time; write it as a MAVLink mission.
 
 Writes OUTPUT (.plan for QGroundControl, .waypoints for Mission Planner/MAVProxy) and,
-beside it, OUTPUT-stem.summary.json (order, timeline, rates, travel-time matrix, optimum).
+beside it, OUTPUT-stem.summary.json (order, timeline, rates, travel-time matrix, optimum);
+above 100 users the matrix goes to OUTPUT-stem.travel_s.npy beside them instead.
 """
 
 EPILOG = """\
 examples:
   plan-mission missions/canberra-20.yaml -o mission.plan
   plan-mission users.yaml -o mission.plan --algorithm exact --timing paper
+  plan-mission users-2000.yaml -o mission.plan --time-limit 5
   plan-mission --example paper --users 20 --seed 1 > users.yaml
   plan-mission --schema > users.schema.json
 
@@ -62,6 +65,21 @@ def _int_in(lo: int, hi: int) -> Callable[[str], int]:
             raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
         if not lo <= value <= hi:
             raise argparse.ArgumentTypeError(f"must be within {lo}..{hi}, got {value}")
+        return value
+
+    return parse
+
+
+def _seconds_in(hi: float) -> Callable[[str], float]:
+    """argparse type: seconds, positive and at most `hi`."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+        if not 0.0 < value <= hi:  # NaN fails too
+            raise argparse.ArgumentTypeError(f"must be within (0, {hi:g}] s, got {text}")
         return value
 
     return parse
@@ -98,6 +116,10 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--episodes", type=_int_in(1, EPISODES_MAX),
                    help=f"learning episodes, 1..{EPISODES_MAX} (overrides planner.episodes)")
+    p.add_argument("--time-limit", type=_seconds_in(TIME_LIMIT_MAX_S), metavar="S",
+                   help="seconds the heuristic may search (the heuristic, and double-q "
+                   "above 100 users; overrides planner.time_limit_s); it then returns its "
+                   "best order so far")
     p.add_argument(
         "--autopilot",
         choices=("ardupilot", "px4"),
@@ -145,6 +167,7 @@ def _print_table(result: object) -> None:
         f"satisfied {result.satisfied} of {len(sc.users)} users "
         f"({result.solution.algorithm}, {result.problem.timing} timing); optimum: {opt}"
     )
+    print(f"solver: {result.solution.method} in {result.solution.elapsed_s:.2f} s")
     if result.trajectory is not None:
         prof = result.profile
         print(f"mission {result.trajectory.duration_s:.1f} s with the {prof.name} profile "
@@ -160,6 +183,11 @@ def _print_table(result: object) -> None:
 
 def _summary_path(output: Path) -> Path:
     return output.with_name(output.stem + ".summary.json")
+
+
+def _travel_path(output: Path) -> Path:
+    """The summary's binary sidecar of the travel matrix (above 100 users)."""
+    return output.with_name(output.stem + ".travel_s.npy")
 
 
 LINE_EVERY_S = 10.0  # a plain progress line at least this often during a long stage
@@ -259,7 +287,13 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         raise MissionFileError(f"{args.output}: unknown extension; use .plan or .waypoints")
 
     from planner.mavlink.plan_file import mission_text
-    from planner.pipeline import mission_plan, plan, require_origin, summary_dict
+    from planner.pipeline import (
+        mission_plan,
+        plan,
+        require_origin,
+        summary_dict,
+        travel_sidecar,
+    )
     from planner.scenario import load_scenario
     from planner.solvers.solve import report_progress
 
@@ -294,23 +328,30 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
                 episodes=args.episodes,
                 autopilot=args.autopilot,
                 stage=progress.stage,
+                time_limit_s=args.time_limit,
             )
         progress.stage("writing the mission")
         mission = mission_plan(result, args.autopilot)
-        summary = summary_dict(result)
+        sidecar = travel_sidecar(result)
+        summary = summary_dict(result, None if sidecar is None
+                               else _travel_path(args.output).name)
         summary["mission_file"] = args.output.name
         summary["autopilot"] = args.autopilot
-        # the plan and its summary are one output: both are replaced, or neither
-        atomic_write_files([
+        files: list[tuple[Path, str | bytes]] = [
             (args.output, mission_text(mission, args.output)),
             (_summary_path(args.output), json.dumps(summary, indent=2, allow_nan=False) + "\n"),
-        ])
+        ]
+        if sidecar is not None:
+            files.append((_travel_path(args.output), sidecar))
+        # the plan, its summary and its sidecar are one output: all replaced, or none
+        atomic_write_files(files)
         progress.finish()
     finally:
         progress.close()
     if not args.quiet:
         _print_table(result)
-        print(f"wrote {args.output} and {_summary_path(args.output)}")
+        extra = "" if sidecar is None else f" (travel times in {_travel_path(args.output)})"
+        print(f"wrote {args.output} and {_summary_path(args.output)}{extra}")
     return EXIT_OK
 
 
