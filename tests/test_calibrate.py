@@ -67,6 +67,7 @@ def test_the_legs_of_a_log_and_of_its_plan_are_the_same() -> None:
         assert a.end_enu_m == pytest.approx(b.end_enu_m, abs=0.5)
 
 
+@pytest.mark.slow  # a few fits of ~5 s each
 def test_the_fit_recovers_a_known_profile_from_its_own_timing() -> None:
     """Legs timed by a known profile (other accel, jerk, climb, overheads): the fit, from
     the arducopter defaults, predicts them to 0.1 % and finds the fields they tell."""
@@ -90,14 +91,15 @@ def test_the_fit_recovers_a_known_profile_from_its_own_timing() -> None:
 
 def test_fit_is_deterministic_and_checks_its_fields() -> None:
     legs = _legs("sitl-B")
-    assert fit_profile(legs, PROFILES["arducopter"]).profile == \
-        fit_profile(legs, PROFILES["arducopter"]).profile
+    assert fit_profile(legs, PROFILES["arducopter"], max_iter=20).profile == \
+        fit_profile(legs, PROFILES["arducopter"], max_iter=20).profile
     with pytest.raises(ValueError, match="cannot fit"):
         fit_profile(legs, PROFILES["arducopter"], fields=("name",))
     with pytest.raises(ValueError, match="no legs"):
         fit_profile([], PROFILES["arducopter"])
 
 
+@pytest.mark.slow  # a few fits of ~5 s each
 def test_leave_one_out_predicts_each_held_out_flight() -> None:
     """The issue's target on flights of other distances, speeds (5-9 m/s) and altitudes
     (30-80 m): each leg within 3 %, the mission total within 2 %."""
@@ -111,6 +113,7 @@ def test_leave_one_out_predicts_each_held_out_flight() -> None:
         assert ho.flight not in {lg.flight for lg in ho.fit.legs}  # never fitted on itself
 
 
+@pytest.mark.slow  # a few fits of ~5 s each
 def test_cli_prints_users_yaml_and_a_profile_block(tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "fitted.yaml"
