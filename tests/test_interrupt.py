@@ -76,10 +76,10 @@ def _assert_interrupted(code: int, err: str, latency_s: float, tmp_path: Path,
 
 
 def test_ctrl_c_during_learning_exits_130_at_once(tmp_path: Path, warm: None) -> None:
-    """200 users: the learning takes several seconds (6000 episodes)."""
-    scenario = _example(tmp_path, 200, 7)
+    """100 users (the plain learner's largest), 100 000 episodes: about 25 s of learning."""
+    scenario = _example(tmp_path, 100, 7)
     code, err, latency = _interrupt(scenario, tmp_path / "m.plan",
-                                    "learning the service order")
+                                    "learning the service order", "--episodes", "100000")
     _assert_interrupted(code, err, latency, tmp_path, {scenario.name})
 
 

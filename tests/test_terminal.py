@@ -187,16 +187,18 @@ def test_stage_count_without_optimum_or_comparison(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_long_stage_prints_a_line_every_ten_seconds(tmp_path: Path) -> None:
     """A log of a long run shows signs of life: the learning's episodes every ~10 s."""
+    # 100 users: the most the plain learner takes (above, double-q starts from the
+    # heuristic and learns on far fewer users); 100 000 episodes take about 25 s
     r = subprocess.run([sys.executable, "-m", "planner.cli.plan", "--example", "paper",
-                        "--users", "200", "--seed", "7"], capture_output=True, text=True,
+                        "--users", "100", "--seed", "7"], capture_output=True, text=True,
                        check=True)
-    scenario = tmp_path / "u200.yaml"
+    scenario = tmp_path / "u100.yaml"
     scenario.write_text(r.stdout)
     r = subprocess.run([sys.executable, "-m", "planner.cli.plan", str(scenario), "-o",
-                        str(tmp_path / "m.plan"), "--episodes", "30000"],
+                        str(tmp_path / "m.plan"), "--episodes", "100000"],
                        capture_output=True, text=True, timeout=1200)
     assert r.returncode == 0, r.stderr
     work = [name for k, n, name in _stage_lines(r.stderr) if ": " in name]
     assert work, r.stderr
-    assert all(re.fullmatch(r"learning the service order \(double-q\): \d+/30000 episodes",
+    assert all(re.fullmatch(r"learning the service order \(double-q\): \d+/100000 episodes",
                             w) for w in work), work
