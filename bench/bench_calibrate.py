@@ -55,7 +55,7 @@ def fly(out: Path, binary: str, speedup: float) -> None:
 
     from planner.cli.plan import main as plan_main
     from planner.mavlink.plan_file import load_mission
-    from planner.sitl import fly_in_sitl, run_sitl
+    from planner.flown.sitl import fly_in_sitl, run_sitl
 
     out.mkdir(parents=True, exist_ok=True)
     for name, speed, alt, users in MISSIONS:
@@ -80,8 +80,8 @@ def fly(out: Path, binary: str, speedup: float) -> None:
 
 def _flights(folder: Path) -> dict[str, Any]:
     """name -> legs of each flight: DIR/*.bin(.xz), their own mission (CMD)."""
-    from planner.calibrate import flight_legs
-    from planner.flightlog import read_flight_log
+    from planner.flown.calibrate import flight_legs
+    from planner.flown.logs import read_flight_log
 
     out: dict[str, Any] = {}
     for path in sorted([*folder.glob("*.bin"), *folder.glob("*.bin.xz")]):
@@ -106,7 +106,7 @@ def _naive() -> Any:
 
 def calibrate(folder: Path) -> str:
     """The benchmark table (markdown): every calibrate-on-one, predict-another pair."""
-    from planner.calibrate import HeldOut, fit_profile, leave_one_out
+    from planner.flown.calibrate import HeldOut, fit_profile, leave_one_out
     from planner.profiles import PROFILES
 
     flights = _flights(folder)

@@ -21,7 +21,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from planner.cli.reproduce import DEFAULT_RUNS_HEAVY
-from planner.experiments import (
+from planner.paper.experiments import (
     RunBudget,
     Task,
     Variant,

@@ -34,3 +34,10 @@ class UploadError(PlannerError):
 
 class FlightCheckError(PlannerError):
     """The JSBSim flight check could not be run (model missing, bad airframe...)."""
+
+
+class OutputError(PlannerError):
+    """An output file cannot be written (disk full, a directory in the way, no permission).
+
+    The message names the file the user asked for, not the temporary file beside it.
+    """

@@ -6,7 +6,7 @@
 `start_sitl(binary, *, speedup=20, instance=None, home=SITL_HOME, defaults=None,
 params=None, serial1=None, wait_heartbeat=True, timeout_s=60)` is a context manager
 yielding a `Sitl` (url, instance, workdir, log path, process). The process itself is
-started and stopped by the product's `planner.sitl.run_sitl` (a fresh temporary
+started and stopped by the product's `planner.flown.sitl.run_sitl` (a fresh temporary
 directory, so a fresh eeprom.bin: default parameters, empty mission; a free instance;
 its whole process group killed on exit); this module adds what tests want on top: the
 wait for a heartbeat past MAV_STATE_BOOT (`wait_heartbeat=False` returns as soon as the
@@ -24,7 +24,7 @@ from pathlib import Path
 from subprocess import Popen
 
 from planner.geo import GeoPoint
-from planner.sitl import DEFAULTS_ENV, SITL_ENV, default_params_for, free_instance, run_sitl
+from planner.flown.sitl import DEFAULTS_ENV, SITL_ENV, default_params_for, free_instance, run_sitl
 
 __all__ = ["DEFAULTS_ENV", "SITL_ENV", "SITL_HOME", "Sitl", "copter_defaults",
            "free_instance", "start_sitl"]

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from planner.calibrate import (
+from planner.flown.calibrate import (
     FITTED,
     CalibrationLeg,
     fit_profile,
@@ -20,10 +20,10 @@ from planner.calibrate import (
     predict_s,
 )
 from planner.cli.calibrate import main as calibrate_main
-from planner.flightlog import read_flight_log
+from planner.flown.logs import read_flight_log
 from planner.mavlink.plan_file import load_mission
 from planner.profiles import PROFILES, profile_with
-from planner.validate import mission_from_summary
+from planner.flight.validate import mission_from_summary
 
 DATA = Path(__file__).resolve().parent / "data" / "flightlogs"
 FLIGHTS = ("sitl-B", "sitl-C", "sitl-D")

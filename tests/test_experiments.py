@@ -1,4 +1,4 @@
-"""planner.experiments and the reproduce-paper CLI: smoke run, pairing, resume, bad input."""
+"""planner.paper.experiments and the reproduce-paper CLI: smoke run, pairing, resume, bad input."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from planner.cli.reproduce import CACHE_NAME, main
-from planner.experiments import (
+from planner.paper.experiments import (
     CURVES,
     FIGURES,
     ChunkResult,
@@ -203,7 +203,7 @@ def _chunk(setting: Setting, alg: str, values: list[int]) -> ChunkResult:
 
 
 def test_gains_and_optimality_by_hand() -> None:
-    from planner.experiments import gains, optimality
+    from planner.paper.experiments import gains, optimality
 
     fig = FIGURES[3]
     store = ResultStore()

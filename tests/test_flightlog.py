@@ -20,8 +20,8 @@ import pytest
 
 from planner.cli.validate import main as validate_main
 from planner.errors import MissionFileError
-from planner.flightlog import read_flight_log
-from planner.flown import match_log_mission
+from planner.flown.logs import read_flight_log
+from planner.flown.compare import match_log_mission
 from planner.mavlink.plan_file import load_mission
 from planner.motion import (
     PROFILES,
@@ -215,8 +215,8 @@ def test_takeoff_ground_phase_is_arming_delay_spool_and_throttle_slew(
 
 
 def test_tlog_reader_reproduces_the_measured_times(flight: dict[str, Any]) -> None:
-    """planner.flightlog on the tlog gives every time the flight's result.json measured."""
-    from planner.flightlog import read_tlog
+    """planner.flown.logs on the tlog gives every time the flight's result.json measured."""
+    from planner.flown.logs import read_tlog
     from planner.geo import GeoPoint
 
     result = flight["result"]
@@ -248,7 +248,7 @@ def _result_a() -> dict[str, Any]:
 
 def _reader_errors(path: Path) -> dict[str, float]:
     """Largest |read - result.json| per kind of time (s) for one of flight A's logs."""
-    from planner.flightlog import read_flight_log
+    from planner.flown.logs import read_flight_log
 
     result = _result_a()
     flown = read_flight_log(path)
@@ -274,7 +274,7 @@ def test_both_readers_recover_result_json_on_the_whole_logs(path: Path) -> None:
 
 
 def test_the_dataflash_log_holds_the_mission_and_its_home() -> None:
-    from planner.flightlog import read_flight_log
+    from planner.flown.logs import read_flight_log
 
     mission = json.loads((DATA / f"{NAME}.mission.json").read_text())
     flown = read_flight_log(DATA / f"{NAME}.bin.xz")
@@ -335,7 +335,7 @@ def test_validate_mission_log_writes_the_flown_report(tmp_path: Path, suffix: st
                         str(DATA / f"sitl-D{suffix}")])
     assert rc == 0
     data = json.loads(out.with_suffix(".json").read_text())
-    assert data["schema"] == "planner.flown/1" and data["verdict"] == "pass"
+    assert data["schema"] == "planner.flown.compare/1" and data["verdict"] == "pass"
     assert [lg["name"] for lg in data["legs"]] == [
         "take-off", *(f"to u{k}" for k in range(1, 7)), "RTL and landing"]
     for u in data["users"]:

@@ -23,7 +23,7 @@ from typing import Any
 import pytest
 
 from planner.cli.monitor import main as monitor_main
-from planner.flightlog import read_flight_log
+from planner.flown.logs import read_flight_log
 
 DATA = Path(__file__).resolve().parent / "data" / "flightlogs"
 FLIGHT = "sitl-D"
@@ -156,7 +156,7 @@ def test_monitor_on_sitl_serial2_while_another_link_flies(
     from pymavlink import mavutil
 
     from planner.mavlink.plan_file import load_mission
-    from planner.sitl import BASE_PORT, fly_in_sitl, run_sitl
+    from planner.flown.sitl import BASE_PORT, fly_in_sitl, run_sitl
 
     plan = load_mission(DATA / "sitl-B.plan")
     summary = json.loads((DATA / "sitl-B.summary.json").read_text())

@@ -19,7 +19,7 @@ import pytest
 
 from planner.cli.validate import main
 from planner.pipeline import plan
-from planner.report import (
+from planner.flight.report import (
     DECIMALS,
     REPORT_SCHEMA,
     fmt,
@@ -31,7 +31,7 @@ from planner.report import (
     write_report,
 )
 from planner.scenario import load_scenario
-from planner.validate import fly_mission, mission_from_planned
+from planner.flight.validate import fly_mission, mission_from_planned
 
 SMALL = """\
 origin: {lat_deg: -35.363262, lon_deg: 149.165237, alt_amsl_m: 584.0}

@@ -28,7 +28,7 @@ from planner.pipeline import plan
 from planner.profiles import get_profile
 from planner.scenario import load_scenario
 from planner.timing import vehicle_profile
-from planner.validate import (
+from planner.flight.validate import (
     DEFAULT_AIRFRAME,
     Validation,
     evaluate,

@@ -54,9 +54,9 @@ def _parser() -> argparse.ArgumentParser:
 
 def _load(args: argparse.Namespace) -> dict[str, Any]:
     """name -> legs of every log (reading each with progress on stderr)."""
-    from planner.calibrate import flight_legs, items_from_plan
-    from planner.flightlog import read_flight_log
-    from planner.flown import match_log_mission
+    from planner.flown.calibrate import flight_legs, items_from_plan
+    from planner.flown.compare import match_log_mission
+    from planner.flown.logs import read_flight_log
     from planner.mavlink.plan_file import load_mission
 
     logs: list[Path] = args.log
@@ -99,7 +99,7 @@ def _load(args: argparse.Namespace) -> dict[str, Any]:
 
 def profile_yaml(profile: Any, flights: int, legs: int) -> str:
     """The fitted profile as YAML: `uav:` overrides for users.yaml, then the rest."""
-    from planner.calibrate import FITTED, USERS_YAML_FIELDS
+    from planner.flown.calibrate import FITTED, USERS_YAML_FIELDS
 
     lines = [f"# calibrate-profile: fitted on {legs} legs of {flights} flight(s), "
              f"from the {profile.source.split()[0]} profile",
@@ -115,7 +115,7 @@ def profile_yaml(profile: Any, flights: int, legs: int) -> str:
 
 
 def _table(title: str, legs: Any, before: Any, after: Any) -> list[str]:
-    from planner.calibrate import predict_s
+    from planner.flown.calibrate import predict_s
 
     out = [title, f"{'flight':<24} {'leg':<16} {'flown s':>8} {'before s':>8} {'err':>7} "
            f"{'after s':>8} {'err':>7}"]
@@ -128,7 +128,7 @@ def _table(title: str, legs: Any, before: Any, after: Any) -> list[str]:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from planner.calibrate import fit_profile, leave_one_out, predict_s
+    from planner.flown.calibrate import fit_profile, leave_one_out, predict_s
     from planner.profiles import get_profile
 
     try:

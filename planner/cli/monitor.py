@@ -79,8 +79,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def _load_plan(path: Path) -> tuple[Any, Any]:
     from planner.cli.validate import _load_summary, _summary_path
+    from planner.flight.validate import mission_from_summary
     from planner.mavlink.plan_file import load_mission
-    from planner.validate import mission_from_summary
 
     plan = load_mission(path)
     summary_path = _summary_path(path)
@@ -177,7 +177,7 @@ def follow(conn: Any, events: Any, seqs: dict[int, str], mission: Any, record: I
 
 
 def _run(args: argparse.Namespace) -> int:
-    from planner.flightlog import FlightEvents
+    from planner.flown.logs import FlightEvents
 
     plan = mission = None
     if args.plan is not None:
@@ -234,7 +234,7 @@ def _report(args: argparse.Namespace, events: Any, plan: Any, mission: Any, tlog
             print(f"wrote {path} and {tlog}")
         return EXIT_OK if partial is None else EXIT_FAIL
     from planner.cli.validate import write_flown
-    from planner.flown import match_log_mission
+    from planner.flown.compare import match_log_mission
 
     flown = events.flown(plan.home, str(tlog))
     problems = match_log_mission(plan, flown)

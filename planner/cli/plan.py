@@ -306,8 +306,8 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             f"has {len(scenario.users)}; use double-q (the default)"])
     if args.within_envelope:
         from planner.flight import AIRFRAMES, airframe_envelope
+        from planner.flight.validate import resolve_airframe, scenario_within_envelope
         from planner.timing import vehicle_profile
-        from planner.validate import resolve_airframe, scenario_within_envelope
 
         airframe = resolve_airframe(vehicle_profile(scenario), args.airframe)
         if airframe not in AIRFRAMES:

@@ -1,6 +1,6 @@
 """`reproduce-paper`: regenerate the paper's figures 2-8 with the exact optimum beside them.
 
-The computation lives in `planner.experiments`; this module parses arguments, spreads the
+The computation lives in `planner.paper.experiments`; this module parses arguments, spreads the
 chunks of runs over worker processes, keeps the resume cache, and writes CSV, PNG and the
 summary (all through `atomic_write`).
 """
@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 from planner.cli.common import EXIT_OK, OutputError, atomic_write, run_guarded
 
 if TYPE_CHECKING:
-    from planner.experiments import ChunkResult, ResultStore, RunBudget, Task
+    from planner.paper.experiments import ChunkResult, ResultStore, RunBudget, Task
 
 ALL_FIGURES = (2, 3, 4, 5, 6, 7, 8)
 # Runs per point of the two expensive solvers (exact, our double Q): the most that keeps
@@ -130,12 +130,12 @@ def _parser() -> argparse.ArgumentParser:
 def code_fingerprint() -> str:
     """Short hash of the code that determines a run's result (the cache is valid for it).
 
-    The scenario, radio, timing and solver modules, and the parts of planner.experiments
+    The scenario, radio, timing and solver modules, and the parts of planner.paper.experiments
     that define a run (settings, seeds, variants, evaluation); not the aggregation.
     """
     import inspect
 
-    from planner import experiments as ex
+    from planner.paper import experiments as ex
 
     root = Path(__file__).resolve().parents[1]
     h = hashlib.blake2b(digest_size=6)
@@ -159,7 +159,7 @@ def load_cache(path: Path, fingerprint: str) -> tuple[list[ChunkResult], int, li
     record that does not check) is skipped, so its runs are computed again and appended;
     it never stops the run. Blank lines are ignored.
     """
-    from planner.experiments import ChunkResult
+    from planner.paper.experiments import ChunkResult
 
     chunks: list[ChunkResult] = []
     stale = 0
@@ -280,7 +280,7 @@ def _end_last_line(path: Path) -> None:
 
 def _compute(tasks: Sequence[Task], jobs: int, record: Callable[[ChunkResult], None]) -> None:
     """Evaluate the tasks, here or in `jobs` spawned workers, passing each result on."""
-    from planner.experiments import evaluate_chunk
+    from planner.paper.experiments import evaluate_chunk
 
     if jobs == 1:
         for t in tasks:
@@ -321,8 +321,8 @@ def _save_png(fig: Any, path: Path) -> None:
 
 
 def _write_sweep(num: int, store: ResultStore, budget: RunBudget, out: Path) -> list[Path]:
-    from planner import plots_paper
-    from planner.experiments import FIGURES, sweep_rows
+    from planner.paper import figures as plots_paper
+    from planner.paper.experiments import FIGURES, sweep_rows
 
     fig = FIGURES[num]
     rows = sweep_rows(fig, store, budget)
@@ -334,8 +334,8 @@ def _write_sweep(num: int, store: ResultStore, budget: RunBudget, out: Path) -> 
 
 def _write_convergence(num: int, store: ResultStore, budget: RunBudget,
                        out: Path) -> list[Path]:
-    from planner import plots_paper
-    from planner.experiments import FIGURES, PAPER_CONVERGENCE, convergence_table
+    from planner.paper import figures as plots_paper
+    from planner.paper.experiments import FIGURES, PAPER_CONVERGENCE, convergence_table
 
     fig = FIGURES[num]
     traces = {}
@@ -371,8 +371,8 @@ def _write_convergence(num: int, store: ResultStore, budget: RunBudget,
 
 
 def _write_example(run: int, out: Path) -> list[Path]:
-    from planner import plots_paper
-    from planner.experiments import trajectory_example
+    from planner.paper import figures as plots_paper
+    from planner.paper.experiments import trajectory_example
     from planner.timing import timeline
 
     ex = trajectory_example(run=run)
@@ -398,7 +398,7 @@ def _summary(figures: Sequence[int], store: ResultStore, budget: RunBudget) -> d
     """Claims vs measured: gains, distance to the optimum, convergence, solve times."""
     from dataclasses import asdict
 
-    from planner.experiments import (
+    from planner.paper.experiments import (
         FIGURES,
         PAPER_GAINS,
         convergence_table,
@@ -435,7 +435,7 @@ def _summary(figures: Sequence[int], store: ResultStore, budget: RunBudget) -> d
 
 def claims_markdown(summary: dict[str, Any]) -> str:
     """The summary as markdown tables (gains, distance to the optimum, convergence)."""
-    from planner.experiments import LABELS, PAPER_CONVERGENCE
+    from planner.paper.experiments import LABELS, PAPER_CONVERGENCE
 
     lines = ["| fig. | double Q | over | paper: up to | measured: up to (95 % CI) | at x | "
              "measured: down to | at x | paired runs |", "|---|---|---|---|---|---|---|---|---|"]
@@ -470,7 +470,7 @@ def claims_markdown(summary: dict[str, Any]) -> str:
 
 
 def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
-    from planner.experiments import FIGURES, ResultStore, RunBudget, plan_tasks, required
+    from planner.paper.experiments import FIGURES, ResultStore, RunBudget, plan_tasks, required
 
     t0 = time.perf_counter()
     budget = RunBudget(args.runs, args.runs_exact, args.runs_ours)

@@ -165,7 +165,7 @@ def _load_summary(path: Path) -> Any:
 
 
 def _print_tables(v: Any) -> None:
-    from planner.report import fmt
+    from planner.flight.report import fmt
 
     print(f"{'#':>2}  {'leg':<8} {'from -> to':<24} {'planned s':>9} {'flown s':>8}  status")
     for lg in v.legs:
@@ -200,8 +200,8 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         parser.error("--log and --sitl exclude each other: report a flight flown, or fly one")
 
     from planner.flight import AIRFRAMES, FlightLimits, airframe_envelope
-    from planner.report import render_figures, report_data, write_report
-    from planner.validate import (
+    from planner.flight.report import render_figures, report_data, write_report
+    from planner.flight.validate import (
         DEFAULT_MARGIN,
         fly_mission,
         mission_from_planned,
@@ -330,7 +330,7 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 def _sitl_binary(args: argparse.Namespace) -> Path:
     import os
 
-    from planner.sitl import SITL_ENV
+    from planner.flown.sitl import SITL_ENV
 
     text = args.sitl or os.environ.get(SITL_ENV, "")
     if not text:
@@ -346,8 +346,8 @@ def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: P
     """Fly `mission_plan` in ArduCopter SITL and write the planned-against-flown report."""
     from tqdm import tqdm
 
-    from planner.flightlog import read_tlog
-    from planner.sitl import fly_in_sitl, run_sitl
+    from planner.flown.logs import read_tlog
+    from planner.flown.sitl import fly_in_sitl, run_sitl
 
     binary = _sitl_binary(args)
     if mission_plan.autopilot != "ardupilot":
@@ -383,8 +383,8 @@ def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: P
 
 def _run_log(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path) -> int:
     """Read the flight log of `mission_plan` and write the planned-against-flown report."""
-    from planner.flightlog import read_flight_log
-    from planner.flown import match_log_mission
+    from planner.flown.compare import match_log_mission
+    from planner.flown.logs import read_flight_log
 
     log: Path = args.log
     bar = stderr_bar(total=100, desc=f"reading {log.name}", disable=True if args.quiet else None,
@@ -416,8 +416,8 @@ def write_flown(args: argparse.Namespace, mission: Any, mission_plan: Any, path:
 
     Shared by --sitl, --log and monitor-mission; exit 0 when it passes, 1 otherwise.
     """
-    from planner.flown import compare_flown
-    from planner.report import flown_report_data, render_flown_figures, write_flown_report
+    from planner.flight.report import flown_report_data, render_flown_figures, write_flown_report
+    from planner.flown.compare import compare_flown
 
     cmp = compare_flown(mission, mission_plan, flown)
     if extra.get("partial"):

@@ -26,8 +26,8 @@ from typing import Any, Literal
 
 from pymavlink import mavutil
 
-from planner.cli.common import atomic_write
 from planner.errors import MissionFileError
+from planner.files import atomic_write
 from planner.geo import GeoPoint
 
 mav = mavutil.mavlink

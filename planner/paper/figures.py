@@ -1,4 +1,4 @@
-"""Matplotlib renderings of the paper's figures 2-8 from `planner.experiments` results.
+"""Matplotlib renderings of the paper's figures 2-8 from `planner.paper.experiments` results.
 
 Each function returns a `matplotlib.figure.Figure` (Agg canvas, no pyplot state), so the
 caller decides where it goes; nothing here touches disk.
@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from planner.experiments import (
+from planner.paper.experiments import (
     CURVES,
     LABELS,
     Convergence,

@@ -25,11 +25,11 @@ from typing import Any
 
 import numpy as np
 
-from planner.cli.common import atomic_write_files
-from planner.flightlog import FlownMission
-from planner.flown import FlownComparison
+from planner.files import atomic_write_files
+from planner.flight.validate import FlyableMission, Validation
+from planner.flown.compare import FlownComparison
+from planner.flown.logs import FlownMission
 from planner.profiles import VehicleProfile
-from planner.validate import FlyableMission, Validation
 
 __all__ = [
     "DECIMALS",
@@ -785,7 +785,7 @@ def write_report(path: str | Path, data: Mapping[str, Any]) -> tuple[Path, Path]
 
 # --- the report of a flight on a real autopilot (validate-mission --sitl) ----------------
 
-FLOWN_SCHEMA = "planner.flown/1"
+FLOWN_SCHEMA = "planner.flown.compare/1"
 
 
 def _rel(err: float | None, ref: float) -> float | None:
@@ -796,7 +796,7 @@ def flown_report_data(cmp: FlownComparison, mission: FlyableMission, flown: Flow
                       *, input_path: str, autopilot: str, tlog: str,
                       figures: Sequence[FigurePng] = (),
                       extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """The report of a real autopilot's flight as one JSON-ready dict (planner.flown/1)."""
+    """The report of a real autopilot's flight as one JSON-ready dict (planner.flown.compare/1)."""
     users = [
         {
             "id": u.id,

@@ -25,7 +25,7 @@ from typing import Literal
 
 import numpy as np
 
-from planner.flightlog import FlownMission, LoggedItem
+from planner.flown.logs import FlownMission, LoggedItem
 from planner.geo import GeoPoint, geodetic_to_enu
 from planner.mavlink.plan_file import MissionPlan, mav, to_mavlink_items
 from planner.motion import leg_duration_s

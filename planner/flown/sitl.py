@@ -5,7 +5,7 @@ EEPROM each time, so the default parameters are what flies), bound to loopback, 
 speed-up, and stops it afterwards. `fly_in_sitl` uploads a `MissionPlan` with our own
 upload code (and its read-back verification), arms in GUIDED, switches to AUTO, starts
 the mission, waits for the disarm after landing and records everything the vehicle sent
-as a tlog. The flown times are then read from that tlog by `planner.flightlog`, the same
+as a tlog. The flown times are then read from that tlog by `planner.flown.logs`, the same
 reader any recorded flight goes through. The binary is built from an ArduPilot checkout
 by `build-sitl` (planner/cli/sitl.py).
 """

@@ -2,7 +2,7 @@
 
 `compare_flown(mission, plan, flown)` takes the mission as planned (a `FlyableMission`
 with its ruckig trajectory), the `MissionPlan` that was uploaded (to map the wire's
-sequence numbers to users) and what the autopilot flew (`planner.flightlog`), and
+sequence numbers to users) and what the autopilot flew (`planner.flown.logs`), and
 returns a `FlownComparison`. Pure: no I/O.
 
 A user's flown completion is when the autopilot reported its waypoint done (the end of
@@ -21,11 +21,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.flightlog import FlownMission
+from planner.flight.validate import FlyableMission
+from planner.flown.logs import FlownMission
 from planner.geo import GeoPoint, geodetic_to_enu
 from planner.mavlink.plan_file import MissionPlan, WireItem, mav, to_mavlink_items
 from planner.timing import DEADLINE_SLACK_S
-from planner.validate import FlyableMission
 
 __all__ = [
     "DWELL_RESOLUTION_S",
