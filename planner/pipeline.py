@@ -189,6 +189,11 @@ def mission_plan(result: PlannedMission, autopilot: str = "ardupilot") -> Missio
     origin = require_origin(sc)
     start = np.asarray(sc.uav.start_enu_m, float)
     home = enu_to_geodetic(start, origin)
+    # keep the input's altitude exactly (an ENU round trip gives 584.0000000000479), and
+    # the origin's coordinates when the start is the origin
+    home = GeoPoint(origin.lat_deg if start[0] == start[1] == 0.0 else home.lat_deg,
+                    origin.lon_deg if start[0] == start[1] == 0.0 else home.lon_deg,
+                    origin.alt_amsl_m + float(start[2]))
     waypoints = []
     for v in result.visits:
         p = enu_to_geodetic(result.hover_enu_m[v.index], origin)

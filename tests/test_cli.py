@@ -420,3 +420,38 @@ def test_bad_time_limit_is_a_usage_error(bad: str, tmp_path: Path,
               "--time-limit", bad])
     assert exc.value.code == 2
     assert "--time-limit" in capsys.readouterr().err
+
+
+def test_example_goes_to_the_output_file_when_one_is_given(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "u5.yaml"
+    assert main(["--example", "paper", "--users", "5", "--seed", "2", "-o", str(out)]) == 0
+    assert capsys.readouterr().out == f"wrote {out}\n"
+    assert main(["--example", "paper", "--users", "5", "--seed", "2"]) == 0
+    assert out.read_text() == capsys.readouterr().out  # the same text as on stdout
+    with pytest.raises(SystemExit) as info:
+        main(["--example", "paper", "-o", str(tmp_path / "u.plan")])
+    assert info.value.code == 2
+
+
+def test_a_summary_of_another_mission_file_is_not_silently_replaced(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    example = str(REPO / "missions" / "example.yaml")
+    assert main([example, "-o", str(tmp_path / "m.plan"), "-q"]) == 0
+    before = (tmp_path / "m.summary.json").read_bytes()
+    assert main([example, "-o", str(tmp_path / "m.waypoints"), "-q"]) == 2
+    assert "m.summary.json belongs to" in capsys.readouterr().err
+    assert (tmp_path / "m.summary.json").read_bytes() == before
+    assert not (tmp_path / "m.waypoints").exists()
+    assert main([example, "-o", str(tmp_path / "m.plan"), "-q"]) == 0  # re-planning is fine
+    (tmp_path / "m.plan").unlink()
+    assert main([example, "-o", str(tmp_path / "m.waypoints"), "-q"]) == 0  # owner gone
+
+
+def test_home_altitude_is_the_input_value(tmp_path: Path) -> None:
+    out = tmp_path / "m.plan"
+    assert main([str(REPO / "missions" / "example.yaml"), "-o", str(out), "-q"]) == 0
+    home = json.loads(out.read_text())["mission"]["plannedHomePosition"]
+    assert home == [-35.363262, 149.165237, 584.0]  # exactly the example's origin

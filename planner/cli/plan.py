@@ -97,8 +97,8 @@ def _parser() -> argparse.ArgumentParser:
         "-o",
         "--output",
         type=Path,
-        default=Path("mission.plan"),
-        help="mission file to write (.plan or .waypoints; default mission.plan)",
+        help="mission file to write (.plan or .waypoints; default mission.plan); with "
+        "--example, the users.yaml to write (default: standard output)",
     )
     p.add_argument(
         "--algorithm",
@@ -183,6 +183,23 @@ def _print_table(result: object) -> None:
 
 def _summary_path(output: Path) -> Path:
     return output.with_name(output.stem + ".summary.json")
+
+
+def _check_summary_is_ours(output: Path) -> None:
+    """MissionFileError when the summary beside `output` belongs to another mission file.
+
+    m.plan and m.waypoints share m.summary.json: writing one must not silently replace
+    the summary of the other while that other still exists.
+    """
+    summary = _summary_path(output)
+    try:
+        owner = json.loads(summary.read_text(encoding="utf-8")).get("mission_file")
+    except (OSError, ValueError, AttributeError):
+        return  # none yet, or not ours to judge: it is replaced as before
+    if isinstance(owner, str) and owner != output.name and (output.parent / owner).exists():
+        raise MissionFileError(
+            f"{output}: its summary {summary} belongs to {output.parent / owner}, which is "
+            "still there; write to another name (or remove that mission first)")
 
 
 def _travel_path(output: Path) -> Path:
@@ -276,15 +293,26 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         from planner.scenario import scenario_to_dict
 
         sc = paper_scenario(args.users, 0 if args.seed is None else args.seed)
-        print(f"# {sc.source}: disc r = 200 m, half aerial, Table I, T_i = 50 s")
-        print(
-            yaml.safe_dump(scenario_to_dict(sc), sort_keys=False, default_flow_style=None), end=""
-        )
+        text = (f"# {sc.source}: disc r = 200 m, half aerial, Table I, T_i = 50 s\n"
+                + yaml.safe_dump(scenario_to_dict(sc), sort_keys=False,
+                                 default_flow_style=None))
+        if args.output is None:
+            print(text, end="")
+        elif args.output.suffix.lower() not in (".yaml", ".yml"):
+            parser.error(f"-o {args.output}: --example writes a users.yaml; give a name "
+                         "ending in .yaml")
+        else:
+            atomic_write_files([(args.output, text)])
+            if not args.quiet:
+                print(f"wrote {args.output}")
         return EXIT_OK
     if args.scenario is None:
         parser.error("give a users.yaml scenario (or --schema / --example)")
+    if args.output is None:
+        args.output = Path("mission.plan")
     if args.output.suffix.lower() not in (".plan", ".waypoints"):
         raise MissionFileError(f"{args.output}: unknown extension; use .plan or .waypoints")
+    _check_summary_is_ours(args.output)
 
     from planner.mavlink.plan_file import mission_text
     from planner.pipeline import (
