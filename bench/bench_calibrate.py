@@ -54,8 +54,8 @@ def fly(out: Path, binary: str, speedup: float) -> None:
     import json
 
     from planner.cli.plan import main as plan_main
-    from planner.mavlink.plan_file import load_mission
     from planner.flown.sitl import fly_in_sitl, run_sitl
+    from planner.mavlink.plan_file import load_mission
 
     out.mkdir(parents=True, exist_ok=True)
     for name, speed, alt, users in MISSIONS:

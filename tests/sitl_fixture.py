@@ -23,8 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from subprocess import Popen
 
-from planner.geo import GeoPoint
 from planner.flown.sitl import DEFAULTS_ENV, SITL_ENV, default_params_for, free_instance, run_sitl
+from planner.geo import GeoPoint
 
 __all__ = ["DEFAULTS_ENV", "SITL_ENV", "SITL_HOME", "Sitl", "copter_defaults",
            "free_instance", "start_sitl"]

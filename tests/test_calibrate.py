@@ -10,6 +10,8 @@ from pathlib import Path
 import pytest
 import yaml
 
+from planner.cli.calibrate import main as calibrate_main
+from planner.flight.validate import mission_from_summary
 from planner.flown.calibrate import (
     FITTED,
     CalibrationLeg,
@@ -19,11 +21,9 @@ from planner.flown.calibrate import (
     leave_one_out,
     predict_s,
 )
-from planner.cli.calibrate import main as calibrate_main
 from planner.flown.logs import read_flight_log
 from planner.mavlink.plan_file import load_mission
 from planner.profiles import PROFILES, profile_with
-from planner.flight.validate import mission_from_summary
 
 DATA = Path(__file__).resolve().parent / "data" / "flightlogs"
 FLIGHTS = ("sitl-B", "sitl-C", "sitl-D")

@@ -20,8 +20,8 @@ import pytest
 
 from planner.cli.validate import main as validate_main
 from planner.errors import MissionFileError
-from planner.flown.logs import read_flight_log
 from planner.flown.compare import match_log_mission
+from planner.flown.logs import read_flight_log
 from planner.mavlink.plan_file import load_mission
 from planner.motion import (
     PROFILES,

@@ -144,10 +144,6 @@ BINARY = os.environ.get("ARDUPILOT_SITL", "")
 
 
 @pytest.mark.sitl
-@pytest.mark.xfail(reason="open: the monitor's TCP link to SITL SERIAL2 gets EOF at once in "
-                   "this set-up (a standalone probe connecting after a SERIAL0 heartbeat "
-                   "receives heartbeats); the read-only path is tested on the UDP replay",
-                   strict=False)
 @pytest.mark.skipif(not (BINARY and Path(BINARY).is_file()),
                     reason="ARDUPILOT_SITL does not name an arducopter SITL binary")
 def test_monitor_on_sitl_serial2_while_another_link_flies(
@@ -155,13 +151,15 @@ def test_monitor_on_sitl_serial2_while_another_link_flies(
         capsys: pytest.CaptureFixture[str]) -> None:
     from pymavlink import mavutil
 
-    from planner.mavlink.plan_file import load_mission
     from planner.flown.sitl import BASE_PORT, fly_in_sitl, run_sitl
+    from planner.mavlink.plan_file import load_mission
 
     plan = load_mission(DATA / "sitl-B.plan")
     summary = json.loads((DATA / "sitl-B.summary.json").read_text())
-    # the monitor asks for nothing: SERIAL2 streams by its own SR2_* rates
-    params = {"SERIAL2_PROTOCOL": 2, "SR2_POSITION": 20, "SR2_EXT_STAT": 5, "SR2_EXTRA3": 2}
+    # the monitor asks for nothing: SERIAL2 (MAVLink channel 3) streams by its own rates,
+    # MAV3_* in ArduPilot 4.7 (the SRn_* parameters of older versions are gone)
+    params = {"SERIAL2_PROTOCOL": 2, "MAV3_POSITION": 20, "MAV3_EXT_STAT": 5,
+              "MAV3_EXTRA3": 2}
     written: list[tuple[Any, int]] = []
     real_write = mavutil.mavtcp.write
 
@@ -194,8 +192,7 @@ def test_monitor_on_sitl_serial2_while_another_link_flies(
         flight = fly_in_sitl(plan, sitl, tmp_path / "flyer.tlog",
                              expected_s=summary["mission_duration_s"])
         monitor.join(timeout=60)
-    # 0, or 1 when SR2_POSITION did not stream (no path: the dwell cannot be checked)
-    assert result.get("rc") in (0, 1), capsys.readouterr().err
+    assert result.get("rc") == 0, capsys.readouterr().err
     monitor_port = BASE_PORT + 10 * sitl.instance + 3
     assert [w for w in written if w[0][1] == monitor_port] == []  # not one byte sent
     data = json.loads(out.with_suffix(".json").read_text())

@@ -18,7 +18,6 @@ from typing import Any
 import pytest
 
 from planner.cli.validate import main
-from planner.pipeline import plan
 from planner.flight.report import (
     DECIMALS,
     REPORT_SCHEMA,
@@ -30,8 +29,9 @@ from planner.flight.report import (
     report_data,
     write_report,
 )
-from planner.scenario import load_scenario
 from planner.flight.validate import fly_mission, mission_from_planned
+from planner.pipeline import plan
+from planner.scenario import load_scenario
 
 SMALL = """\
 origin: {lat_deg: -35.363262, lon_deg: 149.165237, alt_amsl_m: 584.0}

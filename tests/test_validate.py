@@ -23,11 +23,6 @@ from planner.cli.plan import main as plan_main
 from planner.cli.validate import main
 from planner.errors import MissionFileError
 from planner.flight import FlightLimits, airframe_envelope, check_plan
-from planner.mavlink.plan_file import load_mission
-from planner.pipeline import plan
-from planner.profiles import get_profile
-from planner.scenario import load_scenario
-from planner.timing import vehicle_profile
 from planner.flight.validate import (
     DEFAULT_AIRFRAME,
     Validation,
@@ -42,6 +37,11 @@ from planner.flight.validate import (
     scenario_within_envelope,
     turbulence_preset,
 )
+from planner.mavlink.plan_file import load_mission
+from planner.pipeline import plan
+from planner.profiles import get_profile
+from planner.scenario import load_scenario
+from planner.timing import vehicle_profile
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).parent / "data"

@@ -38,8 +38,9 @@ URL is a pymavlink connection string of a link the vehicle streams on: udpin:HOS
 (a telemetry radio or a ground station forwarding to us), tcp:HOST:PORT (an autopilot's
 or SITL's TCP serial port), or a serial device. Being read only, the monitor cannot ask
 for streams: the vehicle must send the position (GLOBAL_POSITION_INT), the heartbeat,
-STATUSTEXT and MISSION_CURRENT on that link (ArduPilot: SRn_POSITION, SRn_EXT_STAT of
-the port, or a ground station on the same link that asked for them).
+STATUSTEXT and MISSION_CURRENT on that link (ArduPilot 4.7: the channel's MAVn_POSITION,
+MAVn_EXT_STAT, e.g. MAV3_* for SERIAL2; SRn_* before 4.7; or a ground station on the same
+link that asked for them).
 
 With --plan (a mission.plan and its mission.summary.json beside it) it prints one line
 per user when its waypoint is completed (its hold done) and writes the report of
