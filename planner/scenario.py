@@ -126,9 +126,9 @@ Unit = Annotated[float, _real(0.0, 1.0), _NUMBER]
 
 
 def _data_size(key: str) -> Any:
-    """Type of one data_<unit> key: positive, at most DATA_MAX_BIT in that unit."""
+    """Field constraints of one data_<unit> key: positive, at most DATA_MAX_BIT in that unit."""
     hi = DATA_MAX_BIT / _BITS_PER_UNIT[key.removeprefix("data_")]
-    return Annotated[float, _real(0.0, hi, lo_open=True), _NUMBER]
+    return _real(0.0, hi, lo_open=True)
 
 
 # --------------------------------------------------------------------------- file schema
@@ -283,12 +283,12 @@ class UserModel(_Strict):
     kind: Literal["ground", "aerial"]
     enu_m: Enu | None = Field(None, description="east, north, up metres")
     geo: GeoPositionModel | None = None
-    data_kbit: _data_size("data_kbit") | None = None
-    data_mbit: _data_size("data_mbit") | None = None
-    data_gbit: _data_size("data_gbit") | None = None
-    data_kbyte: _data_size("data_kbyte") | None = None
-    data_mbyte: _data_size("data_mbyte") | None = None
-    data_gbyte: _data_size("data_gbyte") | None = None
+    data_kbit: Annotated[float, _data_size("data_kbit"), _NUMBER] | None = None
+    data_mbit: Annotated[float, _data_size("data_mbit"), _NUMBER] | None = None
+    data_gbit: Annotated[float, _data_size("data_gbit"), _NUMBER] | None = None
+    data_kbyte: Annotated[float, _data_size("data_kbyte"), _NUMBER] | None = None
+    data_mbyte: Annotated[float, _data_size("data_mbyte"), _NUMBER] | None = None
+    data_gbyte: Annotated[float, _data_size("data_gbyte"), _NUMBER] | None = None
     endurance_s: Annotated[float, _real(0.0, ENDURANCE_MAX_S, lo_open=True), _NUMBER] = Field(
         description="endurance time T_i, seconds from mission start")
 
@@ -449,10 +449,14 @@ def _format_loc(loc: _Loc, data: Any) -> str:
 def _unknown_key_hint(loc: _Loc) -> str:
     """' (did you mean ...?)' for a misspelt key, or the list of the data size keys."""
     key = loc[-1]
-    section = loc[0] if len(loc) >= 2 else None
-    model: type[BaseModel] | None = ScenarioModel if len(loc) == 1 else SECTIONS.get(section)
-    if section == "users" and len(loc) != 3:
+    section = loc[0] if len(loc) >= 2 and isinstance(loc[0], str) else None
+    model: type[BaseModel] | None
+    if len(loc) == 1:
+        model = ScenarioModel
+    elif section is None or (section == "users" and len(loc) != 3):
         model = None
+    else:
+        model = SECTIONS.get(section)
     if model is None or not isinstance(key, str):
         return ""
     if model is UserModel and key.startswith("data"):
@@ -495,8 +499,12 @@ _INVALID: Any = object()  # a field that is invalid (reported by the whole-file 
 @functools.cache
 def _adapter(model: type[BaseModel], name: str) -> TypeAdapter[Any]:
     info = model.model_fields[name]
-    return TypeAdapter(Annotated[info.annotation, *info.metadata] if info.metadata
-                       else info.annotation)
+    ann = info.annotation
+    if ann is None:  # pydantic gives every field of a model an annotation
+        raise TypeError(f"{model.__name__}.{name} has no annotation")
+    # a type form built at run time: nothing a static checker can follow
+    form: Any = Annotated[ann, *info.metadata] if info.metadata else ann
+    return TypeAdapter(form)
 
 
 def _checked(model: type[BaseModel], name: str, section: Any) -> Any:

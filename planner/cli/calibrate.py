@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from planner.cli.common import EXIT_OK, atomic_write, run_guarded, stderr_bar
+from planner.cli.common import EXIT_OK, atomic_write, percent_progress, run_guarded, stderr_bar
 from planner.errors import MissionFileError
 
 DESCRIPTION = """\
@@ -73,7 +73,7 @@ def _load(args: argparse.Namespace) -> dict[str, Any]:
                          bar_format="{desc}: {percentage:3.0f}%|{bar}| [{elapsed}]")
         try:
             flown = read_flight_log(log, None if plan is None else plan.home,
-                                    progress=lambda f, b=bar: b.update(round(100 * f) - b.n))
+                                    progress=percent_progress(bar))
         finally:
             bar.close()
         if plan is not None:

@@ -10,13 +10,17 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from planner.errors import OutputError, PlannerError
 from planner.files import PathLike, atomic_write, atomic_write_files
 
+if TYPE_CHECKING:
+    from tqdm import tqdm
+
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAIL", "EXIT_INTERRUPTED", "EXIT_OK", "OutputError",
-           "PathLike", "atomic_write", "atomic_write_files", "run_guarded", "stderr_bar"]
+           "PathLike", "atomic_write", "atomic_write_files", "percent_progress", "run_guarded",
+           "stderr_bar"]
 
 EXIT_OK = 0
 EXIT_FAIL = 1
@@ -24,7 +28,7 @@ EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for a command killed by Ctrl-C
 
 
-def stderr_bar(**options: Any) -> Any:
+def stderr_bar(**options: Any) -> tqdm[NoReturn]:
     """A tqdm progress bar on stderr that goes when closed; `options` are tqdm's.
 
     Disabled when stderr is not a terminal (unless `disable` says otherwise). A
@@ -45,6 +49,15 @@ def stderr_bar(**options: Any) -> Any:
         options.setdefault("nrows", 24)
     options.setdefault("leave", False)
     return tqdm(file=sys.stderr, **options)
+
+
+def percent_progress(bar: tqdm[NoReturn]) -> Callable[[float], None]:
+    """A progress callback (share done, 0..1) that moves `bar`, of total 100, to that %."""
+
+    def progress(share: float) -> None:
+        bar.update(round(100 * share) - bar.n)
+
+    return progress
 
 
 def run_guarded(body: Callable[[], int], *, bad_input: tuple[type[BaseException], ...] = ()) -> int:

@@ -345,13 +345,13 @@ def _write_convergence(num: int, store: ResultStore, budget: RunBudget,
             if st is not None:
                 traces[(s.n_users, v.algorithm)] = st
     table = convergence_table(fig, store, budget)
-    rows = []
+    rows: list[tuple[object, ...]] = []
     names = {"qa": "QA", "qb": "QB", "ret": "satisfied"}
     for (u, alg), st in sorted(traces.items()):
         for t, tab in names.items():
             for e, m, sd in zip(st.episodes, st.mean[t], st.std[t], strict=True):
                 rows.append((int(e), u, alg, tab, _fmt(m), _fmt(sd), st.runs))
-    header = ("episode", "n_users", "algorithm", "table", "mean", "std", "runs")
+    header: tuple[str, ...] = ("episode", "n_users", "algorithm", "table", "mean", "std", "runs")
     if num == 6:  # a single U: no n_users column
         rows = [(r[0], *r[2:]) for r in rows]
         header = ("episode", "algorithm", "table", "mean", "std", "runs")

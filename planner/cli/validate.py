@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from planner.cli.common import EXIT_FAIL, EXIT_OK, run_guarded, stderr_bar
+from planner.cli.common import EXIT_FAIL, EXIT_OK, percent_progress, run_guarded, stderr_bar
 from planner.errors import MissionFileError, ScenarioError
 
 DESCRIPTION = """\
@@ -355,13 +355,14 @@ def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: P
                                "ArduCopter SITL; plan it with --autopilot ardupilot")
     tlog = args.tlog or args.output.with_suffix(".tlog")
     expected = mission.trajectory.duration_s
-    bar = tqdm(total=round(expected), desc="ArduCopter SITL", unit="s",
+    total_s = round(expected)
+    bar = tqdm(total=total_s, desc="ArduCopter SITL", unit="s",
                disable=args.quiet or None, file=sys.stderr, leave=False,
                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n}/{total} s flown [{elapsed}]")
 
     def progress(phase: str, done: float, total: float) -> None:
         bar.set_description(f"ArduCopter SITL: {phase}")
-        bar.update(max(0, min(round(done), bar.total) - bar.n))
+        bar.update(max(0, min(round(done), total_s) - bar.n))
 
     def terminated(signum: int, frame: object) -> None:
         raise SystemExit(128 + signum)  # unwinds: the simulator is stopped, no tlog is left
@@ -391,7 +392,7 @@ def _run_log(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Pa
                      bar_format="{desc}: {percentage:3.0f}%|{bar}| [{elapsed}]")
     try:
         flown = read_flight_log(log, mission_plan.home,
-                                progress=lambda f: bar.update(round(100 * f) - bar.n))
+                                progress=percent_progress(bar))
     finally:
         bar.close()
     problems = match_log_mission(mission_plan, flown)

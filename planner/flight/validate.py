@@ -693,6 +693,7 @@ def evaluate(
                     f"user {u.id} is not satisfied when flown: done at {u.flown_done_s:.1f} s, "
                     f"endurance {u.endurance_s:g} s"
                 )
+    hint: str | None
     if envelope_reasons:
         hint = envelope_hint(mission.profile, env)
     else:

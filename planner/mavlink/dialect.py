@@ -229,7 +229,7 @@ def _ardupilot_fence(w: WireItem) -> Stored:
 def _ardupilot_rally(w: WireItem) -> Stored:
     # MissionItemProtocol_Rally: RallyLocation.alt is an int16 of metres (truncated).
     z = _trunc_int16(_f32(w.z))
-    warnings = ()
+    warnings: tuple[str, ...] = ()
     if z != _f32(w.z):
         warnings = (f"rally altitude {w.z:g} m is stored by ArduPilot as {z:g} m "
                     "(whole metres)",)

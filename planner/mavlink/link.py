@@ -109,7 +109,7 @@ class _Prefixed:
 def pymavlink_prints_to_stderr() -> Iterator[None]:
     """Send what pymavlink prints on stdout to stderr (prefixed ``pymavlink: ``)."""
     sink = _Prefixed(sys.stderr, "pymavlink: ")
-    with contextlib.redirect_stdout(sink):  # type: ignore[type-var]
+    with contextlib.redirect_stdout(sink):
         try:
             yield
         finally:

@@ -25,6 +25,7 @@ from planner.timing import timeline
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure as MplFigure
+    from matplotlib.patches import Circle
 
 STYLE: dict[str, dict[str, object]] = {
     "random": {"color": "tab:gray", "marker": "x", "linestyle": ":"},
@@ -171,7 +172,7 @@ def trajectory_figure(example: Example) -> MplFigure:
     return fig
 
 
-def _circle(centre: np.ndarray, radius_m: float) -> object:
+def _circle(centre: np.ndarray, radius_m: float) -> Circle:
     from matplotlib.patches import Circle
 
     return Circle(tuple(centre), radius_m, fill=False, linestyle=":", color="gray")

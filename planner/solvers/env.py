@@ -50,7 +50,7 @@ def random_keys(n: int, seed: int) -> np.ndarray:
     np.random.seed(seed)
     keys = np.empty(n, np.int64)
     for i in range(n):
-        k = 0
+        k = np.int64(0)
         while k == 0:
             k = (
                 (np.int64(np.random.randint(0, 2**31)) << 33)
