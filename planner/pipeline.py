@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from planner.errors import PlannerError, ScenarioError
 from planner.geo import GeoPoint, enu_to_geodetic
-from planner.mavlink.plan_file import MissionPlan, Waypoint, build_mission
+from planner.mavlink.plan_file import Autopilot, MissionPlan, Waypoint, build_mission
 from planner.motion import Stop, Trajectory, build_trajectory
 from planner.profiles import VehicleProfile, get_profile
 from planner.radio import hover_points, user_rates_bps
@@ -124,7 +124,7 @@ def plan(
     trajectory = None
     paper_check = None
     if timing == "ruckig":
-        stops = [Stop(problem.ids[i], tuple(float(c) for c in pts[i]),
+        stops = [Stop(problem.ids[i], (float(pts[i, 0]), float(pts[i, 1]), float(pts[i, 2])),
                       float(problem.service_s[i])) for i in solution.order]
         trajectory = build_trajectory(scenario.uav.start_enu_m, stops, scenario.uav.altitude_m,
                                       profile, scenario.planner.end)
@@ -183,7 +183,7 @@ def require_origin(sc: Scenario) -> GeoPoint:
     return sc.origin
 
 
-def mission_plan(result: PlannedMission, autopilot: str = "ardupilot") -> MissionPlan:
+def mission_plan(result: PlannedMission, autopilot: Autopilot = "ardupilot") -> MissionPlan:
     """The MAVLink mission: take-off to H, speed c_U, a waypoint per served user, end."""
     sc = result.scenario
     origin = require_origin(sc)
@@ -212,7 +212,7 @@ def mission_plan(result: PlannedMission, autopilot: str = "ardupilot") -> Missio
         waypoints,
         end=sc.planner.end,
         autopilot=autopilot,
-    )  # type: ignore[arg-type]
+    )
 
 
 def travel_sidecar(result: PlannedMission) -> bytes | None:
