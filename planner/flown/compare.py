@@ -16,7 +16,6 @@ needs, less the telemetry's resolution.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,7 +33,6 @@ __all__ = [
     "FlownUser",
     "compare_flown",
     "match_log_mission",
-    "prediction_errors",
 ]
 
 DWELL_RESOLUTION_S = 0.1  # two samples of the 20 Hz position stream
@@ -169,11 +167,6 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan,
         reasons.append("the log holds no disarm after the flight: the mission did not end")
     return FlownComparison(tuple(users), tuple(legs), traj.duration_s, flown_total,
                            tuple(reasons))
-
-
-def prediction_errors(cmp: FlownComparison) -> Sequence[float]:
-    """Relative errors of every served user's completion (flown / planned - 1)."""
-    return [u.error_s / u.planned_done_s for u in cmp.users if u.error_s is not None]
 
 
 def _mission_wire(plan: MissionPlan) -> list[WireItem]:
