@@ -1,0 +1,99 @@
+"""A real Dask distributed cluster on loopback for tests: a scheduler and N workers, each its
+own subprocess (`python -m distributed.cli.dask_scheduler` / `dask_worker`), so that a test
+can kill one worker part way through a computation.
+
+`start_cluster(n_workers)` is a context manager yielding a `DaskCluster`; every process
+goes at its end. Workers run this interpreter, so they import the same `planner`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+START_TIMEOUT_S = 60.0
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass
+class DaskCluster:
+    """A running scheduler (`address`) and its worker processes."""
+
+    address: str
+    scheduler: subprocess.Popen[bytes]
+    workers: list[subprocess.Popen[bytes]] = field(default_factory=list)
+    log_dir: Path | None = None
+
+    def n_connected(self) -> int:
+        """Workers the scheduler knows now."""
+        from distributed import Client
+
+        with Client(self.address, timeout=10, set_as_default=False) as c:
+            return len(c.scheduler_info(n_workers=-1)["workers"])
+
+    def kill_worker(self, i: int = 0) -> None:
+        """SIGKILL worker i's process group (the nanny and its worker process): a crash."""
+        p = self.workers[i]
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(p.pid, signal.SIGKILL)
+        p.wait(10)
+
+
+def _spawn(args: list[str], log: Path) -> subprocess.Popen[bytes]:
+    with log.open("wb") as fh:
+        return subprocess.Popen([sys.executable, "-m", *args], stdout=fh,
+                                stderr=subprocess.STDOUT, start_new_session=True)
+
+
+@contextlib.contextmanager
+def start_cluster(n_workers: int, log_dir: Path, *, nthreads: int = 1) -> Iterator[DaskCluster]:
+    """A scheduler and `n_workers` single-process workers on 127.0.0.1, ready to use."""
+    log_dir.mkdir(parents=True, exist_ok=True)
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    sched = _spawn(["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port",
+                    str(port), "--dashboard-address", ":0", "--no-show"],
+                   log_dir / "scheduler.log")
+    cluster = DaskCluster(address, sched, log_dir=log_dir)
+    try:
+        for i in range(n_workers):
+            cluster.workers.append(_spawn(
+                ["distributed.cli.dask_worker", address, "--nworkers", "1", "--nthreads",
+                 str(nthreads), "--no-dashboard", "--name", f"w{i}"],
+                log_dir / f"worker{i}.log"))
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while True:
+            try:
+                if cluster.n_connected() >= n_workers:
+                    break
+            except OSError:
+                pass
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"Dask cluster at {address} not up within "
+                                   f"{START_TIMEOUT_S:g} s; logs in {log_dir}")
+            time.sleep(0.3)
+        yield cluster
+    finally:
+        for p in [*cluster.workers, sched]:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGTERM)
+        for p in [*cluster.workers, sched]:
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(p.pid, signal.SIGKILL)
+                p.wait(5)
