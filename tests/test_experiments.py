@@ -58,7 +58,7 @@ def test_smoke_run_writes_csv_and_pngs(smoke: tuple[Path, str]) -> None:
     assert {r["algorithm"] for r in fig8} == {"double-q-paper", "double-q", "exact"}
     assert all(len([r for r in fig8 if r["algorithm"] == a]) == 20 for a in ("exact",))
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["new_runs"] == 4 * 5 * 3
+    assert summary["new_runs"] == 4 * len(CURVES) * 3
 
 
 def test_exact_is_at_least_every_algorithm_paired(smoke: tuple[Path, str]) -> None:
@@ -144,8 +144,8 @@ def test_shared_point_is_computed_once_across_figures() -> None:
     base = base_setting(20)
     assert need[(base, Variant("exact"))] == 4
     assert need[(base, Variant("random"))] == 10
-    # 10 + 3 + 4 + 5 distinct points, five solvers each
-    assert len(need) == 22 * 5
+    # 10 + 3 + 4 + 5 distinct points, every curve at each
+    assert len(need) == 22 * len(CURVES)
 
 
 def test_traced_runs_serve_the_plain_variant() -> None:

@@ -36,8 +36,10 @@ FINGERPRINT_SOURCES = ("examples.py", "radio.py", "scenario.py", "timing.py", "s
 DESCRIPTION = """\
 Regenerate figures 2-8 of the paper (section IV) in its setting: disc of radius 200 m,
 U = 20 users (half aerial), Table I, paper timing d / c_U, 5000 independent runs per
-point; curves for random, Q-learning (paper), double Q as the paper writes it, our double
-Q and the exact optimum (branch and bound). Runs spread over all cores.
+point; curves for random (two readings: skipping users that can no longer finish, and
+flying to every user, eq. (13) literally), Q-learning (paper), double Q as the paper
+writes it, our double Q and the exact optimum (branch and bound). Runs spread over all
+cores.
 
 Writes figN.csv and figN.png per figure, fig7_convergence.csv, summary.json and
 claims.md (the paper's claims beside ours) into OUTPUT. Per-chunk results are appended
@@ -335,7 +337,12 @@ def _write_sweep(num: int, store: ResultStore, budget: RunBudget, out: Path) -> 
 def _write_convergence(num: int, store: ResultStore, budget: RunBudget,
                        out: Path) -> list[Path]:
     from planner.paper import figures as plots_paper
-    from planner.paper.experiments import FIGURES, PAPER_CONVERGENCE, convergence_table
+    from planner.paper.experiments import (
+        FIGURES,
+        PAPER_CONVERGENCE,
+        SINGLE_RUN,
+        convergence_table,
+    )
 
     fig = FIGURES[num]
     traces = {}
@@ -352,9 +359,16 @@ def _write_convergence(num: int, store: ResultStore, budget: RunBudget,
             for e, m, sd in zip(st.episodes, st.mean[t], st.std[t], strict=True):
                 rows.append((int(e), u, alg, tab, _fmt(m), _fmt(sd), st.runs))
     header: tuple[str, ...] = ("episode", "n_users", "algorithm", "table", "mean", "std", "runs")
-    if num == 6:  # a single U: no n_users column
-        rows = [(r[0], *r[2:]) for r in rows]
-        header = ("episode", "algorithm", "table", "mean", "std", "runs")
+    if num == 6:  # a single U: no n_users column; run SINGLE_RUN's own value beside the mean
+        rows = []
+        for (_, alg), st in sorted(traces.items()):
+            for t, tab in names.items():
+                one = st.single.get(t)
+                for k, (e, m, sd) in enumerate(zip(st.episodes, st.mean[t], st.std[t],
+                                                   strict=True)):
+                    rows.append((int(e), alg, tab, _fmt(m), _fmt(sd), st.runs,
+                                 "" if one is None else _fmt(one[k])))
+        header = ("episode", "algorithm", "table", "mean", "std", "runs", f"run_{SINGLE_RUN}")
     paths = [out / f"fig{num}.csv", out / f"fig{num}.png"]
     _write_csv(paths[0], header, rows)
     _save_png(plots_paper.convergence_figure(fig, traces, table), paths[1])
@@ -400,10 +414,10 @@ def _summary(figures: Sequence[int], store: ResultStore, budget: RunBudget) -> d
 
     from planner.paper.experiments import (
         FIGURES,
-        PAPER_GAINS,
         convergence_table,
         gains,
         optimality,
+        paper_gain,
     )
 
     out: dict[str, Any] = {"budget": asdict(budget), "gains": [], "optimality": [],
@@ -412,8 +426,8 @@ def _summary(figures: Sequence[int], store: ResultStore, budget: RunBudget) -> d
         fig = FIGURES[num]
         if fig.kind == "sweep":
             for g in gains(fig, store, budget):
-                out["gains"].append(asdict(g) | {"paper": PAPER_GAINS.get(num, {}).get(
-                    g.baseline) if g.learner == "double-q-paper" else None})
+                out["gains"].append(asdict(g) | {"paper": paper_gain(num, g.learner,
+                                                                     g.baseline)})
             out["optimality"] += [asdict(o) for o in optimality(fig, store, budget)]
         if num == 7 or (num == 6 and 7 not in figures):
             out["convergence"] += [asdict(c) for c in convergence_table(fig, store, budget)]
@@ -433,12 +447,55 @@ def _summary(figures: Sequence[int], store: ResultStore, budget: RunBudget) -> d
     return out
 
 
+def _readings(summary: dict[str, Any]) -> list[str]:
+    """The paper's gains of figs. 3-5 beside the literal double Q's against both readings
+    of its random baseline and against its Q-learning, and what that says, in words."""
+    from planner.paper.experiments import PAPER_GAINS
+
+    up = {(g["figure"], g["baseline"]): g for g in summary["gains"]
+          if g["learner"] == "double-q-paper"}
+    figs = [n for n in sorted(PAPER_GAINS)
+            if all((n, b) in up for b in ("random", "random-all", "q-learning-paper"))]
+    if not figs:
+        return []
+
+    def cell(n: int, base: str) -> str:
+        g = up[(n, base)]
+        return f"{100 * g['max_gain']:+.1f} % (+-{100 * g['ci95']:.1f}) at {g['at_x']:g}"
+
+    lines = ["The paper's random baseline read both ways (literal double Q, up to, 95 % CI, "
+             "at x):", "",
+             "| fig. | paper: over random | over random flying to all (eq. (13)) | over random "
+             "skipping late users | paper: over Q-learning | over Q-learning (paper) |",
+             "|---|---|---|---|---|---|"]
+    for n in figs:
+        lines.append(f"| {n} | {100 * PAPER_GAINS[n]['random']:.1f} % | "
+                     f"{cell(n, 'random-all')} | {cell(n, 'random')} | "
+                     f"{100 * PAPER_GAINS[n]['q-learning-paper']:.1f} % | "
+                     f"{cell(n, 'q-learning-paper')} |")
+
+    def span(base: str) -> str:
+        v = sorted(100 * up[(n, base)]["max_gain"] for n in figs)
+        return f"{v[0]:+.1f} to {v[-1]:+.1f} %"
+
+    paper_r = sorted(100 * PAPER_GAINS[n]["random"] for n in figs)
+    paper_q = sorted(100 * PAPER_GAINS[n]["q-learning-paper"] for n in figs)
+    lines += ["", f"Over random, the paper claims {paper_r[0]:.1f} to {paper_r[-1]:.1f} %; "
+              f"the literal double Q gains up to {span('random-all')} over the random order "
+              f"that flies to every user and up to {span('random')} over the one that "
+              f"skips late users. Over Q-learning the paper claims {paper_q[0]:.1f} to "
+              f"{paper_q[-1]:.1f} %; measured: up to {span('q-learning-paper')}.", ""]
+    return lines
+
+
 def claims_markdown(summary: dict[str, Any]) -> str:
-    """The summary as markdown tables (gains, distance to the optimum, convergence)."""
+    """The summary as markdown tables (the two readings of the paper's random baseline,
+    gains, distance to the optimum, convergence)."""
     from planner.paper.experiments import LABELS, PAPER_CONVERGENCE
 
-    lines = ["| fig. | double Q | over | paper: up to | measured: up to (95 % CI) | at x | "
-             "measured: down to | at x | paired runs |", "|---|---|---|---|---|---|---|---|---|"]
+    lines = _readings(summary)
+    lines += ["| fig. | double Q | over | paper: up to | measured: up to (95 % CI) | at x | "
+              "measured: down to | at x | paired runs |", "|---|---|---|---|---|---|---|---|---|"]
     for g in summary["gains"]:
         paper = "" if g["paper"] is None else f"{100 * g['paper']:.1f} %"
         lines.append(f"| {g['figure']} | {LABELS[g['learner']]} | {LABELS[g['baseline']]} | "

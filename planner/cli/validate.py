@@ -36,7 +36,7 @@ examples:
   validate-mission users.yaml -o report.html --turbulence severe --arrival-radius 0.5
 
   validate-mission mission.plan -o flown.html --sitl ~/ardupilot/build/sitl/bin/arducopter
-  validate-mission mission.plan -o flown.html --log flight.tlog      # or a .bin / .bin.xz
+  validate-mission mission.plan -o flown.html --log flight.tlog      # or .bin / .bin.xz / .ulg
 
 exit codes: 0 the mission passes, 1 it fails (the report says why; with --sitl: a user
 promised as satisfied is late or cut short when flown, or the upload or flight failed),
@@ -135,7 +135,8 @@ def _parser() -> argparse.ArgumentParser:
     g = p.add_argument_group("a flight already flown")
     g.add_argument("--log", type=Path, metavar="FLIGHT",
                    help="instead of flying, read the flight log of this mission: a MAVLink "
-                   "telemetry log (.tlog) or an ArduPilot dataflash log (.bin, .bin.xz); "
+                   "telemetry log (.tlog), an ArduPilot dataflash log (.bin, .bin.xz) or "
+                   "a PX4 ULog (.ulg); "
                    "its mission must be the plan's (exit 2 otherwise); report planned "
                    "against flown times by the autopilot's clock, as --sitl does")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no tables")

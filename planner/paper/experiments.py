@@ -11,6 +11,12 @@ so an interrupted reproduction resumes chunk by chunk. `evaluate_chunk` is what 
 process runs; `ResultStore` gathers chunk results and the `*_rows`, `gains`,
 `optimality`, `convergence_table` functions turn them into the figures' tables. Nothing
 here touches disk: `planner.cli.reproduce` does.
+
+The paper's random baseline is read two ways, both curves of figs. 2-5: `random` skips
+users that can no longer finish (as every solver does), `random-all` flies to every user
+in a random order, late ones included (eq. (13) literally). `random-all` is a paper-only
+baseline (`PAPER_ONLY`), not a planning algorithm; like every curve, its satisfied users
+are counted by `planner.timing.satisfied_count` on the order it flies.
 """
 
 from __future__ import annotations
@@ -27,20 +33,33 @@ import numpy as np
 from planner.examples import paper_scenario
 from planner.scenario import Scenario
 from planner.solvers import default_episodes, solve
+from planner.solvers.random_order import random_order_all
 from planner.timing import Problem, build_problem, satisfied_count
 
 #: The curves of figs. 2-5, in legend order.
-CURVES: tuple[str, ...] = ("random", "q-learning-paper", "double-q-paper", "double-q", "exact")
+CURVES: tuple[str, ...] = ("random", "random-all", "q-learning-paper", "double-q-paper",
+                           "double-q", "exact")
+
+#: Baselines that only the experiments run (not in `planner.solvers.ALGORITHMS`): the
+#: order each flies, from (problem, seed). `random-all` flies to late users too, which no
+#: mission plan should, so plan-mission does not offer it.
+PAPER_ONLY = {"random-all": random_order_all}
+
+#: The two readings of the paper's random baseline, skipping first.
+RANDOM_BASELINES: tuple[str, ...] = ("random", "random-all")
 
 LABELS: dict[str, str] = {
-    "random": "random",
+    "random": "random (skips late users)",
+    "random-all": "random, flies to all (eq. (13))",
     "q-learning-paper": "Q-learning (paper)",
     "double-q-paper": "double Q (paper, literal)",
     "double-q": "double Q (ours)",
     "exact": "exact optimum",
 }
 
-#: The paper's "up to" gains of double Q over (random, Q-learning), figs. 3-5.
+#: The paper's "up to" gains of double Q over (random, Q-learning), figs. 3-5. The paper
+#: does not say whether its random order skips late users: its random claim is set beside
+#: both readings (`paper_gain`).
 PAPER_GAINS: dict[int, dict[str, float]] = {
     3: {"random": 0.194, "q-learning-paper": 0.141},
     4: {"random": 0.201, "q-learning-paper": 0.067},
@@ -64,6 +83,10 @@ TRACE_SUMS: tuple[str, ...] = ("qa", "qa2", "qb", "qb2", "ret", "ret2")
 
 #: At most this many trace samples are kept per run (every `stride`-th episode).
 TRACE_POINTS = 500
+
+#: The run whose own traces are kept besides the sums (fig. 6's single-run curves): the
+#: mean over runs makes Q^A and Q^B equal by symmetry, the paper shows one run.
+SINGLE_RUN = 0
 
 _TRACED_SUFFIX = "+traces"
 
@@ -142,15 +165,15 @@ class Variant:
         return Variant(self.algorithm, self.episodes)
 
     def episodes_for(self, setting: Setting) -> int | None:
-        """Training episodes at a setting (None for random and exact)."""
-        if self.algorithm in ("random", "exact"):
+        """Training episodes at a setting (None for the random orders and exact)."""
+        if self.algorithm in ("random", "exact", *PAPER_ONLY):
             return None
         return self.episodes or default_episodes(self.algorithm, setting.n_users)
 
     @property
     def chunk_runs(self) -> int:
         """Runs per chunk (fixed grid: a chunk is runs [j C, (j + 1) C)); ~1-5 s each."""
-        if self.algorithm == "random":
+        if self.algorithm in RANDOM_BASELINES:
             return 1000
         if self.algorithm in ("exact", "double-q"):
             return 10
@@ -246,6 +269,8 @@ class ChunkResult:
     elapsed_s: tuple[float, ...]
     trace_episodes: tuple[int, ...] = ()  # 1-based episode of each trace sample
     trace_sums: dict[str, tuple[float, ...]] = field(default_factory=dict)
+    # the traces of run SINGLE_RUN alone (keys of TRACES), when it is in this chunk
+    single_run: dict[str, tuple[float, ...]] = field(default_factory=dict)
 
     @property
     def stop(self) -> int:
@@ -259,6 +284,8 @@ class ChunkResult:
         if self.trace_episodes:
             d["trace_episodes"] = list(self.trace_episodes)
             d["trace_sums"] = {k: list(v) for k, v in self.trace_sums.items()}
+        if self.single_run:
+            d["single_run"] = {k: list(v) for k, v in self.single_run.items()}
         return d
 
     @classmethod
@@ -281,11 +308,17 @@ class ChunkResult:
         sums = {str(k): _finite(v, f"trace_sums.{k}") for k, v in raw_sums.items()}
         if any(len(v) != len(eps) for v in sums.values()):
             raise ValueError("trace sums do not match trace_episodes")
+        raw_single = d.get("single_run", {})
+        if not isinstance(raw_single, dict):
+            raise TypeError("single_run must be a JSON object")
+        single = {str(k): _finite(v, f"single_run.{k}") for k, v in raw_single.items()}
+        if any(len(v) != len(eps) for v in single.values()):
+            raise ValueError("single_run traces do not match trace_episodes")
         (first,) = _naturals([d["first"]], "first")
         setting, variant = d["setting"], d["variant"]
         if not (isinstance(setting, str) and isinstance(variant, str)):
             raise TypeError("setting and variant must be strings")
-        return cls(setting, variant, first, sat, el, eps, sums)
+        return cls(setting, variant, first, sat, el, eps, sums, single)
 
 
 def _naturals(values: Any, name: str) -> tuple[int, ...]:
@@ -315,30 +348,43 @@ def trace_episodes(n_episodes: int) -> np.ndarray:
 
 
 def evaluate_chunk(task: Task) -> ChunkResult:
-    """Solve every run of the task; satisfied users per run (and trace sums)."""
+    """Solve every run of the task; satisfied users per run (and trace sums).
+
+    Every order, a paper-only baseline's too, is counted by the same timeline
+    (`satisfied_count`: users finishing by their deadline along the order flown).
+    """
     v, s = task.variant, task.setting
     sat: list[int] = []
     elapsed: list[float] = []
     n_ep = v.episodes_for(s)
     eps = trace_episodes(n_ep) if v.traces and n_ep else np.empty(0, np.int64)
     sums = {name: np.zeros(eps.size) for name in TRACE_SUMS} if eps.size else {}
+    single: dict[str, tuple[float, ...]] = {}
     for run in range(task.first, task.stop):
         problem = s.problem(run)
         t0 = time.perf_counter()
-        sol = solve(problem, v.algorithm, seed=s.seed(run), episodes=v.episodes)
-        elapsed.append(time.perf_counter() - t0)
-        sat.append(satisfied_count(problem, sol.order))
-        if sums:
+        if v.algorithm in PAPER_ONLY:
+            order = PAPER_ONLY[v.algorithm](problem, s.seed(run))
+            traces = {}
+        else:
+            sol = solve(problem, v.algorithm, seed=s.seed(run), episodes=v.episodes)
+            order = sol.order
             traces = {"qa": sol.qa_trace, "qb": sol.qb_trace, "ret": sol.return_trace}
-            for name, tr in traces.items():
+        elapsed.append(time.perf_counter() - t0)
+        sat.append(satisfied_count(problem, order))
+        if sums:
+            for name in TRACES:
+                tr = traces.get(name)
                 if tr is None:
                     raise ValueError(f"{v.algorithm} gives no {name} trace")
                 x = np.asarray(tr, float)[eps - 1]
                 sums[name] += x
                 sums[name + "2"] += x * x
+                if run == SINGLE_RUN:
+                    single[name] = tuple(float(y) for y in x)
     return ChunkResult(s.key, v.key, task.first, tuple(sat), tuple(elapsed),
                        tuple(int(e) for e in eps),
-                       {k: tuple(float(x) for x in a) for k, a in sums.items()})
+                       {k: tuple(float(x) for x in a) for k, a in sums.items()}, single)
 
 
 # --------------------------------------------------------------------------- planning
@@ -452,17 +498,23 @@ class ResultStore:
             mean[t] = tot[t] / n
             var = (tot[t + "2"] - n * mean[t] ** 2) / (n - 1) if n > 1 else 0.0 * mean[t]
             std[t] = np.sqrt(np.maximum(var, 0.0))
-        return TraceStats(np.array(parts[0].trace_episodes), mean, std, n)
+        one = next((c.single_run for c in parts if c.single_run), {})
+        return TraceStats(np.array(parts[0].trace_episodes), mean, std, n,
+                          {k: np.array(v) for k, v in one.items()})
 
 
 @dataclass(frozen=True)
 class TraceStats:
-    """Traces averaged over runs, sampled at `episodes` (1-based); keys of TRACES."""
+    """Traces averaged over runs, sampled at `episodes` (1-based); keys of TRACES.
+
+    `single`: the same traces of run SINGLE_RUN alone (empty when it was not computed).
+    """
 
     episodes: np.ndarray
     mean: dict[str, np.ndarray]
     std: dict[str, np.ndarray]
     runs: int
+    single: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 # --------------------------------------------------------------------------- aggregation
@@ -522,9 +574,22 @@ class Gain:
     runs: int  # paired runs at the max point
 
 
+def paper_gain(figure: int, learner: str, baseline: str) -> float | None:
+    """The paper's "up to" gain for a (learner, baseline) pair, None if it gives none.
+
+    Only the literal double Q is the paper's learner; both readings of random get the
+    paper's random claim, since the paper does not say which one it ran.
+    """
+    if learner != "double-q-paper":
+        return None
+    base = "random" if baseline in RANDOM_BASELINES else baseline
+    return PAPER_GAINS.get(figure, {}).get(base)
+
+
 def gains(fig: Figure, store: ResultStore, budget: RunBudget,
           learners: Sequence[str] = ("double-q-paper", "double-q"),
-          baselines: Sequence[str] = ("random", "q-learning-paper")) -> list[Gain]:
+          baselines: Sequence[str] = ("random", "random-all", "q-learning-paper")
+          ) -> list[Gain]:
     """Up-to (and down-to) gains of each learner over each baseline, on paired runs."""
     out = []
     for learner in learners:
@@ -676,6 +741,9 @@ __all__ = [
     "LABELS",
     "PAPER_CONVERGENCE",
     "PAPER_GAINS",
+    "PAPER_ONLY",
+    "RANDOM_BASELINES",
+    "SINGLE_RUN",
     "TRACES",
     "ChunkResult",
     "Convergence",
@@ -696,6 +764,7 @@ __all__ = [
     "evaluate_chunk",
     "gains",
     "optimality",
+    "paper_gain",
     "plan_tasks",
     "required",
     "sweep_rows",

@@ -14,6 +14,7 @@ import numpy as np
 from planner.paper.experiments import (
     CURVES,
     LABELS,
+    SINGLE_RUN,
     Convergence,
     Example,
     Figure,
@@ -29,6 +30,7 @@ if TYPE_CHECKING:
 
 STYLE: dict[str, dict[str, object]] = {
     "random": {"color": "tab:gray", "marker": "x", "linestyle": ":"},
+    "random-all": {"color": "tab:brown", "marker": "+", "linestyle": ":"},
     "q-learning-paper": {"color": "tab:orange", "marker": "s", "linestyle": "--"},
     "double-q-paper": {"color": "tab:blue", "marker": "o", "linestyle": "-"},
     "double-q": {"color": "tab:green", "marker": "^", "linestyle": "-"},
@@ -72,20 +74,27 @@ def convergence_figure(fig_def: Figure, traces: dict[tuple[int, str], TraceStats
     """Top: mean max_a Q^A(s0, a) (solid) and Q^B (dashed) per episode, a dotted line at
     the convergence episode; bottom: satisfied users in each training episode. One column
     per algorithm.
+
+    With a single U (fig. 6) and run SINGLE_RUN's own traces at hand, a middle row shows
+    that run's Q^A and Q^B alone: the mean over runs makes the two tables equal by
+    symmetry (either is updated with probability 1/2), one run shows them apart and
+    meeting, as the paper's fig. 6 does.
     """
     from matplotlib.figure import Figure as MplFigure
 
     algs = sorted({a for _, a in traces}, key=lambda a: CURVES.index(a))
     ncols = max(1, len(algs))
-    fig = MplFigure(figsize=(5.2 * ncols, 7.0), dpi=100, layout="constrained")
-    axes = fig.subplots(2, ncols, squeeze=False, sharex="col")
     users = sorted({u for u, _ in traces})
     single = len(users) == 1
+    one_run = single and any(st.single for st in traces.values())
+    nrows = 3 if one_run else 2
+    fig = MplFigure(figsize=(5.2 * ncols, 3.5 * nrows), dpi=100, layout="constrained")
+    axes = fig.subplots(nrows, ncols, squeeze=False, sharex="col")
     palette = ["tab:purple", "tab:blue", "tab:green", "tab:red", "tab:brown", "tab:olive"]
     colours = dict(zip(users, palette, strict=False))
     conv = {(c.n_users, c.algorithm): c for c in table}
     for col, alg in enumerate(algs):
-        top, bottom = axes[0][col], axes[1][col]
+        top, bottom = axes[0][col], axes[nrows - 1][col]
         for u in users:
             st = traces.get((u, alg))
             if st is None:
@@ -104,6 +113,15 @@ def convergence_figure(fig_def: Figure, traces: dict[tuple[int, str], TraceStats
             if c is not None:
                 top.axvline(c.converged_at, color=ca if not single else "gray",
                             linestyle=":", linewidth=1)
+            if one_run and st.single:
+                mid = axes[1][col]
+                mid.plot(st.episodes, st.single["qa"], color="tab:blue", label="$Q^A$")
+                mid.plot(st.episodes, st.single["qb"], color="tab:red", linestyle="--",
+                         label="$Q^B$")
+                mid.set_title(f"run {SINGLE_RUN} alone", fontsize=9)
+                mid.set_ylabel(r"$\max_a Q(s_0, a)$, one run")
+                mid.grid(alpha=0.3)
+                mid.legend(fontsize=7)
         runs = sorted({traces[k].runs for k in traces if k[1] == alg})
         top.set_title(f"{LABELS[alg]} ({'/'.join(map(str, runs))} runs)", fontsize=9)
         top.set_ylabel(r"mean of $\max_a Q(s_0, a)$")
