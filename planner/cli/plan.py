@@ -103,7 +103,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--algorithm",
         choices=ALGORITHM_CHOICES,
-        help="service-order solver (overrides planner.algorithm; default double-q)",
+        help="service-order solver (overrides planner.algorithm; default double-q); "
+        "double-q-paper and q-learning-paper are the paper's Algorithm 1 as written: of its "
+        "state s = [w, v, t^S, t^F] their Q tables keep only w (users served or skipped), "
+        "not position or time",
     )
     p.add_argument("--seed", type=_int_in(0, SEED_MAX),
                    help=f"random seed, 0..{SEED_MAX} (overrides planner.seed)")

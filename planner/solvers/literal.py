@@ -1,8 +1,17 @@
 """The paper's literal Q-learning and double Q-learning, with dense Q rows (compiled).
 
-Algorithm 1 as written: the state is the served-set vector w only, every unhandled user
-is an action (a user that can no longer finish in time is skipped: it is marked handled
-and not flown to), the reward is the number of users satisfied so far (eq. (14)),
+Algorithm 1 as written, with one choice the paper leaves open: of its state
+s = [w, v, t^S, t^F] the Q tables keep only w. A row is keyed on the Zobrist hash of the
+set of *handled* users (served, or skipped because it could no longer finish in time:
+w with w_i = 1 also for a skipped user, so every action ends a user and an episode ends
+after U steps); the UAV's position, the clock and the vectors v, t^S, t^F are not in the
+key, so one handled set reached by different orders shares one row. Why: the paper's MDP
+proof (Theorem 1, Corollary 1) counts 2^U states, "all the possible combinations of
+whether each user has been served", a finite set; v (v_i = T_i) is the same in every
+state of a run, and t^S, t^F are continuous times that a finite table cannot hold
+without a discretisation the paper does not give. Every unhandled user is an action (a
+user that can no longer finish in time is skipped: it is marked handled and not flown
+to), the reward is the number of users satisfied so far (eq. (14)),
 zero-initialised tables, constant epsilon, and in double Q the greedy action of the
 *other* table is taken; ties go to a random one (the paper does not say). Every
 unhandled user being an action, one hash probe (the state's Zobrist key -> row) finds

@@ -38,10 +38,14 @@ from planner.timing import Problem, skip_unsatisfiable
 
 ALGORITHMS: dict[str, str] = {
     "double-q": "double Q-learning, our default (Markov state, masking, optimism, best episode)",
-    "double-q-paper": "double Q-learning as the paper writes it (Algorithm 1, Table I)",
+    "double-q-paper": "double Q-learning as the paper writes it (Algorithm 1, Table I); of its "
+    "state s = [w, v, t^S, t^F] the Q tables key on w only (the set of users served or "
+    "skipped), not on position or time",
     "q-learning": "single-table Q-learning with the same states, actions and rewards as double-q",
-    "q-learning-paper": "single-table Q-learning with the paper's states and rewards",
-    "random": "the paper's random order (unsatisfiable users skipped)",
+    "q-learning-paper": "single-table Q-learning with the paper's rewards and, like "
+    "double-q-paper, only w of its state s = [w, v, t^S, t^F]",
+    "random": "the paper's random order (unsatisfiable users skipped; reproduce-paper also "
+    "shows random-all, which flies to every user, as a paper-only baseline)",
     "exact": "the true optimum by branch and bound over (served set, last user) (U <= 24)",
     "heuristic": "cheapest insertion, then ruin and recreate over candidate lists (any U)",
 }
