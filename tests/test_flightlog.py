@@ -362,7 +362,6 @@ def _truncated(tmp: Path, src: Path, keep: int) -> Path:
     (lambda t: _truncated(t, DATA / "sitl-B.tlog", 200_000), "ends before the mission did"),
     (lambda t: DATA / "sitl-C.bin.xz", "holds a different mission"),
     (lambda t: DATA / "sitl-C.tlog", "holds a different mission"),
-    (lambda t: t / "flight.ulg", "PX4 ULog is not read yet"),
     (lambda t: t / "flight.csv", "unknown flight log kind"),
 ])
 def test_bad_logs_exit_2_naming_the_file(tmp_path: Path, make: Any, message: str,

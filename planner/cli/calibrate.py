@@ -19,11 +19,11 @@ error before and after. With two flights or more, also leave-one-out: fit on all
 one flight and predict that one, for each in turn (a fit judged on its own data proves
 nothing).
 
-Each --log is a .tlog, .bin or .bin.xz. Its legs come from the mission in the log (a
-dataflash log's CMD, a tlog's MISSION_ITEM_INT when a ground station downloaded the
-mission on that link), or from the --plan given with it (--plan repeats, one per --log
-in order, or one for all). The cruise speed of each leg is the one the mission
-commanded (DO_CHANGE_SPEED); RTL flies at the fitted RTL speed (WPNAV_SPEED).
+Each --log is a .tlog, .bin, .bin.xz or PX4 .ulg. Its legs come from the mission in the
+log (a dataflash log's CMD, a tlog's MISSION_ITEM_INT when a ground station downloaded
+the mission on that link; a ULog holds none), or from the --plan given with it (--plan
+repeats, one per --log in order, or one for all). The cruise speed of each leg is the one
+the mission commanded (DO_CHANGE_SPEED); RTL flies at the fitted RTL speed (WPNAV_SPEED).
 """
 
 EPILOG = """\
@@ -41,7 +41,7 @@ def _parser() -> argparse.ArgumentParser:
                                 epilog=EPILOG,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--log", type=Path, action="append", required=True, metavar="FLIGHT",
-                   help="a flight log (.tlog, .bin, .bin.xz); repeat for several flights")
+                   help="a flight log (.tlog, .bin, .bin.xz, .ulg); repeat for several flights")
     p.add_argument("--plan", type=Path, action="append", default=[], metavar="MISSION",
                    help="the mission.plan a log flew (one per --log, or one for all)")
     p.add_argument("--profile", default="arducopter",

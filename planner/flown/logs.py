@@ -1,8 +1,9 @@
-"""What a vehicle really flew, read from its flight log (MAVLink tlog or dataflash).
+"""What a vehicle really flew, read from its flight log (MAVLink tlog, dataflash, ULog).
 
 `read_flight_log(path)` picks the reader by the name: a MAVLink telemetry log (.tlog)
 through pymavlink's mavutil (`read_tlog`), an ArduPilot dataflash log (.bin, .bin.xz)
-through pymavlink's DFReader (`read_dataflash`). Both feed one `FlightEvents`, which
+through pymavlink's DFReader (`read_dataflash`), a PX4 ULog (.ulg) through pyulog
+(`read_ulog`). All feed one `FlightEvents`, which
 turns the vehicle's messages into a `FlownMission`: when each mission item started and
 was completed, landing and disarm, the flown path, and the mission the log holds, all
 timed by the autopilot's clock (time_boot_ms, TimeUS), never by the recorder's wall
@@ -14,7 +15,8 @@ has its own TimeUS. `monitor-mission` feeds the same `FlightEvents` from a live 
 ArduPilot announces "Mission: N <cmd>" when item N starts and "Reached command #N" when
 it is done (after its hold); it keeps only one pending MISSION_ITEM_REACHED, so a
 take-off's can be overwritten: an item without a completion is taken as completed when
-the next item starts.
+the next item starts. PX4 publishes the same two events in its `mission_result` topic
+(`seq_current` when an item becomes current, `seq_reached` when it is done).
 """
 
 from __future__ import annotations
@@ -49,9 +51,10 @@ __all__ = [
     "read_dataflash",
     "read_flight_log",
     "read_tlog",
+    "read_ulog",
 ]
 
-LOG_SUFFIXES = (".tlog", ".bin", ".bin.xz")
+LOG_SUFFIXES = (".tlog", ".bin", ".bin.xz", ".ulg")
 Progress = Callable[[float], None]  # share of the log read, 0..1
 
 _STARTED = re.compile(r"^Mission: (\d+) ")
@@ -60,6 +63,9 @@ _ARMED_FLAG = 128  # MAV_MODE_FLAG_SAFETY_ARMED
 _ON_GROUND = 1  # MAV_LANDED_STATE_ON_GROUND
 _EV_ARMED, _EV_DISARMED, _EV_LAND_COMPLETE = 10, 11, 18  # ArduPilot LogEvent ids
 _COPTER_AUTO = 3
+# PX4 uORB values (msg/VehicleStatus.msg): ARMING_STATE_ARMED, NAVIGATION_STATE_AUTO_MISSION
+_PX4_ARMED = 2
+_PX4_AUTO_MISSION = 3
 
 
 @dataclass(frozen=True)
@@ -281,6 +287,43 @@ class FlightEvents:
         elif kind == "ORGN" and msg.Type == 1 and self.home is None:
             self.home = GeoPoint(float(msg.Lat), float(msg.Lng), float(msg.Alt))
 
+    # --- PX4 ULog -------------------------------------------------------------------------
+
+    def add_px4(self, topic: str, row: Mapping[str, Any], home_alt_m: float) -> None:
+        """Take one uORB message of a ULog (`row`: field -> value, `timestamp` in us).
+
+        vehicle_status (arming_state, nav_state), mission_result (seq_current,
+        seq_reached), vehicle_global_position (lat, lon, alt AMSL: made relative with
+        `home_alt_m`), vehicle_local_position (vx, vy, vz: the speed),
+        vehicle_land_detected (landed); others are ignored.
+        """
+        self.messages += 1
+        self.boot_s = float(row["timestamp"]) / 1e6
+        if topic == "vehicle_global_position":
+            self._position(float(row["lat"]), float(row["lon"]),
+                           float(row["alt"]) - home_alt_m, self._speed)
+        elif topic == "vehicle_local_position":
+            self._speed = math.sqrt(float(row["vx"]) ** 2 + float(row["vy"]) ** 2
+                                    + float(row["vz"]) ** 2)
+        elif topic == "vehicle_status":
+            armed = int(row["arming_state"]) == _PX4_ARMED
+            self._in_auto = int(row["nav_state"]) == _PX4_AUTO_MISSION
+            if armed and self.armed_at is None:
+                self.armed_at = self.boot_s
+            elif not armed:
+                self._disarm()
+        elif topic == "mission_result":
+            if self.armed_at is None or self.disarmed_at is not None:
+                return
+            seq = int(row["seq_current"])
+            if self._in_auto and seq != self._current:
+                self._current = seq
+                self.started.setdefault(seq, self.boot_s)
+            if (reached := int(row["seq_reached"])) >= 0:
+                self.completed_boot.setdefault(reached, self.boot_s)
+        elif topic == "vehicle_land_detected" and row["landed"]:
+            self._landed()
+
     # --- the result -------------------------------------------------------------------
 
     def flown(self, home: GeoPoint | None = None, source: str = "<log>") -> FlownMission:
@@ -292,7 +335,8 @@ class FlightEvents:
         nav = sorted(self.started, key=lambda k: (self.started[k], k))
         if not nav:
             raise MissionFileError(f"{source}: no mission start in this log (no 'Mission: N' "
-                                   "text or MISSION_CURRENT while armed in AUTO)")
+                                   "text, MISSION_CURRENT or PX4 mission_result while armed "
+                                   "in the mission mode)")
         where = home if home is not None else self.home
         if where is None:
             raise MissionFileError(f"{source}: the log holds no home position "
@@ -441,9 +485,89 @@ def _read_dataflash_file(dfreader: Any, p: Path, plain: Path, events: FlightEven
         log.close()
 
 
+# the uORB topics `read_ulog` reads and their fields, in the order of equal timestamps
+_ULOG_FIELDS: dict[str, tuple[str, ...]] = {
+    "vehicle_status": ("arming_state", "nav_state"),
+    "home_position": (),
+    "mission_result": ("seq_current", "seq_reached"),
+    "vehicle_local_position": ("vx", "vy", "vz"),
+    "vehicle_global_position": ("lat", "lon", "alt"),
+    "vehicle_land_detected": ("landed",),
+}
+_ULOG_TOPICS = tuple(_ULOG_FIELDS)
+
+
+def read_ulog(path: str | Path, home: GeoPoint | None = None,
+              progress: Progress | None = None) -> FlownMission:
+    """Read a PX4 ULog (.ulg) with pyulog; timed by each message's `timestamp` (boot us).
+
+    Item starts and completions from mission_result (`seq_current`, `seq_reached`; PX4
+    numbers the first item 0, there is no home item), arming and the mission mode from
+    vehicle_status, landing from vehicle_land_detected, the path from
+    vehicle_global_position (its AMSL altitude made relative to home) with the speed of
+    vehicle_local_position, home from home_position (else `home`). A ULog does not hold
+    the mission items: `match_log_mission` then checks the flown hover positions.
+    """
+    from pyulog import ULog
+
+    p = _checked_file(path)
+    try:
+        log = ULog(str(p), message_name_filter_list=list(_ULOG_TOPICS))
+    except Exception as exc:  # pyulog raises what it meets: wrap at the boundary
+        raise MissionFileError(f"{p}: not a readable PX4 ULog ({exc})") from None
+    topics = {d.name: d.data for d in log.data_list if d.multi_id == 0}
+    log_home = _ulog_home(topics.get("home_position"))
+    where = home if home is not None else log_home
+    if where is None:
+        raise MissionFileError(f"{p}: the log holds no valid home_position; give the plan")
+    home_alt = log_home.alt_amsl_m if log_home is not None else where.alt_amsl_m
+    events = FlightEvents()
+    events.home = log_home
+    # every message of the read topics in time order (a stable sort keeps a topic's own)
+    stamps, which, index = [], [], []
+    for k, name in enumerate(_ULOG_TOPICS):
+        if name in topics:
+            ts = np.asarray(topics[name]["timestamp"], dtype=np.int64)
+            stamps.append(ts)
+            which.append(np.full(len(ts), k))
+            index.append(np.arange(len(ts)))
+    if not stamps:
+        raise MissionFileError(f"{p}: a ULog without any of the topics "
+                               f"{', '.join(_ULOG_TOPICS)}; not a PX4 flight log?")
+    ts_all, k_all, i_all = (np.concatenate(a) for a in (stamps, which, index))
+    order = np.lexsort((k_all, ts_all))
+    try:
+        columns = {name: {f: topics[name][f] for f in ("timestamp", *_ULOG_FIELDS[name])}
+                   for name in topics}
+    except KeyError as exc:
+        raise MissionFileError(f"{p}: a ULog topic lacks the field {exc}; a PX4 version "
+                               "this reader does not know") from None
+    for n, j in enumerate(order):
+        name = _ULOG_TOPICS[k_all[j]]
+        row = {f: v[i_all[j]] for f, v in columns[name].items()}
+        events.add_px4(name, row, home_alt)
+        if progress is not None and n % 20000 == 0:
+            progress(n / len(order))
+    events.texts.extend((m.timestamp / 1e6, str(m.message)) for m in log.logged_messages)
+    events.texts.sort()
+    return events.flown(home, str(p))
+
+
+def _ulog_home(data: Mapping[str, Any] | None) -> GeoPoint | None:
+    """The first valid home_position of a ULog (lat, lon in deg, alt AMSL m), or None."""
+    if data is None:
+        return None
+    valid = np.asarray(data.get("valid_hpos", np.ones(len(data["timestamp"]))), dtype=bool)
+    idx = np.flatnonzero(valid)
+    if len(idx) == 0:
+        return None
+    k = int(idx[0])
+    return GeoPoint(float(data["lat"][k]), float(data["lon"][k]), float(data["alt"][k]))
+
+
 def read_flight_log(path: str | Path, home: GeoPoint | None = None,
                     progress: Progress | None = None) -> FlownMission:
-    """Read a flight log by its name: .tlog, .bin, .bin.xz (see the module docstring).
+    """Read a flight log by its name: .tlog, .bin, .bin.xz, .ulg (see the module docstring).
 
     Raises MissionFileError for a missing, unknown, unreadable or mission-less log.
     """
@@ -454,6 +578,6 @@ def read_flight_log(path: str | Path, home: GeoPoint | None = None,
     if name.endswith((".bin", ".bin.xz")):
         return read_dataflash(p, home, progress)
     if name.endswith(".ulg"):
-        raise MissionFileError(f"{p}: PX4 ULog is not read yet; give a .tlog recorded by the "
-                               "ground station, or an ArduPilot .bin")
-    raise MissionFileError(f"{p}: unknown flight log kind; give a .tlog, .bin or .bin.xz")
+        return read_ulog(p, home, progress)
+    raise MissionFileError(f"{p}: unknown flight log kind; give a .tlog, .bin, .bin.xz or "
+                           ".ulg")
