@@ -26,6 +26,12 @@ rebuilt from the summary's order, hover points, service times and profile).
 
 Writes OUTPUT (one self-contained HTML file, figures embedded) and the JSON of the same
 stem beside it (report.html -> report.json) with the same numbers and figures.
+
+With --runs N it flies the mission N times, Dryden turbulence seeded seed, seed+1, ...
+(light turbulence unless --turbulence or the scenario says otherwise), on local
+processes (--jobs) or a Dask cluster (--scheduler), and the report gets a Monte Carlo
+section: per user the probability of being served in time with its 95 % interval, the
+pass rate and the flown durations; the first run is shown in detail below it.
 """
 
 EPILOG = """\
@@ -35,16 +41,32 @@ examples:
   validate-mission users.yaml -o report.html --within-envelope
   validate-mission users.yaml -o report.html --turbulence severe --arrival-radius 0.5
 
+  validate-mission users.yaml -o mc.html --runs 100 --turbulence moderate --wind 4,0
+  validate-mission users.yaml -o mc.html --runs 500 --scheduler tcp://10.0.0.5:8786
+
   validate-mission mission.plan -o flown.html --sitl ~/ardupilot/build/sitl/bin/arducopter
   validate-mission mission.plan -o flown.html --log flight.tlog      # or .bin / .bin.xz / .ulg
 
-exit codes: 0 the mission passes, 1 it fails (the report says why; with --sitl: a user
-promised as satisfied is late or cut short when flown, or the upload or flight failed),
-2 bad input (the message names the file and the field; nothing is written; with --log
-also a log that is not a log, ends before the mission did, or holds another mission).
+exit codes: 0 the mission passes (with --runs: every run passes), 1 it fails (the
+report says why; with --sitl: a user promised as satisfied is late or cut short when
+flown, or the upload or flight failed; with --runs: a run fails, or no Dask scheduler
+answers at --scheduler), 2 bad input (the message names the file and the field;
+nothing is written; with --log also a log that is not a log, ends before the mission
+did, or holds another mission). Ctrl-C: 130, no report written.
 """
 
 TURBULENCE_CHOICES = ("light", "moderate", "severe")
+
+
+def _count(text: str) -> int:
+    """argparse type of --runs and --jobs: an integer >= 1."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {n}")
+    return n
 
 
 def _wind(text: str) -> tuple[float, float, float]:
@@ -121,6 +143,15 @@ def _parser() -> argparse.ArgumentParser:
                    "(a users.yaml) or re-time (a mission.plan), then fly")
     g.add_argument("--envelope-margin", type=_positive, default=None, metavar="F",
                    help="share of the envelope --within-envelope plans with (default 0.9)")
+    g = p.add_argument_group("Monte Carlo: the same mission flown under many seeds")
+    g.add_argument("--runs", type=_count, metavar="N",
+                   help="fly N times, turbulence seeds seed, seed+1, ... (default turbulence "
+                   "light), and report per user P(served in time) with a 95 %% interval")
+    g.add_argument("--jobs", type=_count, metavar="J",
+                   help="with --runs: local processes to fly in (default: the cores)")
+    g.add_argument("--scheduler", metavar="ADDRESS",
+                   help="with --runs: fly on the Dask cluster whose scheduler is at ADDRESS "
+                   "(tcp://host:port; needs the cluster extra)")
     g = p.add_argument_group("a real autopilot (ArduCopter SITL) instead of JSBSim")
     g.add_argument("--sitl", nargs="?", const="", metavar="BINARY",
                    help="fly the mission in ArduCopter SITL: start BINARY (default: "
@@ -199,6 +230,18 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         parser.error("--envelope-margin must be in (0, 1]")
     if args.log is not None and args.sitl is not None:
         parser.error("--log and --sitl exclude each other: report a flight flown, or fly one")
+    if args.runs is None:
+        for flag, value in (("--jobs", args.jobs), ("--scheduler", args.scheduler)):
+            if value is not None:
+                parser.error(f"{flag} needs --runs N (it says where the N flights go)")
+    else:
+        for flag, value in (("--sitl", args.sitl), ("--log", args.log)):
+            if value is not None:
+                parser.error(f"--runs and {flag} exclude each other: --runs flies the mission "
+                             f"N times in JSBSim")
+        if args.jobs is not None and args.scheduler is not None:
+            parser.error("--jobs and --scheduler exclude each other: the cluster's workers "
+                         "fly the runs")
 
     from planner.flight import AIRFRAMES, FlightLimits, airframe_envelope
     from planner.flight.report import render_figures, report_data, write_report
@@ -290,6 +333,16 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         )
 
     wind = wind if wind is not None else (0.0, 0.0, 0.0)
+    if args.runs is not None:
+        from planner.flight.montecarlo import DEFAULT_TURBULENCE
+
+        if turbulence_name is None:
+            turbulence_name = DEFAULT_TURBULENCE
+            notes.append(f"turbulence {DEFAULT_TURBULENCE} (the default of --runs: neither "
+                         "--turbulence nor the scenario names one)")
+        return _run_montecarlo(args, mission, airframe, wind,
+                               turbulence_preset(turbulence_name, 1 if seed is None else seed),
+                               limits, notes, path, requested, margin)
     turbulence = None if turbulence_name is None else turbulence_preset(
         turbulence_name, 1 if seed is None else seed)
     bars: list[Any] = []  # made at the first report, when the flight's length is known
@@ -326,6 +379,78 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             print(f"hint: {v.hint}")
         print(f"wrote {html_path} and {json_path}")
     return EXIT_OK if v.passed else EXIT_FAIL
+
+
+def _run_montecarlo(args: argparse.Namespace, mission: Any, airframe: str,
+                    wind: tuple[float, float, float], turbulence: Any, limits: Any,
+                    notes: list[str], path: Path, requested: Any, margin: float) -> int:
+    """Fly `args.runs` seeded flights (here, local processes or Dask), write the report."""
+    import os
+
+    from planner.engine import map_unordered
+    from planner.flight.montecarlo import aggregate, detailed_validation, fly_piece, pieces
+    from planner.flight.report import (
+        montecarlo_report_data,
+        render_figures,
+        render_montecarlo_figures,
+        report_data,
+        write_report,
+    )
+
+    work = pieces(mission, airframe, wind_enu_m_s=wind, turbulence=turbulence, runs=args.runs,
+                  limits=limits)
+    jobs = 1 if args.scheduler is not None else min(args.jobs or os.cpu_count() or 1,
+                                                    args.runs)
+    where = f"on the Dask cluster at {args.scheduler}" if args.scheduler is not None else \
+        f"in {jobs} local process{'es' if jobs > 1 else ''}"
+    bar = stderr_bar(total=args.runs, desc=f"flying {args.runs} runs of {airframe} {where}",
+                     disable=True if args.quiet else None,
+                     bar_format="{desc}: {percentage:3.0f}%|{bar}| {n}/{total} runs "
+                     "[{elapsed}<{remaining}]")
+    results = []
+    try:
+        for result in map_unordered(fly_piece, work, jobs=jobs, scheduler=args.scheduler):
+            results.append(result)
+            bar.update(1)
+    finally:
+        bar.close()
+    mc = aggregate(results, mission)
+    first = min(results, key=lambda r: r.seed)
+    v = detailed_validation(mission, first, limits, notes=notes)
+    data = montecarlo_report_data(
+        report_data(v, render_figures(v), input_path=str(path), requested_profile=requested,
+                    margin=margin if requested is not None else None),
+        mc, render_montecarlo_figures(mc))
+    html_path, json_path = write_report(args.output, data)
+    if not args.quiet:
+        _print_montecarlo(mc)
+        print(f"verdict: {data['verdict'].upper()}")
+        for r in data["reasons"]:
+            print(f"  - {r}")
+        print(f"flown {mc.runs} runs {where}; run {first.seed} in detail in the report")
+        print(f"wrote {html_path} and {json_path}")
+    return EXIT_OK if mc.all_passed else EXIT_FAIL
+
+
+def _print_montecarlo(mc: Any) -> None:
+    print(f"{'user':<12} {'kind':<7} {'endur. s':>8} {'plan done':>9} {'planned':>7} "
+          f"{'in time':>9} {'P':>5}  95 % interval   flown done s (min-max)")
+    for u in mc.users:
+        done = [d for d in u.done_s if d is not None]
+        spread = f"{min(done):.2f}-{max(done):.2f}" if done else "never reached"
+        print(f"{u.id:<12} {u.kind:<7} {u.endurance_s:>8.2f} {u.planned_done_s:>9.2f} "
+              f"{'yes' if u.satisfied_planned else 'no':>7} "
+              f"{f'{u.served_in_time}/{u.runs}':>9} {u.p_served:>5.2f}  "
+              f"{u.p_low:.2f}-{u.p_high:.2f}      {spread}")
+    d = mc.duration_stats()
+    print()
+    print(f"runs passed {mc.passed} of {mc.runs} (rate {mc.pass_rate:.2f}, 95 % interval "
+          f"{mc.pass_low:.2f}-{mc.pass_high:.2f}); seeds {mc.seeds[0]}-{mc.seeds[-1]}")
+    if d["median"] is not None:
+        print(f"flown duration: median {d['median']:.2f} s, 5-95 % {d['p5']:.2f}-"
+              f"{d['p95']:.2f} s, min {d['min']:.2f}, max {d['max']:.2f}"
+              + (f"; {d['missing']} run(s) never finished" if d["missing"] else ""))
+    print()
 
 
 def _sitl_binary(args: argparse.Namespace) -> Path:

@@ -10,6 +10,11 @@
   the figures as base64 PNG and needs no network, CSS or script from outside.
 - `write_report(path, data)` writes ``path`` (.html) and the .json of the same stem
   beside it, each atomically. It is the only function here that touches disk.
+- `validate-mission --runs N`: `montecarlo_report_data(data, montecarlo, figures)` adds a
+  `monte_carlo` section (per user P(served in time) with its Wilson interval, the pass
+  rate, the flown durations, every run) to the report of the first run, whose verdict
+  becomes that of the runs together; `render_montecarlo_figures` draws its plots, and
+  `render_html` shows the section above the first run's detail.
 """
 
 from __future__ import annotations
@@ -21,13 +26,16 @@ import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from planner.files import atomic_write_files
 from planner.flight.validate import FlyableMission, Validation
 from planner.flown.compare import FlownComparison
+
+if TYPE_CHECKING:
+    from planner.flight.montecarlo import MonteCarlo
 from planner.flown.logs import FlownMission
 from planner.profiles import VehicleProfile
 
@@ -39,11 +47,13 @@ __all__ = [
     "flown_report_data",
     "fmt",
     "json_path_for",
+    "montecarlo_report_data",
     "render_figures",
     "render_flown_figures",
     "render_flown_html",
     "render_html",
     "render_json",
+    "render_montecarlo_figures",
     "report_data",
     "write_flown_report",
     "write_report",
@@ -59,6 +69,7 @@ DECIMALS: dict[str, int] = {
     "accel": 2,  # m/s^2
     "angle": 1,  # deg
     "percent": 1,  # %
+    "probability": 3,  # 0..1
 }
 """Decimals per kind of number: the JSON is rounded to them and the HTML shows them."""
 
@@ -755,12 +766,17 @@ def render_html(data: Mapping[str, Any]) -> str:
     (e.g. ``legs.2.flown_s``) and are shown with `fmt`.
     """
     title = f"{data['verdict'].upper()} - flight validation - {data['input']}"
+    mc = data.get("monte_carlo")
+    if mc is None:
+        top = _html_header(data) + _html_reasons(data)
+    else:
+        title = f"{data['verdict'].upper()} - Monte Carlo flight validation - {data['input']}"
+        top = _html_montecarlo_top(data)
     return (
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
         '<meta name="viewport" content="width=device-width, initial-scale=1">'
         f"<title>{_e(title)}</title><style>{_CSS}</style></head><body><main>"
-        + _html_header(data)
-        + _html_reasons(data)
+        + top
         + _html_cards(data)
         + _html_users(data)
         + _html_legs(data)
@@ -987,3 +1003,244 @@ def write_flown_report(path: str | Path, data: Mapping[str, Any]) -> tuple[Path,
     atomic_write_files([(json_path, json.dumps(data, indent=1, allow_nan=False) + "\n"),
                         (html_path, render_flown_html(data))])
     return html_path, json_path
+
+
+# --- the Monte Carlo of validate-mission --runs -------------------------------------------
+
+
+def _fig_mc_users(mc: MonteCarlo) -> FigurePng:
+    users = mc.users
+    fig = _new_figure(9.0, 1.4 + 0.45 * max(len(users), 1))
+    ax = fig.add_subplot()
+    ys = np.arange(len(users))
+    p = np.array([u.p_served for u in users])
+    err = np.array([[u.p_served - u.p_low for u in users], [u.p_high - u.p_served
+                                                             for u in users]])
+    colours = [_OK if u.served_in_time == u.runs else _BAD for u in users]
+    ax.barh(ys, p, color=colours, alpha=0.75, height=0.6)
+    ax.errorbar(p, ys, xerr=err, fmt="none", ecolor="#1f2328", capsize=4, lw=1.2)
+    ax.set_yticks(ys)
+    ax.set_yticklabels([f"{k + 1}. {u.id}" + ("" if u.satisfied_planned else " (late in plan)")
+                        for k, u in enumerate(users)])
+    ax.invert_yaxis()
+    ax.set_xlim(0.0, 1.02)
+    ax.set_xlabel(f"P(served in time) over {mc.runs} runs, with the Wilson 95 % interval")
+    ax.grid(axis="x", alpha=0.3)
+    return FigurePng("mc-users", "Probability of being served in time",
+                     f"Per user served by the plan (in its order), the share of the "
+                     f"{mc.runs} flights in which its service was done by its endurance "
+                     "time, and the 95 % Wilson score interval of that probability; green "
+                     "when every run served it in time.", _png(fig))
+
+
+def _fig_mc_margins(mc: MonteCarlo) -> FigurePng:
+    users = mc.users
+    fig = _new_figure(9.0, 1.4 + 0.45 * max(len(users), 1))
+    ax = fig.add_subplot()
+    for y, u in enumerate(users):
+        margins = [m for m in u.margins_s if m is not None]
+        if not margins:
+            continue
+        # a deterministic spread of the points over the row, by run index
+        k = np.arange(len(margins))
+        jitter = 0.3 * (((k * 0.618034) % 1.0) - 0.5)
+        colours = [_OK if m >= 0 else _BAD for m in margins]
+        ax.scatter(margins, y + jitter, s=14, c=colours, alpha=0.7, linewidths=0)
+        ax.plot([float(np.median(margins))] * 2, [y - 0.3, y + 0.3], color="#1f2328", lw=1.5)
+    ax.axvline(0.0, color=_BAD, lw=1.0, ls="--")
+    ax.set_yticks(range(len(users)))
+    ax.set_yticklabels([f"{k + 1}. {u.id}" for k, u in enumerate(users)])
+    ax.invert_yaxis()
+    ax.set_xlabel("flown margin: endurance time - flown completion (s); < 0 late")
+    ax.grid(axis="x", alpha=0.3)
+    return FigurePng("mc-margins", "Flown margins, every run",
+                     "Per user, one point per run: its endurance time minus the flown "
+                     "completion (arrival at the hover point + service time); the bar is "
+                     "the median, the dashed line the deadline. Runs that never reached "
+                     "the point are not drawn.", _png(fig))
+
+
+def _fig_mc_durations(mc: MonteCarlo) -> FigurePng:
+    fig = _new_figure(9.0, 2.8)
+    ax = fig.add_subplot()
+    d = [x for x in mc.durations_s if x is not None]
+    if d:
+        ax.hist(d, bins=min(30, max(5, len(d) // 4)), color=_FLOWN, alpha=0.85)
+    ax.set_xlabel("flown mission duration (s, to the last arrival)")
+    ax.set_ylabel("runs")
+    ax.grid(alpha=0.3)
+    return FigurePng("mc-durations", "Flown mission duration",
+                     f"Histogram of the flown mission duration (the last leg's arrival) "
+                     f"over the {mc.runs} runs.", _png(fig))
+
+
+def render_montecarlo_figures(mc: MonteCarlo) -> list[FigurePng]:
+    """The Monte Carlo plots as PNG: per-user P(served in time) with intervals, the flown
+    margins of every run, the histogram of flown durations."""
+    return [_fig_mc_users(mc), _fig_mc_margins(mc), _fig_mc_durations(mc)]
+
+
+def _stats(values: Sequence[float | None]) -> dict[str, float | None]:
+    v = [x for x in values if x is not None]
+    if not v:
+        return {"min": None, "median": None, "max": None}
+    return {"min": _r(min(v), "time"), "median": _r(float(np.median(v)), "time"),
+            "max": _r(max(v), "time")}
+
+
+def _p(value: float) -> float:
+    return round(float(value), DECIMALS["probability"]) + 0.0
+
+
+def montecarlo_report_data(data: Mapping[str, Any], mc: MonteCarlo,
+                           figures: Sequence[FigurePng] = ()) -> dict[str, Any]:
+    """The report of the first run (`data`, from `report_data`) with the Monte Carlo added.
+
+    The top-level `verdict` and `reasons` become those of the runs together (pass when
+    every run passes); the first run's own go to `monte_carlo.detailed_run`. Numbers
+    are rounded as in the rest of the report (probabilities to 3 decimals).
+    """
+    turb = data["conditions"]["turbulence"]
+    d = mc.duration_stats()
+    out = dict(data)
+    out["verdict"] = "pass" if mc.all_passed else "fail"
+    out["reasons"] = mc.reasons()
+    out["monte_carlo"] = {
+        "runs": mc.runs,
+        "seeds": list(mc.seeds),
+        "wind_enu_m_s": list(data["conditions"]["wind_enu_m_s"]),
+        "turbulence": None if turb is None else {
+            "wind_20ft_m_s": turb["wind_20ft_m_s"], "severity": turb["severity"]},
+        "interval": "wilson",
+        "confidence": 0.95,
+        "passed": mc.passed,
+        "pass_rate": _p(mc.pass_rate),
+        "pass_rate_interval": [_p(mc.pass_low), _p(mc.pass_high)],
+        "flown_duration_s": {k: (v if k == "missing" or v is None else _r(v, "time"))
+                             for k, v in d.items()},
+        "detailed_run": {"seed": mc.seeds[0], "verdict": data["verdict"],
+                         "reasons": list(data["reasons"])},
+        "users": [
+            {
+                "id": u.id,
+                "kind": u.kind,
+                "endurance_s": _r(u.endurance_s, "time"),
+                "planned_done_s": _r(u.planned_done_s, "time"),
+                "satisfied_planned": u.satisfied_planned,
+                "served_in_time": u.served_in_time,
+                "runs": u.runs,
+                "p_served": _p(u.p_served),
+                "p_interval": [_p(u.p_low), _p(u.p_high)],
+                "never_reached": sum(x is None for x in u.done_s),
+                "flown_done_s": _stats(u.done_s),
+                "flown_margin_s": _stats(u.margins_s),
+            }
+            for u in mc.users
+        ],
+        "per_run": [
+            {
+                "seed": r.seed,
+                "passed": r.passed,
+                "flown_duration_s": _r(r.flown_duration_s, "time"),
+                "reasons": list(r.reasons),
+                "flown_done_s": {ru.id: _r(ru.flown_done_s, "time") for ru in r.users},
+                "served_in_time": {ru.id: ru.served_in_time for ru in r.users},
+            }
+            for r in mc.results
+        ],
+        "figures": [
+            {"name": f.name, "title": f.title, "caption": f.caption,
+             "png_base64": base64.b64encode(f.png).decode("ascii")}
+            for f in figures
+        ],
+    }
+    return out
+
+
+def _seed_range(seeds: Sequence[int]) -> str:
+    return str(seeds[0]) if len(seeds) == 1 else f"{seeds[0]}\u2013{seeds[-1]}"
+
+
+def _html_montecarlo_top(data: Mapping[str, Any]) -> str:
+    """Header, Monte Carlo section and verdict of a --runs report, then the first run's
+    heading and its own verdict (the cards, users, legs and figures follow)."""
+    mc = data["monte_carlo"]
+    seeds = mc["seeds"]
+    turb = data["conditions"]["turbulence"]
+    shown = dict(data)
+    if turb is not None:  # the header names the seeds of all runs
+        shown["conditions"] = {**data["conditions"],
+                               "turbulence": {**turb, "seed": _seed_range(seeds)}}
+    header = _html_header(shown).replace(
+        "<h1>Flight validation &mdash;",
+        f"<h1>Monte Carlo flight validation ({mc['runs']} runs) &mdash;", 1)
+    dur = mc["flown_duration_s"]
+    cards = [
+        _card("runs that pass",
+              f'<span data-key="monte_carlo.passed">{mc["passed"]}</span> / '
+              f'<span data-key="monte_carlo.runs">{mc["runs"]}</span>',
+              f"rate {mc['pass_rate']:.3f}, 95 % interval "
+              f"{mc['pass_rate_interval'][0]:.3f}\u2013{mc['pass_rate_interval'][1]:.3f}",
+              mc["passed"] < mc["runs"]),
+        _card("flown duration, median",
+              _span("monte_carlo.flown_duration_s.median", dur["median"], "time") + " s",
+              "5\u201395 % " + _span("monte_carlo.flown_duration_s.p5", dur["p5"], "time")
+              + "\u2013" + _span("monte_carlo.flown_duration_s.p95", dur["p95"], "time")
+              + " s; planned " + _span("key.planned_duration_s",
+                                       data["key"]["planned_duration_s"], "time") + " s"
+              + (f"; {dur['missing']} run(s) never finished" if dur["missing"] else ""),
+              bool(dur["missing"])),
+        _card("seeds", _e(_seed_range(seeds)), "Dryden turbulence seed of each run, one "
+              "per run"),
+    ]
+    head = ("<tr><th>#</th><th>user</th><th>kind</th>"
+            '<th class="num">endurance s</th><th class="num">planned done s</th>'
+            '<th>satisfied planned</th><th class="num">served in time</th>'
+            '<th class="num">P(served in time)</th><th class="num">95 % interval</th>'
+            '<th class="num">flown done s (min / median / max)</th>'
+            '<th class="num">flown margin s, min</th></tr>')
+    rows = []
+    for i, u in enumerate(mc["users"]):
+        key = f"monte_carlo.users.{i}"
+        fd, fm = u["flown_done_s"], u["flown_margin_s"]
+        all_in = u["served_in_time"] == u["runs"]
+        rows.append(
+            f"<tr><td>{i + 1}</td><td data-key=\"{key}.id\">{_e(u['id'])}</td>"
+            f"<td>{_e(u['kind'])}</td>"
+            + _num(f"{key}.endurance_s", u["endurance_s"], "time")
+            + _num(f"{key}.planned_done_s", u["planned_done_s"], "time")
+            + _flag(u["satisfied_planned"])
+            + f'<td class="num">{u["served_in_time"]} / {u["runs"]}</td>'
+            + _num(f"{key}.p_served", u["p_served"], "probability",
+                   "num ok" if all_in else "num bad")
+            + f'<td class="num">{_e(fmt(u["p_interval"][0], "probability"))}\u2013'
+            f'{_e(fmt(u["p_interval"][1], "probability"))}</td>'
+            + f'<td class="num">{_e(fmt(fd["min"], "time"))} / {_e(fmt(fd["median"], "time"))}'
+            f' / {_e(fmt(fd["max"], "time"))}</td>'
+            + _num(f"{key}.flown_margin_s.min", fm["min"], "time")
+            + "</tr>")
+    runs_rows = "".join(
+        f"<tr><td class=\"num\">{r['seed']}</td>{_flag(r['passed'], 'pass', 'fail')}"
+        f"<td class=\"num\">{_e(fmt(r['flown_duration_s'], 'time'))}</td>"
+        f"<td>{'; '.join(_e(x) for x in r['reasons']) or '&ndash;'}</td></tr>"
+        for r in mc["per_run"])
+    figs = "".join(
+        f'<figure id="fig-{_e(f["name"])}"><h3>{_e(f["title"])}</h3>'
+        f'<img src="data:image/png;base64,{f["png_base64"]}" alt="{_e(f["title"])}">'
+        f"<figcaption>{_e(f['caption'])}</figcaption></figure>"
+        for f in mc["figures"])
+    section = (
+        f"<section><h2>Monte Carlo: {mc['runs']} flights</h2><p class=\"sub\">The same "
+        "mission flown once per seed in the same steady wind, Dryden turbulence seeded "
+        "differently each run. Served in time: the flown completion (arrival + service "
+        "time) by the user's endurance time. Intervals: Wilson score, 95 %.</p>"
+        f'<div class="cards">{"".join(cards)}</div><h3>Users</h3><table>{head}'
+        f'{"".join(rows)}</table>{figs}<details><summary>Every run</summary><table>'
+        "<tr><th class=\"num\">seed</th><th>verdict</th><th class=\"num\">flown duration s"
+        f"</th><th>reasons</th></tr>{runs_rows}</table></details></section>"
+    )
+    detail = mc["detailed_run"]
+    own = {**data, "verdict": detail["verdict"], "reasons": detail["reasons"]}
+    return (header + section + _html_reasons(data)
+            + f"<h2>Run 1 of {mc['runs']} in detail (seed {detail['seed']}): "
+            f"{_e(detail['verdict'].upper())}</h2>" + _html_reasons(own))
