@@ -51,6 +51,9 @@ def test_example_flies_as_planned(example_flown: tuple[int, dict[str, Any]]) -> 
         assert abs(u["flown_done_s"] - u["planned_done_s"]) <= tol, u["id"]
     m = data["mission"]
     assert abs(m["flown_s"] - m["planned_s"]) <= 0.02 * m["planned_s"]
+    # EXTENDED_SYS_STATE is streamed: the landing is timed, before the disarm (ArduCopter
+    # disarms about 1-2 s after it detects the landing)
+    assert m["landed_s"] is not None and 0.0 < m["flown_s"] - m["landed_s"] < 5.0
 
 
 def test_fractional_service_times_are_covered_by_whole_second_holds(

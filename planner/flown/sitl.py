@@ -322,6 +322,10 @@ def fly_in_sitl(plan: Any, sitl: SitlProcess, tlog: Path, *, expected_s: float,
         _command(conn, state, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
                  mavutil.mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, 50_000,
                  what="stream the position at 20 Hz")
+        # the landed state at 5 Hz: the landing's time in the tlog (flown.landed_s)
+        _command(conn, state, mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                 mavutil.mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 200_000,
+                 what="stream the landed state at 5 Hz")
         if progress:
             progress("waiting for a position fix", 0.0, 1.0)
         _wait(lambda: state.gps_fix >= 3 and state.ekf_gps and state.prearm_ok, state,
