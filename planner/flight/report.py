@@ -33,11 +33,11 @@ import numpy as np
 from planner.files import atomic_write_files
 from planner.flight.validate import FlyableMission, Validation
 from planner.flown.compare import FlownComparison
+from planner.flown.logs import FlownMission
+from planner.profiles import VehicleProfile
 
 if TYPE_CHECKING:
     from planner.flight.montecarlo import MonteCarlo
-from planner.flown.logs import FlownMission
-from planner.profiles import VehicleProfile
 
 __all__ = [
     "DECIMALS",
@@ -1037,27 +1037,42 @@ def _fig_mc_margins(mc: MonteCarlo) -> FigurePng:
     users = mc.users
     fig = _new_figure(9.0, 1.4 + 0.45 * max(len(users), 1))
     ax = fig.add_subplot()
-    for y, u in enumerate(users):
-        margins = [m for m in u.margins_s if m is not None]
-        if not margins:
-            continue
-        # a deterministic spread of the points over the row, by run index
-        k = np.arange(len(margins))
-        jitter = 0.3 * (((k * 0.618034) % 1.0) - 0.5)
-        colours = [_OK if m >= 0 else _BAD for m in margins]
-        ax.scatter(margins, y + jitter, s=14, c=colours, alpha=0.7, linewidths=0)
-        ax.plot([float(np.median(margins))] * 2, [y - 0.3, y + 0.3], color="#1f2328", lw=1.5)
-    ax.axvline(0.0, color=_BAD, lw=1.0, ls="--")
+    # each user on the same scale: flown completion - planned completion (s); the user's
+    # deadline sits at its planned slack (endurance - planned completion)
+    lags = [[d - u.planned_done_s for d in u.done_s if d is not None] for u in users]
+    flat = [x for row in lags for x in row]
+    lo, hi = (min(0.0, *flat), max(0.0, *flat)) if flat else (-1.0, 1.0)  # the plan in view
+    pad = max(0.25 * (hi - lo), 0.5)
+    lo, hi = lo - pad, hi + pad
+    for y, (u, row) in enumerate(zip(users, lags, strict=True)):
+        slack = u.endurance_s - u.planned_done_s
+        if row:
+            # a deterministic spread of the points over the row, by run index
+            k = np.arange(len(row))
+            jitter = 0.3 * (((k * 0.618034) % 1.0) - 0.5)
+            colours = [_OK if x <= slack else _BAD for x in row]
+            ax.scatter(row, y + jitter, s=14, c=colours, alpha=0.7, linewidths=0)
+            ax.plot([float(np.median(row))] * 2, [y - 0.3, y + 0.3], color="#1f2328", lw=1.5)
+        if lo <= slack <= hi:
+            ax.plot([slack, slack], [y - 0.42, y + 0.42], color=_BAD, lw=2.0)
+        else:
+            ax.annotate(f"deadline {slack:+.1f} s {'->' if slack > hi else '<-'}",
+                        (hi if slack > hi else lo, y), xytext=(-4 if slack > hi else 4, 0),
+                        textcoords="offset points", fontsize=8, color=_BAD, va="center",
+                        ha="right" if slack > hi else "left")
+    ax.axvline(0.0, color=_PLANNED, lw=1.0, ls="--")
+    ax.set_xlim(lo, hi)
     ax.set_yticks(range(len(users)))
     ax.set_yticklabels([f"{k + 1}. {u.id}" for k, u in enumerate(users)])
     ax.invert_yaxis()
-    ax.set_xlabel("flown margin: endurance time - flown completion (s); < 0 late")
+    ax.set_xlabel("flown completion - planned completion (s)")
     ax.grid(axis="x", alpha=0.3)
-    return FigurePng("mc-margins", "Flown margins, every run",
-                     "Per user, one point per run: its endurance time minus the flown "
-                     "completion (arrival at the hover point + service time); the bar is "
-                     "the median, the dashed line the deadline. Runs that never reached "
-                     "the point are not drawn.", _png(fig))
+    return FigurePng("mc-margins", "Flown completion against the plan, every run",
+                     "Per user, one point per run: when its service was done when flown "
+                     "(arrival at the hover point + service time) minus when the plan has "
+                     "it done; the black bar is the median, the dashed line the plan, the "
+                     "red bar (or arrow) the user's deadline. Points right of the red bar "
+                     "are late. Runs that never reached the point are not drawn.", _png(fig))
 
 
 def _fig_mc_durations(mc: MonteCarlo) -> FigurePng:
