@@ -243,6 +243,16 @@ def test_cli_monte_carlo_html_carries_the_json_numbers(local_json: dict[str, Any
     assert 'id="fig-mc-users"' in page and "Run 1 of 4 in detail (seed 11)" in page
 
 
+def test_cli_monte_carlo_html_is_rendered_from_its_json(small_yaml: Path,
+                                                      tmp_path: Path) -> None:
+    from planner.flight.report import render_html
+
+    out = tmp_path / "mc.html"
+    main([str(small_yaml), "-o", str(out), "-q", "--runs", "2", "--jobs", "1"])
+    data = json.loads(out.with_suffix(".json").read_text(encoding="utf-8"))
+    assert render_html(data) == out.read_text(encoding="utf-8")
+
+
 def test_cli_without_runs_has_no_monte_carlo(tmp_path: Path, small_yaml: Path) -> None:
     out = tmp_path / "one.html"
     main([str(small_yaml), "-o", str(out), "-q"])
