@@ -10,16 +10,23 @@ piece ran never changes what it returns.
   caller may hold threads, e.g. a progress bar, and numba state).
 - `scheduler="tcp://host:port"`: the tasks of an existing Dask distributed cluster
   (`dask scheduler` / `dask worker`, PyPI `distributed`, the `cluster` extra). The
-  scheduler re-runs a task whose worker dies, so a lost worker costs its piece only.
-  Workers need the same `planner` installed; `fn` and the items are pickled to them.
+  scheduler re-runs a task whose worker dies, so a lost worker costs its piece only; a
+  piece that has killed `distributed.scheduler.allowed-failures` + 1 workers (3 + 1 by
+  default) is given up, a ClusterError naming it. Workers need the same `planner`
+  installed: `fn` and the items are pickled to them by reference (module and name), so
+  `require_same(client, probe)` checks that first (a worker that cannot unpickle a task
+  drops its connection, and the task would wait for ever on a cluster of such workers).
 
 Ctrl-C (KeyboardInterrupt in the caller) drops the running pieces: the local pool is
-terminated, the cluster's futures are cancelled.
+terminated, the cluster's futures are cancelled. Close the returned generator (or
+exhaust it) to release them when stopping early.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Sequence
+import re
+from collections.abc import Callable, Generator, Sequence
+from dataclasses import dataclass
 from typing import Any, TypeVar
 
 from planner.errors import PlannerError
@@ -27,29 +34,110 @@ from planner.errors import PlannerError
 T = TypeVar("T")
 R = TypeVar("R")
 
-__all__ = ["ClusterError", "connect", "map_unordered"]
+__all__ = ["ClusterError", "ClusterInfo", "check_address", "connect", "map_unordered",
+           "require_same"]
 
 # How long to wait for a scheduler to answer before saying it is not there.
 CONNECT_TIMEOUT_S = 10.0
+# How long to wait for the first worker of a cluster that has none yet.
+WORKER_TIMEOUT_S = 60.0
+
+# A Dask address: scheme://host:port (tcp, tls, ucx, ws, wss) or host:port (tcp).
+_ADDRESS = re.compile(r"^(?:(?:tcp|tls|ucx|ws|wss)://)?(?:\[[0-9a-fA-F:.]+\]|[^\s/:\[\]]+)"
+                      r":\d{1,5}$")
+_INSTALL = "pip install 'uav-mission-planner[cluster]'"
 
 
 class ClusterError(PlannerError):
-    """The Dask scheduler cannot be reached, or `distributed` is not installed."""
+    """The Dask scheduler cannot be reached, `distributed` is not installed, a worker
+    cannot run our code (or runs other code), or a piece kept killing its workers."""
+
+
+@dataclass(frozen=True)
+class ClusterInfo:
+    """The workers a check saw: their addresses and total threads (task slots)."""
+
+    workers: tuple[str, ...]
+    threads: int
+
+
+def check_address(scheduler: str) -> str:
+    """`scheduler` if it reads as a Dask address (tcp://host:port, host:port), else
+    ValueError saying what one looks like."""
+    if not _ADDRESS.match(scheduler.strip()):
+        raise ValueError(f"{scheduler!r} is not a scheduler address; use tcp://HOST:PORT "
+                         "(dask scheduler prints it, port 8786 by default)")
+    return scheduler.strip()
 
 
 def connect(scheduler: str, timeout_s: float = CONNECT_TIMEOUT_S) -> Any:
     """A `distributed.Client` of the scheduler at `scheduler`, or a ClusterError saying why."""
     try:
+        check_address(scheduler)
+    except ValueError as exc:
+        raise ClusterError(f"--scheduler: {exc}") from None
+    try:
         from distributed import Client
     except ImportError:
         raise ClusterError(
             f"--scheduler {scheduler}: Dask's 'distributed' package is not installed; "
-            "install it with: pip install 'uav-mission-planner[cluster]'") from None
+            f"install it with: {_INSTALL}") from None
     try:
         return Client(scheduler, timeout=timeout_s, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
         raise ClusterError(f"--scheduler {scheduler}: no Dask scheduler answers there "
                            f"within {timeout_s:g} s ({exc})") from None
+
+
+def _name(fn: Callable[..., Any]) -> str:
+    return f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}"
+
+
+def require_same(client: Any, probe: Callable[[], object],
+                 what: str = "planner code fingerprint",
+                 worker_timeout_s: float = WORKER_TIMEOUT_S) -> ClusterInfo:
+    """Check that every connected worker can run `probe` and gets the value it gets here.
+
+    `probe` is a module-level function of the code the tasks need (say, a hash of the
+    sources that determine a result); running it on a worker proves the worker imports
+    that code, and its value proves it is the same code. Waits up to `worker_timeout_s`
+    for a first worker. Raises ClusterError naming each worker that fails or differs.
+    Workers that join later are not checked here (callers that cache results should
+    also check what the tasks return).
+    """
+    try:
+        client.wait_for_workers(1, timeout=worker_timeout_s)
+    except TimeoutError:
+        raise ClusterError(f"the Dask scheduler at {client.scheduler.address} has no "
+                           f"worker after {worker_timeout_s:g} s; start some with: "
+                           f"dask worker {client.scheduler.address}") from None
+    here = probe()
+    found = client.run(probe, on_error="return")
+    failed = {w: v for w, v in found.items() if isinstance(v, BaseException)}
+    if failed:
+        w, exc = sorted(failed.items())[0]
+        more = f" (and {len(failed) - 1} more workers)" if len(failed) > 1 else ""
+        raise ClusterError(
+            f"Dask worker {w}{more} cannot run {_name(probe)}: {_unwrap(exc)}; install "
+            f"this uav-mission-planner on every worker (same version as here) and "
+            f"restart them: {_INSTALL}")
+    other = {w: v for w, v in found.items() if v != here}
+    if other:
+        w, v = sorted(other.items())[0]
+        more = f" (and {len(other) - 1} more workers)" if len(other) > 1 else ""
+        raise ClusterError(
+            f"Dask worker {w}{more} runs other code: {what} {v!r} there, {here!r} "
+            "here; install this version of uav-mission-planner on the workers and "
+            "restart them (results of other code would mix with these)")
+    info = client.scheduler_info(n_workers=-1)["workers"]
+    threads = sum(int(d.get("nthreads", 1)) for d in info.values())
+    return ClusterInfo(tuple(sorted(found)), threads)
+
+
+def _unwrap(exc: BaseException) -> str:
+    """A worker's exception as one line; distributed wraps some in Exception(repr(...))."""
+    text = str(exc)
+    return text if text else type(exc).__name__
 
 
 def _ignore_sigint() -> None:
@@ -58,7 +146,7 @@ def _ignore_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
 
 
-def _local(fn: Callable[[T], R], items: Sequence[T], jobs: int) -> Iterator[R]:
+def _local(fn: Callable[[T], R], items: Sequence[T], jobs: int) -> Generator[R, None, None]:
     import multiprocessing
 
     pool = multiprocessing.get_context("spawn").Pool(min(jobs, len(items)),
@@ -67,43 +155,62 @@ def _local(fn: Callable[[T], R], items: Sequence[T], jobs: int) -> Iterator[R]:
         yield from pool.imap_unordered(fn, items, chunksize=1)
         pool.close()
     except BaseException:
-        pool.terminate()  # Ctrl-C or a failed piece: drop the running ones
+        pool.terminate()  # Ctrl-C, a failed piece or an early close: drop the running ones
         raise
     finally:
         pool.join()
 
 
-def _dask(fn: Callable[[T], R], items: Sequence[T], scheduler: str,
-          client: Any | None) -> Iterator[R]:
-    from distributed import as_completed
+def _dask(fn: Callable[[T], R], items: Sequence[T], scheduler: str, client: Any | None,
+          label: Callable[[T], str]) -> Generator[R, None, None]:
+    from distributed import KilledWorker, as_completed
 
     own = client is None
     if client is None:
         client = connect(scheduler)
-    # Earlier items first (callers put their longest pieces first); pure=False: every
-    # piece is its own task, even if two are equal
-    futures = [client.submit(fn, item, pure=False, priority=len(items) - i)
-               for i, item in enumerate(items)]
     try:
-        for future in as_completed(futures, loop=client.loop):
-            yield future.result()
+        # Earlier items first (callers put their longest pieces first); pure=False: every
+        # piece is its own task, even if two are equal
+        futures = [client.submit(fn, item, pure=False, priority=len(items) - i)
+                   for i, item in enumerate(items)]
+        index = {f.key: i for i, f in enumerate(futures)}
+        try:
+            for future in as_completed(futures, loop=client.loop):
+                try:
+                    result = future.result()
+                except KilledWorker as exc:
+                    last = getattr(exc.last_worker, "address", exc.last_worker)
+                    raise ClusterError(
+                        f"{label(items[index[future.key]])}: the {exc.allowed_failures + 1} "
+                        f"Dask workers that ran it died (the last was {last}; see its "
+                        "log): the piece itself kills them (memory, a crash), so it is "
+                        "not tried again") from None
+                yield result
+        finally:
+            client.cancel([f for f in futures if not f.done()])
     finally:
-        client.cancel([f for f in futures if not f.done()])
         if own:
             client.close()
 
 
+def _empty() -> Generator[Any, None, None]:
+    yield from ()
+
+
 def map_unordered(fn: Callable[[T], R], items: Sequence[T], *, jobs: int = 1,
-                  scheduler: str | None = None, client: Any | None = None) -> Iterator[R]:
+                  scheduler: str | None = None, client: Any | None = None,
+                  label: Callable[[T], str] = repr) -> Generator[R, None, None]:
     """fn(item) for every item, yielded as each finishes (see the module docstring).
 
     `fn` must be importable by name (a module-level function) when it runs elsewhere.
-    `client`, an open `distributed.Client`, is used instead of connecting to `scheduler`.
+    `client`, an open `distributed.Client`, is used instead of connecting to `scheduler`
+    (and left open). `label(item)` names a piece in errors. An exception of `fn` reaches
+    the caller as it is; on a cluster, a piece that kills its workers is a ClusterError.
     """
     if not items:
-        return iter(())
+        return _empty()
     if scheduler is not None or client is not None:
-        return _dask(fn, items, scheduler or "", client)
+        return _dask(fn, items, scheduler or "", client, label)
     if jobs <= 1:
         return (fn(item) for item in items)
     return _local(fn, items, jobs)

@@ -3,7 +3,9 @@ own subprocess (`python -m distributed.cli.dask_scheduler` / `dask_worker`), so 
 can kill one worker part way through a computation.
 
 `start_cluster(n_workers)` is a context manager yielding a `DaskCluster`; every process
-goes at its end. Workers run this interpreter, so they import the same `planner`.
+goes at its end. Workers run this interpreter, so they import the same `planner`, unless a
+test gives `add_worker` another environment (another checkout first on PYTHONPATH, or no
+`planner` at all) to see how the client treats a worker that does not match.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,6 +38,7 @@ class DaskCluster:
     scheduler: subprocess.Popen[bytes]
     workers: list[subprocess.Popen[bytes]] = field(default_factory=list)
     log_dir: Path | None = None
+    nthreads: int = 1
 
     def n_connected(self) -> int:
         """Workers the scheduler knows now."""
@@ -43,6 +46,40 @@ class DaskCluster:
 
         with Client(self.address, timeout=10, set_as_default=False) as c:
             return len(c.scheduler_info(n_workers=-1)["workers"])
+
+    def wait_for(self, n_workers: int, timeout_s: float = START_TIMEOUT_S) -> None:
+        """Block until the scheduler knows `n_workers` workers (RuntimeError after timeout_s)."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                if self.n_connected() >= n_workers:
+                    return
+            except OSError:
+                pass
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"Dask cluster at {self.address}: {n_workers} workers not "
+                                   f"up within {timeout_s:g} s; logs in {self.log_dir}")
+            time.sleep(0.3)
+
+    def add_worker(self, *, env: Mapping[str, str] | None = None, cwd: Path | None = None,
+                   wait: bool = True) -> int:
+        """Start one more single-process worker (its index); `env` replaces the environment.
+
+        `wait`: return once the scheduler knows it. A worker whose `planner` differs still
+        joins: the scheduler does not care what a worker can import.
+        """
+        i = len(self.workers)
+        log = (self.log_dir or Path(".")) / f"worker{i}.log"
+        self.workers.append(_spawn(
+            ["distributed.cli.dask_worker", self.address, "--nworkers", "1", "--nthreads",
+             str(self.nthreads), "--no-dashboard", "--name", f"w{i}"], log, env=env, cwd=cwd))
+        if wait:
+            self.wait_for(self.n_running())
+        return i
+
+    def n_running(self) -> int:
+        """Worker processes started and not yet killed."""
+        return sum(p.poll() is None for p in self.workers)
 
     def kill_worker(self, i: int = 0) -> None:
         """SIGKILL worker i's process group (the nanny and its worker process): a crash."""
@@ -52,10 +89,12 @@ class DaskCluster:
         p.wait(10)
 
 
-def _spawn(args: list[str], log: Path) -> subprocess.Popen[bytes]:
+def _spawn(args: list[str], log: Path, env: Mapping[str, str] | None = None,
+           cwd: Path | None = None) -> subprocess.Popen[bytes]:
     with log.open("wb") as fh:
         return subprocess.Popen([sys.executable, "-m", *args], stdout=fh,
-                                stderr=subprocess.STDOUT, start_new_session=True)
+                                stderr=subprocess.STDOUT, start_new_session=True,
+                                env=None if env is None else dict(env), cwd=cwd)
 
 
 @contextlib.contextmanager
@@ -67,24 +106,11 @@ def start_cluster(n_workers: int, log_dir: Path, *, nthreads: int = 1) -> Iterat
     sched = _spawn(["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port",
                     str(port), "--dashboard-address", ":0", "--no-show"],
                    log_dir / "scheduler.log")
-    cluster = DaskCluster(address, sched, log_dir=log_dir)
+    cluster = DaskCluster(address, sched, log_dir=log_dir, nthreads=nthreads)
     try:
-        for i in range(n_workers):
-            cluster.workers.append(_spawn(
-                ["distributed.cli.dask_worker", address, "--nworkers", "1", "--nthreads",
-                 str(nthreads), "--no-dashboard", "--name", f"w{i}"],
-                log_dir / f"worker{i}.log"))
-        deadline = time.monotonic() + START_TIMEOUT_S
-        while True:
-            try:
-                if cluster.n_connected() >= n_workers:
-                    break
-            except OSError:
-                pass
-            if time.monotonic() > deadline:
-                raise RuntimeError(f"Dask cluster at {address} not up within "
-                                   f"{START_TIMEOUT_S:g} s; logs in {log_dir}")
-            time.sleep(0.3)
+        for _ in range(n_workers):
+            cluster.add_worker(wait=False)
+        cluster.wait_for(n_workers)
         yield cluster
     finally:
         for p in [*cluster.workers, sched]:
