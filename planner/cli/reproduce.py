@@ -1,14 +1,15 @@
 """`reproduce-paper`: regenerate the paper's figures 2-8 with the exact optimum beside them.
 
-The computation lives in `planner.paper.experiments`; this module parses arguments, spreads the
-chunks of runs over worker processes, keeps the resume cache, and writes CSV, PNG and the
-summary (all through `atomic_write`).
+The computation lives in `planner.paper.experiments`; this module parses arguments, hands the
+chunks of runs to `planner.engine` (this process, local worker processes or a Dask cluster),
+keeps the resume cache, and writes CSV, PNG and the summary (all through `atomic_write`).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import functools
 import hashlib
 import io
 import json
@@ -20,6 +21,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from planner.cli.common import EXIT_OK, OutputError, atomic_write, run_guarded
+from planner.engine import ClusterError
 
 if TYPE_CHECKING:
     from planner.paper.experiments import ChunkResult, ResultStore, RunBudget, Task
@@ -39,7 +41,7 @@ U = 20 users (half aerial), Table I, paper timing d / c_U, 5000 independent runs
 point; curves for random (two readings: skipping users that can no longer finish, and
 flying to every user, eq. (13) literally), Q-learning (paper), double Q as the paper
 writes it, our double Q and the exact optimum (branch and bound). Runs spread over all
-cores.
+cores, or over the workers of a Dask cluster (--scheduler; docs/cluster.md).
 
 Writes figN.csv and figN.png per figure, fig7_convergence.csv, summary.json and
 claims.md (the paper's claims beside ours) into OUTPUT. Per-chunk results are appended
@@ -53,6 +55,13 @@ examples:
   reproduce-paper --figures 2,3 --runs 5000 -o results/
   reproduce-paper --runs-exact 5000 --runs-ours 5000 -o results/   # all 5000 (~1 h, 2 cores)
   reproduce-paper --runs 5 --figures 2,3,8 -o /tmp/smoke           # CI smoke run
+  reproduce-paper --scheduler tcp://10.0.0.5:8786 -o results/      # on a Dask cluster
+
+--scheduler ADDRESS sends the chunks to the workers of a running Dask scheduler (dask
+scheduler / dask worker; pip install 'uav-mission-planner[cluster]' on every machine)
+instead of local processes: same cache, same CSVs. The workers must run this version
+of the code (checked before anything runs); a chunk whose worker dies is re-run on
+another. --jobs does not apply then (the workers' threads set the parallelism).
 
 --runs-exact and --runs-ours cap the runs of the two expensive solvers (exact, our
 double Q: runs 0..N-1 of each point); every comparison with them (distance to the
@@ -101,6 +110,15 @@ def _positive_int(text: str) -> int:
     return n
 
 
+def _address_arg(text: str) -> str:
+    from planner.engine import check_address
+
+    try:
+        return check_address(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="reproduce-paper", description=DESCRIPTION, epilog=EPILOG,
@@ -118,8 +136,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--runs-ours", type=_positive_int, default=DEFAULT_RUNS_HEAVY, metavar="N",
                    help=f"runs per point of our double Q, at most --runs (default "
                    f"{DEFAULT_RUNS_HEAVY}: ~20 ms a run)")
-    p.add_argument("--jobs", type=_positive_int, default=os.cpu_count() or 1,
-                   help="worker processes (default: all cores); 1 runs in this process")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--jobs", type=_positive_int, default=None,
+                       help="worker processes (default: all cores); 1 runs in this process")
+    where.add_argument("--scheduler", type=_address_arg, default=None, metavar="ADDRESS",
+                       help="run the chunks on the Dask cluster of this scheduler "
+                       "(tcp://host:port) instead of local processes")
     p.add_argument("--example-run", type=int, default=0, metavar="K",
                    help="run whose scenario fig. 8 shows (default 0)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no table")
@@ -231,15 +253,10 @@ def _cost(task: Task) -> float:
     return per_run * task.n_runs
 
 
-def _worker_init() -> None:
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C
-
-
 def run_tasks(tasks: Sequence[Task], store: ResultStore, cache_path: Path, fingerprint: str,
-              jobs: int, quiet: bool) -> int:
-    """Compute the tasks (in a process pool when jobs > 1); append each to the cache."""
+              jobs: int, quiet: bool, client: Any | None = None) -> int:
+    """Compute the tasks (in a process pool when jobs > 1, on the Dask cluster of `client`
+    when given); append each to the cache."""
     from tqdm import tqdm
 
     tasks = sorted(tasks, key=_cost, reverse=True)
@@ -260,7 +277,7 @@ def run_tasks(tasks: Sequence[Task], store: ResultStore, cache_path: Path, finge
             bar.update(len(chunk.satisfied))
 
         try:
-            _compute(tasks, jobs, record)
+            _compute(tasks, jobs, record, client, fingerprint)
         except KeyboardInterrupt:
             bar.close()
             print(f"{done} new runs kept in {cache_path}; run the same command to resume",
@@ -280,28 +297,73 @@ def _end_last_line(path: Path) -> None:
             fh.write(b"\n")
 
 
-def _compute(tasks: Sequence[Task], jobs: int, record: Callable[[ChunkResult], None]) -> None:
-    """Evaluate the tasks, here or in `jobs` spawned workers, passing each result on."""
+def _compute(tasks: Sequence[Task], jobs: int, record: Callable[[ChunkResult], None],
+             client: Any | None = None, fingerprint: str = "") -> None:
+    """Evaluate the tasks, here, in `jobs` spawned workers or on the cluster of `client`,
+    passing each result on (as it finishes)."""
+    from planner.engine import map_unordered
     from planner.paper.experiments import evaluate_chunk
 
-    if jobs == 1:
-        for t in tasks:
-            record(evaluate_chunk(t))
+    if client is None:
+        local = map_unordered(evaluate_chunk, tasks, jobs=jobs)
+        try:
+            for chunk in local:
+                record(chunk)
+        finally:
+            local.close()  # Ctrl-C in record(): stop the pool now, not at garbage collection
         return
-    import multiprocessing
-
-    # spawn, not fork: the parent may hold threads (tqdm) and numba state
-    pool = multiprocessing.get_context("spawn").Pool(min(jobs, len(tasks)),
-                                                     initializer=_worker_init)
+    remote = map_unordered(evaluate_fingerprinted, tasks, client=client, label=_task_label)
     try:
-        for chunk in pool.imap_unordered(evaluate_chunk, tasks, chunksize=1):
+        for code, chunk in remote:
+            if code != fingerprint:  # a worker that joined after the check, with other code
+                raise ClusterError(
+                    f"a Dask worker computed {_task_label(_task_of(chunk, tasks))} with "
+                    f"other code (code fingerprint {code}, here {fingerprint}); not "
+                    "recorded. Install this version on every worker and restart them")
             record(chunk)
-        pool.close()
-    except BaseException:
-        pool.terminate()  # Ctrl-C: drop the running chunks, keep the recorded ones
-        raise
     finally:
-        pool.join()
+        remote.close()  # cancels the cluster's pending chunks
+
+
+@functools.cache
+def _process_fingerprint() -> str:
+    """code_fingerprint() of this process, computed once (a worker answers many chunks)."""
+    return code_fingerprint()
+
+
+def evaluate_fingerprinted(task: Task) -> tuple[str, ChunkResult]:
+    """What a Dask worker runs: the chunk, with the fingerprint of the code that made it."""
+    from planner.paper.experiments import evaluate_chunk
+
+    return _process_fingerprint(), evaluate_chunk(task)
+
+
+def _task_label(task: Task) -> str:
+    return (f"the chunk {task.setting.key} {task.variant.key} runs "
+            f"{task.first}..{task.stop - 1}")
+
+
+def _task_of(chunk: ChunkResult, tasks: Sequence[Task]) -> Task:
+    return next(t for t in tasks if (t.setting.key, t.variant.key, t.first)
+                == (chunk.setting_key, chunk.variant_key, chunk.first))
+
+
+def _connect(scheduler: str, fingerprint: str, quiet: bool) -> tuple[Any, str]:
+    """An open client of a cluster whose workers run this code, and how to name it."""
+    from planner.engine import connect, require_same
+
+    client = connect(scheduler)
+    try:
+        seen = require_same(client, code_fingerprint)
+    except BaseException:
+        client.close()
+        raise
+    where = (f"the Dask cluster at {scheduler} ({len(seen.workers)} workers, "
+             f"{seen.threads} threads)")
+    if not quiet:
+        print(f"running on {where}; workers checked: code {fingerprint}", file=sys.stderr)
+    return client, where
+
 
 # --------------------------------------------------------------------------- writing
 
@@ -547,7 +609,20 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     need = required([n for n in args.figures if FIGURES[n].kind != "trajectory"], budget)
     tasks = plan_tasks(need, store)
     cached_runs = sum(need.values()) - sum(t.n_runs for t in tasks)
-    new_runs = run_tasks(tasks, store, cache_path, fingerprint, args.jobs, args.quiet)
+    jobs: int = args.jobs or os.cpu_count() or 1
+    if args.scheduler is None:
+        new_runs = run_tasks(tasks, store, cache_path, fingerprint, jobs, args.quiet)
+        where = f"{jobs} job(s)"
+        engine: dict[str, Any] = {"jobs": jobs}
+    else:
+        client, where = _connect(args.scheduler, fingerprint, args.quiet)
+        try:
+            n_threads = sum(client.nthreads().values())
+            new_runs = run_tasks(tasks, store, cache_path, fingerprint, jobs, args.quiet,
+                                 client)
+        finally:
+            client.close()
+        engine = {"jobs": None, "scheduler": args.scheduler, "cluster_threads": n_threads}
     t_runs = time.perf_counter() - t0
 
     written: list[Path] = []
@@ -560,7 +635,7 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         else:
             written += _write_example(args.example_run, out)
     summary = _summary(args.figures, store, budget)
-    summary |= {"figures": list(args.figures), "jobs": args.jobs, "new_runs": new_runs,
+    summary |= {"figures": list(args.figures), **engine, "new_runs": new_runs,
                 "cached_runs": cached_runs, "compute_wall_s": round(t_runs, 3),
                 "total_wall_s": round(time.perf_counter() - t0, 3), "code": fingerprint}
     with atomic_write(out / "summary.json") as fh:
@@ -571,7 +646,7 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         fh.write(md)
     written += [out / "summary.json", out / "claims.md"]
     print(f"computed {new_runs} new runs ({cached_runs} cached) in {t_runs:.1f} s "
-          f"with {args.jobs} job(s)")
+          f"{'with' if args.scheduler is None else 'on'} {where}")
     exceed = sum(o["exceed"] for o in summary["optimality"])
     if exceed:
         print(f"warning: {exceed} runs beat the exact optimum: a solver bug", file=sys.stderr)
@@ -592,4 +667,5 @@ if __name__ == "__main__":
     sys.exit(main())
 
 
-__all__ = ["claims_markdown", "code_fingerprint", "load_cache", "main", "run_tasks"]
+__all__ = ["claims_markdown", "code_fingerprint", "evaluate_fingerprinted", "load_cache",
+           "main", "run_tasks"]
