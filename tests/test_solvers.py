@@ -93,34 +93,86 @@ def test_unknown_algorithm_is_a_clear_error() -> None:
         solve(_random_problem(1, 3), "dqn")
 
 
-def _metric_problem(seed: int, n: int) -> Problem:
-    """Random points in a square (start included), per-user services and deadlines."""
+def _metric_problem(seed: int, n: int, climb: bool = False, common: bool = False) -> Problem:
+    """Random points in a square (start included), per-user services and deadlines.
+
+    `climb`: each point gets an altitude and a leg costs more going up than down (times
+    asymmetric, still obeying the triangle inequality). `common`: one deadline for all,
+    as in the paper, long enough that most users fit (the long-endurance case).
+    """
     rng = np.random.default_rng(seed)
     pts = rng.uniform(0.0, 100.0, (n + 1, 2))
     travel = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2) / 10.0
+    if climb:
+        z = rng.uniform(0.0, 50.0, n + 1)
+        travel += np.maximum(z[None, :] - z[:, None], 0.0) / 5.0
     service = rng.uniform(0.5, 5.0, n)
-    deadline = rng.uniform(5.0, 40.0, n)
+    deadline = np.full(n, rng.uniform(3.0, 6.0) * n) if common else rng.uniform(5.0, 40.0, n)
     return Problem(tuple(f"u{i}" for i in range(n)), travel, service, deadline, "paper")
 
 
-@settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 100_000), n=st.integers(1, 7))
-def test_exact_equals_brute_force_with_own_deadlines(seed: int, n: int) -> None:
-    p = _metric_problem(seed, n)
+def _dp_optimum(p: Problem) -> int:
+    """Most users satisfiable, by a plain dynamic programme over (served set, last)."""
+    n = p.n_users
+    done: dict[tuple[int, int], float] = {(0, -1): 0.0}
+    best = 0
+    for size in range(n):
+        layer: dict[tuple[int, int], float] = {}
+        for (mask, last), t in done.items():
+            for j in range(n):
+                if mask >> j & 1:
+                    continue
+                d = t + p.travel_s[last + 1, j + 1] + p.service_s[j]
+                key = (mask | 1 << j, j)
+                if d <= p.deadline_s[j] and d < layer.get(key, np.inf):
+                    layer[key] = d
+        if not layer:
+            break
+        best, done = size + 1, layer
+    return best
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(1, 7), climb=st.booleans(),
+       common=st.booleans())
+def test_exact_equals_brute_force_with_own_deadlines(seed: int, n: int, climb: bool,
+                                                     common: bool) -> None:
+    p = _metric_problem(seed, n, climb, common)
     sol = solve(p, "exact")
     assert len(sol.order) == _brute_force(p)
     assert all(v.satisfied for v in timeline(p, sol.order))
 
 
-@settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 100_000), n=st.integers(2, 7), data=st.data())
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(8, 11), climb=st.booleans())
+def test_exact_equals_a_plain_dynamic_programme_when_most_users_fit(
+    seed: int, n: int, climb: bool
+) -> None:
+    """Long paths under one deadline, where the bound's degree part prunes most."""
+    p = _metric_problem(seed, n, climb, common=True)
+    sol = solve(p, "exact")
+    assert len(sol.order) == _dp_optimum(p)
+    assert all(v.satisfied for v in timeline(p, sol.order))
+
+
+def test_dp_optimum_hand_computed() -> None:
+    # the instance of test_exact_hand_computed_instance: two of the three fit
+    travel = np.array([[0, 1, 2, 3], [1, 0, 1, 2], [2, 1, 0, 1], [3, 2, 1, 0]], float)
+    p = Problem(("a", "b", "c"), travel, np.ones(3), np.array([4.0, 4.0, 4.0]))
+    assert _dp_optimum(p) == 2
+    assert _dp_optimum(Problem(("a", "b", "c"), travel, np.ones(3), np.full(3, 6.0))) == 3
+
+
+@settings(max_examples=80, deadline=None)
+@given(seed=st.integers(0, 100_000), n=st.integers(2, 7), climb=st.booleans(),
+       common=st.booleans(), data=st.data())
 def test_remaining_bound_never_below_what_can_still_be_done(
-    seed: int, n: int, data: st.DataObject
+    seed: int, n: int, climb: bool, common: bool, data: st.DataObject
 ) -> None:
     """The exact search prunes with this bound: it must be admissible from any state."""
-    from planner.solvers.exact import predecessors, remaining_bound
+    from planner.solvers.exact import predecessors, remaining_bound, successors
 
-    p = _metric_problem(seed, n)
+    p = _metric_problem(seed, n, climb, common)
     prefix = data.draw(st.permutations(range(n)))[: data.draw(st.integers(0, n - 1))]
     served = list(skip_unsatisfiable(p, prefix))
     t = timeline(p, served)[-1].done_s if served else 0.0
@@ -136,7 +188,8 @@ def test_remaining_bound_never_below_what_can_still_be_done(
         best = max(best, k)
     mask = sum(1 << i for i in served)
     bound = remaining_bound(mask, t, pos, p.travel_s, p.service_s, p.deadline_s,
-                            predecessors(p.travel_s), np.empty(n, np.bool_), np.empty(n))
+                            predecessors(p.travel_s), successors(p.travel_s),
+                            np.empty(n, np.bool_), np.empty((4, n)))
     assert bound >= best - 1e-9
 
 

@@ -84,29 +84,55 @@ def predecessors(travel: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
+def successors(travel: np.ndarray) -> np.ndarray:
+    """Row j: the other users sorted by their leg from user j (the start excluded)."""
+    u = travel.shape[0] - 1
+    out = np.empty((u, max(u - 1, 0)), np.int64)
+    for j in range(u):
+        row = travel[j + 1, 1:].copy()
+        row[j] = np.inf  # not its own successor
+        out[j] = np.argsort(row)[:u - 1]
+    return out
+
+
+@njit(cache=True)
 def remaining_bound(mask: int, t: float, pos: int, travel: np.ndarray, service: np.ndarray,
-                    deadline: np.ndarray, preds: np.ndarray, feas: np.ndarray,
-                    cost: np.ndarray) -> float:
+                    deadline: np.ndarray, preds: np.ndarray, succs: np.ndarray,
+                    feas: np.ndarray, scratch: np.ndarray, need: int = 0) -> int:
     """Admissible bound on how many more users can be satisfied after (mask, pos, t).
 
-    Only users feasible now can still be served. Each costs its service plus its
-    cheapest inbound leg from here or from another feasible user (the path's only
-    possible predecessors; `preds` from `predecessors`), the first leg its real length,
-    and all must finish by the latest deadline among them: count the cheapest that fit,
-    plus the fraction of the next (the LP relaxation of this knapsack, which breaks ties
-    between branches). `feas` (bool) and `cost` are scratch arrays of length U.
+    Only users feasible now (set F) can still be served, all by the latest deadline
+    among them. Two lower bounds on the time a path from here through m of them takes;
+    the bound is the largest m that fits under both:
+
+    * inbound: each user costs its service plus its cheapest inbound leg from here or
+      from another user of F (`preds`), the first leg its real length;
+    * degree: each leg is split half to either end. A user inside the path has two
+      distinct neighbours on it, so it costs its service plus half its cheapest
+      in-and-out pair (in from here or F, out to F: `succs`); the last user only half
+      its cheapest inbound leg, here half its shortest leg to F. Stronger than the
+      inbound bound where users have two close neighbours (long paths).
+
+    The caller prunes below `need`: when the inbound bound is already below it, the
+    degree bound is not computed. `feas` (bool, U) and `scratch` (float, 4 x U) are
+    scratch arrays.
     """
     u = service.shape[0]
     latest = -np.inf
     f = 0
+    out_here = np.inf
     for j in range(u):
-        feas[j] = not (mask >> j) & 1 and \
-            t + travel[pos, j + 1] + service[j] <= deadline[j] + DEADLINE_SLACK_S
+        leg = travel[pos, j + 1]
+        feas[j] = not (mask >> j) & 1 and t + leg + service[j] <= deadline[j] + DEADLINE_SLACK_S
         if feas[j]:
             latest = max(latest, deadline[j])
+            out_here = min(out_here, leg)
             f += 1
-    if f == 0:
-        return 0.0
+    if f <= 1:
+        return f  # the feasibility test is exact for one user
+    budget = latest - t + DEADLINE_SLACK_S
+    cost = scratch[0]  # inbound: service + cheapest inbound leg, ascending
+    in_min = scratch[1]  # per user: its cheapest inbound leg
     first = np.inf
     a = 0
     for j in range(u):
@@ -119,6 +145,7 @@ def remaining_bound(mask: int, t: float, pos: int, travel: np.ndarray, service: 
             if i > 0 and feas[i - 1]:
                 m = travel[i, j + 1]
                 break
+        in_min[j] = m
         first = min(first, travel[pos, j + 1] - m)
         c = m + service[j]
         k = a  # insertion sort: cost[:a + 1] ascending
@@ -127,13 +154,61 @@ def remaining_bound(mask: int, t: float, pos: int, travel: np.ndarray, service: 
             k -= 1
         cost[k] = c
         a += 1
-    budget = latest - t + DEADLINE_SLACK_S
+    n_in = f
     acc = first
     for a in range(f):
         if acc + cost[a] > budget:
-            return max(1.0, a + max(0.0, (budget - acc) / cost[a]))
+            n_in = a
+            break
         acc += cost[a]
-    return float(f)
+    if n_in < need or n_in <= 1:
+        return max(1, n_in)
+    c_mid = scratch[0]  # degree: service + half the cheapest pair, ascending
+    c_last = scratch[2]  # the same users' cost as the last one (same order)
+    a = 0
+    for j in range(u):
+        if not feas[j]:
+            continue
+        in1, in2, from1 = np.inf, np.inf, -1
+        for i in preds[j]:  # the two nearest positions that can still precede j
+            if i == pos or (i > 0 and feas[i - 1]):
+                if from1 < 0:
+                    in1, from1 = travel[i, j + 1], i
+                else:
+                    in2 = travel[i, j + 1]
+                    break
+        out1, out2, to1 = np.inf, np.inf, -1
+        for i in succs[j]:  # the two nearest users of F that can follow j
+            if feas[i]:
+                if to1 < 0:
+                    out1, to1 = travel[j + 1, i + 1], i + 1
+                else:
+                    out2 = travel[j + 1, i + 1]
+                    break
+        pair = in1 + out1 if from1 != to1 else min(in1 + out2, in2 + out1)
+        c = service[j] + 0.5 * pair
+        k = a
+        while k > 0 and c_mid[k - 1] > c:
+            c_mid[k] = c_mid[k - 1]
+            c_last[k] = c_last[k - 1]
+            k -= 1
+        c_mid[k] = c
+        c_last[k] = service[j] + 0.5 * in_min[j]
+        a += 1
+    # the cheapest m: min over the last user l of c_last[l] + the m - 1 cheapest c_mid
+    # of the others (ranks < m - 1 when l ranks at or after m - 1, else ranks < m but l)
+    tail = scratch[3]  # tail[r]: min of c_last over ranks >= r
+    tail[f - 1] = c_last[f - 1]
+    for r in range(f - 2, -1, -1):
+        tail[r] = min(tail[r + 1], c_last[r])
+    head = np.inf  # min of c_last - c_mid over ranks < m - 1
+    acc = 0.5 * out_here  # here's half of the first leg, then the m - 1 cheapest c_mid
+    for m in range(1, n_in + 1):
+        if min(acc + tail[m - 1], acc + c_mid[m - 1] + head) > budget:
+            return max(1, m - 1)
+        head = min(head, c_last[m - 1] - c_mid[m - 1])
+        acc += c_mid[m - 1]
+    return n_in
 
 
 @njit(cache=True)
@@ -178,10 +253,11 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     best = _greedy(travel, service, deadline)
     best_n = best.shape[0]
     preds = predecessors(travel)
+    succs = successors(travel)
     feas = np.empty(u, np.bool_)
-    cost = np.empty(u)
-    root = remaining_bound(0, 0.0, 0, travel, service, deadline, preds, feas, cost)
-    ceiling = int(np.floor(root + 1e-9))
+    scratch = np.empty((4, u))
+    ceiling = remaining_bound(0, 0.0, 0, travel, service, deadline, preds, succs, feas,
+                              scratch)
     if best_n >= ceiling:
         return best  # provably optimal already: the bound is reached
     cap = table.shape[0]
@@ -235,8 +311,9 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
                 return best
         if count == u:
             continue
-        more = remaining_bound(mask, t, j + 1, travel, service, deadline, preds, feas, cost)
-        if count + more < best_n + 1 - 1e-9:
+        more = remaining_bound(mask, t, j + 1, travel, service, deadline, preds, succs, feas,
+                               scratch, best_n + 1 - count)
+        if count + more < best_n + 1:
             continue  # cannot beat the best order found
         d += 1
         node_mask[d] = mask
