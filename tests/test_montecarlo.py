@@ -283,6 +283,8 @@ def test_cli_runs_without_turbulence_uses_light(tmp_path: Path, small_yaml: Path
         (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler needs --runs N"),
         (["--runs", "2", "--jobs", "2", "--scheduler", "tcp://127.0.0.1:1"],
          "--jobs and --scheduler exclude each other"),
+        (["--runs", "2", "--scheduler", "http//nowhere"],
+         "--scheduler: 'http//nowhere' is not a scheduler address"),
     ],
 )
 def test_cli_bad_monte_carlo_arguments_exit_2(
@@ -308,7 +310,7 @@ def test_cli_no_scheduler_there_exits_1_without_output(
     rc = main([str(small_yaml), "-o", str(tmp_path / "report.html"), "-q", "--runs", "2",
                "--scheduler", f"tcp://127.0.0.1:{port}"])
     err = capsys.readouterr().err
-    assert rc == 1 and f"--scheduler tcp://127.0.0.1:{port}: no Dask scheduler" in err
+    assert rc == 1 and f"--scheduler tcp://127.0.0.1:{port}: connection refused" in err
     assert list(tmp_path.iterdir()) == []
 
 

@@ -94,6 +94,16 @@ def _wind(text: str) -> tuple[float, float, float]:
     return (values[0], values[1], values[2])
 
 
+def _address(text: str) -> str:
+    """argparse type of --scheduler: a Dask address (tcp://host:port)."""
+    from planner.engine import check_address
+
+    try:
+        return check_address(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _positive(text: str) -> float:
     try:
         value = float(text)
@@ -149,7 +159,7 @@ def _parser() -> argparse.ArgumentParser:
                    "light), and report per user P(served in time) with a 95 %% interval")
     g.add_argument("--jobs", type=_count, metavar="J",
                    help="with --runs: local processes to fly in (default: the cores)")
-    g.add_argument("--scheduler", metavar="ADDRESS",
+    g.add_argument("--scheduler", metavar="ADDRESS", type=_address,
                    help="with --runs: fly on the Dask cluster whose scheduler is at ADDRESS "
                    "(tcp://host:port; needs the cluster extra)")
     g = p.add_argument_group("a real autopilot (ArduCopter SITL) instead of JSBSim")
@@ -388,6 +398,7 @@ def _run_montecarlo(args: argparse.Namespace, mission: Any, airframe: str,
     import os
 
     from planner.engine import map_unordered
+    from planner.flight import airframe_envelope
     from planner.flight.montecarlo import aggregate, detailed_validation, fly_piece, pieces
     from planner.flight.report import (
         montecarlo_report_data,
@@ -397,23 +408,35 @@ def _run_montecarlo(args: argparse.Namespace, mission: Any, airframe: str,
         write_report,
     )
 
+    airframe_envelope(airframe)  # an unknown airframe fails here, not in N workers
     work = pieces(mission, airframe, wind_enu_m_s=wind, turbulence=turbulence, runs=args.runs,
                   limits=limits)
-    jobs = 1 if args.scheduler is not None else min(args.jobs or os.cpu_count() or 1,
-                                                    args.runs)
-    where = f"on the Dask cluster at {args.scheduler}" if args.scheduler is not None else \
-        f"in {jobs} local process{'es' if jobs > 1 else ''}"
-    bar = stderr_bar(total=args.runs, desc=f"flying {args.runs} runs of {airframe} {where}",
+    jobs = min(args.jobs or os.cpu_count() or 1, args.runs)
+    client = None
+    if args.scheduler is not None:
+        client, where = _connect(args.scheduler, args.quiet)
+    else:
+        where = f"in {jobs} local process{'es' if jobs > 1 else ''}"
+    bar = stderr_bar(total=args.runs, desc=f"flying {args.runs} runs of {airframe}",
                      disable=True if args.quiet else None,
                      bar_format="{desc}: {percentage:3.0f}%|{bar}| {n}/{total} runs "
                      "[{elapsed}<{remaining}]")
     results = []
     try:
-        for result in map_unordered(fly_piece, work, jobs=jobs, scheduler=args.scheduler):
-            results.append(result)
-            bar.update(1)
+        if client is None:
+            local = map_unordered(fly_piece, work, jobs=jobs, label=_run_label)
+            try:
+                for result in local:
+                    results.append(result)
+                    bar.update(1)
+            finally:
+                local.close()  # Ctrl-C between two results: stop the pool now
+        else:
+            results = _fly_on_cluster(client, work, bar)
     finally:
         bar.close()
+        if client is not None:
+            client.close()
     mc = aggregate(results, mission)
     first = min(results, key=lambda r: r.seed)
     v = detailed_validation(mission, first, limits, notes=notes)
@@ -430,6 +453,51 @@ def _run_montecarlo(args: argparse.Namespace, mission: Any, airframe: str,
         print(f"flown {mc.runs} runs {where}; run {first.seed} in detail in the report")
         print(f"wrote {html_path} and {json_path}")
     return EXIT_OK if mc.all_passed else EXIT_FAIL
+
+
+def _run_label(piece: Any) -> str:
+    return f"the run of seed {piece.seed}"
+
+
+def _connect(scheduler: str, quiet: bool) -> tuple[Any, str]:
+    """An open client of a cluster whose workers fly as this process does, and its name."""
+    from planner.engine import connect, require_same
+    from planner.flight.montecarlo import flight_code_fingerprint
+
+    client = connect(scheduler)
+    try:
+        seen = require_same(client, flight_code_fingerprint, what="flight code fingerprint")
+    except BaseException:
+        client.close()
+        raise
+    where = (f"on the Dask cluster at {scheduler} ({len(seen.workers)} workers, "
+             f"{seen.threads} threads)")
+    if not quiet:
+        print(f"flying {where}; workers checked: flight code "
+              f"{flight_code_fingerprint()}", file=sys.stderr)
+    return client, where
+
+
+def _fly_on_cluster(client: Any, work: Any, bar: Any) -> list[Any]:
+    """The runs of `work` on the cluster of `client`, each checked to come from our code."""
+    from planner.engine import ClusterError, map_unordered
+    from planner.flight.montecarlo import flight_code_fingerprint, fly_piece_fingerprinted
+
+    here = flight_code_fingerprint()
+    results = []
+    remote = map_unordered(fly_piece_fingerprinted, work, client=client, label=_run_label)
+    try:
+        for code, result in remote:
+            if code != here:  # a worker that joined after the check, with other code
+                raise ClusterError(
+                    f"a Dask worker flew the run of seed {result.seed} with other code "
+                    f"(flight code fingerprint {code}, here {here}); install this version "
+                    "on every worker and restart them")
+            results.append(result)
+            bar.update(1)
+    finally:
+        remote.close()  # cancels the cluster's pending runs
+    return results
 
 
 def _print_montecarlo(mc: Any) -> None:

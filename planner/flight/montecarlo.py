@@ -22,9 +22,12 @@ Nothing here reads or writes files.
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -45,7 +48,9 @@ __all__ = [
     "UserOdds",
     "aggregate",
     "detailed_validation",
+    "flight_code_fingerprint",
     "fly_piece",
+    "fly_piece_fingerprinted",
     "pieces",
     "run_result",
     "wilson_interval",
@@ -189,6 +194,47 @@ def fly_piece(piece: FlightPiece) -> RunResult:
         return RunResult(result.seed, result.passed, result.reasons,
                          result.flown_duration_s, result.users, log=v.log)
     return result
+
+
+# The sources that determine a flight and its judgement (under planner/), and the aircraft.
+_FLIGHT_SOURCES = ("flight", "motion.py", "profiles.py", "timing.py", "geo.py")
+
+
+def flight_code_fingerprint() -> str:
+    """Short hash of what determines a run's result: the flight, motion, profile and
+    timing sources, the aircraft files and the JSBSim version. A Dask worker must give
+    the same value as this process (`planner.engine.require_same`), or its flights
+    would differ from a local run's. (It reads those files; it writes nothing.)"""
+    import jsbsim
+
+    from planner.flight.model import aircraft_dir
+
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.blake2b(digest_size=6)
+    for name in _FLIGHT_SOURCES:
+        path = root / name
+        files = sorted(path.rglob("*.py")) if path.is_dir() else [path]
+        for f in files:
+            if f.name != "report.py":  # the report draws, it does not fly
+                h.update(f.relative_to(root).as_posix().encode())
+                h.update(f.read_bytes())
+    air = aircraft_dir()
+    for f in sorted(p for p in air.rglob("*") if p.is_file()):
+        h.update(f.relative_to(air).as_posix().encode())
+        h.update(f.read_bytes())
+    h.update(str(jsbsim.__version__).encode())
+    return h.hexdigest()
+
+
+@functools.cache
+def _process_fingerprint() -> str:
+    return flight_code_fingerprint()
+
+
+def fly_piece_fingerprinted(piece: FlightPiece) -> tuple[str, RunResult]:
+    """What a Dask worker runs: `fly_piece`, with the fingerprint of the code that flew it
+    (a worker that joined after the check may run other code)."""
+    return _process_fingerprint(), fly_piece(piece)
 
 
 def detailed_validation(mission: FlyableMission, result: RunResult, limits: FlightLimits,
