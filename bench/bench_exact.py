@@ -7,8 +7,9 @@ same optimal count on every instance.
 The baseline is planner/solvers/exact.py as of commit BASELINE_COMMIT (the depth-first
 search with the inbound-leg bound), read with `git show` into a temporary module, so no
 copy of it is kept. Both run on the same instances (runs 0..N-1 of each point, the
-reproduction's seeds), one after the other, after a warm-up that compiles them. Every
-new order is re-checked by planner.timing's timeline.
+reproduction's seeds), one after the other, after a warm-up that compiles them; a solve
+faster than REPEAT_S is repeated and averaged (single calls of a few microseconds are
+noise). Every new order is re-checked by planner.timing's timeline.
 
 Run under the benchmark lock, e.g.
     flock /tmp/bench.lock python bench/bench_exact.py [--runs 20] [--figures 2,3,4,5]
@@ -50,11 +51,18 @@ def load_baseline(tmp: Path) -> ModuleType:
     return module
 
 
+REPEAT_S = 0.01  # fast solves are repeated for this long (at most 50 times) and averaged
+
+
 def timed(mod: ModuleType, p: Problem) -> tuple[tuple[int, ...], float]:
-    """One exact solve, its order and wall seconds."""
-    t0 = time.perf_counter()
-    order = mod.exact_order(p.travel_s, p.service_s, p.deadline_s)
-    return order, time.perf_counter() - t0
+    """An exact solve: its order and mean wall seconds per call."""
+    calls, t0 = 0, time.perf_counter()
+    while True:
+        order = mod.exact_order(p.travel_s, p.service_s, p.deadline_s)
+        calls += 1
+        elapsed = time.perf_counter() - t0
+        if elapsed >= REPEAT_S or calls == 50:
+            return order, elapsed / calls
 
 
 def main() -> None:

@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 
 from planner.solvers.env import DEADLINE_SLACK_S
+from planner.solvers.heuristic import heuristic_order
 
 MAX_USERS = 24  # (set, last) keys are packed into one integer: 2^24 sets * 32
 _SAME_TIME = 1e-12
@@ -31,6 +32,11 @@ _HASH_MULT = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing
 _KEY_SPAN = float(1 << 29)  # (set, last) keys: 24 bits of set, 5 of last user
 _MAX_GEN = 1 << 23  # generation * 2^29 + key stays exact in a float64 (2^53)
 _CHECK_EVERY = 4096  # nodes between two looks at the control array (well under 10 ms)
+# A search that takes more than EASY_NODES nodes goes on from the heuristic's order
+# (INCUMBENT_ITERATIONS of ruin and recreate): at U = 20, T = 40-90 s that order meets
+# the optimum on ~95 % of the paper's instances in ~1 ms, the greedy order on ~10 %.
+EASY_NODES = 10_000
+INCUMBENT_ITERATIONS = 50
 
 
 @njit(cache=True)
@@ -72,14 +78,28 @@ def _greedy(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray) -> np
 
 
 @njit(cache=True)
+def _rank(values: np.ndarray, out: np.ndarray) -> None:
+    """out[:n] = the indices of values[:n] (n = len(out)) by increasing value, ties by
+    index: an insertion sort, faster than np.argsort at these sizes (U <= 24)."""
+    for a in range(out.shape[0]):
+        k = a
+        while k > 0 and values[out[k - 1]] > values[a]:
+            out[k] = out[k - 1]
+            k -= 1
+        out[k] = a
+
+
+@njit(cache=True)
 def predecessors(travel: np.ndarray) -> np.ndarray:
     """Row j: the positions (0 = start, i + 1 = user i) sorted by their leg to user j."""
     u = travel.shape[0] - 1
     out = np.empty((u, u), np.int64)
     for j in range(u):
         col = travel[:, j + 1].copy()
-        col[j + 1] = np.inf  # not its own predecessor
-        out[j] = np.argsort(col)[:u]
+        col[j + 1] = np.inf  # not its own predecessor: ranked last, left out
+        full = np.empty(u + 1, np.int64)
+        _rank(col, full)
+        out[j] = full[:u]
     return out
 
 
@@ -87,12 +107,12 @@ def predecessors(travel: np.ndarray) -> np.ndarray:
 def successors(travel: np.ndarray) -> np.ndarray:
     """Row j: the other users sorted by their leg from user j (the start excluded)."""
     u = travel.shape[0] - 1
-    out = np.empty((u, max(u - 1, 0)), np.int64)
+    out = np.empty((u, max(u, 1)), np.int64)
     for j in range(u):
         row = travel[j + 1, 1:].copy()
-        row[j] = np.inf  # not its own successor
-        out[j] = np.argsort(row)[:u - 1]
-    return out
+        row[j] = np.inf  # not its own successor: ranked last, left out
+        _rank(row, out[j, :u])
+    return out[:, :max(u - 1, 0)]
 
 
 @njit(cache=True)
@@ -233,53 +253,91 @@ def _children(mask: int, t: float, pos: int, travel: np.ndarray, service: np.nda
     return n
 
 
+@njit(cache=True)
+def _satisfied(order: np.ndarray, travel: np.ndarray, service: np.ndarray,
+               deadline: np.ndarray) -> np.ndarray:
+    """The users of `order` that finish in time when the others are skipped."""
+    kept = np.empty(order.shape[0], np.int64)
+    n, t, pos = 0, 0.0, 0
+    for j in order:
+        d = t + travel[pos, j + 1] + service[j]
+        if d <= deadline[j] + DEADLINE_SLACK_S:
+            kept[n] = j
+            n += 1
+            t, pos = d, j + 1
+    return kept[:n]
+
+
+_PROVEN, _PAUSED, _STOPPED = 0, 1, 2  # what `_search` returns
+
+
 @njit(cache=True, nogil=True)
 def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
-            table: np.ndarray, gen: int, bits: int, control: np.ndarray) -> np.ndarray:
-    """Branch and bound from the greedy order; `table` is the dominance hash table.
+            incumbent: np.ndarray, pause_at: int, table: np.ndarray, gen: int, bits: int,
+            control: np.ndarray, ints: np.ndarray, best: np.ndarray, users: np.ndarray,
+            done: np.ndarray, n_child: np.ndarray, next_child: np.ndarray,
+            node_mask: np.ndarray, path: np.ndarray) -> int:
+    """Branch and bound from the better of `incumbent` and the greedy order.
+
+    Returns _PROVEN when best[:ints[3]] is optimal, _PAUSED after `pause_at` nodes
+    (negative: never), _STOPPED when asked to (below). A paused search resumes where it
+    left off when called again with the same state (`_Table.new_state`: ints .. path), table
+    and generation, and a possibly better `incumbent`: a higher incumbent only prunes
+    more, so the nodes already behind it stay valid.
 
     `control` (int64, 2) lets another thread watch and stop the search: every
     `_CHECK_EVERY` nodes (and at the end) it writes the nodes taken so far to control[1],
-    and it returns at once (with the best order so far, which the caller discards) when
-    control[0] is set.
+    and it returns at once when control[0] is set.
 
-    A slot holds (generation * 2^29 + key, earliest finish time), one cache line per
-    probe; the key packs (set, last) in 29 bits and all of it is exact in a float64.
-    Slots of earlier generations (calls) read as empty, so the table is reused without
-    clearing. When it is 70 % full, new nodes are no longer recorded: the search stays
-    exact, only slower.
+    `table` is the dominance hash table. A slot holds (generation * 2^29 + key, earliest
+    finish time), one cache line per probe; the key packs (set, last) in 29 bits and all
+    of it is exact in a float64. Slots of earlier generations (calls) read as empty, so
+    the table is reused without clearing. When it is 70 % full, new nodes are no longer
+    recorded: the search stays exact, only slower.
     """
     u = service.shape[0]
-    best = _greedy(travel, service, deadline)
-    best_n = best.shape[0]
     preds = predecessors(travel)
-    succs = successors(travel)
+    succs = np.empty((0, 0), np.int64)
     feas = np.empty(u, np.bool_)
     scratch = np.empty((4, u))
-    ceiling = remaining_bound(0, 0.0, 0, travel, service, deadline, preds, succs, feas,
-                              scratch)
+    if ints[0] == -2:  # a new search
+        greedy = _greedy(travel, service, deadline)
+        ints[3] = greedy.shape[0]
+        best[:ints[3]] = greedy
+        # the inbound bound alone first (need > U): often enough to prove the greedy
+        ints[4] = remaining_bound(0, 0.0, 0, travel, service, deadline, preds, succs, feas,
+                                  scratch, u + 1)
+        if ints[4] > ints[3]:
+            succs = successors(travel)
+            ints[4] = remaining_bound(0, 0.0, 0, travel, service, deadline, preds, succs,
+                                      feas, scratch)
+        n_child[0] = _children(0, 0.0, 0, travel, service, deadline, users[0], done[0])
+        next_child[0] = 0
+        node_mask[0] = 0
+        ints[0] = 0
+    if incumbent.shape[0] > ints[3]:
+        ints[3] = incumbent.shape[0]
+        best[:ints[3]] = incumbent
+    d, nodes, stored, best_n, ceiling = ints[0], ints[1], ints[2], ints[3], ints[4]
     if best_n >= ceiling:
-        return best  # provably optimal already: the bound is reached
+        return _PROVEN  # the bound is reached
+    if succs.shape[0] == 0:
+        succs = successors(travel)
     cap = table.shape[0]
     base = float(gen) * _KEY_SPAN
     shift = np.uint64(64 - bits)
     limit = cap * 7 // 10
-    stored = 0
-    users = np.empty((u + 1, u), np.int64)
-    done = np.empty((u + 1, u))
-    n_child = np.zeros(u + 1, np.int64)
-    next_child = np.zeros(u + 1, np.int64)
-    node_mask = np.zeros(u + 1, np.int64)
-    path = np.empty(u, np.int64)
-    n_child[0] = _children(0, 0.0, 0, travel, service, deadline, users[0], done[0])
-    d = 0
-    nodes = 0
+    status = _PROVEN
     while d >= 0:
         nodes += 1
         if nodes % _CHECK_EVERY == 0:
             control[1] = nodes
             if control[0] != 0:
-                return best
+                status = _STOPPED
+                break
+        if nodes == pause_at:
+            status = _PAUSED
+            break
         if next_child[d] == n_child[d]:
             d -= 1
             continue
@@ -305,10 +363,9 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         count = d + 1
         if count > best_n:
             best_n = count
-            best = path[:count].copy()
+            best[:count] = path[:count]
             if best_n >= ceiling:
-                control[1] = nodes
-                return best
+                break
         if count == u:
             continue
         more = remaining_bound(mask, t, j + 1, travel, service, deadline, preds, succs, feas,
@@ -319,25 +376,40 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         node_mask[d] = mask
         next_child[d] = 0
         n_child[d] = _children(mask, t, j + 1, travel, service, deadline, users[d], done[d])
+    ints[0], ints[1], ints[2], ints[3] = d, nodes, stored, best_n
     control[1] = nodes
-    return best
+    return status
 
 
 class _Table:
-    """The dominance hash table for U users, kept between calls (allocation is slow)."""
+    """The dominance hash table and search state for U users, kept between calls
+    (allocation is slow next to an easy search)."""
 
     def __init__(self) -> None:
         self.bits = 0
         self.gen = 0
         self.table = np.zeros((0, 2))
+        self.state: tuple[np.ndarray, ...] = ()
 
     def arrays(self, u: int) -> tuple[np.ndarray, int, int]:
+        """The table, a generation of its own and the table's size in bits."""
         bits = min(22, max(10, u + 3))
         if bits != self.bits or self.gen >= _MAX_GEN:
             self.bits, self.gen = bits, 0
             self.table = np.zeros((1 << bits, 2))
         self.gen += 1
         return self.table, self.gen, self.bits
+
+    def new_state(self, u: int) -> tuple[np.ndarray, ...]:
+        """A `_search` state for U users: counters, best order, depth-first stack."""
+        if not self.state or self.state[1].shape[0] != u:
+            self.state = (np.zeros(5, np.int64), np.empty(u, np.int64),
+                          np.empty((u + 1, u), np.int64), np.empty((u + 1, u)),
+                          np.zeros(u + 1, np.int64), np.zeros(u + 1, np.int64),
+                          np.zeros(u + 1, np.int64), np.empty(u, np.int64))
+        self.state[0][:] = 0  # depth, nodes, stored, best count, ceiling
+        self.state[0][0] = -2  # not started
+        return self.state
 
 
 _TABLE = _Table()
@@ -359,5 +431,15 @@ def exact_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         raise ValueError(f"the exact solver is limited to {MAX_USERS} users")
     if control is None:
         control = np.zeros(2, np.int64)
-    order = _search(travel, service, deadline, *_TABLE.arrays(u), control)
-    return tuple(int(i) for i in order)
+    table, gen, bits = _TABLE.arrays(u)
+    state = _TABLE.new_state(u)
+    none = np.empty(0, np.int64)
+    status = _search(travel, service, deadline, none, EASY_NODES, table, gen, bits, control,
+                     *state)
+    if status == _PAUSED:  # a hard one: go on from the heuristic's order if it is better
+        found = heuristic_order(travel, service, deadline, 0, INCUMBENT_ITERATIONS, control)
+        found_order = _satisfied(np.array(found, np.int64), travel, service, deadline)
+        _search(travel, service, deadline, found_order, -1, table, gen, bits, control,
+                *state)
+    ints, best = state[0], state[1]
+    return tuple(int(i) for i in best[:ints[3]])
