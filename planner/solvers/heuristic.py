@@ -9,18 +9,26 @@ Keeping each position's finish time and that suffix minimum makes a feasibility 
 O(1), and a schedule update O(route length).
 
 * Candidate lists: a user is tried only next to (just before or just after) its `K`
-  nearest users (travel both ways) that are on the route, and at the two ends. For
-  U <= K + 1 that is every position.
-* Construction: cheapest insertion (least added time) until no user fits.
+  nearest users (travel both ways) that are on the route, and at the two edges of the
+  window of positions that can be feasible at all. For U <= K + 1 that is every
+  position. The legs between a user and its neighbours are kept with the lists, so most
+  candidates are ruled out, or costed, without reading the matrix.
+* Construction: cheapest insertion (least added time) until no user fits, as a lazy
+  greedy: a heap of cached costs, which an insertion can only make lower bounds, so
+  only the user on top and those next to the change are evaluated again (`_recreate`).
+  O(U K log U) instead of O(U^2 K).
 * Improvement (iterated local search): remove a few users (a string of the route, or a
-  user and its nearest routed neighbours), re-insert by noisy cheapest insertion, and
-  keep the result when it serves more users, or as many ending no later than a
-  threshold that shrinks to zero over the run. The best route seen is returned.
+  user and its nearest routed neighbours), re-insert by noisy cheapest insertion (the
+  noise wider every other iteration), and keep the result when it serves more users,
+  or as many ending no later than a threshold that shrinks to zero over the run. The
+  best route seen is returned. An iteration costs O(U) evaluations (the unrouted users,
+  once each) plus O(log U) per insertion.
 
 Deterministic for a seed and an iteration count. A stop request (Ctrl-C, or the time
 limit) in `control[0]` ends the search after the current iteration with the best route
 so far. Memory: the travel matrix ((U+1)^2 float64, the caller's) dominates; the search
-itself holds O(U * K) neighbour indices and O(U) route arrays.
+itself holds O(U * K) neighbour indices and legs (4 arrays of U x K, 3.2 MB at
+U = 5000) and O(U) route arrays and heap.
 """
 
 from __future__ import annotations
@@ -32,7 +40,8 @@ from planner.solvers.env import DEADLINE_SLACK_S
 
 NEIGHBOURS = 20  # K: candidate positions per user (2K + 2 insertion points)
 _MARGIN_S = 1e-10  # a shift must fit the slack by this much (float noise)
-_NOISE = 0.2  # insertion noise, in units of the median nearest-neighbour cost
+_NOISE = 0.2  # insertion noise, in units of the median nearest-neighbour cost, and
+_NOISE_WIDE = 1.0  # every other iteration this (diversifies: small U reach the optimum)
 _THRESHOLD = 0.5  # start of the acceptance threshold, in mean seconds per served user
 _BLOCK = 256  # rows per block when ranking neighbours (bounds the temporary memory)
 
@@ -60,21 +69,28 @@ def nearest_users(travel: np.ndarray, k: int | None = None) -> np.ndarray:
 
 
 def default_iterations(n_users: int) -> int:
-    """Ruin-and-recreate iterations when not told: fewer as each one costs more."""
-    return int(min(5_000, max(300, 400_000 // max(n_users, 1))))
+    """Ruin-and-recreate iterations when not told: fewer as each one costs more.
+
+    An iteration costs about O(U) (every unrouted user is evaluated once), so 10^6 / U
+    of them take about the same time at every size (~0.25 s on the bench machine),
+    within 500..10 000.
+    """
+    return int(min(10_000, max(500, 1_000_000 // max(n_users, 1))))
 
 
 @njit(cache=True)
-def _schedule(route: np.ndarray, n: int, travel: np.ndarray, service: np.ndarray,
-              due: np.ndarray, done: np.ndarray, suf: np.ndarray) -> None:
-    """Finish times of the route's users and the suffix minima of their slack."""
-    t = 0.0
-    pos = 0
-    for m in range(n):
-        j = route[m]
-        t = t + travel[pos, j + 1] + service[j]
+def _schedule(route: np.ndarray, leg: np.ndarray, n: int, service: np.ndarray,
+              due: np.ndarray, done: np.ndarray, suf: np.ndarray, start: int) -> None:
+    """Finish times of the route's users from position `start` on (those before it are
+    unchanged) and the suffix minima of their slack.
+
+    `leg[m]` is the travel time to route[m] from the stop before it, so this never reads
+    the matrix (a cache miss a read at large U); the sums are those of `timing.timeline`.
+    """
+    t = done[start - 1] if start > 0 else 0.0
+    for m in range(start, n):
+        t = t + leg[m] + service[route[m]]
         done[m] = t
-        pos = j + 1
     s = np.inf
     suf[n] = s
     for m in range(n - 1, -1, -1):
@@ -85,104 +101,242 @@ def _schedule(route: np.ndarray, n: int, travel: np.ndarray, service: np.ndarray
 
 
 @njit(cache=True)
-def _insert_cost(j: int, p: int, route: np.ndarray, n: int, done: np.ndarray,
-                 suf: np.ndarray, travel: np.ndarray, service: np.ndarray,
-                 due: np.ndarray) -> float:
-    """Time added by serving user j before route position p; inf when infeasible."""
-    if p > 0:
-        t_prev = done[p - 1]
-        a = route[p - 1] + 1
-    else:
-        t_prev = 0.0
-        a = 0
-    dj = t_prev + travel[a, j + 1] + service[j]
+def _shift(j: int, p: int, t_in: float, t_out: float, leg: np.ndarray, n: int,
+           done: np.ndarray, suf: np.ndarray, service: np.ndarray,
+           due: np.ndarray) -> float:
+    """Time added by serving user j before route position p, given the legs into it
+    (t_in) and out of it (t_out, unused at the end); inf when infeasible."""
+    t_prev = done[p - 1] if p > 0 else 0.0
+    dj = t_prev + t_in + service[j]
     if dj > due[j]:
         return np.inf
     if p == n:
         return dj - t_prev
-    b = route[p] + 1
-    delta = dj + travel[j + 1, b] - (t_prev + travel[a, b])
+    delta = dj + t_out - (t_prev + leg[p])
     if delta > suf[p] - _MARGIN_S:
         return np.inf
     return delta
 
 
 @njit(cache=True)
-def _best_position(j: int, route: np.ndarray, n: int, posof: np.ndarray, done: np.ndarray,
-                   suf: np.ndarray, travel: np.ndarray, service: np.ndarray,
-                   due: np.ndarray, nbr: np.ndarray, min_in: np.ndarray
-                   ) -> tuple[float, int]:
+def _insert_cost(j: int, p: int, route: np.ndarray, leg: np.ndarray, n: int,
+                 done: np.ndarray, suf: np.ndarray, travel: np.ndarray,
+                 service: np.ndarray, due: np.ndarray) -> float:
+    """Time added by serving user j before route position p; inf when infeasible."""
+    a = route[p - 1] + 1 if p > 0 else 0
+    t_out = travel[j + 1, route[p] + 1] if p < n else 0.0
+    return _shift(j, p, travel[a, j + 1], t_out, leg, n, done, suf, service, due)
+
+
+@njit(cache=True)
+def _best_position(j: int, route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
+                   done: np.ndarray, suf: np.ndarray, pb: tuple) -> tuple[float, int]:
     """User j's cheapest candidate insertion (cost, position); position -1 when none.
 
     Only positions in a window can be feasible (triangle inequality): before p_hi the
     UAV can still reach j and finish it in time, from p_lo on the users after it have
-    the slack to wait for j's service. Outside it nothing is evaluated.
+    the slack to wait for j's service. Next to a neighbour x, one leg is x's (kept with
+    the candidate lists) and the other at least j's shortest one, which rules most
+    positions out without reading the matrix.
     """
-    latest = due[j] - service[j] - min_in[j]  # the latest start of the leg to j
+    travel, service, due, min_in, min_out, nbr, nbr_in, nbr_out = pb
+    s = service[j]
+    latest = due[j] - s - min_in[j]  # the latest start of the leg to j
     if latest < 0.0:
         return np.inf, -1
     p_hi = np.searchsorted(done[:n], latest, side="right")
-    p_lo = np.searchsorted(suf[:n + 1], service[j] + _MARGIN_S, side="left")
+    p_lo = np.searchsorted(suf[:n + 1], s + _MARGIN_S, side="left")
     if p_lo > p_hi:
         return np.inf, -1
     best, where = np.inf, -1
     for p in (p_lo, p_hi):
-        c = _insert_cost(j, p, route, n, done, suf, travel, service, due)
+        c = _insert_cost(j, p, route, leg, n, done, suf, travel, service, due)
         if c < best:
             best, where = c, p
     for k in range(nbr.shape[1]):
         px = posof[nbr[j, k]]
         if px < 0:
             continue
-        for p in (px, px + 1):
-            if p_lo <= p <= p_hi:
-                c = _insert_cost(j, p, route, n, done, suf, travel, service, due)
-                if c < best:
-                    best, where = c, p
+        p = px  # just before x: the leg out is known
+        if p_lo <= p <= p_hi and (s + min_in[j] + nbr_out[j, k] - leg[p]
+                                  <= suf[p] - _MARGIN_S):
+            t_in = travel[route[p - 1] + 1 if p > 0 else 0, j + 1]
+            c = _shift(j, p, t_in, nbr_out[j, k], leg, n, done, suf, service, due)
+            if c < best:
+                best, where = c, p
+        p = px + 1  # just after x: the leg in is known
+        if p_lo <= p <= p_hi and (p == n or s + nbr_in[j, k] + min_out[j] - leg[p]
+                                  <= suf[p] - _MARGIN_S):
+            t_out = travel[j + 1, route[p] + 1] if p < n else 0.0
+            c = _shift(j, p, nbr_in[j, k], t_out, leg, n, done, suf, service, due)
+            if c < best:
+                best, where = c, p
     return best, where
 
 
 @njit(cache=True)
-def _recreate(route: np.ndarray, n: int, posof: np.ndarray, done: np.ndarray,
-              suf: np.ndarray, travel: np.ndarray, service: np.ndarray, due: np.ndarray,
-              nbr: np.ndarray, min_in: np.ndarray, alive: np.ndarray, dead: np.ndarray,
-              noise: float) -> int:
-    """Insert users, cheapest (plus noise) first, until none fits; the new length.
-
-    A user with no feasible candidate position is not tried again in this call: more
-    users on the route only delay the others (triangle inequality).
-    """
-    u = service.shape[0]
+def _reverse(nbr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Reverse candidate lists (CSR): the users j with x in nbr[j] are
+    idx[ptr[x]:ptr[x + 1]], in increasing j."""
+    u, k = nbr.shape
+    ptr = np.zeros(u + 1, np.int64)
     for j in range(u):
-        dead[j] = not alive[j]
-    while True:
-        best, bj, bp = np.inf, -1, -1
-        for j in range(u):
-            if dead[j] or posof[j] >= 0:
-                continue
-            c, p = _best_position(j, route, n, posof, done, suf, travel, service, due, nbr,
-                                  min_in)
-            if p < 0:
-                dead[j] = True
-                continue
-            if noise > 0.0:
-                c += noise * np.random.random()
-            if c < best:
-                best, bj, bp = c, j, p
-        if bj < 0:
-            return n
-        for m in range(n, bp, -1):
-            route[m] = route[m - 1]
-            posof[route[m]] = m
-        route[bp] = bj
-        posof[bj] = bp
-        n += 1
-        _schedule(route, n, travel, service, due, done, suf)
+        for c in range(k):
+            ptr[nbr[j, c] + 1] += 1
+    for x in range(u):
+        ptr[x + 1] += ptr[x]
+    fill = ptr[:-1].copy()
+    idx = np.empty(u * k, np.int64)
+    for j in range(u):
+        for c in range(k):
+            x = nbr[j, c]
+            idx[fill[x]] = j
+            fill[x] += 1
+    return ptr, idx
 
 
 @njit(cache=True)
-def _ruin(route: np.ndarray, n: int, posof: np.ndarray, nbr: np.ndarray,
-          max_remove: int, gone: np.ndarray) -> int:
+def _push(heap: tuple, key: float, j: int, ver: np.ndarray, dead: np.ndarray) -> None:
+    """Add (key, j) to the binary min-heap (ties: the lower j first); entries whose
+    user has a newer one (or is done) are dropped when the arrays are full."""
+    hkey, hj, hver, size = heap
+    if size[0] == hkey.shape[0]:  # compact: keep the live entries only, then re-heap
+        m = 0
+        for i in range(size[0]):
+            if hver[i] == ver[hj[i]] and not dead[hj[i]]:
+                hkey[m], hj[m], hver[m] = hkey[i], hj[i], hver[i]
+                m += 1
+        size[0] = m
+        for i in range(m // 2 - 1, -1, -1):
+            _sift_down(hkey, hj, hver, m, i)
+    i = size[0]
+    size[0] += 1
+    while i > 0:
+        up = (i - 1) // 2
+        if hkey[up] < key or (hkey[up] == key and hj[up] < j):
+            break
+        hkey[i], hj[i], hver[i] = hkey[up], hj[up], hver[up]
+        i = up
+    hkey[i], hj[i], hver[i] = key, j, ver[j]
+
+
+@njit(cache=True)
+def _sift_down(hkey: np.ndarray, hj: np.ndarray, hver: np.ndarray, size: int,
+               i: int) -> None:
+    """Restore the heap order below entry i."""
+    key, j, v = hkey[i], hj[i], hver[i]
+    while True:
+        c = 2 * i + 1
+        if c >= size:
+            break
+        if c + 1 < size and (hkey[c + 1] < hkey[c]
+                             or (hkey[c + 1] == hkey[c] and hj[c + 1] < hj[c])):
+            c += 1
+        if key < hkey[c] or (key == hkey[c] and j < hj[c]):
+            break
+        hkey[i], hj[i], hver[i] = hkey[c], hj[c], hver[c]
+        i = c
+    hkey[i], hj[i], hver[i] = key, j, v
+
+
+@njit(cache=True)
+def _pop(heap: tuple) -> tuple[int, int]:
+    """Remove the least entry: (user, its version)."""
+    hkey, hj, hver, size = heap
+    j, v = hj[0], hver[0]
+    size[0] -= 1
+    m = size[0]
+    if m > 0:
+        hkey[0], hj[0], hver[0] = hkey[m], hj[m], hver[m]
+        _sift_down(hkey, hj, hver, m, 0)
+    return j, v
+
+
+@njit(cache=True)
+def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
+              done: np.ndarray, suf: np.ndarray, pb: tuple, alive: np.ndarray,
+              noise: float, rev: tuple, cache: tuple, heap: tuple) -> int:
+    """Insert users, cheapest (plus a noise drawn once per user) first, until none fits;
+    the new length.
+
+    Lazy greedy over a heap of each user's cheapest insertion cost. An insertion only
+    delays users and shrinks slack, so every other position keeps its cost (leg in +
+    hold + leg out - leg skipped) and can only lose its feasibility: a cached cost stays
+    a lower bound of the user's best among its old candidates. The new candidates, either
+    side of the inserted user, are costed at once for the users with it or one of its two
+    neighbours in their candidate lists. So only the user on top is evaluated again in
+    full (which also moves its window's edges); it is inserted when it still costs no
+    more than the next key, else it goes back with its new cost.
+    A user with no feasible candidate position is not tried again in this call: more
+    users on the route only delay the others (triangle inequality).
+    """
+    travel, service, due = pb[0], pb[1], pb[2]
+    rev_ptr, rev_idx = rev
+    cost, jitter, ver, dead = cache
+    u = service.shape[0]
+    heap[3][0] = 0
+    for j in range(u):
+        dead[j] = not alive[j] or posof[j] >= 0
+        ver[j] += 1
+        if dead[j]:
+            continue
+        jitter[j] = noise * np.random.random() if noise > 0.0 else 0.0
+        c, p = _best_position(j, route, leg, n, posof, done, suf, pb)
+        if p < 0:
+            dead[j] = True
+            continue
+        cost[j] = c
+        _push(heap, c + jitter[j], j, ver, dead)
+    while True:
+        bj, bp = -1, -1
+        while heap[3][0] > 0:
+            j, v = _pop(heap)
+            if dead[j] or v != ver[j]:
+                continue
+            c, p = _best_position(j, route, leg, n, posof, done, suf, pb)
+            if p < 0:
+                dead[j] = True
+                continue
+            if heap[3][0] == 0 or c + jitter[j] <= heap[0][0]:
+                bj, bp = j, p
+                break
+            cost[j] = c
+            ver[j] += 1
+            _push(heap, c + jitter[j], j, ver, dead)
+        if bj < 0:
+            return n
+        a = route[bp - 1] if bp > 0 else -1
+        b = route[bp] if bp < n else -1
+        for m in range(n, bp, -1):
+            route[m] = route[m - 1]
+            leg[m] = leg[m - 1]
+            posof[route[m]] = m
+        route[bp] = bj
+        posof[bj] = bp
+        leg[bp] = travel[a + 1, bj + 1]
+        if b >= 0:
+            leg[bp + 1] = travel[bj + 1, b + 1]
+        dead[bj] = True
+        n += 1
+        _schedule(route, leg, n, service, due, done, suf, bp)
+        for x in (bj, a, b):
+            if x < 0:
+                continue
+            for r in range(rev_ptr[x], rev_ptr[x + 1]):
+                j = rev_idx[r]
+                if dead[j]:
+                    continue
+                for q in (bp, bp + 1):  # the two new positions, either side of bj
+                    c = _insert_cost(j, q, route, leg, n, done, suf, travel, service, due)
+                    if c < cost[j]:
+                        cost[j] = c
+                        ver[j] += 1
+                        _push(heap, c + jitter[j], j, ver, dead)
+
+
+@njit(cache=True)
+def _ruin(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray, nbr: np.ndarray,
+          travel: np.ndarray, max_remove: int, gone: np.ndarray) -> int:
     """Remove a string of the route or a user and its routed neighbours; the new length."""
     q = 1 + np.random.randint(min(max_remove, n))
     c = route[np.random.randint(n)]
@@ -208,6 +362,10 @@ def _ruin(route: np.ndarray, n: int, posof: np.ndarray, nbr: np.ndarray,
         if gone[m]:
             posof[j] = -1
         else:
+            if m > 0 and gone[m - 1]:  # a new leg, from the last stop kept
+                leg[kept] = travel[route[kept - 1] + 1 if kept > 0 else 0, j + 1]
+            else:
+                leg[kept] = leg[m]
             route[kept] = j
             posof[j] = kept
             kept += 1
@@ -215,13 +373,14 @@ def _ruin(route: np.ndarray, n: int, posof: np.ndarray, nbr: np.ndarray,
 
 
 @njit(cache=True)
-def _restore(route: np.ndarray, n: int, posof: np.ndarray, src: np.ndarray,
-             src_n: int) -> int:
-    """Make the working route a copy of `src`; its length."""
+def _restore(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
+             src: np.ndarray, src_leg: np.ndarray, src_n: int) -> int:
+    """Make the working route (and its legs) a copy of `src`; its length."""
     for m in range(n):
         posof[route[m]] = -1
     for m in range(src_n):
         route[m] = src[m]
+        leg[m] = src_leg[m]
         posof[src[m]] = m
     return src_n
 
@@ -235,56 +394,75 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     ends the search after the current iteration, with the best route so far.
     """
     u = service.shape[0]
+    k = nbr.shape[1]
     np.random.seed(seed)
     due = deadline + DEADLINE_SLACK_S
-    alive = np.empty(u, np.bool_)
-    min_in = np.full(u, np.inf)  # each user's shortest inbound leg
+    min_in = np.full(u, np.inf)  # each user's shortest leg in (from the start too)
+    min_out = np.full(u, np.inf)  # and out
     for a in range(u + 1):
         for j in range(u):
-            if a != j + 1 and travel[a, j + 1] < min_in[j]:
-                min_in[j] = travel[a, j + 1]
+            if a != j + 1:
+                if travel[a, j + 1] < min_in[j]:
+                    min_in[j] = travel[a, j + 1]
+                if a > 0 and travel[j + 1, a] < min_out[j]:
+                    min_out[j] = travel[j + 1, a]
+    nbr_in = np.empty((u, k))  # the legs between each user and its neighbours
+    nbr_out = np.empty((u, k))
+    for j in range(u):
+        for c in range(k):
+            nbr_in[j, c] = travel[nbr[j, c] + 1, j + 1]
+            nbr_out[j, c] = travel[j + 1, nbr[j, c] + 1]
+    pb = (travel, service, due, min_in, min_out, nbr, nbr_in, nbr_out)
+    alive = np.empty(u, np.bool_)
     for j in range(u):
         alive[j] = travel[0, j + 1] + service[j] <= due[j]
     route = np.empty(u + 1, np.int64)
+    leg = np.empty(u + 1)
     posof = -np.ones(u, np.int64)
     done = np.empty(u + 1)
     suf = np.empty(u + 2)
-    dead = np.empty(u, np.bool_)
     gone = np.empty(u + 1, np.bool_)
+    rev = _reverse(nbr)
+    cache = (np.empty(u), np.zeros(u), np.zeros(u, np.int64), np.empty(u, np.bool_))
+    cap = 4 * u + 16
+    heap = (np.empty(cap), np.empty(cap, np.int64), np.empty(cap, np.int64),
+            np.zeros(1, np.int64))
     # the noise's scale: a typical cost of serving a user next to its nearest neighbour
     scale = 0.0
-    if nbr.shape[1] > 0 and u > 0:
+    if k > 0 and u > 0:
         near = np.empty(u)
         for j in range(u):
-            near[j] = travel[nbr[j, 0] + 1, j + 1] + service[j]
+            near[j] = nbr_in[j, 0] + service[j]
         scale = np.median(near)
-    _schedule(route, 0, travel, service, due, done, suf)
-    n = _recreate(route, 0, posof, done, suf, travel, service, due, nbr, min_in, alive,
-                  dead, 0.0)
+    _schedule(route, leg, 0, service, due, done, suf, 0)
+    n = _recreate(route, leg, 0, posof, done, suf, pb, alive, 0.0, rev, cache, heap)
     best_n, best_end = n, done[n - 1] if n > 0 else 0.0
     cur_n, cur_end = best_n, best_end
     cur = np.empty(u + 1, np.int64)
+    cur_leg = np.empty(u + 1)
     cur[:n] = route[:n]
+    cur_leg[:n] = leg[:n]
     best = cur.copy()
     control[1] = 0
     for it in range(iterations):
         if control[0] != 0 or cur_n == 0:
             break
-        n = _ruin(route, n, posof, nbr, 10, gone)
-        _schedule(route, n, travel, service, due, done, suf)
-        n = _recreate(route, n, posof, done, suf, travel, service, due, nbr, min_in, alive,
-                      dead, _NOISE * scale)
+        n = _ruin(route, leg, n, posof, nbr, travel, 10, gone)
+        _schedule(route, leg, n, service, due, done, suf, 0)
+        noise = (_NOISE if it % 2 == 0 else _NOISE_WIDE) * scale
+        n = _recreate(route, leg, n, posof, done, suf, pb, alive, noise, rev, cache, heap)
         end = done[n - 1] if n > 0 else 0.0
         threshold = _THRESHOLD * (1.0 - it / iterations) * cur_end / max(cur_n, 1)
         if n > cur_n or (n == cur_n and end <= cur_end + threshold):
             cur[:n] = route[:n]
+            cur_leg[:n] = leg[:n]
             cur_n, cur_end = n, end
             if n > best_n or (n == best_n and end < best_end):
                 best[:n] = route[:n]
                 best_n, best_end = n, end
         else:
-            n = _restore(route, n, posof, cur, cur_n)
-            _schedule(route, n, travel, service, due, done, suf)
+            n = _restore(route, leg, n, posof, cur, cur_leg, cur_n)
+            _schedule(route, leg, n, service, due, done, suf, 0)
         control[1] = it + 1
     return best[:best_n].copy()
 
