@@ -383,3 +383,31 @@ def test_ctrl_c_exits_130_without_a_report(small_yaml: Path, tmp_path: Path) -> 
     time.sleep(0.5)
     with pytest.raises(ProcessLookupError):  # the whole group is gone, workers included
         os.killpg(proc.pid, 0)
+
+
+@pytest.mark.slow
+def test_a_worker_with_other_flight_code_is_refused(
+    small_yaml: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A worker whose aircraft files differ (one comment more) flies other flights: exit 1
+    naming it, before any run, and no report."""
+    import shutil
+
+    from dask_fixture import start_cluster
+
+    from planner.flight.model import aircraft_dir
+
+    other = tmp_path / "aircraft"
+    shutil.copytree(aircraft_dir(), other)
+    xml = next(other.rglob("quad_x.xml"))
+    xml.write_text(xml.read_text(encoding="utf-8") + "<!-- another version -->\n",
+                   encoding="utf-8")
+    out = tmp_path / "report" / "mc.html"
+    out.parent.mkdir()
+    with start_cluster(0, tmp_path / "dask") as cluster:
+        cluster.add_worker(env={**os.environ, "PLANNER_AIRCRAFT_DIR": str(other)})
+        rc = main([str(small_yaml), "-o", str(out), "-q", "--runs", "2", "--scheduler",
+                   cluster.address])
+    err = capsys.readouterr().err
+    assert rc == 1 and "runs other code: flight code fingerprint" in err
+    assert list(out.parent.iterdir()) == []
