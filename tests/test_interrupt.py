@@ -84,8 +84,8 @@ def test_ctrl_c_during_learning_exits_130_at_once(tmp_path: Path, warm: None) ->
 
 
 def test_ctrl_c_during_the_exact_search_exits_130_at_once(tmp_path: Path, warm: None) -> None:
-    """24 users, seed 58: a hard instance for the branch and bound (a few seconds)."""
-    scenario = _example(tmp_path, 24, 58)
+    """24 users, seed 19: a hard instance for the branch and bound (a few seconds)."""
+    scenario = _example(tmp_path, 24, 19)
     code, err, latency = _interrupt(scenario, tmp_path / "m.plan",
                                     "learning the service order (exact)",
                                     "--algorithm", "exact")
