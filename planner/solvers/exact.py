@@ -7,11 +7,13 @@ Two rules keep the search small and exact:
   do nothing the earlier one cannot (deadlines are upper bounds), so it is dropped. A
   hash table keeps the earliest finish seen per (set, last): the dynamic programme's
   rule, applied lazily to the nodes the search reaches.
-* Bound: a node whose admissible bound on users still to come (`remaining_bound`)
-  cannot beat the best order found is not expanded. The search starts from a
-  multi-start greedy order and tries the user finishing soonest first, so good orders
-  come early and the bound prunes hard; it stops at once when an order meets the
-  root's bound.
+* Bound: a node whose admissible bound on users still to come (`remaining_bound`: the
+  smaller of an inbound-leg and a degree count) cannot beat the best order found is
+  not expanded. The search starts from a multi-start greedy order and tries the user
+  finishing soonest first, so good orders come early and the bound prunes hard; a
+  search still running after EASY_NODES nodes pauses to take the heuristic's order as
+  its incumbent when that is better, then resumes. It stops at once when an order
+  meets the root's bound.
 
 The answer is a largest satisfiable set, in an order that serves all of it in time.
 Legs must obey the triangle inequality (straight legs, times growing with distance), so
