@@ -10,6 +10,7 @@ that simulates in under a second).
 
 from __future__ import annotations
 
+import html
 import json
 import math
 import os
@@ -241,6 +242,11 @@ def test_cli_monte_carlo_html_carries_the_json_numbers(local_json: dict[str, Any
         assert (f'data-key="monte_carlo.users.{i}.p_served">{u["p_served"]:.3f}</td>'
                 in page)
     assert 'id="fig-mc-users"' in page and "Run 1 of 4 in detail (seed 11)" in page
+    assert "Verdict of the runs" in page
+    if local_json["verdict"] == "pass":
+        assert "passes</b> in all 4 runs" in page
+    else:
+        assert all(html.escape(r) in page for r in local_json["reasons"])
 
 
 def test_cli_monte_carlo_html_is_rendered_from_its_json(small_yaml: Path,

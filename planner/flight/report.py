@@ -1256,6 +1256,25 @@ def _html_montecarlo_top(data: Mapping[str, Any]) -> str:
     )
     detail = mc["detailed_run"]
     own = {**data, "verdict": detail["verdict"], "reasons": detail["reasons"]}
-    return (header + section + _html_reasons(data)
+    return (header + section + _html_mc_verdict(data)
             + f"<h2>Run 1 of {mc['runs']} in detail (seed {detail['seed']}): "
             f"{_e(detail['verdict'].upper())}</h2>" + _html_reasons(own))
+
+
+def _html_mc_verdict(data: Mapping[str, Any]) -> str:
+    """The verdict of the runs together (the first run's notes come with its detail)."""
+    runs = data["monte_carlo"]["runs"]
+    out = ["<section><h2>Verdict of the runs</h2>"]
+    if data["reasons"]:
+        out.append(f"<p>The mission <b>fails</b> the Monte Carlo check for "
+                   f"{len(data['reasons'])} reason(s):</p><ul class=\"reasons\">")
+        out += [f"<li>{_e(r)}</li>" for r in data["reasons"]]
+        out.append("</ul>")
+    else:
+        out.append(f"<p>The mission <b>passes</b> in all {runs} runs: in every one each leg "
+                   "arrived, no user lost its deadline when flown, and tilt, saturation and "
+                   "tracking stayed within the limits.</p>")
+    if data["hint"]:
+        out.append(f'<div class="hint"><b>Hint:</b> {_e(data["hint"])}</div>')
+    out.append("</section>")
+    return "".join(out)
