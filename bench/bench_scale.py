@@ -15,12 +15,19 @@ any route's travel, so a served user always beats a saved second), `tw_late = de
 - service` (its windows bound the start of service), times in integer milliseconds,
 travel rounded up (a route feasible there is feasible here). The baseline of the ratios
 is PyVRP given `--pyvrp-s` seconds, measured in the same run.
+
+Times are wall seconds and, beside them, the process's CPU seconds (less sensitive to
+other work on a shared machine); the load average is printed before and after. Below
+the table, the issue's targets per size: the heuristic serves at least PyVRP's count
+(mean) in at most a tenth of PyVRP's time limit (worst instance, wall), and where the
+exact search runs (U <= 20) it is within 1 % of the optimum (total).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import platform
 import time
 from collections.abc import Callable
@@ -78,11 +85,16 @@ def pyvrp_order(pb: Problem, seconds: float, seed: int) -> tuple[int, ...]:
     return skip_unsatisfiable(pb, visits)
 
 
-def _timed(fn: Callable[..., T], *args: Any, **kwargs: Any) -> tuple[T, float]:
-    """fn's result and its wall time in seconds."""
-    t0 = time.perf_counter()
+def _timed(fn: Callable[..., T], *args: Any, **kwargs: Any) -> tuple[T, float, float]:
+    """fn's result, its wall time and the process's CPU time, in seconds."""
+    t0, c0 = time.perf_counter(), time.process_time()
     out = fn(*args, **kwargs)
-    return out, time.perf_counter() - t0
+    return out, time.perf_counter() - t0, time.process_time() - c0
+
+
+def _load() -> str:
+    """The 1, 5 and 15 minute load averages."""
+    return ", ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
 def main() -> None:
@@ -97,24 +109,27 @@ def main() -> None:
     for alg in ("heuristic", "double-q", "exact"):  # compile (or load) the kernels first
         solve(warm, alg, seed=0)
     print(f"machine: {platform.processor() or platform.machine()}, "
-          f"{__import__('os').cpu_count()} cores, Python {platform.python_version()}")
+          f"{os.cpu_count()} cores, Python {platform.python_version()}; "
+          f"load average {_load()}")
     print(f"instances: {args.seeds} per size; baseline: PyVRP {args.pyvrp_s:g} s\n")
     print("| U | solver | mean served | served / PyVRP | mean s | s / PyVRP's | "
-          "max s |")
-    print("|---|---|---|---|---|---|---|")
+          "max s | mean CPU s |")
+    print("|---|---|---|---|---|---|---|---|")
+    targets = []
     for u in args.sizes:
-        rows: dict[str, list[tuple[int, float]]] = {}
+        rows: dict[str, list[tuple[int, float, float]]] = {}
         for seed in range(1, args.seeds + 1):
             pb = instance(u, seed)
             algs = ["heuristic", "double-q"] + (["exact"] if u <= 20 else [])
             for alg in algs:
-                sol, dt = _timed(solve, pb, alg, seed=seed)
+                sol, dt, cpu = _timed(solve, pb, alg, seed=seed)
                 checked = skip_unsatisfiable(pb, sol.order)
                 assert checked == sol.order, f"{alg} returned an infeasible order"
-                rows.setdefault(alg, []).append((len(checked), dt))
+                rows.setdefault(alg, []).append((len(checked), dt, cpu))
             if not args.no_pyvrp:
-                order, dt = _timed(pyvrp_order, pb, args.pyvrp_s, seed)
-                rows.setdefault(f"PyVRP {args.pyvrp_s:g} s", []).append((len(order), dt))
+                order, dt, cpu = _timed(pyvrp_order, pb, args.pyvrp_s, seed)
+                rows.setdefault(f"PyVRP {args.pyvrp_s:g} s", []).append((len(order), dt,
+                                                                         cpu))
         base = rows.get(f"PyVRP {args.pyvrp_s:g} s")
         for name, vals in rows.items():
             served = np.mean([v[0] for v in vals])
@@ -122,7 +137,19 @@ def main() -> None:
             ratio = "" if base is None else f"{served / np.mean([b[0] for b in base]):.3f}"
             tratio = "" if base is None else f"{np.mean(secs) / np.mean([b[1] for b in base]):.3f}"
             print(f"| {u} | {name} | {served:.2f} | {ratio} | {np.mean(secs):.3f} | "
-                  f"{tratio} | {max(secs):.3f} |", flush=True)
+                  f"{tratio} | {max(secs):.3f} | {np.mean([v[2] for v in vals]):.3f} |",
+                  flush=True)
+        heur = rows["heuristic"]
+        line = f"U = {u}: heuristic max {max(v[1] for v in heur):.3f} s " \
+               f"(target <= {args.pyvrp_s / 10:g} s)"
+        if base is not None:
+            line += f", served {sum(v[0] for v in heur)} vs PyVRP's {sum(b[0] for b in base)}"
+        if "exact" in rows:
+            line += (f", vs exact {sum(v[0] for v in heur)} / "
+                     f"{sum(v[0] for v in rows['exact'])} (target >= 99 %)")
+        targets.append(line)
+    print(f"\nload average {_load()}")
+    print("\n".join(targets))
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from planner.examples import paper_scenario
 from planner.solvers import solve
-from planner.solvers.heuristic import candidate_users, nearest_users
+from planner.solvers.heuristic import candidate_users, heuristic_order, nearest_users
 from planner.solvers.solve import LARGE_USERS, SUBPROBLEM_USERS
 from planner.timing import Problem, build_problem, skip_unsatisfiable, timeline
 
@@ -37,8 +37,39 @@ def test_every_order_is_feasible_under_the_timeline(seed: int, n: int, horizon: 
     assert skip_unsatisfiable(p, order) == order
 
 
+def _cheapest_insertion(p: Problem) -> list[int]:
+    """Plain cheapest insertion, every user at every position each step, checked with
+    `timing.timeline`: the least increase of the route's end, lowest user first."""
+    route: list[int] = []
+    end = 0.0
+    while True:
+        best: tuple[float, int, int] | None = None
+        for j in range(p.n_users):
+            if j in route:
+                continue
+            for pos in range(len(route) + 1):
+                visits = timeline(p, [*route[:pos], j, *route[pos:]])
+                if all(v.satisfied for v in visits):
+                    cand = (visits[-1].done_s - end, j, pos)
+                    if best is None or cand < best:
+                        best = cand
+        if best is None:
+            return route
+        route.insert(best[2], best[1])
+        end += best[0]
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_construction_is_plain_cheapest_insertion(seed: int) -> None:
+    """The lazy greedy (heap of cached costs) picks what rescanning everything picks,
+    where the candidate lists hold every position (U <= 21)."""
+    p = _metric_problem(100 + seed, 6 + seed, 20.0 + 5.0 * seed)
+    got = heuristic_order(p.travel_s, p.service_s, p.deadline_s, seed, iterations=0)
+    assert list(got) == _cheapest_insertion(p)
+
+
 def test_meets_the_exact_optimum_on_most_small_instances() -> None:
-    """U = 12..20, own deadlines: the optimum on at least 90 %, within 1 % in total."""
+    """U = 12..20, own deadlines: the optimum on at least 29 of 30, within 1 % in total."""
     hits, got, best = 0, 0, 0
     for seed in range(30):
         p = _metric_problem(seed, 12 + seed % 9, 60.0)
@@ -47,7 +78,7 @@ def test_meets_the_exact_optimum_on_most_small_instances() -> None:
         assert h <= e
         hits += h == e
         got, best = got + h, best + e
-    assert hits >= 27
+    assert hits >= 29
     assert got >= 0.99 * best
 
 
