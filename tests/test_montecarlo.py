@@ -386,9 +386,21 @@ def test_ctrl_c_exits_130_without_a_report(small_yaml: Path, tmp_path: Path) -> 
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err
     assert list(tmp_path.iterdir()) == []
-    time.sleep(0.5)
-    with pytest.raises(ProcessLookupError):  # the whole group is gone, workers included
-        os.killpg(proc.pid, 0)
+    assert _live_in_group(proc.pid, wait_s=10.0) == []  # workers included
+
+
+def _live_in_group(pgid: int, wait_s: float) -> list[str]:
+    """The processes of group `pgid` that still run (zombies, already dead and waiting for
+    init to reap them, do not count), after waiting up to `wait_s` for them to go."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        ps = subprocess.run(["ps", "-o", "stat=,args=", "-g", str(pgid)], capture_output=True,
+                            text=True, check=False).stdout
+        live = [line for line in ps.splitlines() if line.strip() and
+                not line.strip().startswith("Z")]
+        if not live or time.monotonic() > deadline:
+            return live
+        time.sleep(0.2)
 
 
 @pytest.mark.slow

@@ -22,6 +22,7 @@ Nothing here reads or writes files.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import math
@@ -190,10 +191,7 @@ def fly_piece(piece: FlightPiece) -> RunResult:
     v = fly_mission(mission, piece.airframe, wind_enu_m_s=piece.wind_enu_m_s,
                     turbulence=piece.turbulence, limits=piece.limits, dt_s=piece.dt_s)
     result = run_result(piece.seed, v)
-    if piece.keep_log:
-        return RunResult(result.seed, result.passed, result.reasons,
-                         result.flown_duration_s, result.users, log=v.log)
-    return result
+    return dataclasses.replace(result, log=v.log) if piece.keep_log else result
 
 
 # The sources that determine a flight and its judgement (under planner/), and the aircraft.
@@ -370,8 +368,8 @@ def aggregate(results: Iterable[RunResult], mission: FlyableMission) -> MonteCar
     plow, phigh = wilson_interval(passed, len(runs))
     return MonteCarlo(
         seeds=seeds,
-        results=tuple(RunResult(r.seed, r.passed, r.reasons, r.flown_duration_s, r.users)
-                      for r in runs),  # without logs: the aggregate stays small
+        # without logs: the aggregate stays small
+        results=tuple(dataclasses.replace(r, log=None) for r in runs),
         passed=passed, pass_low=plow, pass_high=phigh,
         durations_s=tuple(r.flown_duration_s for r in runs),
         users=tuple(users),
