@@ -7,9 +7,10 @@ same optimal count on every instance.
 The baseline is planner/solvers/exact.py as of commit BASELINE_COMMIT (the depth-first
 search with the inbound-leg bound), read with `git show` into a temporary module, so no
 copy of it is kept. Both run on the same instances (runs 0..N-1 of each point, the
-reproduction's seeds), one after the other, after a warm-up that compiles them; a solve
-faster than REPEAT_S is repeated and averaged (single calls of a few microseconds are
-noise). Every new order is re-checked by planner.timing's timeline.
+reproduction's seeds), one after the other, after a warm-up on a hard instance that
+compiles (or loads) every kernel; a solve faster than REPEAT_S is repeated and averaged
+(single calls of a few microseconds are noise). Every new order is re-checked by
+planner.timing's timeline.
 
 Run under the benchmark lock, e.g.
     flock /tmp/bench.lock python bench/bench_exact.py [--runs 20] [--figures 2,3,4,5]
@@ -51,7 +52,7 @@ def load_baseline(tmp: Path) -> ModuleType:
     return module
 
 
-REPEAT_S = 0.01  # fast solves are repeated for this long (at most 50 times) and averaged
+REPEAT_S = 0.02  # fast solves are repeated for this long (at most 1000 times) and averaged
 
 
 def timed(mod: ModuleType, p: Problem) -> tuple[tuple[int, ...], float]:
@@ -61,7 +62,7 @@ def timed(mod: ModuleType, p: Problem) -> tuple[tuple[int, ...], float]:
         order = mod.exact_order(p.travel_s, p.service_s, p.deadline_s)
         calls += 1
         elapsed = time.perf_counter() - t0
-        if elapsed >= REPEAT_S or calls == 50:
+        if elapsed >= REPEAT_S or calls == 1000:
             return order, elapsed / calls
 
 
@@ -76,7 +77,7 @@ def main() -> None:
     points = [(fig.number, fig.x_name, x, s) for fig in figs for x, s in fig.points]
     with tempfile.TemporaryDirectory() as tmp:
         base = load_baseline(Path(tmp))
-        warm = base_setting(endurance_s=50.0).problem(0)
+        warm = base_setting(endurance_s=70.0).problem(11)  # a hard one: every kernel runs
         for mod in (base, exact):
             timed(mod, warm)
         rows = []
@@ -98,18 +99,20 @@ def main() -> None:
         bar.close()
     print(f"exact search, {args.runs} runs per point; baseline {BASELINE_COMMIT}; "
           f"load {os.getloadavg()[0]:.2f}")
-    print("| fig | point | old mean s | old max s | new mean s | new max s | old / new "
+    print("| fig | point | old mean ms | old max ms | new mean ms | new max ms | old / new "
           "| same count |")
     print("|---|---|---|---|---|---|---|---|")
     for number, x_name, x, old_s, new_s, same in rows:
-        print(f"| {number} | {x_name} = {x:g} | {np.mean(old_s):.4f} | {np.max(old_s):.3f} "
-              f"| {np.mean(new_s):.4f} | {np.max(new_s):.3f} "
+        print(f"| {number} | {x_name} = {x:g} | {1e3 * np.mean(old_s):.3f} "
+              f"| {1e3 * np.max(old_s):.1f} | {1e3 * np.mean(new_s):.3f} "
+              f"| {1e3 * np.max(new_s):.1f} "
               f"| {np.mean(old_s) / np.mean(new_s):.1f}x | {same}/{len(old_s)} |")
     long = [r for r in rows if r[0] == 2 and 70 <= r[2] <= 90]
     if long:
         o = np.mean([t for r in long for t in r[3]])
         n = np.mean([t for r in long for t in r[4]])
-        print(f"T = 70-90 s: old {o:.4f} s, new {n:.4f} s per instance: {o / n:.1f}x")
+        print(f"T = 70-90 s: old {1e3 * o:.2f} ms, new {1e3 * n:.2f} ms per instance: "
+              f"{o / n:.1f}x")
     total = sum(r[5] for r in rows), sum(len(r[3]) for r in rows)
     print(f"same optimal count on {total[0]} of {total[1]} instances")
 
