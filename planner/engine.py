@@ -82,6 +82,8 @@ def connect(scheduler: str, timeout_s: float = CONNECT_TIMEOUT_S) -> Any:
         raise ClusterError(
             f"--scheduler {scheduler}: Dask's 'distributed' package is not installed; "
             f"install it with: {_INSTALL}") from None
+    _probe_tcp(scheduler, timeout_s)
+    _probe_dask(scheduler, timeout_s)
     try:
         return Client(scheduler, timeout=timeout_s, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
@@ -89,14 +91,63 @@ def connect(scheduler: str, timeout_s: float = CONNECT_TIMEOUT_S) -> Any:
                            f"within {timeout_s:g} s ({exc})") from None
 
 
+def _probe_dask(scheduler: str, timeout_s: float) -> None:
+    """Dask's handshake with the address, without a Client: a service that is not a Dask
+    scheduler (a web server, the dashboard's port) fails here cleanly, where a Client
+    would fail in its own way and then spend seconds closing at garbage collection."""
+    import asyncio
+
+    from distributed.comm import connect as comm_connect
+
+    async def shake() -> None:
+        comm = await comm_connect(scheduler, timeout=timeout_s)
+        await comm.close()
+
+    port_hint = "is it the scheduler's port (8786 by default, not the dashboard's)?"
+    try:  # the whole handshake in timeout_s (a peer may read it and never answer)
+        asyncio.run(asyncio.wait_for(shake(), timeout_s))
+    except TimeoutError:
+        raise ClusterError(f"--scheduler {scheduler}: something accepts connections there "
+                           f"but gives no Dask handshake within {timeout_s:g} s; "
+                           f"{port_hint}") from None
+    except OSError as exc:
+        raise ClusterError(f"--scheduler {scheduler}: no Dask scheduler answers there "
+                           f"within {timeout_s:g} s ({exc})") from None
+    except Exception as exc:  # garbage where a handshake should be
+        raise ClusterError(f"--scheduler {scheduler}: something answers there, but not a "
+                           f"Dask scheduler ({type(exc).__name__}); {port_hint}") from None
+
+
+def _probe_tcp(scheduler: str, timeout_s: float) -> None:
+    """A refused or unresolvable tcp address fails at once (distributed would retry until
+    its timeout); anything that accepts a connection is left to the Client to judge."""
+    import socket
+
+    if "://" in scheduler and not scheduler.startswith("tcp://"):
+        return
+    host, _, port = scheduler.removeprefix("tcp://").rpartition(":")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
+    except ConnectionRefusedError:
+        raise ClusterError(f"--scheduler {scheduler}: connection refused: no Dask "
+                           "scheduler listens there (start one with: dask scheduler)") from None
+    except socket.gaierror as exc:
+        raise ClusterError(f"--scheduler {scheduler}: unknown host {host!r} "
+                           f"({exc.strerror})") from None
+    except OSError as exc:  # a timeout, no route: say so now, with the reason
+        raise ClusterError(f"--scheduler {scheduler}: no Dask scheduler answers there "
+                           f"within {timeout_s:g} s ({exc.strerror or exc})") from None
+
+
 def _name(fn: Callable[..., Any]) -> str:
     return f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}"
 
 
-def require_same(client: Any, probe: Callable[[], object],
+def require_same(client: Any, probe: Callable[[], object], expected: object = None,
                  what: str = "planner code fingerprint",
                  worker_timeout_s: float = WORKER_TIMEOUT_S) -> ClusterInfo:
-    """Check that every connected worker can run `probe` and gets the value it gets here.
+    """Check that every connected worker can run `probe` and gets `expected` (by default
+    the value `probe()` has here).
 
     `probe` is a module-level function of the code the tasks need (say, a hash of the
     sources that determine a result); running it on a worker proves the worker imports
@@ -111,7 +162,7 @@ def require_same(client: Any, probe: Callable[[], object],
         raise ClusterError(f"the Dask scheduler at {client.scheduler.address} has no "
                            f"worker after {worker_timeout_s:g} s; start some with: "
                            f"dask worker {client.scheduler.address}") from None
-    here = probe()
+    here = probe() if expected is None else expected
     found = client.run(probe, on_error="return")
     failed = {w: v for w, v in found.items() if isinstance(v, BaseException)}
     if failed:
@@ -128,7 +179,8 @@ def require_same(client: Any, probe: Callable[[], object],
         raise ClusterError(
             f"Dask worker {w}{more} runs other code: {what} {v!r} there, {here!r} "
             "here; install this version of uav-mission-planner on the workers and "
-            "restart them (results of other code would mix with these)")
+            "restart them, a worker keeps the code it loaded (results of other code "
+            "would mix with these)")
     info = client.scheduler_info(n_workers=-1)["workers"]
     threads = sum(int(d.get("nthreads", 1)) for d in info.values())
     return ClusterInfo(tuple(sorted(found)), threads)

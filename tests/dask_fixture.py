@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 START_TIMEOUT_S = 60.0
+IDLE_TIMEOUT_S = 900.0  # longer than any test waits between two computations
 
 
 def _free_port() -> int:
@@ -72,7 +73,8 @@ class DaskCluster:
         log = (self.log_dir or Path(".")) / f"worker{i}.log"
         self.workers.append(_spawn(
             ["distributed.cli.dask_worker", self.address, "--nworkers", "1", "--nthreads",
-             str(self.nthreads), "--no-dashboard", "--name", f"w{i}"], log, env=env, cwd=cwd))
+             str(self.nthreads), "--no-dashboard", "--name", f"w{i}", "--death-timeout",
+             f"{START_TIMEOUT_S:g}s"], log, env=env, cwd=cwd))
         if wait:
             self.wait_for(self.n_running())
         return i
@@ -104,7 +106,10 @@ def start_cluster(n_workers: int, log_dir: Path, *, nthreads: int = 1) -> Iterat
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     sched = _spawn(["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port",
-                    str(port), "--dashboard-address", ":0", "--no-show"],
+                    str(port), "--dashboard-address", ":0", "--no-show",
+                    # a test process killed without its teardown leaves no cluster behind
+                    # for long: the scheduler ends when idle, then its workers
+                    "--idle-timeout", f"{IDLE_TIMEOUT_S:g}s"],
                    log_dir / "scheduler.log")
     cluster = DaskCluster(address, sched, log_dir=log_dir, nthreads=nthreads)
     try:
