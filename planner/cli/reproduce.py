@@ -312,6 +312,10 @@ def _compute(tasks: Sequence[Task], jobs: int, record: Callable[[ChunkResult], N
         finally:
             local.close()  # Ctrl-C in record(): stop the pool now, not at garbage collection
         return
+    # by its module's name even when this file runs as __main__ (python -m): a worker
+    # imports planner.cli.reproduce, it has no __main__ of ours
+    from planner.cli.reproduce import evaluate_fingerprinted
+
     remote = map_unordered(evaluate_fingerprinted, tasks, client=client, label=_task_label)
     try:
         for code, chunk in remote:
@@ -319,15 +323,17 @@ def _compute(tasks: Sequence[Task], jobs: int, record: Callable[[ChunkResult], N
                 raise ClusterError(
                     f"a Dask worker computed {_task_label(_task_of(chunk, tasks))} with "
                     f"other code (code fingerprint {code}, here {fingerprint}); not "
-                    "recorded. Install this version on every worker and restart them")
+                    "recorded. Install this version on every worker and restart them "
+                    "(a worker keeps the code it loaded first)")
             record(chunk)
     finally:
         remote.close()  # cancels the cluster's pending chunks
 
 
 @functools.cache
-def _process_fingerprint() -> str:
-    """code_fingerprint() of this process, computed once (a worker answers many chunks)."""
+def process_fingerprint() -> str:
+    """code_fingerprint() of this process, computed once, when it loads the code (a
+    long-lived worker keeps the code it loaded even if the files change later)."""
     return code_fingerprint()
 
 
@@ -335,7 +341,7 @@ def evaluate_fingerprinted(task: Task) -> tuple[str, ChunkResult]:
     """What a Dask worker runs: the chunk, with the fingerprint of the code that made it."""
     from planner.paper.experiments import evaluate_chunk
 
-    return _process_fingerprint(), evaluate_chunk(task)
+    return process_fingerprint(), evaluate_chunk(task)
 
 
 def _task_label(task: Task) -> str:
@@ -350,11 +356,13 @@ def _task_of(chunk: ChunkResult, tasks: Sequence[Task]) -> Task:
 
 def _connect(scheduler: str, fingerprint: str, quiet: bool) -> tuple[Any, str]:
     """An open client of a cluster whose workers run this code, and how to name it."""
+    # by name, as in _compute; the worker's cached value, what its chunks will carry
+    from planner.cli.reproduce import process_fingerprint
     from planner.engine import connect, require_same
 
     client = connect(scheduler)
     try:
-        seen = require_same(client, code_fingerprint)
+        seen = require_same(client, process_fingerprint, fingerprint)
     except BaseException:
         client.close()
         raise
@@ -668,4 +676,4 @@ if __name__ == "__main__":
 
 
 __all__ = ["claims_markdown", "code_fingerprint", "evaluate_fingerprinted", "load_cache",
-           "main", "run_tasks"]
+           "main", "process_fingerprint", "run_tasks"]
