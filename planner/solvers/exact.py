@@ -36,7 +36,7 @@ _MAX_GEN = 1 << 23  # generation * 2^29 + key stays exact in a float64 (2^53)
 _CHECK_EVERY = 4096  # nodes between two looks at the control array (well under 10 ms)
 # A search that takes more than EASY_NODES nodes goes on from the heuristic's order
 # (INCUMBENT_ITERATIONS of ruin and recreate): at U = 20, T = 40-90 s that order meets
-# the optimum on ~95 % of the paper's instances in ~1 ms, the greedy order on ~10 %.
+# the optimum on ~95 % of the paper's instances in ~1 ms, the greedy order on ~15 %.
 EASY_NODES = 10_000
 INCUMBENT_ITERATIONS = 50
 
