@@ -44,6 +44,51 @@ def test_exact_hand_computed_instance() -> None:
     assert satisfied_count(p, (0, 1, 2)) == 2
 
 
+def _long_endurance_problems(count: int) -> list[Problem]:
+    """Paper instances at U = 20, T = 70 s: most take the search past its pause."""
+    return [build_problem(paper_scenario(20, 500 + k, endurance_s=70.0, origin=None))
+            for k in range(count)]
+
+
+def test_exact_pause_for_the_heuristic_changes_no_optimum(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The incumbent taken at the pause only prunes; without the pause, the same counts."""
+    from planner.solvers import exact
+
+    problems = _long_endurance_problems(6)
+    with_pause = [exact.exact_order(p.travel_s, p.service_s, p.deadline_s) for p in problems]
+    monkeypatch.setattr(exact, "EASY_NODES", -1)  # never pause: greedy incumbent only
+    without = [exact.exact_order(p.travel_s, p.service_s, p.deadline_s) for p in problems]
+    assert [len(o) for o in with_pause] == [len(o) for o in without]
+    for p, o in zip(problems, with_pause, strict=True):
+        assert satisfied_count(p, o) == len(o)
+
+
+def test_exact_on_two_threads_at_once_as_on_one() -> None:
+    """Each thread has its own dominance table and search state (the kernel drops the GIL)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from planner.solvers.exact import exact_order
+
+    problems = _long_endurance_problems(6)
+    alone = [exact_order(p.travel_s, p.service_s, p.deadline_s) for p in problems]
+    with ThreadPoolExecutor(2) as pool:
+        both = list(pool.map(lambda p: exact_order(p.travel_s, p.service_s, p.deadline_s),
+                             problems))
+    assert both == alone
+
+
+def test_exact_stop_request_returns_a_feasible_order_at_the_first_look() -> None:
+    from planner.solvers.exact import _CHECK_EVERY, exact_order
+
+    p = build_problem(paper_scenario(24, 19, endurance_s=70.0, origin=None))
+    control = np.array([1, 0], np.int64)  # stop asked before the start
+    order = exact_order(p.travel_s, p.service_s, p.deadline_s, control)
+    assert control[1] == _CHECK_EVERY  # nodes taken: it stopped at its first look
+    assert satisfied_count(p, order) == len(order)
+
+
 @settings(max_examples=25, deadline=None)
 @given(
     seed=st.integers(0, 10_000),

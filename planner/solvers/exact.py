@@ -22,6 +22,8 @@ a user that cannot finish in time now never can later.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 from numba import njit
 
@@ -414,7 +416,15 @@ class _Table:
         return self.state
 
 
-_TABLE = _Table()
+_TABLES = threading.local()  # one table and state per thread: calls on two threads never share
+
+
+def _table() -> _Table:
+    """This thread's `_Table` (made on first use)."""
+    table: _Table | None = getattr(_TABLES, "table", None)
+    if table is None:
+        table = _TABLES.table = _Table()
+    return table
 
 
 def exact_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
@@ -433,15 +443,17 @@ def exact_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         raise ValueError(f"the exact solver is limited to {MAX_USERS} users")
     if control is None:
         control = np.zeros(2, np.int64)
-    table, gen, bits = _TABLE.arrays(u)
-    state = _TABLE.new_state(u)
+    tables = _table()
+    table, gen, bits = tables.arrays(u)
+    state = tables.new_state(u)
     none = np.empty(0, np.int64)
     status = _search(travel, service, deadline, none, EASY_NODES, table, gen, bits, control,
                      *state)
     if status == _PAUSED:  # a hard one: go on from the heuristic's order if it is better
         found = heuristic_order(travel, service, deadline, 0, INCUMBENT_ITERATIONS, control)
         found_order = _satisfied(np.array(found, np.int64), travel, service, deadline)
-        _search(travel, service, deadline, found_order, -1, table, gen, bits, control,
-                *state)
+        if control[0] == 0:  # not asked to stop during the heuristic
+            _search(travel, service, deadline, found_order, -1, table, gen, bits, control,
+                    *state)
     ints, best = state[0], state[1]
     return tuple(int(i) for i in best[:ints[3]])
