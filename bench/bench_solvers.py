@@ -43,8 +43,9 @@ def main() -> None:
     for a in algs:
         print(f"{a:<18} {np.mean(counts[a]):>9.3f} {np.mean(counts[a]) / ex:>8.2%} "
               f"{np.mean(times[a]):>8.3f} {np.max(times[a]):>8.3f}")
-    worse = sum(c < e for c, e in zip(counts["double-q"], counts["exact"], strict=True))
-    print(f"double-q below the optimum on {worse} of {args.scenarios} scenarios")
+    for a in algs[1:]:
+        worse = sum(c < e for c, e in zip(counts[a], counts["exact"], strict=True))
+        print(f"{a} below the optimum on {worse} of {args.scenarios} scenarios")
 
 
 if __name__ == "__main__":
