@@ -71,7 +71,12 @@ def check_address(scheduler: str) -> str:
 
 
 def connect(scheduler: str, timeout_s: float = CONNECT_TIMEOUT_S) -> Any:
-    """A `distributed.Client` of the scheduler at `scheduler`, or a ClusterError saying why."""
+    """A `distributed.Client` of the scheduler at `scheduler`, or a ClusterError saying why.
+
+    distributed.client's own log records below CRITICAL are dropped from here on: when the
+    scheduler goes away it logs tracebacks of its reconnection, and the ClusterError that
+    the caller gets says what happened in one line.
+    """
     try:
         check_address(scheduler)
     except ValueError as exc:
@@ -84,6 +89,9 @@ def connect(scheduler: str, timeout_s: float = CONNECT_TIMEOUT_S) -> Any:
             f"install it with: {_INSTALL}") from None
     _probe_tcp(scheduler, timeout_s)
     _probe_dask(scheduler, timeout_s)
+    import logging
+
+    logging.getLogger("distributed.client").setLevel(logging.CRITICAL)
     try:
         return Client(scheduler, timeout=timeout_s, set_as_default=False)
     except (OSError, TimeoutError, ValueError) as exc:
@@ -215,6 +223,8 @@ def _local(fn: Callable[[T], R], items: Sequence[T], jobs: int) -> Generator[R, 
 
 def _dask(fn: Callable[[T], R], items: Sequence[T], scheduler: str, client: Any | None,
           label: Callable[[T], str]) -> Generator[R, None, None]:
+    from concurrent.futures import CancelledError
+
     from distributed import KilledWorker, as_completed
 
     own = client is None
@@ -230,6 +240,12 @@ def _dask(fn: Callable[[T], R], items: Sequence[T], scheduler: str, client: Any 
             for future in as_completed(futures, loop=client.loop):
                 try:
                     result = future.result()
+                except CancelledError as exc:  # not by us (we cancel after the loop)
+                    why = getattr(exc, "reason", None) or "cancelled on the cluster"
+                    raise ClusterError(
+                        f"the Dask cluster dropped {label(items[index[future.key]])} "
+                        f"({why}: the scheduler went away or another client cancelled "
+                        "it); the pieces finished before are kept") from None
                 except KilledWorker as exc:
                     last = getattr(exc.last_worker, "address", exc.last_worker)
                     raise ClusterError(

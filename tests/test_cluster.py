@@ -115,6 +115,33 @@ def test_a_worker_killed_part_way_costs_only_its_chunks(local: Path, tmp_path: P
 
 
 @pytest.mark.slow
+def test_a_lost_scheduler_is_an_error_that_keeps_the_recorded_chunks(
+        local: Path, cluster: DaskCluster, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "out"
+    cache = out / CACHE_NAME
+    with start_cluster(2, tmp_path / "logs") as c:
+        def kill_scheduler_after_first_chunk() -> None:
+            deadline = time.monotonic() + 60
+            while not _lines(cache) and time.monotonic() < deadline:
+                time.sleep(0.002)
+            os.killpg(c.scheduler.pid, signal.SIGKILL)
+
+        threading.Thread(target=kill_scheduler_after_first_chunk, daemon=True).start()
+        assert main([*SMALL, "--scheduler", c.address, "-o", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert "error: the Dask cluster dropped the chunk " in err, err
+    assert "scheduler-connection-lost" in err and "Traceback" not in err
+    kept = len(_lines(cache))
+    assert f"note: {sum(len(json.loads(x)['satisfied']) for x in _lines(cache))} new runs " \
+        f"kept in {cache}; run the same command to resume" in err
+    assert 1 <= kept < len(_lines(local / CACHE_NAME))
+    # the same command on another cluster finishes the job
+    assert main([*SMALL, "--scheduler", cluster.address, "-o", str(out)]) == 0
+    _same_outputs(local, out)
+
+
+@pytest.mark.slow
 def test_ctrl_c_keeps_the_recorded_chunks_and_a_rerun_completes(
         local: Path, cluster: DaskCluster, tmp_path: Path) -> None:
     out = tmp_path / "out"

@@ -283,6 +283,11 @@ def run_tasks(tasks: Sequence[Task], store: ResultStore, cache_path: Path, finge
             print(f"{done} new runs kept in {cache_path}; run the same command to resume",
                   file=sys.stderr)
             raise
+        except ClusterError as exc:  # a lost scheduler, a chunk that kills its workers
+            bar.close()
+            exc.add_note(f"{done} new runs kept in {cache_path}; run the same command to "
+                         "resume")
+            raise
     return done
 
 
