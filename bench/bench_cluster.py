@@ -34,6 +34,7 @@ import heapq
 import itertools
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -65,13 +66,24 @@ SAMPLE_FIRST_RUN = 200_000  # sample runs no figure uses
 
 
 def _reproduce(out: Path, runs: int, engine: list[str]) -> dict[str, object]:
-    """One reproduce-paper process; its summary.json."""
+    """One reproduce-paper process; its summary.json, with the CPU seconds of that process
+    and the children it waited for (`cpu_s`: the client alone, on a cluster)."""
     cmd = [sys.executable, "-m", "planner.cli.reproduce", "--figures", str(FIGURE),
            "--runs", str(runs), "--runs-exact", str(runs), "--runs-ours", str(runs), "-q",
            "-o", str(out), *engine]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     summary: dict[str, object] = json.loads((out / "summary.json").read_text())
+    summary["cpu_s"] = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return summary
+
+
+def _cpu_s(pids: Sequence[int]) -> float:
+    """CPU seconds used so far by these processes (not their children)."""
+    import psutil
+
+    return sum(sum(psutil.Process(p).cpu_times()[:2]) for p in pids)
 
 
 def _solve_seconds(cache: Path) -> tuple[int, float]:
@@ -83,26 +95,39 @@ def _solve_seconds(cache: Path) -> tuple[int, float]:
     return n, total
 
 
-def compare(runs: int, tmp: Path) -> dict[str, float]:
-    """The four runs; prints the table, returns the overhead per chunk (s)."""
+def compare(runs: int, tmp: Path, repeat: int = 1) -> dict[str, float]:
+    """The four runs (each `repeat` times, interleaved; the fastest counts, as the least
+    disturbed by other load); prints the table, returns the overhead per chunk (s)."""
     outs: dict[str, Path] = {}
     wall: dict[str, float] = {}
-    for jobs in (1, 2):
-        name = f"local --jobs {jobs}"
-        outs[name] = tmp / f"local{jobs}"
-        wall[name] = float(_reproduce(outs[name], runs, ["--jobs", str(jobs)])
-                           ["compute_wall_s"])  # type: ignore[arg-type]
-        print(f"{name:>18}: {wall[name]:7.1f} s", flush=True)
     gaps: dict[int, list[float]] = {}
-    for n in (1, 2):
-        name = f"dask {n} worker{'s' if n > 1 else ''}"
-        with start_cluster(n, tmp / f"logs{n}") as c:
-            outs[name] = tmp / f"dask{n}"
-            _gaps(c.address)  # installs the scheduler's task-stream plugin before the run
-            wall[name] = float(_reproduce(outs[name], runs, ["--scheduler", c.address])
-                               ["compute_wall_s"])  # type: ignore[arg-type]
-            gaps[n] = _gaps(c.address)
-        print(f"{name:>18}: {wall[name]:7.1f} s", flush=True)
+
+    def keep(name: str, out: Path, t: float, note: str = "") -> None:
+        print(f"{name:>18}: {t:7.1f} s{note}", flush=True)
+        if name not in wall or t < wall[name]:
+            wall[name], outs[name] = t, out
+
+    for r in range(repeat):
+        for jobs in (1, 2):
+            name = f"local --jobs {jobs}"
+            out = tmp / f"local{jobs}-{r}"
+            keep(name, out, float(_reproduce(out, runs, ["--jobs", str(jobs)])
+                                  ["compute_wall_s"]))  # type: ignore[arg-type]
+        for n in (1, 2):
+            name = f"dask {n} worker{'s' if n > 1 else ''}"
+            out = tmp / f"dask{n}-{r}"
+            with start_cluster(n, tmp / f"logs{n}-{r}") as c:
+                _gaps(c.address)  # installs the scheduler's task-stream plugin first
+                helpers = [c.scheduler.pid, *(w.pid for w in c.workers)]  # + nannies
+                cpu0 = _cpu_s(helpers)
+                summary = _reproduce(out, runs, ["--scheduler", c.address])
+                helper_cpu = _cpu_s(helpers) - cpu0
+                t = float(summary["compute_wall_s"])  # type: ignore[arg-type]
+                if name not in wall or t < wall[name]:
+                    gaps[n] = _gaps(c.address)
+            keep(name, out, t, f"   (CPU of the client {summary['cpu_s']:.1f} s, of the "
+                 f"scheduler and nannies {helper_cpu:.1f} s)")
+    print("fastest of each:", ", ".join(f"{k} {v:.1f} s" for k, v in wall.items()))
 
     ref = outs["local --jobs 1"]
     names = [f"fig{FIGURE}.csv", "claims.md"]
@@ -199,6 +224,8 @@ def main() -> None:
                    help="runs per (point, curve) timed for the estimate (10)")
     p.add_argument("--overhead-ms", type=float, default=None,
                    help="overhead per chunk for --estimate-only (default: measured, or 0)")
+    p.add_argument("--repeat", type=int, default=1,
+                   help="times each of the four runs is made; the fastest counts (1)")
     p.add_argument("--estimate-only", action="store_true", help="skip the four runs")
     args = p.parse_args()
     print(f"load: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} "
@@ -206,7 +233,7 @@ def main() -> None:
     overhead = (args.overhead_ms or 0.0) / 1000
     if not args.estimate_only:
         with TemporaryDirectory() as tmp:
-            measured = compare(args.runs, Path(tmp))
+            measured = compare(args.runs, Path(tmp), args.repeat)
         overhead = measured["overhead_s"] if args.overhead_ms is None else overhead
     estimate(args.sample, overhead)
     print(f"\nload at the end: {os.getloadavg()[0]:.2f}")
