@@ -208,9 +208,20 @@ def _ignore_sigint() -> None:
 
 def _local(fn: Callable[[T], R], items: Sequence[T], jobs: int) -> Generator[R, None, None]:
     import multiprocessing
+    import signal
+    import threading
 
-    pool = multiprocessing.get_context("spawn").Pool(min(jobs, len(items)),
-                                                     initializer=_ignore_sigint)
+    # The children inherit an ignored SIGINT across spawn's exec, so a Ctrl-C while they
+    # boot (before _ignore_sigint runs) prints no traceback of theirs; the parent's
+    # handler is back before any piece runs. Only the main thread may set handlers.
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        pool = multiprocessing.get_context("spawn").Pool(min(jobs, len(items)),
+                                                         initializer=_ignore_sigint)
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
     try:
         yield from pool.imap_unordered(fn, items, chunksize=1)
         pool.close()
