@@ -24,7 +24,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -474,6 +474,13 @@ class Trajectory:
     profile: VehicleProfile
     end: Literal["rtl", "land"]
     _pieces: _Pieces = field(repr=False)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Picklable (a worker process flies it): the read-only arrivals go as a dict."""
+        return {**self.__dict__, "arrivals": dict(self.arrivals)}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state, arrivals=MappingProxyType(state["arrivals"]))
 
     def arrive_s(self, stop_id: str) -> float:
         """Arrival time (s) at a stop; KeyError naming the id if there is no such stop."""

@@ -14,6 +14,7 @@ import html
 import json
 import math
 import os
+import pickle
 import signal
 import subprocess
 import sys
@@ -190,8 +191,8 @@ def test_pieces_are_seeded_in_turn_and_only_the_first_keeps_its_log(
     assert [p.seed for p in ps] == [7, 8, 9] and [p.keep_log for p in ps] == [True, False,
                                                                              False]
     assert {(p.wind_20ft_m_s, p.severity) for p in ps} == {(45 * 0.514444, 6)}
-    # the rebuilt trajectory is the planned one
-    rebuilt = ps[0].mission().trajectory
+    # the trajectory a worker receives is the planned one
+    rebuilt = pickle.loads(pickle.dumps(ps[0])).mission.trajectory
     assert rebuilt.duration_s == mission.trajectory.duration_s
     assert [h.end_s for h in rebuilt.hovers] == [h.end_s for h in mission.trajectory.hovers]
     with pytest.raises(ValueError, match="runs must be >= 1"):

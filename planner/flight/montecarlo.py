@@ -8,9 +8,8 @@ seeded `seed, seed + 1, ..., seed + N - 1`. Each flight is one deterministic pie
 
 `fly_piece` is a module-level function of a frozen dataclass, so that `planner.engine`
 can run it here, in spawned local processes or on a Dask cluster; the piece carries the
-mission without its trajectory (a `Trajectory` does not pickle) and rebuilds it with
-`build_trajectory`, as the planner built it. `aggregate` sorts the runs by seed first,
-so where a run was flown, and in which order the runs came back, never changes the result.
+mission, its trajectory included. `aggregate` sorts the runs by seed first, so where a
+run was flown, and in which order the runs came back, never changes the result.
 
 Served in time: the user's flown completion (flown arrival + service time) is by its
 endurance time, the flown reading of eq. (3)'s satisfaction (`UserResult.satisfied_flown`).
@@ -29,14 +28,11 @@ import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
 
 import numpy as np
 
 from planner.flight import FlightLimits, FlightLog, Turbulence
-from planner.flight.validate import FlyableMission, MissionUser, Validation, evaluate, fly_mission
-from planner.motion import Stop, build_trajectory
-from planner.profiles import VehicleProfile
+from planner.flight.validate import FlyableMission, Validation, evaluate, fly_mission
 from planner.timing import DEADLINE_SLACK_S
 
 __all__ = [
@@ -90,19 +86,12 @@ def wilson_interval(successes: int, n: int, z: float = Z_95) -> tuple[float, flo
 class FlightPiece:
     """One seeded flight of the mission: everything `fly_piece` needs, and picklable.
 
-    The mission's fields without its trajectory (rebuilt from `users`, `order`,
-    `start_enu_m`, `altitude_m`, `profile`, `end`); the airframe, steady wind (m/s ENU),
-    Dryden intensity (`wind_20ft_m_s`, `severity`) and this run's `seed`; the limits the
-    flight is judged by. `keep_log`: return the flight log too (the run shown in detail).
+    The mission (its trajectory included); the airframe, steady wind (m/s ENU), Dryden
+    intensity (`wind_20ft_m_s`, `severity`) and this run's `seed`; the limits the flight
+    is judged by. `keep_log`: return the flight log too (the run shown in detail).
     """
 
-    source: str
-    users: tuple[MissionUser, ...]
-    order: tuple[str, ...]
-    start_enu_m: tuple[float, float, float]
-    altitude_m: float
-    profile: VehicleProfile
-    end: Literal["rtl", "land"]
+    mission: FlyableMission
     airframe: str
     wind_enu_m_s: tuple[float, float, float]
     wind_20ft_m_s: float
@@ -111,16 +100,6 @@ class FlightPiece:
     limits: FlightLimits
     dt_s: float = 0.005
     keep_log: bool = False
-
-    def mission(self) -> FlyableMission:
-        """The mission to fly, its trajectory rebuilt as the planner built it."""
-        by_id = {u.id: u for u in self.users}
-        stops = [Stop(i, by_id[i].hover_enu_m, by_id[i].service_s) for i in self.order]
-        traj = build_trajectory(self.start_enu_m, stops, self.altitude_m, self.profile,
-                                self.end)
-        return FlyableMission(source=self.source, users=self.users, order=self.order,
-                              start_enu_m=self.start_enu_m, altitude_m=self.altitude_m,
-                              profile=self.profile, end=self.end, trajectory=traj)
 
     @property
     def turbulence(self) -> Turbulence:
@@ -140,12 +119,9 @@ def pieces(mission: FlyableMission, airframe: str, *, wind_enu_m_s: Sequence[flo
         raise ValueError(f"runs must be >= 1, got {runs!r}")
     w = tuple(float(c) for c in wind_enu_m_s)
     return [
-        FlightPiece(source=mission.source, users=mission.users, order=mission.order,
-                    start_enu_m=mission.start_enu_m, altitude_m=mission.altitude_m,
-                    profile=mission.profile, end=mission.end, airframe=airframe,
-                    wind_enu_m_s=(w[0], w[1], w[2]), wind_20ft_m_s=turbulence.wind_20ft_m_s,
-                    severity=turbulence.severity, seed=turbulence.seed + k, limits=limits,
-                    dt_s=dt_s, keep_log=k == 0)
+        FlightPiece(mission=mission, airframe=airframe, wind_enu_m_s=(w[0], w[1], w[2]),
+                    wind_20ft_m_s=turbulence.wind_20ft_m_s, severity=turbulence.severity,
+                    seed=turbulence.seed + k, limits=limits, dt_s=dt_s, keep_log=k == 0)
         for k in range(runs)
     ]
 
@@ -187,8 +163,7 @@ def run_result(seed: int, validation: Validation) -> RunResult:
 
 def fly_piece(piece: FlightPiece) -> RunResult:
     """Fly one piece in JSBSim and judge it (deterministic: same piece, same result)."""
-    mission = piece.mission()
-    v = fly_mission(mission, piece.airframe, wind_enu_m_s=piece.wind_enu_m_s,
+    v = fly_mission(piece.mission, piece.airframe, wind_enu_m_s=piece.wind_enu_m_s,
                     turbulence=piece.turbulence, limits=piece.limits, dt_s=piece.dt_s)
     result = run_result(piece.seed, v)
     return dataclasses.replace(result, log=v.log) if piece.keep_log else result
