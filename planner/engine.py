@@ -25,17 +25,18 @@ exhaust it) to release them when stopping early.
 from __future__ import annotations
 
 import re
-from collections.abc import Callable, Generator, Sequence
+from collections.abc import Callable, Collection, Generator, Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from pathlib import Path
+from typing import Any, Protocol, TypeVar
 
 from planner.errors import PlannerError
 
 T = TypeVar("T")
 R = TypeVar("R")
 
-__all__ = ["ClusterError", "ClusterInfo", "check_address", "connect", "map_unordered",
-           "require_same"]
+__all__ = ["ClusterError", "ClusterInfo", "check_address", "connect", "hash_files",
+           "map_unordered", "require_same"]
 
 # How long to wait for a scheduler to answer before saying it is not there.
 CONNECT_TIMEOUT_S = 10.0
@@ -145,6 +146,26 @@ def _probe_tcp(scheduler: str, timeout_s: float) -> None:
     except OSError as exc:  # a timeout, no route: say so now, with the reason
         raise ClusterError(f"--scheduler {scheduler}: no Dask scheduler answers there "
                            f"within {timeout_s:g} s ({exc.strerror or exc})") from None
+
+
+class _Hash(Protocol):
+    def update(self, data: bytes, /) -> None: ...
+
+
+def hash_files(h: _Hash, root: Path, names: Iterable[str], *, pattern: str = "*.py",
+               skip: Collection[str] = ()) -> None:
+    """Feed `h` each file's path (relative to `root`) and bytes, in sorted order: the
+    files `names` under `root`, a directory giving its files matching `pattern`
+    (recursively) except those named in `skip`. What a code fingerprint (a `probe`
+    of `require_same`) is made of."""
+    for name in names:
+        path = root / name
+        files = sorted(p for p in path.rglob(pattern) if p.is_file()) if path.is_dir() \
+            else [path]
+        for f in files:
+            if f.name not in skip:
+                h.update(f.relative_to(root).as_posix().encode())
+                h.update(f.read_bytes())
 
 
 def _name(fn: Callable[..., Any]) -> str:

@@ -7,6 +7,7 @@ code 2 is for bad input.
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 from collections.abc import Callable
@@ -20,7 +21,7 @@ if TYPE_CHECKING:
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAIL", "EXIT_INTERRUPTED", "EXIT_OK", "OutputError",
            "PathLike", "atomic_write", "atomic_write_files", "percent_progress", "run_guarded",
-           "stderr_bar"]
+           "scheduler_address", "stderr_bar"]
 
 EXIT_OK = 0
 EXIT_FAIL = 1
@@ -58,6 +59,16 @@ def percent_progress(bar: tqdm[NoReturn]) -> Callable[[float], None]:
         bar.update(round(100 * share) - bar.n)
 
     return progress
+
+
+def scheduler_address(text: str) -> str:
+    """argparse type of --scheduler: a Dask scheduler's address (tcp://host:port)."""
+    from planner.engine import check_address
+
+    try:
+        return check_address(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def run_guarded(body: Callable[[], int], *, bad_input: tuple[type[BaseException], ...] = ()) -> int:

@@ -20,7 +20,13 @@ from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from planner.cli.common import EXIT_OK, OutputError, atomic_write, run_guarded
+from planner.cli.common import (
+    EXIT_OK,
+    OutputError,
+    atomic_write,
+    run_guarded,
+    scheduler_address,
+)
 from planner.engine import ClusterError
 
 if TYPE_CHECKING:
@@ -110,14 +116,6 @@ def _positive_int(text: str) -> int:
     return n
 
 
-def _address_arg(text: str) -> str:
-    from planner.engine import check_address
-
-    try:
-        return check_address(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
@@ -139,7 +137,7 @@ def _parser() -> argparse.ArgumentParser:
     where = p.add_mutually_exclusive_group()
     where.add_argument("--jobs", type=_positive_int, default=None,
                        help="worker processes (default: all cores); 1 runs in this process")
-    where.add_argument("--scheduler", type=_address_arg, default=None, metavar="ADDRESS",
+    where.add_argument("--scheduler", type=scheduler_address, default=None, metavar="ADDRESS",
                        help="run the chunks on the Dask cluster of this scheduler "
                        "(tcp://host:port) instead of local processes")
     p.add_argument("--example-run", type=int, default=0, metavar="K",
@@ -159,16 +157,11 @@ def code_fingerprint() -> str:
     """
     import inspect
 
+    from planner.engine import hash_files
     from planner.paper import experiments as ex
 
-    root = Path(__file__).resolve().parents[1]
     h = hashlib.blake2b(digest_size=6)
-    for name in FINGERPRINT_SOURCES:
-        path = root / name
-        files = sorted(path.rglob("*.py")) if path.is_dir() else [path]
-        for f in files:
-            h.update(f.relative_to(root).as_posix().encode())
-            h.update(f.read_bytes())
+    hash_files(h, Path(__file__).resolve().parents[1], FINGERPRINT_SOURCES)
     for obj in (ex.Setting, ex.Variant, ex.evaluate_chunk, ex.trace_episodes):
         h.update(inspect.getsource(obj).encode())
     h.update(repr((ex.TRACE_POINTS, ex.TRACES, ex.CONVERGENCE_EPISODES_PAPER)).encode())

@@ -11,7 +11,14 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from planner.cli.common import EXIT_FAIL, EXIT_OK, percent_progress, run_guarded, stderr_bar
+from planner.cli.common import (
+    EXIT_FAIL,
+    EXIT_OK,
+    percent_progress,
+    run_guarded,
+    scheduler_address,
+    stderr_bar,
+)
 from planner.errors import MissionFileError, ScenarioError
 
 DESCRIPTION = """\
@@ -94,15 +101,6 @@ def _wind(text: str) -> tuple[float, float, float]:
     return (values[0], values[1], values[2])
 
 
-def _address(text: str) -> str:
-    """argparse type of --scheduler: a Dask address (tcp://host:port)."""
-    from planner.engine import check_address
-
-    try:
-        return check_address(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-
 
 def _positive(text: str) -> float:
     try:
@@ -159,7 +157,7 @@ def _parser() -> argparse.ArgumentParser:
                    "light), and report per user P(served in time) with a 95 %% interval")
     g.add_argument("--jobs", type=_count, metavar="J",
                    help="with --runs: local processes to fly in (default: the cores)")
-    g.add_argument("--scheduler", metavar="ADDRESS", type=_address,
+    g.add_argument("--scheduler", metavar="ADDRESS", type=scheduler_address,
                    help="with --runs: fly on the Dask cluster whose scheduler is at ADDRESS "
                    "(tcp://host:port; needs the cluster extra)")
     g = p.add_argument_group("a real autopilot (ArduCopter SITL) instead of JSBSim")

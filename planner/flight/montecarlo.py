@@ -180,21 +180,13 @@ def flight_code_fingerprint() -> str:
     would differ from a local run's. (It reads those files; it writes nothing.)"""
     import jsbsim
 
+    from planner.engine import hash_files
     from planner.flight.model import aircraft_dir
 
-    root = Path(__file__).resolve().parents[1]
     h = hashlib.blake2b(digest_size=6)
-    for name in _FLIGHT_SOURCES:
-        path = root / name
-        files = sorted(path.rglob("*.py")) if path.is_dir() else [path]
-        for f in files:
-            if f.name != "report.py":  # the report draws, it does not fly
-                h.update(f.relative_to(root).as_posix().encode())
-                h.update(f.read_bytes())
-    air = aircraft_dir()
-    for f in sorted(p for p in air.rglob("*") if p.is_file()):
-        h.update(f.relative_to(air).as_posix().encode())
-        h.update(f.read_bytes())
+    # the report draws, it does not fly
+    hash_files(h, Path(__file__).resolve().parents[1], _FLIGHT_SOURCES, skip={"report.py"})
+    hash_files(h, aircraft_dir(), ["."], pattern="*")
     h.update(str(jsbsim.__version__).encode())
     return h.hexdigest()
 
