@@ -122,9 +122,28 @@ def _probe_dask(scheduler: str, timeout_s: float) -> None:
     except OSError as exc:
         raise ClusterError(f"--scheduler {scheduler}: no Dask scheduler answers there "
                            f"within {timeout_s:g} s ({exc})") from None
-    except Exception as exc:  # garbage where a handshake should be
+    except Exception:  # garbage where a handshake should be (Dask may read it as a size)
         raise ClusterError(f"--scheduler {scheduler}: something answers there, but not a "
-                           f"Dask scheduler ({type(exc).__name__}); {port_hint}") from None
+                           f"Dask scheduler: {_greeting(scheduler, timeout_s)}; "
+                           f"{port_hint}") from None
+
+
+def _greeting(scheduler: str, timeout_s: float) -> str:
+    """What the peer at a tcp `scheduler` says first, in words for the error message: a
+    server that greets (ssh, smtp) is named by its banner, not by how Dask choked on it."""
+    import socket
+
+    host, _, port = scheduler.removeprefix("tcp://").rpartition(":")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s) as s:
+            s.settimeout(min(timeout_s, 1.0))
+            first = s.recv(64)
+    except (OSError, ValueError):
+        first = b""
+    text = first.split(b"\n")[0].decode("ascii", "replace").strip()
+    if text and text.isprintable():
+        return f"it greets with {text!r}"
+    return "its reply is not Dask's protocol"
 
 
 def _probe_tcp(scheduler: str, timeout_s: float) -> None:

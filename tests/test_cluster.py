@@ -170,8 +170,11 @@ def _refused_address() -> str:
 
 class _Banner(socketserver.BaseRequestHandler):
     def handle(self) -> None:
-        self.request.sendall(b"SSH-2.0-OpenSSH_9.6\r\n")  # greets first, as ssh does
-        self.request.recv(1024)
+        try:  # the client may hang up first: that is the end of the talk, not an error
+            self.request.sendall(b"SSH-2.0-OpenSSH_9.6\r\n")  # greets first, as ssh does
+            self.request.recv(1024)
+        except ConnectionError:
+            pass
 
 
 @pytest.fixture
@@ -201,7 +204,8 @@ def test_another_service_is_not_taken_for_a_scheduler(
     assert main([*SMALL, "--scheduler", other_server, "-o", str(tmp_path)]) == 1
     err = capsys.readouterr().err
     assert f"error: --scheduler {other_server}: something answers there, but not a Dask " \
-        "scheduler" in err
+        "scheduler: it greets with 'SSH-2.0-OpenSSH_9.6'" in err
+    assert "MemoryError" not in err
     assert "Traceback" not in err
 
 
