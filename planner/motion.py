@@ -33,9 +33,11 @@ from ruckig import Trajectory as RuckigTrajectory
 
 from planner.errors import InfeasibleTrajectory
 from planner.profiles import PROFILES, VehicleProfile, get_profile, profile_with
+from planner.wind import CALM, Wind, ground_speed_limit
 
 __all__ = [
     "PROFILES",
+    "UNFLYABLE_S",
     "Hover",
     "Leg",
     "Overhead",
@@ -51,12 +53,16 @@ __all__ = [
     "rest_to_rest_duration",
     "ruckig_segment",
     "travel_time_matrix",
+    "wind_speeds",
 ]
 
 FloatArray = NDArray[np.float64]
 LegKind = Literal["climb", "cruise", "descent"]
 OverheadKind = Literal["takeoff", "waypoint", "loiter", "landing"]
 START_ID = "start"
+# The travel time of a leg the wind does not let the vehicle fly (travel_time_matrix):
+# finite, for the solvers' arithmetic, and beyond any endurance time a scenario allows.
+UNFLYABLE_S = 1.0e7
 
 
 # --------------------------------------------------------------------------------------
@@ -110,7 +116,8 @@ def rest_to_rest_duration(
 
 
 def path_limits(
-    horizontal_m: ArrayLike, vertical_m: ArrayLike, profile: VehicleProfile
+    horizontal_m: ArrayLike, vertical_m: ArrayLike, profile: VehicleProfile,
+    horizontal_speed_m_s: ArrayLike | None = None,
 ) -> tuple[FloatArray | float, FloatArray | float, FloatArray | float]:
     """Speed, acceleration and jerk limits along a straight leg (m/s, m/s^2, m/s^3).
 
@@ -118,43 +125,75 @@ def path_limits(
     The limits are the largest that keep the horizontal component within the
     horizontal limits and the vertical one within the climb (or descent) limits, like
     ArduPilot's `kinematic_limit`: a horizontal leg gets the horizontal limits, a
-    vertical one the vertical limits. Scalars are returned when every leg is level.
+    vertical one the vertical limits. `horizontal_speed_m_s` replaces the profile's
+    horizontal speed limit per leg (the ground speed the wind allows, `wind_speeds`).
+    Scalars are returned when every leg is level and no per-leg speed is given.
     """
     h = np.abs(np.asarray(horizontal_m, dtype=np.float64))
     dz = np.asarray(vertical_m, dtype=np.float64)
+    speed_h: FloatArray | float = profile.max_speed_m_s
+    if horizontal_speed_m_s is not None:
+        speed_h = np.asarray(horizontal_speed_m_s, dtype=np.float64)
     if not (dz != 0.0).any():
-        return profile.max_speed_m_s, profile.max_accel_m_s2, profile.max_jerk_m_s3
+        if horizontal_speed_m_s is None:
+            return profile.max_speed_m_s, profile.max_accel_m_s2, profile.max_jerk_m_s3
+        return (np.broadcast_to(speed_h, np.broadcast_shapes(h.shape, np.shape(speed_h))),
+                profile.max_accel_m_s2, profile.max_jerk_m_s3)
     length = np.hypot(h, dz)
     safe = np.where(length > 0.0, length, 1.0)
     frac_h = np.where(length > 0.0, h / safe, 1.0)
     frac_z = np.abs(dz) / safe
     v_z = np.where(dz > 0.0, profile.climb_speed_m_s, profile.descent_speed_m_s)
 
-    def limit(horizontal: float, vertical: FloatArray | float) -> FloatArray:
+    def limit(horizontal: FloatArray | float, vertical: FloatArray | float) -> FloatArray:
         with np.errstate(divide="ignore"):
             lim_h = np.where(frac_h > 0.0, horizontal / frac_h, np.inf)
             lim_z = np.where(frac_z > 0.0, vertical / frac_z, np.inf)
         return np.minimum(lim_h, lim_z)
 
     return (
-        limit(profile.max_speed_m_s, v_z),
+        limit(speed_h, v_z),
         limit(profile.max_accel_m_s2, profile.vertical_accel_m_s2),
         limit(profile.max_jerk_m_s3, profile.vertical_jerk_m_s3),
     )
 
 
-def leg_duration_s(delta_enu_m: ArrayLike, profile: VehicleProfile) -> FloatArray | float:
+def wind_speeds(delta_enu_m: ArrayLike, profile: VehicleProfile, wind: Wind,
+                speed_m_s: float | None = None) -> FloatArray | None:
+    """Horizontal ground-speed limits (m/s) of legs `delta_enu_m` (..., 3) in `wind`: the
+    commanded `speed_m_s` (default the profile's) where the wind triangle allows it, less
+    where the profile's top airspeed does not (`planner.wind.ground_speed_limit`). None
+    in calm air or without an airspeed limit: the commanded speed everywhere.
+
+    Raises InfeasibleTrajectory when the wind is at or above the top airspeed: the
+    vehicle could neither hold a hover point nor make headway into it."""
+    if wind.speed_m_s == 0.0 or profile.max_airspeed_m_s is None:
+        return None
+    if wind.speed_m_s >= profile.max_airspeed_m_s:
+        raise InfeasibleTrajectory(
+            f"{wind.describe()} is at or above the {profile.name} profile's top "
+            f"airspeed {profile.max_airspeed_m_s:g} m/s: the vehicle can neither hold a "
+            "hover point nor make headway into it")
+    delta = np.asarray(delta_enu_m, dtype=np.float64)
+    cap = profile.max_speed_m_s if speed_m_s is None else speed_m_s
+    limit = ground_speed_limit(delta[..., :2], wind.air_velocity_en_m_s,
+                               profile.max_airspeed_m_s)
+    return np.minimum(cap, limit)
+
+
+def leg_duration_s(delta_enu_m: ArrayLike, profile: VehicleProfile,
+                   wind: Wind = CALM) -> FloatArray | float:
     """Rest-to-rest flight time (s) of straight legs, without any overhead.
 
     `delta_enu_m` is one displacement (3,) or an array (..., 3) of them (end - start,
-    metres east/north/up). Limits come from `path_limits`.
+    metres east/north/up). Limits come from `path_limits`, in `wind` (`wind_speeds`).
     """
     delta = np.asarray(delta_enu_m, dtype=np.float64)
     if delta.shape[-1:] != (3,):
         raise ValueError(f"delta_enu_m must have shape (..., 3), got {delta.shape}")
     h = np.hypot(delta[..., 0], delta[..., 1])
     dz = delta[..., 2]
-    v, a, j = path_limits(h, dz, profile)
+    v, a, j = path_limits(h, dz, profile, wind_speeds(delta, profile, wind))
     return rest_to_rest_duration(np.hypot(h, dz), v, a, j)
 
 
@@ -197,6 +236,8 @@ def travel_time_matrix(
     hover_points_enu_m: ArrayLike,
     altitude_m: float,
     profile: VehicleProfile,
+    wind: Wind = CALM,
+    min_headway_m_s: float = 0.0,
 ) -> FloatArray:
     """Flight times (s) between the start and the users' hover points, (U+1, U+1).
 
@@ -212,6 +253,11 @@ def travel_time_matrix(
       service order; `build_trajectory` adds it).
     - Diagonal: 0.
 
+    In `wind` each leg flies the ground speed the wind triangle allows (`wind_speeds`),
+    so the matrix is not symmetric: into the wind is slower than back. A leg whose
+    ground speed would be below `min_headway_m_s` costs UNFLYABLE_S (no solver flies
+    it: it is later than any deadline).
+
     Vectorised closed form (`rest_to_rest_duration`); it agrees with ruckig to ~1e-9 s.
     """
     start = _as_point(start_enu_m, "start_enu_m")
@@ -225,12 +271,15 @@ def travel_time_matrix(
     dz = nodes[None, :, 2] - nodes[:, None, 2]
     h = np.hypot(dx, dy)
     length = np.hypot(h, dz)
-    v, a, j = path_limits(h, dz, profile)
+    speeds = wind_speeds(np.stack([dx, dy, dz], axis=-1), profile, wind)
+    v, a, j = path_limits(h, dz, profile, speeds)
     times = np.asarray(rest_to_rest_duration(length, v, a, j))
     if profile.waypoint_overhead_s > 0.0:
         times = times + np.where(length > 0.0, profile.waypoint_overhead_s, 0.0)
-    climb_s = leg_duration_s((0.0, 0.0, altitude - start[2]), profile)
+    climb_s = leg_duration_s((0.0, 0.0, altitude - start[2]), profile, wind)
     times[0, 1:] += profile.takeoff_overhead_s + climb_s
+    if speeds is not None and min_headway_m_s > 0.0:
+        times = np.where((h > 0.0) & (speeds < min_headway_m_s), UNFLYABLE_S, times)
     np.fill_diagonal(times, 0.0)
     return times
 
@@ -474,6 +523,7 @@ class Trajectory:
     profile: VehicleProfile
     end: Literal["rtl", "land"]
     _pieces: _Pieces = field(repr=False)
+    wind: Wind = CALM
 
     def __getstate__(self) -> dict[str, Any]:
         """Picklable (a worker process flies it): the read-only arrivals go as a dict."""
@@ -536,6 +586,7 @@ def build_trajectory(
     altitude_m: float,
     profile: VehicleProfile,
     end: Literal["rtl", "land"] = "rtl",
+    wind: Wind = CALM,
 ) -> Trajectory:
     """The mission as a Trajectory: take off, serve `stops` in order, come back down.
 
@@ -546,7 +597,8 @@ def build_trajectory(
     more; both then
     land as the profile's land controller does (descent speed down to `land_alt_low_m`,
     land speed below, `land_detect_s` on the ground until disarmed). Each leg is
-    timed by ruckig along its path (`ruckig_segment`) under `path_limits`.
+    timed by ruckig along its path (`ruckig_segment`) under `path_limits`, each at the
+    ground speed that `wind` allows it (`wind_speeds`).
 
     Raises ValueError for bad inputs (duplicate stop ids, altitude below the start,
     unknown `end`) and InfeasibleTrajectory if ruckig cannot time a leg.
@@ -583,7 +635,8 @@ def build_trajectory(
         distance = float(np.hypot(h, delta[2]))
         traj = None
         if distance > 0.0:
-            v, acc, jerk = (float(x) for x in path_limits(h, float(delta[2]), prof))
+            speed = wind_speeds(delta, prof, wind)
+            v, acc, jerk = (float(x) for x in path_limits(h, float(delta[2]), prof, speed))
             traj = ruckig_segment(
                 distance, v, acc, jerk, otg=otg, what=f"{kind} leg {from_id!r} -> {to_id!r}"
             )
@@ -652,4 +705,5 @@ def build_trajectory(
         profile=profile,
         end=end,
         _pieces=pieces.build(),
+        wind=wind,
     )

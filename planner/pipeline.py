@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.errors import PlannerError, ScenarioError
+from planner.errors import InfeasibleTrajectory, PlannerError, ScenarioError
 from planner.geo import GeoPoint, enu_to_geodetic
 from planner.mavlink.plan_file import Autopilot, MissionPlan, Waypoint, build_mission
-from planner.motion import Stop, Trajectory, build_trajectory
+from planner.motion import START_ID, Stop, Trajectory, build_trajectory, wind_speeds
 from planner.profiles import VehicleProfile, get_profile
 from planner.radio import hover_points, user_rates_bps
 from planner.scenario import Scenario
@@ -32,6 +32,7 @@ from planner.timing import (
     vehicle_profile,
     with_commanded_holds,
 )
+from planner.wind import CALM, min_headway_m_s
 
 SUMMARY_SCHEMA = "planner.summary/1"
 # Above this many users the summary's `travel_s` is null and the matrix goes to a binary
@@ -97,6 +98,8 @@ def plan(
         exact_problem = build_problem(scenario, timing)
         problem = with_commanded_holds(exact_problem, autopilot)
         profile = vehicle_profile(scenario)
+    except InfeasibleTrajectory as exc:  # a wind beyond the vehicle (motion.wind_speeds)
+        raise ScenarioError(scenario.source, [f"wind: {exc}"]) from None
     except ValueError as exc:
         raise PlannerError(f"{scenario.source}: {exc}") from None
     if algorithm == "heuristic":
@@ -127,7 +130,8 @@ def plan(
         stops = [Stop(problem.ids[i], (float(pts[i, 0]), float(pts[i, 1]), float(pts[i, 2])),
                       float(problem.service_s[i])) for i in solution.order]
         trajectory = build_trajectory(scenario.uav.start_enu_m, stops, scenario.uav.altitude_m,
-                                      profile, scenario.planner.end)
+                                      profile, scenario.planner.end, scenario.wind)
+        check_headway(scenario, trajectory)
         # what planning on the paper's d / c_U would have given, flown with real times
         note("paper-timing order (for comparison)")
         try:
@@ -136,10 +140,59 @@ def plan(
             raise PlannerError(f"{scenario.source}: {exc}") from None
         paper_order = run(paper_problem, algorithm).order
         paper_check = (paper_order, sum(v.satisfied for v in timeline(problem, paper_order)))
-    return PlannedMission(scenario, problem, solution, timeline(problem, solution.order),
+    visits = timeline(problem, solution.order)
+    warnings = envelope_warnings(scenario, profile)
+    if timing == "ruckig" and scenario.wind.speed_m_s > 0.0:
+        calm = with_commanded_holds(
+            build_problem(dataclasses.replace(scenario, wind=CALM), timing), autopilot)
+        warnings += wind_warnings(scenario, visits, timeline(calm, solution.order))
+    return PlannedMission(scenario, problem, solution, visits,
                           optimum, rates, pts, profile, trajectory, paper_check,
                           data_s=exact_problem.service_s, autopilot=autopilot,
-                          warnings=envelope_warnings(scenario, profile))
+                          warnings=warnings)
+
+
+# A promised user whose margin the wind shrinks by more than this share gets a warning.
+WIND_MARGIN_WARNING = 0.5
+
+
+def check_headway(scenario: Scenario, trajectory: Trajectory) -> None:
+    """ScenarioError naming every leg of `trajectory` that the scenario's wind leaves
+    with less ground speed than `min_headway_m_s`: say no before anything is written or
+    uploaded. The solvers avoid such legs (UNFLYABLE_S); the return home cannot."""
+    wind = scenario.wind
+    need = min_headway_m_s(wind)
+    slow = []
+    for leg in trajectory.legs:
+        delta = np.subtract(leg.end_enu_m, leg.start_enu_m)
+        if leg.kind != "cruise" or not np.hypot(delta[0], delta[1]) > 0.0:
+            continue
+        speeds = wind_speeds(delta, trajectory.profile, wind)
+        if speeds is not None and float(speeds) < need:
+            to = "home" if leg.to_id == START_ID else repr(leg.to_id)
+            slow.append(f"{leg.from_id!r} -> {to} ({float(speeds):.1f} m/s)")
+    if slow:
+        raise ScenarioError(scenario.source, [
+            f"wind: {wind.describe()} leaves the {trajectory.profile.name} profile (top "
+            f"airspeed {trajectory.profile.max_airspeed_m_s:g} m/s) less than {need:g} m/s "
+            f"of ground speed on {', '.join(slow)}; the mission is not flyable in this "
+            "wind (fly another day, or closer users)"])
+
+
+def wind_warnings(scenario: Scenario, visits: tuple[Visit, ...],
+                  calm: tuple[Visit, ...]) -> tuple[str, ...]:
+    """A sentence for each promised user whose margin the wind shrinks by more than
+    WIND_MARGIN_WARNING of what it is in still air (the same order, flown calm)."""
+    out = []
+    for v, c in zip(visits, calm, strict=True):
+        if not v.satisfied or c.margin_s <= 0.0:
+            continue
+        lost = c.margin_s - v.margin_s
+        if lost > WIND_MARGIN_WARNING * c.margin_s:
+            out.append(f"the wind ({scenario.wind.describe()}) takes {lost:.1f} s of "
+                       f"{v.id}'s {c.margin_s:.1f} s margin ({100 * lost / c.margin_s:.0f} %); "
+                       f"{v.margin_s:.1f} s are left")
+    return tuple(out)
 
 
 def envelope_warnings(scenario: Scenario, profile: VehicleProfile) -> tuple[str, ...]:
@@ -260,6 +313,7 @@ def summary_dict(result: PlannedMission, travel_s_file: str | None = None) -> di
         "warnings": list(result.warnings),
         "altitude_m": sc.uav.altitude_m,
         "speed_m_s": sc.uav.speed_m_s,
+        "wind": dict(vars(sc.wind)),
         "origin": None
         if sc.origin is None
         else {

@@ -55,6 +55,11 @@ class VehicleProfile:
     end with the land controller: down at `descent_speed_m_s` to `land_alt_low_m`, then
     at `land_speed_m_s` (None: the descent speed) to the ground, then `land_detect_s`
     until the motors are disarmed. Zeros keep a plain descent at the descent speed.
+
+    `max_airspeed_m_s` is the fastest the vehicle flies through the air (its lean-angle
+    limit against its drag): in wind, a leg's ground speed is what the wind triangle
+    allows under both it and the commanded speed (`planner.wind`). None: no limit known,
+    the commanded ground speed is flown in any wind.
     """
 
     name: str
@@ -73,6 +78,7 @@ class VehicleProfile:
     land_alt_low_m: float = 0.0
     land_speed_m_s: float | None = None
     land_detect_s: float = 0.0
+    max_airspeed_m_s: float | None = None
     airframe: str | None = None
     source: str = ""
 
@@ -87,7 +93,7 @@ class VehicleProfile:
             value = getattr(self, field)
             if not _is_real(value) or not math.isfinite(value) or value < 0.0:
                 raise ValueError(f"{field} must be a finite number >= 0, got {value!r}")
-        for name in ("land_speed_m_s", "rtl_speed_m_s"):
+        for name in ("land_speed_m_s", "rtl_speed_m_s", "max_airspeed_m_s"):
             value = getattr(self, name)
             if value is not None and not (
                 _is_real(value) and math.isfinite(value) and value > 0.0
@@ -170,6 +176,9 @@ PROFILES: dict[str, VehicleProfile] = {
         land_alt_low_m=10.0,
         land_speed_m_s=0.5,
         land_detect_s=1.5 + LAND_DETECT_MEASURED_S,
+        # the SITL quad's top speed through the air in AUTO (ANGLE_MAX 30 deg against its
+        # drag), measured into head winds of 4-8 m/s (docs/wind.md)
+        max_airspeed_m_s=10.6,
         airframe="quad_x",
         source="ArduCopter 4.7 defaults (AC_WPNav, AC_PosControl), checked on a SITL log",
     ),

@@ -39,6 +39,13 @@ from pydantic import (
 from planner.errors import ScenarioError
 from planner.geo import GeoPoint, geodetic_to_enu
 from planner.profiles import PROFILES
+from planner.wind import (
+    CALM,
+    TURBULENCE_MAX_M_S,
+    WIND_SPEED_MAX_M_S,
+    Wind,
+    from_air_velocity,
+)
 
 Algorithm = Literal[
     "double-q", "double-q-paper", "q-learning", "q-learning-paper", "random", "exact",
@@ -72,7 +79,6 @@ ACCEL_RANGE_M_S2 = (0.01, 1e4)  # 1e4 (and jerk 1e8): the paper profile's "unlim
 JERK_RANGE_M_S3 = (0.01, 1e8)
 DATA_MAX_BIT = 1e15  # A_i: 125 TB
 ENDURANCE_MAX_S = 100_000.0  # T_i: 27.8 h
-WIND_MAX_M_S = 100.0  # each component of the steady wind
 SEED_MAX = 2**31 - 1  # the learners use seeds modulo 2^31 - 1
 EPISODES_MAX = 10_000_000  # learning episodes: beyond this a plan takes hours
 EXACT_MAX_USERS = 24  # planner.solvers.exact.MAX_USERS: (set, last) keys fill 29 bits
@@ -120,7 +126,6 @@ Enu = tuple[Horizontal, Horizontal, Up]
 Speed = Annotated[float, _real(*SPEED_RANGE_M_S), _NUMBER]
 Accel = Annotated[float, _real(*ACCEL_RANGE_M_S2), _NUMBER]
 Jerk = Annotated[float, _real(*JERK_RANGE_M_S3), _NUMBER]
-Wind = Annotated[float, _real(-WIND_MAX_M_S, WIND_MAX_M_S), _NUMBER]
 Seed = Annotated[int, Field(ge=0, le=SEED_MAX), _WHOLE]
 Unit = Annotated[float, _real(0.0, 1.0), _NUMBER]
 
@@ -177,6 +182,9 @@ class UavModel(_Strict):
     max_jerk_m_s3: Jerk | None = Field(None, description="override of the profile, m/s^3")
     climb_speed_m_s: Speed | None = Field(None, description="override of the profile, m/s")
     descent_speed_m_s: Speed | None = Field(None, description="override of the profile, m/s")
+    max_airspeed_m_s: Speed | None = Field(
+        None, description="override of the profile: the fastest the vehicle flies through "
+        "the air (its lean-angle limit against its drag), m/s; sets its ground speed in wind")
 
     @field_validator("profile")
     @classmethod
@@ -259,13 +267,22 @@ class PlannerModel(_Strict):
         "above 100 users); null: its iteration count alone; --time-limit overrides")
 
 
+class WindModel(_Strict):
+    """The one steady wind of the mission: planner, flight check and SITL all fly in it."""
+
+    speed_m_s: Annotated[float, _real(0.0, WIND_SPEED_MAX_M_S), _NUMBER] = Field(
+        0.0, description="mean wind speed, m/s")
+    from_deg: Annotated[float, _real(0.0, 360.0), _NUMBER] = Field(
+        0.0, description="the direction the wind blows from, degrees clockwise from north "
+        "(meteorological, as SIM_WIND_DIR): 90 is a wind from the east")
+    turbulence_m_s: Annotated[float, _real(0.0, TURBULENCE_MAX_M_S), _NUMBER] = Field(
+        0.0, description="standard deviation of the gusts, m/s (SIM_WIND_TURB)")
+
+
 class FlightModel(_Strict):
     """Conditions of the JSBSim flight check (validate-mission); the command line overrides."""
 
     airframe: str | None = Field(None, description="JSBSim airframe; null: the profile's")
-    wind_enu_m_s: tuple[Wind, Wind, Wind] = Field(
-        (0.0, 0.0, 0.0), description="steady wind: velocity of the air, east/north/up m/s"
-    )
     turbulence: Literal["light", "moderate", "severe"] | None = Field(
         None, description="Dryden turbulence (MIL-F-8785C), null for none"
     )
@@ -307,13 +324,14 @@ class ScenarioModel(_Strict):
     radio: RadioModel = RadioModel()
     service: ServiceModel = ServiceModel()
     planner: PlannerModel = PlannerModel()
+    wind: WindModel = WindModel()
     flight: FlightModel = FlightModel()
     users: list[UserModel] = Field(min_length=1)
 
 
 SECTIONS: dict[str, type[BaseModel]] = {
     "origin": OriginModel, "uav": UavModel, "radio": RadioModel, "service": ServiceModel,
-    "planner": PlannerModel, "flight": FlightModel, "users": UserModel,
+    "planner": PlannerModel, "wind": WindModel, "flight": FlightModel, "users": UserModel,
 }
 
 
@@ -378,7 +396,6 @@ class PlannerConfig:
 @dataclass(frozen=True)
 class Flight:
     airframe: str | None = None
-    wind_enu_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     turbulence: Literal["light", "moderate", "severe"] | None = None
     turbulence_seed: int = 1
 
@@ -395,6 +412,7 @@ class Scenario:
     origin: GeoPoint | None = None
     source: str = "<memory>"
     flight: Flight = Flight()
+    wind: Wind = CALM
 
     def positions_enu_m(self) -> np.ndarray:
         """(U, 3) array of user positions."""
@@ -465,6 +483,20 @@ def _unknown_key_hint(loc: _Loc) -> str:
     return f" (did you mean {close[0]}?)" if close else ""
 
 
+def _old_wind_message(value: Any) -> str:
+    """What to write instead of the old flight.wind_enu_m_s (the air's velocity vector)."""
+    text = ("no longer read: the wind is now one top-level section for the planner, the "
+            "flight check and SITL, wind: {speed_m_s: S, from_deg: D} (D the direction it "
+            "blows from, degrees clockwise from north)")
+    try:
+        e, n = float(value[0]), float(value[1])
+        w = from_air_velocity(e, n)
+    except (TypeError, ValueError, IndexError, KeyError):
+        return text
+    return (f"{text}; for [{e:g}, {n:g}, ...] write wind: {{speed_m_s: "
+            f"{round(w.speed_m_s, 3):g}, from_deg: {round(w.from_deg, 1):g}}}")
+
+
 def _pydantic_problems(exc: ValidationError) -> list[_Problem]:
     """One problem per pydantic error, in words a user of the file understands."""
     out: list[_Problem] = []
@@ -472,12 +504,13 @@ def _pydantic_problems(exc: ValidationError) -> list[_Problem]:
         loc = tuple(p for p in err["loc"] if p not in ("function-after", "tagged-union"))
         msg = err["msg"].removeprefix("Value error, ")
         kind = err["type"]
-        if kind == "extra_forbidden":
+        if kind == "extra_forbidden" and loc == ("flight", "wind_enu_m_s"):
+            msg = _old_wind_message(err.get("input"))
+        elif kind == "extra_forbidden":
             msg = "unknown key" + _unknown_key_hint(loc)
         elif kind == "missing" and len(loc) > 1 and isinstance(loc[-1], int):
             loc = loc[:-1]
-            msg = ("a wind needs 3 numbers [east, north, up] in m/s" if loc[-1] == "wind_enu_m_s"
-                   else "a position needs 3 numbers [east, north, up] in metres")
+            msg = "a position needs 3 numbers [east, north, up] in metres"
         elif kind == "missing":
             msg = "required field is missing"
         elif kind == "model_type":
@@ -685,7 +718,8 @@ def _build(model: ScenarioModel, source: str) -> Scenario:
         users.append(User(u.id, u.kind, enu, u.size_mbit(), float(u.endurance_s)))  # type: ignore[arg-type]
     overrides = {
         k: float(v)
-        for k in ("max_accel_m_s2", "max_jerk_m_s3", "climb_speed_m_s", "descent_speed_m_s")
+        for k in ("max_accel_m_s2", "max_jerk_m_s3", "climb_speed_m_s", "descent_speed_m_s",
+                  "max_airspeed_m_s")
         if (v := getattr(model.uav, k)) is not None
     }
     speed = model.uav.max_speed_m_s or model.uav.speed_m_s
@@ -705,10 +739,10 @@ def _build(model: ScenarioModel, source: str) -> Scenario:
         source=source,
         flight=Flight(
             airframe=model.flight.airframe,
-            wind_enu_m_s=tuple(float(v) for v in model.flight.wind_enu_m_s),  # type: ignore[arg-type]
             turbulence=model.flight.turbulence,
             turbulence_seed=model.flight.turbulence_seed,
         ),
+        wind=Wind(model.wind.speed_m_s, model.wind.from_deg, model.wind.turbulence_m_s),
     )
 
 
@@ -795,9 +829,10 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
     d["radio"] = dict(vars(sc.radio))
     d["service"] = dict(vars(sc.service))
     d["planner"] = {k: v for k, v in vars(sc.planner).items() if v is not None}
+    if sc.wind != CALM:
+        d["wind"] = dict(vars(sc.wind))
     if sc.flight != Flight():
-        d["flight"] = {k: (list(v) if isinstance(v, tuple) else v)
-                       for k, v in vars(sc.flight).items()}
+        d["flight"] = dict(vars(sc.flight))
     d["users"] = [
         {
             "id": u.id,

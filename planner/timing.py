@@ -18,6 +18,7 @@ from planner.motion import paper_travel_time_matrix, travel_time_matrix
 from planner.profiles import VehicleProfile, get_profile, profile_with
 from planner.radio import hover_points, transmission_delay_s, user_rates_bps
 from planner.scenario import Scenario
+from planner.wind import min_headway_m_s
 
 # Completion times are compared with deadlines with this slack, everywhere (solvers too),
 # so that a plan that is feasible in one place is feasible in all.
@@ -118,9 +119,11 @@ def vehicle_profile(scenario: Scenario) -> VehicleProfile:
 def build_problem(scenario: Scenario, timing: str | None = None) -> Problem:
     """Problem of a scenario: rates from the radio model, travel times by timing mode.
 
-    `paper`: t^F = d / c_U (eq. (1)), the start taken at altitude H (no take-off).
+    `paper`: t^F = d / c_U (eq. (1)), the start taken at altitude H (no take-off), in
+    still air as in the paper.
     `ruckig`: jerk-limited rest-to-rest legs under the vehicle profile's limits, with its
-    autopilot overheads, the take-off climb included in the first leg.
+    autopilot overheads, the take-off climb included in the first leg, each at the ground
+    speed the scenario's wind allows (`motion.wind_speeds`): an asymmetric matrix.
     """
     mode = timing or scenario.planner.timing
     pts = hover_points(scenario)
@@ -132,7 +135,8 @@ def build_problem(scenario: Scenario, timing: str | None = None) -> Problem:
                                             scenario.uav.speed_m_s)
     elif mode == "ruckig":
         travel_s = travel_time_matrix(start, pts, scenario.uav.altitude_m,
-                                      vehicle_profile(scenario))
+                                      vehicle_profile(scenario), scenario.wind,
+                                      min_headway_m_s(scenario.wind))
     else:
         raise ValueError(f"unknown timing {mode!r}; use 'paper' or 'ruckig'")
     return Problem(

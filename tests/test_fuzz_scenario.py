@@ -37,7 +37,8 @@ BASE: dict[str, Any] = {
               "path_loss_exponent": 2, "eta_los_db": 2},
     "service": {"aerial_min_separation_m": 20, "aerial_min_alt_m": 50},
     "planner": {"seed": 1, "timing": "ruckig", "exact_max_users": 20, "end": "rtl"},
-    "flight": {"wind_enu_m_s": [3, -1, 0], "turbulence": "light"},
+    "wind": {"speed_m_s": 3, "from_deg": 270, "turbulence_m_s": 1},
+    "flight": {"turbulence": "light"},
     "users": [
         {"id": "g1", "kind": "ground", "enu_m": [80, 30, 0], "data_mbit": 20,
          "endurance_s": 60},

@@ -28,7 +28,7 @@ from hypothesis import strategies as st
 
 from planner.cli.validate import main
 from planner.engine import map_unordered
-from planner.flight import FlightLimits
+from planner.flight import FlightLimits, Gusts
 from planner.flight.montecarlo import (
     Z_95,
     RunResult,
@@ -72,7 +72,7 @@ def local_json(small_yaml: Path, tmp_path_factory: pytest.TempPathFactory) -> di
     """The report of RUNS flights in this process (--jobs 1)."""
     out = tmp_path_factory.mktemp("jobs1") / "mc.html"
     rc = main([str(small_yaml), "-o", str(out), "-q", "--runs", str(RUNS), "--jobs", "1",
-               "--wind", "2,-1", "--turbulence", "moderate", "--seed", "11"])
+               "--wind", "2@270", "--turbulence", "moderate", "--seed", "11"])
     data = json.loads(out.with_suffix(".json").read_text(encoding="utf-8"))
     assert rc == (0 if data["verdict"] == "pass" else 1)
     return data
@@ -198,6 +198,14 @@ def test_pieces_are_seeded_in_turn_and_only_the_first_keeps_its_log(
     with pytest.raises(ValueError, match="runs must be >= 1"):
         pieces(mission, "quad_x", wind_enu_m_s=(0, 0, 0), turbulence=turbulence_preset("light"),
                runs=0, limits=FlightLimits())
+    # SITL's gusts alone: seeded from `seed`, no Dryden turbulence
+    gusty = pieces(mission, "quad_x", wind_enu_m_s=(0, 0, 0), turbulence=None, runs=2,
+                   limits=FlightLimits(), gusts_m_s=1.5, seed=4)
+    assert [(p.seed, p.turbulence, p.gusts) for p in gusty] == [
+        (4, None, Gusts(1.5, 4)), (5, None, Gusts(1.5, 5))]
+    with pytest.raises(ValueError, match="needs turbulence or gusts"):
+        pieces(mission, "quad_x", wind_enu_m_s=(0, 0, 0), turbulence=None, runs=2,
+               limits=FlightLimits())
 
 
 # --- the command line -----------------------------------------------------------------
@@ -208,7 +216,8 @@ def test_cli_monte_carlo_report(local_json: dict[str, Any], small_yaml: Path,
     data = local_json
     mc = data["monte_carlo"]
     assert mc["runs"] == RUNS and mc["seeds"] == [11, 12, 13, 14]
-    assert mc["wind_enu_m_s"] == [2.0, -1.0, 0.0]
+    assert mc["wind_enu_m_s"] == pytest.approx([2.0, 0.0, 0.0], abs=1e-12)
+    assert mc["gusts_m_s"] == 0.0
     assert mc["turbulence"] == {"wind_20ft_m_s": round(30 * 0.514444, 2), "severity": 4}
     assert mc["detailed_run"]["seed"] == 11
     assert data["conditions"]["turbulence"]["seed"] == 11  # the detail is run 1
@@ -326,7 +335,7 @@ def test_cli_jobs_2_gives_the_json_of_jobs_1(local_json: dict[str, Any], small_y
                                              tmp_path: Path) -> None:
     out = tmp_path / "mc.html"
     main([str(small_yaml), "-o", str(out), "-q", "--runs", str(RUNS), "--jobs", "2",
-          "--wind", "2,-1", "--turbulence", "moderate", "--seed", "11"])
+          "--wind", "2@270", "--turbulence", "moderate", "--seed", "11"])
     assert json.loads(out.with_suffix(".json").read_text(encoding="utf-8")) == local_json
 
 
@@ -339,7 +348,7 @@ def test_cli_on_a_dask_cluster_gives_the_json_of_a_local_run(
     out = tmp_path / "mc.html"
     with start_cluster(2, tmp_path / "dask") as cluster:
         rc = main([str(small_yaml), "-o", str(out), "-q", "--runs", str(RUNS),
-                   "--scheduler", cluster.address, "--wind", "2,-1", "--turbulence",
+                   "--scheduler", cluster.address, "--wind", "2@270", "--turbulence",
                    "moderate", "--seed", "11"])
     data = json.loads(out.with_suffix(".json").read_text(encoding="utf-8"))
     assert rc == (0 if data["verdict"] == "pass" else 1)

@@ -21,13 +21,13 @@ from planner.scenario import (
     ALGORITHMS,
     EXACT_MAX_USERS,
     SEED_MAX,
-    WIND_MAX_M_S,
     Algorithm,
     load_scenario,
     scenario_from_dict,
     scenario_json_schema,
     scenario_to_dict,
 )
+from planner.wind import Wind
 
 DATA = Path(__file__).parent / "data"
 
@@ -79,8 +79,12 @@ BROKEN = {
     "huge_speed.yaml": "uav.speed_m_s: Input should be less than or equal to 300, got 1e+300",
     "huge_altitude.yaml": "uav.altitude_m: Input should be less than or equal to 10000, "
                           "got 1e+300",
-    "huge_wind.yaml": "flight.wind_enu_m_s[0]: Input should be less than or equal to 100, "
-                      "got 1e+300",
+    "huge_wind.yaml": "wind.speed_m_s: Input should be less than or equal to 50, got 1e+300",
+    "old_wind.yaml": "flight.wind_enu_m_s: no longer read: the wind is now one top-level "
+                     "section for the planner, the flight check and SITL, wind: {speed_m_s: S, "
+                     "from_deg: D} (D the direction it blows from, degrees clockwise from "
+                     "north); for [-6, 0, ...] write wind: {speed_m_s: 6, from_deg: 90}",
+    "wind_direction.yaml": "wind.from_deg: Input should be less than or equal to 360, got 450",
     "huge_seed.yaml": "planner.seed: Input should be a whole number in range, got 1e+300",
     "nan_endurance.yaml": "users[0](id=u1).endurance_s: Input should be a finite number, got nan",
     "inf_jerk.yaml": "uav.max_jerk_m_s3: Input should be a finite number, got inf",
@@ -129,7 +133,9 @@ def test_good_scenario_units_and_geodetic_positions() -> None:
     assert u == pytest.approx(70.0, abs=0.01)
     assert sc.planner.seed == 3 and sc.planner.algorithm == "double-q"
     assert sc.radio.noise_dbm == -74.0  # Table I default
-    assert sc.flight.wind_enu_m_s == (3.0, -1.0, 0.0) and sc.flight.turbulence == "light"
+    assert sc.wind == Wind(3.0, 270.0, 1.0) and sc.flight.turbulence == "light"
+    east, north = sc.wind.air_velocity_en_m_s  # from the west: the air moves east
+    assert east == pytest.approx(3.0) and north == pytest.approx(0.0, abs=1e-12)
 
 
 def test_missing_file_is_a_scenario_error(tmp_path: Path) -> None:
@@ -291,13 +297,15 @@ def test_the_ranges_reject_just_outside_and_accept_the_bounds() -> None:
                 assert any(line.startswith(f"{section}.{key}: ") for line in _lines(doc))
 
 
-def test_wind_option_has_the_range_of_the_file() -> None:
-    from planner.cli.validate import _wind
+def test_wind_option_reads_speed_at_direction_within_the_file_ranges() -> None:
+    from planner.cli.common import wind_argument
 
-    assert _wind(f"{WIND_MAX_M_S:g},-{WIND_MAX_M_S:g}") == (WIND_MAX_M_S, -WIND_MAX_M_S, 0.0)
-    for text in ("1e300,0", f"0,0,{WIND_MAX_M_S * 1.01:g}", "nan,0", "1,2,3,4"):
+    assert wind_argument("6@90") == (6.0, 90.0)
+    assert wind_argument(" 50 @ 360 ") == (50.0, 0.0)  # 360 is north, as 0
+    assert wind_argument("0") == (0.0, 0.0)  # calm needs no direction
+    for text in ("51@0", "6", "nan@0", "6@361", "-1@0", "6@90@3", "east"):
         with pytest.raises(argparse.ArgumentTypeError):
-            _wind(text)
+            wind_argument(text)
 
 
 def test_link_check_does_not_change_valid_rates() -> None:

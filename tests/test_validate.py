@@ -381,16 +381,21 @@ def test_cli_validates_a_mission_plan(
 
 def test_cli_wind_and_turbulence(tmp_path: Path, small_yaml: Path) -> None:
     out = tmp_path / "report.html"
-    rc = main([str(small_yaml), "-o", str(out), "-q", "--wind", "3,-2", "--turbulence", "light",
-               "--seed", "7", "--max-saturation-s", "0.8"])
+    rc = main([str(small_yaml), "-o", str(out), "-q", "--wind", "3@270", "--gusts", "0.5",
+               "--turbulence", "light", "--seed", "7", "--max-saturation-s", "0.8"])
     data = _report(out)
     assert rc == (0 if data["verdict"] == "pass" else 1)
-    assert data["conditions"]["wind_enu_m_s"] == [3.0, -2.0, 0.0]
+    # from the west: the air moves east; planned in the same wind (a users.yaml)
+    wind = {"speed_m_s": 3.0, "from_deg": 270.0, "turbulence_m_s": 0.5}
+    assert data["conditions"]["wind"] == pytest.approx(wind)
+    assert data["conditions"]["planned_wind"] == wind
+    assert data["conditions"]["wind_enu_m_s"] == pytest.approx([3.0, 0.0, 0.0], abs=1e-12)
     assert data["conditions"]["turbulence"] == {
         "wind_20ft_m_s": round(15 * 0.514444, 2), "severity": 3, "seed": 7,
     }
     assert data["limits"]["max_saturation_s"] == 0.8
-    assert any("flown in wind" in n for n in data["notes"])
+    assert any("flown in a steady wind of 3.0 m/s" in n and "SITL gusts of 0.5 m/s" in n
+               for n in data["notes"])
 
 
 def test_cli_arrival_limits(tmp_path: Path, small_yaml: Path) -> None:
@@ -415,6 +420,8 @@ def test_cli_arrival_limits(tmp_path: Path, small_yaml: Path) -> None:
     "args",
     [
         ["--wind", "3,x"],
+        ["--wind", "3"],
+        ["--gusts", "-1"],
         ["--arrival-radius", "0"],
         ["--arrival-speed", "x"],
         ["--hover-radius", "-1"],

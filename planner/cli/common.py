@@ -20,8 +20,9 @@ if TYPE_CHECKING:
     from tqdm import tqdm
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAIL", "EXIT_INTERRUPTED", "EXIT_OK", "OutputError",
-           "PathLike", "atomic_write", "atomic_write_files", "percent_progress", "run_guarded",
-           "scheduler_address", "stderr_bar"]
+           "PathLike", "add_wind_arguments", "atomic_write", "atomic_write_files",
+           "percent_progress", "run_guarded", "scenario_in_wind", "scheduler_address",
+           "stderr_bar"]
 
 EXIT_OK = 0
 EXIT_FAIL = 1
@@ -69,6 +70,58 @@ def scheduler_address(text: str) -> str:
         return check_address(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def wind_argument(text: str) -> tuple[float, float]:
+    """argparse type of --wind: SPEED[@FROM_DEG] -> (speed m/s, from deg)."""
+    from planner.wind import parse_wind
+
+    try:
+        w = parse_wind(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return (w.speed_m_s, w.from_deg)
+
+
+def gusts_argument(text: str) -> float:
+    """argparse type of --gusts: the gusts' standard deviation, m/s."""
+    from planner.wind import TURBULENCE_MAX_M_S
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected m/s, got {text!r}") from None
+    if not 0.0 <= value <= TURBULENCE_MAX_M_S:  # NaN fails too
+        raise argparse.ArgumentTypeError(
+            f"must be within [0, {TURBULENCE_MAX_M_S:g}] m/s, got {text}")
+    return value
+
+
+def add_wind_arguments(parser: argparse.ArgumentParser | argparse._ArgumentGroup) -> None:
+    """--wind and --gusts, the same on every command that plans or flies."""
+    parser.add_argument(
+        "--wind", type=wind_argument, metavar="SPEED[@FROM_DEG]",
+        help="the mission's steady wind (overrides users.yaml wind:): m/s, and the "
+        "direction it blows from in degrees clockwise from north, e.g. 6@90 for 6 m/s "
+        "from the east; 0 for calm air")
+    parser.add_argument(
+        "--gusts", type=gusts_argument, metavar="M_S",
+        help="standard deviation of the gusts on top of it, m/s (overrides "
+        "wind.turbulence_m_s; SITL's SIM_WIND_TURB)")
+
+
+def scenario_in_wind(scenario: Any, args: argparse.Namespace) -> Any:
+    """`scenario` with --wind / --gusts applied (each overrides its part of wind:)."""
+    import dataclasses
+
+    from planner.wind import Wind
+
+    wind = scenario.wind
+    if getattr(args, "wind", None) is not None:
+        wind = Wind(args.wind[0], args.wind[1], wind.turbulence_m_s)
+    if getattr(args, "gusts", None) is not None:
+        wind = Wind(wind.speed_m_s, wind.from_deg, args.gusts)
+    return scenario if wind == scenario.wind else dataclasses.replace(scenario, wind=wind)
 
 
 def run_guarded(body: Callable[[], int], *, bad_input: tuple[type[BaseException], ...] = ()) -> int:

@@ -13,8 +13,10 @@ from typing import TYPE_CHECKING, Any, Literal
 from planner.cli.common import (
     EXIT_BAD_INPUT,
     EXIT_OK,
+    add_wind_arguments,
     atomic_write_files,
     run_guarded,
+    scenario_in_wind,
     stderr_bar,
 )
 from planner.errors import MissionFileError, PlannerError, ScenarioError
@@ -134,6 +136,7 @@ def _parser() -> argparse.ArgumentParser:
                    "(what validate-mission reports the vehicle can hold) before planning")
     p.add_argument("--airframe",
                    help="airframe for --within-envelope (default: the profile's, else quad_x)")
+    add_wind_arguments(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no table, no progress bar")
     g = p.add_argument_group("other actions")
     g.add_argument(
@@ -173,9 +176,10 @@ def _print_table(result: object) -> None:
     print(f"solver: {result.solution.method} in {result.solution.elapsed_s:.2f} s")
     if result.trajectory is not None:
         prof = result.profile
+        wind = "" if sc.wind.calm else f" in wind {sc.wind.describe()}"
         print(f"mission {result.trajectory.duration_s:.1f} s with the {prof.name} profile "
               f"({prof.max_speed_m_s:g} m/s, {prof.max_accel_m_s2:g} m/s^2, "
-              f"{prof.max_jerk_m_s3:g} m/s^3)")
+              f"{prof.max_jerk_m_s3:g} m/s^3){wind}")
     for w in result.warnings:
         print(f"warning: {w}")
     if result.paper_order_check is not None:
@@ -328,7 +332,7 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from planner.scenario import load_scenario
     from planner.solvers.solve import report_progress
 
-    scenario = load_scenario(args.scenario)
+    scenario = scenario_in_wind(load_scenario(args.scenario), args)
     require_origin(scenario)  # fail before the work, not after
     if (args.algorithm or scenario.planner.algorithm) == "exact" and \
             len(scenario.users) > EXACT_MAX_USERS:

@@ -14,12 +14,15 @@ from typing import Any
 from planner.cli.common import (
     EXIT_FAIL,
     EXIT_OK,
+    add_wind_arguments,
     percent_progress,
     run_guarded,
+    scenario_in_wind,
     scheduler_address,
     stderr_bar,
 )
 from planner.errors import MissionFileError, ScenarioError
+from planner.wind import Wind
 
 DESCRIPTION = """\
 Fly a mission in JSBSim (the quad_x multirotor model and our controller) and report
@@ -44,11 +47,11 @@ pass rate and the flown durations; the first run is shown in detail below it.
 EPILOG = """\
 examples:
   validate-mission missions/example.yaml -o report.html
-  validate-mission mission.plan -o report.html --wind 4,0 --turbulence light --seed 7
+  validate-mission mission.plan -o report.html --wind 4@270 --turbulence light --seed 7
   validate-mission users.yaml -o report.html --within-envelope
   validate-mission users.yaml -o report.html --turbulence severe --arrival-radius 0.5
 
-  validate-mission users.yaml -o mc.html --runs 100 --turbulence moderate --wind 4,0
+  validate-mission users.yaml -o mc.html --runs 100 --turbulence moderate --wind 4@270
   validate-mission users.yaml -o mc.html --runs 500 --scheduler tcp://10.0.0.5:8786
 
   validate-mission mission.plan -o flown.html --sitl ~/ardupilot/build/sitl/bin/arducopter
@@ -76,32 +79,6 @@ def _count(text: str) -> int:
     return n
 
 
-def _wind(text: str) -> tuple[float, float, float]:
-    """argparse type of --wind: 'E,N' or 'E,N,U' in m/s, each within the range that
-    users.yaml allows for flight.wind_enu_m_s (planner.scenario.WIND_MAX_M_S)."""
-    from planner.scenario import WIND_MAX_M_S
-
-    parts = [p.strip() for p in text.split(",")]
-    try:
-        values = [float(p) for p in parts]
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected E,N or E,N,U in m/s (e.g. 4,-2), got {text!r}"
-        ) from None
-    if len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(
-            f"expected 2 or 3 finite numbers E,N[,U] in m/s, got {text!r}"
-        )
-    if any(abs(v) > WIND_MAX_M_S for v in values):
-        raise argparse.ArgumentTypeError(
-            f"each wind component must be within +-{WIND_MAX_M_S:g} m/s, got {text!r}"
-        )
-    if len(values) == 2:
-        values.append(0.0)
-    return (values[0], values[1], values[2])
-
-
-
 def _positive(text: str) -> float:
     try:
         value = float(text)
@@ -125,12 +102,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--airframe",
                    help="JSBSim airframe (quad_x, F450; default: the profile's, else quad_x)")
     g = p.add_argument_group("conditions")
-    g.add_argument("--wind", type=_wind, metavar="E,N[,U]",
-                   help="steady wind, m/s: the velocity of the air (east, north, up)")
+    add_wind_arguments(g)
     g.add_argument("--turbulence", choices=TURBULENCE_CHOICES,
-                   help="Dryden turbulence (MIL-F-8785C: W20 15, 30, 45 kt)")
+                   help="JSBSim's Dryden turbulence on top (MIL-F-8785C: W20 15, 30, 45 kt); "
+                   "the JSBSim check only (SITL knows --gusts)")
     g.add_argument("--seed", type=int,
-                   help="turbulence random seed (default: flight.turbulence_seed, else 1)")
+                   help="turbulence and gust random seed (default: flight.turbulence_seed, "
+                   "else 1)")
     g = p.add_argument_group("limits and envelope")
     g.add_argument("--max-saturation-s", type=_positive, default=0.5, metavar="S",
                    help="longest a motor may stay saturated at a stretch (default 0.5 s)")
@@ -251,7 +229,7 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             parser.error("--jobs and --scheduler exclude each other: the cluster's workers "
                          "fly the runs")
 
-    from planner.flight import AIRFRAMES, FlightLimits, airframe_envelope
+    from planner.flight import AIRFRAMES, FlightLimits, Gusts, airframe_envelope
     from planner.flight.report import render_figures, report_data, write_report
     from planner.flight.validate import (
         DEFAULT_MARGIN,
@@ -277,7 +255,6 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     }
     limits = FlightLimits(max_saturation_s=args.max_saturation_s, max_tilt_deg=args.max_tilt_deg,
                           **arrival)
-    wind = args.wind
     turbulence_name, seed = args.turbulence, args.seed
 
     # Read and check every input before any work, so that bad input writes nothing.
@@ -290,9 +267,8 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         from planner.scenario import load_scenario
         from planner.timing import vehicle_profile
 
-        scenario = load_scenario(path)
-        # the scenario's flight conditions, where the command line does not say
-        wind = wind if wind is not None else scenario.flight.wind_enu_m_s
+        # planned and flown in the scenario's wind, where the command line does not say
+        scenario = scenario_in_wind(load_scenario(path), args)
         turbulence_name = turbulence_name or scenario.flight.turbulence
         seed = seed if seed is not None else scenario.flight.turbulence_seed
         if args.airframe is None and scenario.flight.airframe is not None:
@@ -311,10 +287,11 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             notes.append(f"re-planned within {100 * margin:g} % of the {airframe} envelope")
         planned = plan(scenario, timing="ruckig")
         mission = mission_from_planned(planned)
+        wind = mission.wind
         if args.sitl is not None:
             from planner.pipeline import mission_plan as build_plan
 
-            return _run_sitl(args, mission, build_plan(planned, "ardupilot"), path)
+            return _run_sitl(args, mission, build_plan(planned, "ardupilot"), path, wind)
         if args.log is not None:
             from planner.pipeline import mission_plan as build_plan
 
@@ -326,8 +303,13 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         summary_path = _summary_path(path)
         mission = mission_from_summary(_load_summary(summary_path), mission_plan,
                                        source=str(summary_path), plan_source=str(path))
+        # flown in the wind it was planned in, unless the command line says another
+        wind = flown_wind(mission.wind, args)
+        if wind != mission.wind:
+            notes.append(f"planned in {mission.wind.describe()}, flown in {wind.describe()} "
+                         "(--wind / --gusts)")
         if args.sitl is not None:
-            return _run_sitl(args, mission, mission_plan, path)
+            return _run_sitl(args, mission, mission_plan, path, wind)
         if args.log is not None:
             return _run_log(args, mission, mission_plan, path)
         airframe = resolve_airframe(mission.profile, args.airframe)
@@ -340,19 +322,20 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             "(.yaml, .yml) or a mission from plan-mission (.plan, .waypoints)"
         )
 
-    wind = wind if wind is not None else (0.0, 0.0, 0.0)
+    seed = 1 if seed is None else seed
+    gusts = Gusts(wind.turbulence_m_s, seed) if wind.turbulence_m_s > 0.0 else None
     if args.runs is not None:
         from planner.flight.montecarlo import DEFAULT_TURBULENCE
 
-        if turbulence_name is None:
+        if turbulence_name is None and gusts is None:
             turbulence_name = DEFAULT_TURBULENCE
-            notes.append(f"turbulence {DEFAULT_TURBULENCE} (the default of --runs: neither "
-                         "--turbulence nor the scenario names one)")
+            notes.append(f"Dryden turbulence {DEFAULT_TURBULENCE} (the default of --runs: "
+                         "neither gusts, --turbulence nor the scenario name one)")
         return _run_montecarlo(args, mission, airframe, wind,
-                               turbulence_preset(turbulence_name, 1 if seed is None else seed),
-                               limits, notes, path, requested, margin)
-    turbulence = None if turbulence_name is None else turbulence_preset(
-        turbulence_name, 1 if seed is None else seed)
+                               None if turbulence_name is None
+                               else turbulence_preset(turbulence_name, seed),
+                               limits, notes, path, requested, margin, seed)
+    turbulence = None if turbulence_name is None else turbulence_preset(turbulence_name, seed)
     bars: list[Any] = []  # made at the first report, when the flight's length is known
 
     def progress(t_s: float, total_s: float) -> None:
@@ -367,8 +350,9 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         bar.update(t_s - bar.n)
 
     try:
-        v = fly_mission(mission, airframe, wind_enu_m_s=wind, turbulence=turbulence,
-                        limits=limits, progress=progress, notes=notes)
+        v = fly_mission(mission, airframe, wind_enu_m_s=wind.air_velocity_enu_m_s,
+                        turbulence=turbulence, limits=limits, progress=progress, notes=notes,
+                        gusts=gusts)
     finally:
         for bar in bars:
             bar.close()
@@ -390,8 +374,9 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
 
 def _run_montecarlo(args: argparse.Namespace, mission: Any, airframe: str,
-                    wind: tuple[float, float, float], turbulence: Any, limits: Any,
-                    notes: list[str], path: Path, requested: Any, margin: float) -> int:
+                    wind: Wind, turbulence: Any, limits: Any,
+                    notes: list[str], path: Path, requested: Any, margin: float,
+                    seed: int) -> int:
     """Fly `args.runs` seeded flights (here, local processes or Dask), write the report."""
     import os
 
@@ -407,8 +392,9 @@ def _run_montecarlo(args: argparse.Namespace, mission: Any, airframe: str,
     )
 
     airframe_envelope(airframe)  # an unknown airframe fails here, not in N workers
-    work = pieces(mission, airframe, wind_enu_m_s=wind, turbulence=turbulence, runs=args.runs,
-                  limits=limits)
+    work = pieces(mission, airframe, wind_enu_m_s=wind.air_velocity_enu_m_s,
+                  turbulence=turbulence, runs=args.runs, limits=limits,
+                  gusts_m_s=wind.turbulence_m_s, seed=seed)
     jobs = min(args.jobs or os.cpu_count() or 1, args.runs)
     client = None
     if args.scheduler is not None:
@@ -534,8 +520,17 @@ def _sitl_binary(args: argparse.Namespace) -> Path:
     return binary
 
 
-def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path) -> int:
-    """Fly `mission_plan` in ArduCopter SITL and write the planned-against-flown report."""
+def flown_wind(planned: Wind, args: argparse.Namespace) -> Wind:
+    """The wind to fly in: the one planned in, with --wind / --gusts applied."""
+    speed, from_deg = (planned.speed_m_s, planned.from_deg) if args.wind is None else args.wind
+    gusts = planned.turbulence_m_s if args.gusts is None else args.gusts
+    return Wind(speed, from_deg, gusts)
+
+
+def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,
+              wind: Wind) -> int:
+    """Fly `mission_plan` in ArduCopter SITL, in `wind` (SIM_WIND_*), and write the
+    planned-against-flown report."""
     from tqdm import tqdm
 
     from planner.flown.logs import read_tlog
@@ -561,7 +556,8 @@ def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: P
 
     previous = signal.signal(signal.SIGTERM, terminated)
     try:
-        with run_sitl(binary, home=mission_plan.home, speedup=args.speedup) as sitl:
+        with run_sitl(binary, home=mission_plan.home, speedup=args.speedup,
+                      wind=wind) as sitl:
             flight = fly_in_sitl(mission_plan, sitl, tlog, expected_s=expected,
                                  progress=progress)
     finally:
@@ -569,7 +565,8 @@ def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: P
         bar.close()
     flown = read_tlog(tlog, mission_plan.home)
     extra = {"sitl": str(binary), "speedup": args.speedup,
-             "upload": flight.upload.to_dict(), "wall_s": round(flight.wall_s, 1)}
+             "upload": flight.upload.to_dict(), "wall_s": round(flight.wall_s, 1),
+             "wind": dict(vars(wind))}
     return write_flown(args, mission, mission_plan, path, flown, autopilot="ArduCopter SITL",
                        tlog=tlog, extra=extra)
 

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.flight import FlightLimits, FlightLog, Turbulence
+from planner.flight import FlightLimits, FlightLog, Gusts, Turbulence
 from planner.flight.validate import FlyableMission, Validation, evaluate, fly_mission
 from planner.timing import DEADLINE_SLACK_S
 
@@ -87,41 +87,56 @@ class FlightPiece:
     """One seeded flight of the mission: everything `fly_piece` needs, and picklable.
 
     The mission (its trajectory included); the airframe, steady wind (m/s ENU), Dryden
-    intensity (`wind_20ft_m_s`, `severity`) and this run's `seed`; the limits the flight
-    is judged by. `keep_log`: return the flight log too (the run shown in detail).
+    intensity (`wind_20ft_m_s`, `severity`; None: no Dryden turbulence), SITL's gusts
+    (`gusts_m_s`, `planner.flight.simulate.Gusts`) and this run's `seed` of both; the
+    limits the flight is judged by. `keep_log`: return the flight log too.
     """
 
     mission: FlyableMission
     airframe: str
     wind_enu_m_s: tuple[float, float, float]
-    wind_20ft_m_s: float
+    wind_20ft_m_s: float | None
     severity: int
     seed: int
     limits: FlightLimits
     dt_s: float = 0.005
     keep_log: bool = False
+    gusts_m_s: float = 0.0
 
     @property
-    def turbulence(self) -> Turbulence:
-        """This run's Dryden turbulence."""
+    def turbulence(self) -> Turbulence | None:
+        """This run's Dryden turbulence, if any."""
+        if self.wind_20ft_m_s is None:
+            return None
         return Turbulence(wind_20ft_m_s=self.wind_20ft_m_s, severity=self.severity,
                           seed=self.seed)
 
+    @property
+    def gusts(self) -> Gusts | None:
+        """This run's SITL gusts, if any."""
+        return Gusts(self.gusts_m_s, self.seed) if self.gusts_m_s > 0.0 else None
+
 
 def pieces(mission: FlyableMission, airframe: str, *, wind_enu_m_s: Sequence[float],
-           turbulence: Turbulence, runs: int, limits: FlightLimits,
-           dt_s: float = 0.005) -> list[FlightPiece]:
-    """The `runs` pieces of `mission`, seeds turbulence.seed, +1, ...; the first keeps its log.
-
-    Raises ValueError for runs < 1.
+           turbulence: Turbulence | None, runs: int, limits: FlightLimits,
+           dt_s: float = 0.005, gusts_m_s: float = 0.0, seed: int = 1) -> list[FlightPiece]:
+    """The `runs` pieces of `mission`, seeds seed (turbulence.seed with Dryden), +1, ...;
+    the first keeps its log. Raises ValueError for runs < 1, or for neither turbulence
+    nor gusts (every seed would fly the same flight).
     """
     if runs < 1:
         raise ValueError(f"runs must be >= 1, got {runs!r}")
+    if turbulence is None and not gusts_m_s > 0.0:
+        raise ValueError("a Monte Carlo check needs turbulence or gusts: without either "
+                         "every run flies the same flight")
     w = tuple(float(c) for c in wind_enu_m_s)
+    first = turbulence.seed if turbulence is not None else seed
     return [
         FlightPiece(mission=mission, airframe=airframe, wind_enu_m_s=(w[0], w[1], w[2]),
-                    wind_20ft_m_s=turbulence.wind_20ft_m_s, severity=turbulence.severity,
-                    seed=turbulence.seed + k, limits=limits, dt_s=dt_s, keep_log=k == 0)
+                    wind_20ft_m_s=None if turbulence is None else turbulence.wind_20ft_m_s,
+                    severity=0 if turbulence is None else turbulence.severity,
+                    seed=first + k, limits=limits, dt_s=dt_s, keep_log=k == 0,
+                    gusts_m_s=gusts_m_s)
         for k in range(runs)
     ]
 
@@ -164,7 +179,8 @@ def run_result(seed: int, validation: Validation) -> RunResult:
 def fly_piece(piece: FlightPiece) -> RunResult:
     """Fly one piece in JSBSim and judge it (deterministic: same piece, same result)."""
     v = fly_mission(piece.mission, piece.airframe, wind_enu_m_s=piece.wind_enu_m_s,
-                    turbulence=piece.turbulence, limits=piece.limits, dt_s=piece.dt_s)
+                    turbulence=piece.turbulence, limits=piece.limits, dt_s=piece.dt_s,
+                    gusts=piece.gusts)
     result = run_result(piece.seed, v)
     return dataclasses.replace(result, log=v.log) if piece.keep_log else result
 

@@ -20,6 +20,7 @@
 from __future__ import annotations
 
 import base64
+import dataclasses
 import html
 import io
 import json
@@ -35,6 +36,7 @@ from planner.flight.validate import FlyableMission, Validation
 from planner.flown.compare import FlownComparison
 from planner.flown.logs import FlownMission
 from planner.profiles import VehicleProfile
+from planner.wind import Wind, from_air_velocity
 
 if TYPE_CHECKING:
     from planner.flight.montecarlo import MonteCarlo
@@ -376,6 +378,10 @@ def report_data(
         if requested_profile is None
         else {"margin": margin, "requested_profile": _profile_dict(requested_profile)},
         "conditions": {
+            "wind": dict(vars(dataclasses.replace(
+                from_air_velocity(log.wind_enu_m_s[0], log.wind_enu_m_s[1]),
+                turbulence_m_s=0.0 if log.gusts is None else log.gusts.sigma_m_s))),
+            "planned_wind": dict(vars(m.wind)),
             "wind_enu_m_s": [float(c) for c in log.wind_enu_m_s],
             "turbulence": None
             if turb is None
@@ -540,10 +546,12 @@ def _card(label: str, value_html: str, detail_html: str = "", bad: bool = False)
 
 
 def _conditions_text(data: Mapping[str, Any]) -> str:
-    wind = data["conditions"]["wind_enu_m_s"]
+    wind = Wind(**data["conditions"]["wind"])
     turb = data["conditions"]["turbulence"]
-    parts = ["still air" if not any(wind) else
-             "wind E {:g}, N {:g}, U {:g} m/s".format(*wind)]
+    parts = ["still air" if wind.calm else f"wind {wind.describe()}"]
+    planned = Wind(**data["conditions"]["planned_wind"])
+    if planned != wind:
+        parts.append(f"planned in {planned.describe()}")
     if turb is not None:
         parts.append(f"Dryden turbulence W20 {turb['wind_20ft_m_s']:g} m/s, severity "
                      f"{turb['severity']}, seed {turb['seed']}")
@@ -1124,6 +1132,7 @@ def montecarlo_report_data(data: Mapping[str, Any], mc: MonteCarlo,
         "runs": mc.runs,
         "seeds": list(mc.seeds),
         "wind_enu_m_s": list(data["conditions"]["wind_enu_m_s"]),
+        "gusts_m_s": data["conditions"]["wind"]["turbulence_m_s"],
         "turbulence": None if turb is None else {
             "wind_20ft_m_s": turb["wind_20ft_m_s"], "severity": turb["severity"]},
         "interval": "wilson",
@@ -1205,7 +1214,7 @@ def _html_montecarlo_top(data: Mapping[str, Any]) -> str:
                                        data["key"]["planned_duration_s"], "time") + " s"
               + (f"; {dur['missing']} run(s) never finished" if dur["missing"] else ""),
               bool(dur["missing"])),
-        _card("seeds", _e(_seed_range(seeds)), "Dryden turbulence seed of each run, one "
+        _card("seeds", _e(_seed_range(seeds)), "turbulence and gust seed of each run, one "
               "per run"),
     ]
     head = ("<tr><th>#</th><th>user</th><th>kind</th>"
@@ -1246,8 +1255,8 @@ def _html_montecarlo_top(data: Mapping[str, Any]) -> str:
         for f in mc["figures"])
     section = (
         f"<section><h2>Monte Carlo: {mc['runs']} flights</h2><p class=\"sub\">The same "
-        "mission flown once per seed in the same steady wind, Dryden turbulence seeded "
-        "differently each run. Served in time: the flown completion (arrival + service "
+        "mission flown once per seed in the same steady wind, its turbulence or gusts "
+        "seeded differently each run. Served in time: the flown completion (arrival + service "
         "time) by the user's endurance time. Intervals: Wilson score, 95 %.</p>"
         f'<div class="cards">{"".join(cards)}</div><h3>Users</h3><table>{head}'
         f'{"".join(rows)}</table>{figs}<details><summary>Every run</summary><table>'

@@ -89,6 +89,50 @@ class Turbulence:
             raise ValueError(f"severity must be an integer 0..7, got {self.severity!r}")
 
 
+# ArduPilot SITL's physics runs at the copter's loop rate (SCHED_LOOP_RATE 400 Hz,
+# SIM_Aircraft::adjust_frame_time); its gust filter is defined per physics step.
+SITL_PHYSICS_HZ = 400.0
+_SITL_GUST_IIR = 0.98  # SIM_Aircraft::update_wind, iir_coef
+
+
+@dataclass(frozen=True)
+class Gusts:
+    """ArduPilot SITL's gusts (SIM_WIND_TURB, SIM_Aircraft::update_wind), reproduced.
+
+    On top of the steady wind, at each physics step: a horizontal gust whose signed
+    speed is a first-order low-pass of white noise (coefficient 0.98 per step at
+    SITL_PHYSICS_HZ, about 0.125 s) along a direction drawn anew each step, and a
+    vertical gust filtered the same way; both have the standard deviation `sigma_m_s`
+    and are off on the ground. `seed` makes a flight repeatable.
+    """
+
+    sigma_m_s: float = 0.0
+    seed: int = 1
+
+    def __post_init__(self) -> None:
+        if not math.isfinite(self.sigma_m_s) or self.sigma_m_s < 0.0:
+            raise ValueError(f"sigma_m_s must be >= 0, got {self.sigma_m_s!r}")
+
+    def stepper(self, dt_s: float) -> Callable[..., tuple[float, float, float]]:
+        """A function of one step of `dt_s`, returning the gust (east, north, up) m/s."""
+        rng = np.random.default_rng(self.seed)
+        coef = _SITL_GUST_IIR ** (dt_s * SITL_PHYSICS_HZ)
+        # the stationary standard deviation stays sigma at any step length
+        drive = self.sigma_m_s * math.sqrt(1.0 - coef * coef)
+        state = [0.0, 0.0]
+
+        def step(*, airborne: bool = True) -> tuple[float, float, float]:
+            if not airborne:
+                return (0.0, 0.0, 0.0)
+            n_h, n_v, az = rng.standard_normal(), rng.standard_normal(), rng.random()
+            state[0] = coef * state[0] + drive * n_h
+            state[1] = coef * state[1] + drive * n_v
+            a = 2.0 * math.pi * az
+            return (state[0] * math.sin(a), state[0] * math.cos(a), state[1])
+
+        return step
+
+
 @dataclass(frozen=True, eq=False)
 class FlightLog:
     """What was flown, sampled at `log_hz` (arrays are read-only).
@@ -118,6 +162,7 @@ class FlightLog:
     wind_enu_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
     turbulence: Turbulence | None = None
     wind_estimate_m_s: np.ndarray | None = None
+    gusts: Gusts | None = None
 
     def __post_init__(self) -> None:
         for f in (
@@ -474,13 +519,15 @@ def fly(
     progress: Callable[[float, float], None] | None = None,
     gains: Gains | None = None,
     hold_s: float = 5.0,
+    gusts: Gusts | None = None,
 ) -> FlightLog:
     """Fly `traj` in JSBSim with the cascade controller and record what happened.
 
     The simulation runs from t = 0 to the plan's end plus `hold_s` (the last point
     held), at `dt_s` (at most 5 ms). `wind_enu_m_s` is the steady velocity of the air
     (east, north, up; m/s, where it blows to); `turbulence` adds JSBSim's Dryden
-    turbulence. `progress(t_s, total_s)` is called about once per simulated second.
+    turbulence, `gusts` ArduPilot SITL's own gust model (`Gusts`) on top of the steady
+    wind. `progress(t_s, total_s)` is called about once per simulated second.
     The motors idle while the plan sits on the ground. Deterministic: the same inputs
     give the same log. Raises FlightCheckError when the model cannot be loaded and
     ValueError for bad arguments.
@@ -538,6 +585,7 @@ def fly(
             progress,
             gains,
             rho,
+            gusts,
         )
 
 
@@ -555,9 +603,11 @@ def _run_loop(
     progress: Callable[[float, float], None] | None,
     gains: Gains | None,
     rho: float,
+    gusts: Gusts | None = None,
 ) -> FlightLog:
     """The 200 Hz loop: read state, control, write throttles, step JSBSim, log."""
     pm = fdm.get_property_manager()
+    gust_step = None if gusts is None or gusts.sigma_m_s == 0.0 else gusts.stepper(dt_s)
 
     def node(name: str) -> Any:
         n = pm.get_node(name)
@@ -572,6 +622,7 @@ def _run_loop(
     phi_n, th_n, psi_n = (node(f"attitude/{a}-rad") for a in ("phi", "theta", "psi"))
     p_n, q_n, r_n = (node(f"velocities/{a}-rad_sec") for a in ("p", "q", "r"))
     motor_nodes = [node(p) for p in af.spec.motor_properties]
+    wind_n = [node(f"atmosphere/wind-{a}-fps") for a in ("east", "north", "down")]
 
     lat0, lon0, h0 = lat_n.get_double_value(), lon_n.get_double_value(), h_n.get_double_value()
     s0 = math.sin(lat0)
@@ -685,6 +736,11 @@ def _run_loop(
             j += 1
         if progress is not None and k % progress_every == 0:
             progress(t, total_s)
+        if gust_step is not None:
+            ge, gn, gu = gust_step(airborne=height > 0.05)
+            wind_n[0].set_double_value((wind[0] + ge) / ft)
+            wind_n[1].set_double_value((wind[1] + gn) / ft)
+            wind_n[2].set_double_value(-(wind[2] + gu) / ft)
         if k + 1 < n_steps:
             fdm.run()
 
@@ -705,6 +761,7 @@ def _run_loop(
         wind_enu_m_s=wind,
         turbulence=turbulence,
         wind_estimate_m_s=wind_log[:j],
+        gusts=gusts,
     )
 
 
@@ -947,10 +1004,13 @@ def check_flight(
             f"motors saturated for {log.longest_saturation_s:.2f} s at a stretch "
             f"(limit {lim.max_saturation_s:g} s; {100.0 * share:.1f} % of the flight)"
         )
-    if log.turbulence is not None or any(log.wind_enu_m_s):
+    if log.turbulence is not None or log.gusts is not None or any(log.wind_enu_m_s):
+        e, n, u = log.wind_enu_m_s
         notes.append(
-            f"flown in wind {log.wind_enu_m_s} m/s"
-            + (f" with turbulence {log.turbulence}" if log.turbulence else "")
+            f"flown in a steady wind of {math.hypot(e, n):.1f} m/s (air velocity east "
+            f"{e:.1f}, north {n:.1f}, up {u:.1f} m/s)"
+            + (f" with Dryden turbulence {log.turbulence}" if log.turbulence else "")
+            + (f" with SITL gusts of {log.gusts.sigma_m_s:g} m/s" if log.gusts else "")
         )
     return FlightCheck(
         airframe=af.name,

@@ -27,12 +27,13 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
-from planner.errors import MissionFileError, PlannerError
+from planner.errors import InfeasibleTrajectory, MissionFileError, PlannerError
 from planner.flight import (
     Envelope,
     FlightCheck,
     FlightLimits,
     FlightLog,
+    Gusts,
     Turbulence,
     airframe_envelope,
     check_flight,
@@ -44,6 +45,7 @@ from planner.motion import Stop, Trajectory, build_trajectory
 from planner.profiles import VehicleProfile, profile_with
 from planner.scenario import Scenario
 from planner.timing import DEADLINE_SLACK_S, vehicle_profile
+from planner.wind import CALM, Wind
 
 if TYPE_CHECKING:
     from planner.mavlink.plan_file import MissionPlan
@@ -141,6 +143,7 @@ class FlyableMission:
     trajectory: Trajectory
     algorithm: str | None = None
     notes: tuple[str, ...] = ()
+    wind: Wind = CALM  # the wind it was planned in (its trajectory's)
 
     @property
     def speed_m_s(self) -> float:
@@ -199,6 +202,7 @@ def mission_from_planned(result: PlannedMission) -> FlyableMission:
         end=sc.planner.end,
         trajectory=result.trajectory,
         algorithm=result.solution.algorithm,
+        wind=sc.wind,
     )
 
 
@@ -382,9 +386,10 @@ def mission_from_summary(
         end = "rtl"
         if plan is not None:
             notes.append(f"{plan_source} ends with neither RTL nor LAND: flown as RTL")
+    wind = _summary_wind(summary, rd)
     try:
-        traj = build_trajectory(start, _stops(users, order), altitude, profile, end)
-    except ValueError as exc:
+        traj = build_trajectory(start, _stops(users, order), altitude, profile, end, wind)
+    except (ValueError, InfeasibleTrajectory) as exc:
         raise rd.fail("<trajectory>", str(exc)) from None
     planned = summary.get("mission_duration_s")
     if isinstance(planned, int | float) and abs(traj.duration_s - planned) > 1e-3:
@@ -404,7 +409,23 @@ def mission_from_summary(
         trajectory=traj,
         algorithm=algorithm if isinstance(algorithm, str) else None,
         notes=tuple(notes),
+        wind=wind,
     )
+
+
+def _summary_wind(summary: Mapping[str, Any], rd: _Reader) -> Wind:
+    """The wind a summary was planned in; calm for summaries older than the wind."""
+    raw = summary.get("wind")
+    if raw is None:
+        return CALM
+    if not isinstance(raw, Mapping):
+        raise rd.fail("wind", f"expected an object, got {raw!r}")
+    try:
+        return Wind(rd.number(raw, "speed_m_s", "wind.speed_m_s"),
+                    rd.number(raw, "from_deg", "wind.from_deg"),
+                    rd.number(raw, "turbulence_m_s", "wind.turbulence_m_s"))
+    except ValueError as exc:
+        raise rd.fail("wind", str(exc)) from None
 
 
 # --- the envelope ---------------------------------------------------------------------
@@ -465,7 +486,7 @@ def retime_within_envelope(
     """
     profile = profile_within_envelope(mission.profile, envelope, margin)
     traj = build_trajectory(mission.start_enu_m, _stops(mission.users, mission.order),
-                            mission.altitude_m, profile, mission.end)
+                            mission.altitude_m, profile, mission.end, mission.wind)
     note = (f"re-timed within {100 * margin:g} % of the {envelope.airframe} envelope, "
             "same order (re-plan from users.yaml to change the order)")
     return dataclasses.replace(mission, profile=profile, trajectory=traj,
@@ -732,11 +753,13 @@ def fly_mission(
     progress: Progress | None = None,
     dt_s: float = 0.005,
     notes: Sequence[str] = (),
+    gusts: Gusts | None = None,
 ) -> Validation:
     """Fly `mission` in JSBSim and judge it (`evaluate`).
 
     `airframe` defaults to the profile's (`resolve_airframe`); `wind_enu_m_s` is the
-    steady air velocity (m/s, east, north, up), `turbulence` JSBSim's Dryden model;
+    steady air velocity (m/s, east, north, up), `turbulence` JSBSim's Dryden model,
+    `gusts` SITL's gust model;
     `progress(t_s, total_s)` is called about once per simulated second. Deterministic
     for given inputs; `notes` go into the result. Raises FlightCheckError for an unknown
     airframe.
@@ -744,6 +767,6 @@ def fly_mission(
     name = resolve_airframe(mission.profile, airframe)
     airframe_envelope(name)  # an unknown airframe fails here, before the flight
     log = fly(mission.trajectory, name, dt_s=dt_s, wind_enu_m_s=tuple(wind_enu_m_s),
-              turbulence=turbulence, progress=progress)
+              turbulence=turbulence, progress=progress, gusts=gusts)
     return evaluate(mission, log, limits, notes=notes)
 

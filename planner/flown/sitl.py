@@ -28,6 +28,7 @@ from typing import Any
 
 from planner.errors import PlannerError
 from planner.geo import GeoPoint
+from planner.wind import Wind
 
 __all__ = [
     "SITL_ENV",
@@ -112,14 +113,24 @@ class SitlProcess:
         return "\n".join(text.splitlines()[-lines:])
 
 
+def sitl_wind_params(wind: Wind) -> dict[str, float]:
+    """SITL's wind parameters for `wind`: SIM_WIND_SPD (m/s), SIM_WIND_DIR (the direction
+    it blows from, degrees, as ours; libraries/SITL/SIM_Aircraft.cpp update_wind) and
+    SIM_WIND_TURB (m/s, the gusts' standard deviation)."""
+    return {"SIM_WIND_SPD": wind.speed_m_s, "SIM_WIND_DIR": wind.from_deg,
+            "SIM_WIND_TURB": wind.turbulence_m_s}
+
+
 @contextlib.contextmanager
 def run_sitl(binary: str | os.PathLike[str], *, home: GeoPoint, speedup: float = 10.0,
              instance: int | None = None, defaults: Path | None = None,
              params: Mapping[str, float] | None = None, serial1: str | None = None,
-             model: str = "quad", start_timeout_s: float = 60.0) -> Iterator[SitlProcess]:
+             model: str = "quad", start_timeout_s: float = 60.0,
+             wind: Wind | None = None) -> Iterator[SitlProcess]:
     """Start `binary` headless (home, speed-up, default parameters), stop it on exit.
 
-    `params` are written to an extra parameter file loaded after the defaults; `serial1`
+    `params` are written to an extra parameter file loaded after the defaults, with the
+    simulator's wind (`sitl_wind_params`) when `wind` is given; `serial1`
     is a SITL serial device for SERIAL1 (e.g. ``udpclient:127.0.0.1:14550``). Waits until
     its SERIAL0 TCP port accepts connections. Raises SitlError when the binary is missing
     or does not come up within `start_timeout_s` (wall clock). The simulator's whole
@@ -135,6 +146,8 @@ def run_sitl(binary: str | os.PathLike[str], *, home: GeoPoint, speedup: float =
     workdir = Path(tempfile.mkdtemp(prefix=f"sitl{inst}-"))
     log_path = workdir / "sitl.log"
     files = [str(parm_file.resolve())]
+    if wind is not None:
+        params = {**sitl_wind_params(wind), **(params or {})}
     if params:
         extra = workdir / "extra.parm"
         extra.write_text("".join(f"{k} {v}\n" for k, v in params.items()))

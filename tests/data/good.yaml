@@ -1,7 +1,8 @@
 origin: {lat_deg: -35.363262, lon_deg: 149.165237, alt_amsl_m: 584.0}
 uav: {altitude_m: 100, speed_m_s: 50}
 planner: {seed: 3}
-flight: {wind_enu_m_s: [3, -1, 0], turbulence: light}
+wind: {speed_m_s: 3, from_deg: 270, turbulence_m_s: 1}
+flight: {turbulence: light}
 users:
   - {id: g1, kind: ground, enu_m: [100, 0, 0], data_mbit: 20, endurance_s: 50}
   - {id: g2, kind: ground, enu_m: [0, 150, 0], data_kbit: 30000, endurance_s: 50}

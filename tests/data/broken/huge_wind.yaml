@@ -1,3 +1,3 @@
-flight: {wind_enu_m_s: [1.0e+300, 0, 0]}
+wind: {speed_m_s: 1.0e+300, from_deg: 0}
 users:
   - {id: u1, kind: ground, enu_m: [0, 0, 0], data_mbit: 1, endurance_s: 5}

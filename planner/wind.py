@@ -1,0 +1,159 @@
+"""One steady wind for the whole scenario, and what it does to a leg (the wind triangle).
+
+The wind is given as meteorologists and autopilots give it (ArduPilot's SIM_WIND_DIR,
+a METAR): its speed and the direction it blows *from*, degrees clockwise from north.
+The velocity of the air is the opposite vector: a wind from 90 deg (east) moves the air
+west. `turbulence_m_s` is the standard deviation of the gusts on top of it (ArduPilot
+SITL's SIM_WIND_TURB has exactly that meaning; docs/wind.md).
+
+A multirotor that flies a straight track at a commanded ground speed v_c keeps its
+velocity through the air within its top airspeed V_a. Along the track's unit vector t
+the ground speed u is the largest that keeps |u t - w| <= V_a (w the air velocity):
+
+    u_max(t) = w . t + sqrt(V_a^2 - (w x t)^2)
+
+and it flies min(v_c, u_max). In a tailwind that is v_c; into a headwind of w it is
+V_a - w; across a wind w it is sqrt(V_a^2 - w^2). The set of ground velocities the
+vehicle can fly is the intersection of two discs (|g| <= v_c, |g - w| <= V_a), convex
+and holding the origin while |w| < V_a, so the leg times keep the triangle inequality.
+Wind shear, gust fronts and the ground's boundary layer are not modelled.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["CALM", "MIN_HEADWAY_M_S", "Wind", "ground_speed_limit", "min_headway_m_s", "parse_wind"]
+
+WIND_SPEED_MAX_M_S = 50.0  # a storm: beyond any multirotor, and beyond a typo's reach
+TURBULENCE_MAX_M_S = 20.0
+
+
+@dataclass(frozen=True)
+class Wind:
+    """A steady wind: speed (m/s), the direction it blows from (deg clockwise from north,
+    0 <= from_deg < 360) and the standard deviation of its gusts (m/s)."""
+
+    speed_m_s: float = 0.0
+    from_deg: float = 0.0
+    turbulence_m_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name, hi in (("speed_m_s", WIND_SPEED_MAX_M_S),
+                         ("turbulence_m_s", TURBULENCE_MAX_M_S)):
+            value = getattr(self, name)
+            if not (isinstance(value, int | float) and math.isfinite(value)
+                    and 0.0 <= value <= hi):
+                raise ValueError(f"{name} must be within [0, {hi:g}] m/s, got {value!r}")
+        if not (isinstance(self.from_deg, int | float) and math.isfinite(self.from_deg)
+                and 0.0 <= self.from_deg <= 360.0):
+            raise ValueError(f"from_deg must be within [0, 360] degrees, got {self.from_deg!r}")
+        if self.from_deg == 360.0:
+            object.__setattr__(self, "from_deg", 0.0)
+
+    @property
+    def calm(self) -> bool:
+        """No steady wind and no gusts."""
+        return self.speed_m_s == 0.0 and self.turbulence_m_s == 0.0
+
+    @property
+    def air_velocity_en_m_s(self) -> tuple[float, float]:
+        """The velocity of the air, (east, north) m/s: where it blows to."""
+        rad = math.radians(self.from_deg)
+        return (-self.speed_m_s * math.sin(rad), -self.speed_m_s * math.cos(rad))
+
+    @property
+    def air_velocity_enu_m_s(self) -> tuple[float, float, float]:
+        """The velocity of the air with its (zero) vertical part, for the flight model."""
+        e, n = self.air_velocity_en_m_s
+        return (e, n, 0.0)
+
+    def describe(self) -> str:
+        """'6 m/s from 90 deg (E), gusts 2 m/s' or 'calm'."""
+        if self.calm:
+            return "calm"
+        text = f"{self.speed_m_s:g} m/s from {self.from_deg:g} deg ({compass(self.from_deg)})"
+        if self.turbulence_m_s:
+            text += f", gusts {self.turbulence_m_s:g} m/s"
+        return text
+
+
+CALM = Wind()
+
+
+def compass(deg: float) -> str:
+    """The 16-point compass name of a direction in degrees ('E', 'NNW')."""
+    names = ("N", "NNE", "NE", "ENE", "E", "ESE", "SE", "SSE",
+             "S", "SSW", "SW", "WSW", "W", "WNW", "NW", "NNW")
+    return names[round((deg % 360.0) / 22.5) % 16]
+
+
+def from_air_velocity(east_m_s: float, north_m_s: float) -> Wind:
+    """The Wind whose air moves at (east, north) m/s: for old files that gave the vector."""
+    speed = math.hypot(east_m_s, north_m_s)
+    if speed == 0.0:
+        return CALM
+    return Wind(speed, round(math.degrees(math.atan2(-east_m_s, -north_m_s)) % 360.0, 6))
+
+
+_WIND_ARG = re.compile(r"^\s*([0-9.eE+-]+)\s*(?:@\s*([0-9.eE+-]+)\s*)?$")
+
+
+def parse_wind(text: str, turbulence_m_s: float = 0.0) -> Wind:
+    """`SPEED[@FROM_DEG]` as the command line gives it ('6@90': 6 m/s from the east;
+    '0': calm); ValueError saying what is expected."""
+    m = _WIND_ARG.match(text)
+    hint = "expected SPEED[@FROM_DEG], e.g. 6@90 (6 m/s from the east)"
+    if not m:
+        raise ValueError(f"{text!r}: {hint}")
+    try:
+        speed = float(m.group(1))
+        from_deg = float(m.group(2)) if m.group(2) is not None else 0.0
+    except ValueError:
+        raise ValueError(f"{text!r}: {hint}") from None
+    if speed > 0.0 and m.group(2) is None:
+        raise ValueError(f"{text!r}: give the direction the wind blows from, e.g. "
+                         f"{m.group(1)}@90 (from the east)")
+    try:
+        return Wind(speed, from_deg, turbulence_m_s)
+    except ValueError as exc:
+        raise ValueError(f"{text!r}: {exc}") from None
+
+
+def ground_speed_limit(track_en: ArrayLike, air_en_m_s: tuple[float, float],
+                       max_airspeed_m_s: float | None) -> NDArray[np.float64]:
+    """The fastest ground speed (m/s) along each horizontal track of `track_en` (..., 2)
+    (east, north; any length, zero-length tracks give +inf) that keeps the airspeed
+    within `max_airspeed_m_s` in the air velocity `air_en_m_s`. +inf everywhere without
+    a limit or in calm air; 0 where the wind's crosswind part alone exceeds the limit or
+    the headway is negative (the vehicle cannot make good that track)."""
+    track = np.asarray(track_en, dtype=np.float64)
+    shape = track.shape[:-1]
+    we, wn = air_en_m_s
+    if max_airspeed_m_s is None or (we == 0.0 and wn == 0.0):
+        return np.full(shape, np.inf)
+    length = np.hypot(track[..., 0], track[..., 1])
+    safe = np.where(length > 0.0, length, 1.0)
+    te, tn = track[..., 0] / safe, track[..., 1] / safe
+    along = we * te + wn * tn
+    cross = we * tn - wn * te
+    room = max_airspeed_m_s * max_airspeed_m_s - cross * cross
+    u = along + np.sqrt(np.maximum(room, 0.0))
+    u = np.where(room > 0.0, np.maximum(u, 0.0), 0.0)
+    return np.where(length > 0.0, u, np.inf)
+
+
+# A leg is flown only with at least this ground speed along its track, plus two standard
+# deviations of the gusts: slower, a gust stops the vehicle or sets it back, and a small
+# error in the top airspeed turns into a large error in the leg's time.
+MIN_HEADWAY_M_S = 1.0
+
+
+def min_headway_m_s(wind: Wind) -> float:
+    """The least ground speed (m/s) along a track that the planner accepts in `wind`."""
+    return MIN_HEADWAY_M_S + 2.0 * wind.turbulence_m_s

@@ -1,0 +1,212 @@
+"""The wind: its convention, the wind triangle, legs and plans in wind, gusts."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from planner.errors import ScenarioError
+from planner.flight.simulate import Gusts
+from planner.flown.sitl import sitl_wind_params
+from planner.motion import (
+    UNFLYABLE_S,
+    Stop,
+    build_trajectory,
+    get_profile,
+    leg_duration_s,
+    travel_time_matrix,
+)
+from planner.pipeline import plan
+from planner.scenario import load_scenario
+from planner.timing import timeline
+from planner.wind import (
+    CALM,
+    Wind,
+    compass,
+    from_air_velocity,
+    ground_speed_limit,
+    min_headway_m_s,
+    parse_wind,
+)
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "missions" / "example.yaml"
+ARDU = get_profile("arducopter")  # 10 m/s commanded, 10.6 m/s top airspeed
+
+
+def test_a_wind_from_the_east_moves_the_air_west() -> None:
+    e, n = Wind(6.0, 90.0).air_velocity_en_m_s
+    assert e == pytest.approx(-6.0) and n == pytest.approx(0.0, abs=1e-12)
+    e, n = Wind(4.0, 225.0).air_velocity_en_m_s  # from the south-west: to the north-east
+    assert e == pytest.approx(4.0 / math.sqrt(2)) and n == pytest.approx(4.0 / math.sqrt(2))
+    assert compass(90.0) == "E" and compass(337.5) == "NNW" and compass(359.0) == "N"
+    assert Wind(6.0, 90.0).describe() == "6 m/s from 90 deg (E)"
+    assert CALM.describe() == "calm" and CALM.calm
+
+
+def test_old_vectors_translate_to_speed_and_direction() -> None:
+    assert from_air_velocity(-6.0, 0.0) == Wind(6.0, 90.0)
+    w = from_air_velocity(3.0, -1.0)  # air to the east-south-east: from west-north-west
+    assert w.speed_m_s == pytest.approx(math.hypot(3, 1))
+    assert w.from_deg == pytest.approx(math.degrees(math.atan2(-3.0, 1.0)) + 360.0)
+    assert from_air_velocity(0.0, 0.0) == CALM
+
+
+@pytest.mark.parametrize(("text", "wind"), [
+    ("6@90", Wind(6.0, 90.0)), ("0", CALM), ("12.5@360", Wind(12.5, 0.0)),
+])
+def test_parse_wind(text: str, wind: Wind) -> None:
+    assert parse_wind(text) == wind
+
+
+@pytest.mark.parametrize("text", ["6", "-1@0", "60@0", "6@400", "6@east", ""])
+def test_parse_wind_refuses(text: str) -> None:
+    with pytest.raises(ValueError, match=r"expected SPEED|direction|within"):
+        parse_wind(text)
+
+
+def test_wind_triangle_by_hand() -> None:
+    air = Wind(6.0, 90.0).air_velocity_en_m_s
+    tracks = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 5.0], [0.0, 0.0]])
+    u = ground_speed_limit(tracks, air, 10.6)
+    assert u[0] == pytest.approx(4.6)  # into the wind: 10.6 - 6
+    assert u[1] == pytest.approx(16.6)  # with it: 10.6 + 6
+    assert u[2] == pytest.approx(math.sqrt(10.6**2 - 36.0))  # across it: 8.738 m/s
+    assert u[3] == math.inf  # no track, no limit
+    assert np.all(ground_speed_limit(tracks, air, None) == math.inf)
+    assert np.all(ground_speed_limit(tracks, (0.0, 0.0), 10.6) == math.inf)
+
+
+@settings(max_examples=200, deadline=None)
+@given(speed=st.floats(0.1, 10.5), from_deg=st.floats(0.0, 360.0),
+       heading=st.floats(0.0, 2 * math.pi), va=st.floats(10.6, 20.0))
+def test_the_ground_speed_limit_is_the_fastest_within_the_airspeed(
+        speed: float, from_deg: float, heading: float, va: float) -> None:
+    air = np.array(Wind(speed, from_deg).air_velocity_en_m_s)
+    t = np.array([math.sin(heading), math.cos(heading)])
+    u = float(ground_speed_limit(t[None, :], (air[0], air[1]), va)[0])
+    assert u > 0.0  # a wind below the top airspeed leaves headway in every direction
+    assert np.linalg.norm(u * t - air) == pytest.approx(va, rel=1e-9, abs=1e-9)
+    assert np.linalg.norm((u + 1e-6) * t - air) > va
+
+
+def test_a_leg_into_the_wind_by_hand() -> None:
+    # 200 m east into 6 m/s from the east: cruise at 4.6 m/s ground speed; a* =
+    # min(2.5, sqrt(4.6 * 1)) = 2.1448 m/s^2, so T = d/v + v/a* + a*/j
+    v = 4.6
+    a = math.sqrt(v * 1.0)
+    expected = 200.0 / v + v / a + a / 1.0
+    got = leg_duration_s((200.0, 0.0, 0.0), ARDU, Wind(6.0, 90.0))
+    assert got == pytest.approx(expected, rel=1e-12)
+    # downwind the commanded 10 m/s stays: a* = 2.5, T = 20 + 4 + 2.5
+    assert leg_duration_s((-200.0, 0.0, 0.0), ARDU, Wind(6.0, 90.0)) == pytest.approx(26.5)
+    # a vertical leg does not care
+    assert leg_duration_s((0.0, 0.0, 40.0), ARDU, Wind(6.0, 90.0)) == pytest.approx(
+        leg_duration_s((0.0, 0.0, 40.0), ARDU))
+
+
+def _points(rng: np.random.Generator, n: int) -> np.ndarray:
+    pts = rng.uniform(-300.0, 300.0, size=(n, 3))
+    pts[:, 2] = rng.uniform(50.0, 120.0, size=n)
+    return pts
+
+
+def test_the_matrix_in_wind_is_asymmetric_and_calm_is_symmetric() -> None:
+    pts = _points(np.random.default_rng(3), 8)
+    pts[:, 2] = 60.0  # level legs: in calm air only climbs and descents differ
+    calm = travel_time_matrix((0, 0, 0), pts, 60.0, ARDU)
+    windy = travel_time_matrix((0, 0, 0), pts, 60.0, ARDU, Wind(7.0, 45.0))
+    inner_c, inner_w = calm[1:, 1:], windy[1:, 1:]
+    assert np.allclose(inner_c, inner_c.T)
+    assert not np.allclose(inner_w, inner_w.T)
+    assert np.all(windy >= calm - 1e-9)  # a wind never helps beyond the commanded speed
+    # round trips cost more in wind than in calm air (the headwind half loses more)
+    assert np.all((inner_w + inner_w.T) >= (inner_c + inner_c.T) - 1e-9)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), speed=st.floats(0.0, 9.0),
+       from_deg=st.floats(0.0, 360.0))
+def test_the_matrix_in_wind_keeps_the_triangle_inequality(
+        seed: int, speed: float, from_deg: float) -> None:
+    pts = _points(np.random.default_rng(seed), 6)
+    m = travel_time_matrix((0, 0, 0), pts, 60.0, ARDU, Wind(speed, from_deg))
+    inner = m[1:, 1:]
+    via = inner[:, :, None] + inner[None, :, :]  # i -> k -> j
+    assert np.all(inner[:, None, :] <= via.transpose(0, 2, 1) + 1e-9)
+
+
+def test_trajectory_arrivals_are_the_matrix_timeline_in_wind() -> None:
+    pts = _points(np.random.default_rng(5), 5)
+    wind = Wind(6.5, 120.0)
+    m = travel_time_matrix((0, 0, 0), pts, 60.0, ARDU, wind)
+    order = [3, 0, 4, 1]
+    stops = [Stop(f"u{i}", tuple(float(c) for c in pts[i]), 2.0) for i in order]
+    traj = build_trajectory((0, 0, 0), stops, 60.0, ARDU, "rtl", wind)
+    t, pos = 0.0, 0
+    for i in order:
+        t += m[pos, i + 1]
+        assert traj.arrive_s(f"u{i}") == pytest.approx(t, abs=1e-6)
+        t += 2.0
+        pos = i + 1
+    assert traj.wind == wind
+
+
+def test_legs_without_headway_cost_unflyable() -> None:
+    pts = np.array([[200.0, 0.0, 60.0], [-200.0, 0.0, 60.0]])
+    wind = Wind(10.0, 90.0)  # 0.6 m/s of headway eastwards, below 1 m/s
+    m = travel_time_matrix((0, 0, 0), pts, 60.0, ARDU, wind, min_headway_m_s(wind))
+    assert m[0, 1] == UNFLYABLE_S and m[2, 0] == UNFLYABLE_S and m[2, 1] == UNFLYABLE_S
+    assert m[0, 2] < 100.0 and m[1, 0] < 100.0  # downwind is fine
+    assert min_headway_m_s(Wind(5.0, 0.0, 2.0)) == pytest.approx(5.0)
+
+
+def _example(wind: Wind) -> object:
+    return dataclasses.replace(load_scenario(EXAMPLE), wind=wind)
+
+
+def test_the_plan_in_wind_times_every_user_as_the_matrix_does() -> None:
+    result = plan(_example(Wind(6.0, 90.0)))  # type: ignore[arg-type]
+    calm = plan(_example(CALM))  # type: ignore[arg-type]
+    assert result.trajectory is not None and result.trajectory.wind == Wind(6.0, 90.0)
+    for v in result.visits:
+        assert result.trajectory.arrive_s(v.id) == pytest.approx(v.arrive_s, abs=1e-6)
+    assert result.trajectory.duration_s > calm.trajectory.duration_s  # type: ignore[union-attr]
+    assert [v.id for v in result.visits] == [v.id for v in timeline(
+        result.problem, result.solution.order)]
+    # the wind eats more than half of survey-1's calm margin: a warning says so
+    assert any("survey-1's" in w and "margin" in w for w in result.warnings)
+
+
+def test_a_wind_above_the_top_airspeed_is_refused_naming_it() -> None:
+    with pytest.raises(ScenarioError, match=r"wind: 12 m/s from 90 deg \(E\) is at or above "
+                       r"the arducopter profile's top airspeed 10\.6 m/s"):
+        plan(_example(Wind(12.0, 90.0)))  # type: ignore[arg-type]
+
+
+def test_a_return_leg_without_headway_is_refused_naming_the_leg() -> None:
+    with pytest.raises(ScenarioError, match=r"less than 1 m/s of ground speed on "
+                       r"'carpark' -> home \(0\.6 m/s\)"):
+        plan(_example(Wind(10.0, 90.0)))  # type: ignore[arg-type]
+
+
+def test_sitl_wind_parameters() -> None:
+    assert sitl_wind_params(Wind(6.0, 90.0, 2.0)) == {
+        "SIM_WIND_SPD": 6.0, "SIM_WIND_DIR": 90.0, "SIM_WIND_TURB": 2.0}
+
+
+def test_gusts_have_the_sitl_standard_deviation_and_no_mean() -> None:
+    step = Gusts(2.0, seed=4).stepper(0.005)
+    g = np.array([step() for _ in range(40_000)])
+    horizontal = np.hypot(g[:, 0], g[:, 1])
+    assert np.sqrt(np.mean(horizontal**2)) == pytest.approx(2.0, rel=0.1)
+    assert np.std(g[:, 2]) == pytest.approx(2.0, rel=0.15)
+    assert abs(np.mean(g[:, 0])) < 0.1 and abs(np.mean(g[:, 1])) < 0.1
+    assert Gusts(2.0, seed=1).stepper(0.005)(airborne=False) == (0.0, 0.0, 0.0)
+    a = [Gusts(1.0, seed=9).stepper(0.005)() for _ in range(3)]
+    assert a == [Gusts(1.0, seed=9).stepper(0.005)() for _ in range(3)]
