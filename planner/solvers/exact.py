@@ -16,8 +16,10 @@ Two rules keep the search small and exact:
   meets the root's bound.
 
 The answer is a largest satisfiable set, in an order that serves all of it in time.
-Legs must obey the triangle inequality (straight legs, times growing with distance), so
-a user that cannot finish in time now never can later.
+Legs may be asymmetric (wind: travel[a, b] != travel[b, a]; row = from, column = to) and
+need not obey the triangle inequality: the search reads the real legs, the bound their
+shortest-path closure (`shortest_legs`), which does obey it, so that "cannot finish in
+time now" still means "never can" there.
 """
 
 from __future__ import annotations
@@ -94,6 +96,27 @@ def _rank(values: np.ndarray, out: np.ndarray) -> None:
 
 
 @njit(cache=True)
+def shortest_legs(travel: np.ndarray) -> np.ndarray:
+    """Least travel time from each position to each other one, through any others.
+
+    Floyd-Warshall over (U+1, U+1), row = from. No real leg is shorter, and this matrix
+    obeys the (directed) triangle inequality even when `travel` does not: a leg that a
+    detour beats (wind, overheads) would otherwise let a user infeasible now become
+    feasible later, and a bound that counts only the users feasible now would not be
+    admissible. Equal to `travel` when it obeys the inequality.
+    """
+    n = travel.shape[0]
+    out = travel.copy()
+    for k in range(n):
+        for i in range(n):
+            via = out[i, k]
+            for j in range(n):
+                if via + out[k, j] < out[i, j]:
+                    out[i, j] = via + out[k, j]
+    return out
+
+
+@njit(cache=True)
 def predecessors(travel: np.ndarray) -> np.ndarray:
     """Row j: the positions (0 = start, i + 1 = user i) sorted by their leg to user j."""
     u = travel.shape[0] - 1
@@ -120,14 +143,15 @@ def successors(travel: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def remaining_bound(mask: int, t: float, pos: int, travel: np.ndarray, service: np.ndarray,
+def remaining_bound(mask: int, t: float, pos: int, legs: np.ndarray, service: np.ndarray,
                     deadline: np.ndarray, preds: np.ndarray, succs: np.ndarray,
                     feas: np.ndarray, scratch: np.ndarray, need: int = 0) -> int:
     """Admissible bound on how many more users can be satisfied after (mask, pos, t).
 
-    Only users feasible now (set F) can still be served, all by the latest deadline
-    among them. Two lower bounds on the time a path from here through m of them takes;
-    the bound is the largest m that fits under both:
+    `legs` must obey the triangle inequality (pass `shortest_legs(travel)`, and `preds`
+    and `succs` ranked on it): then only users feasible now (set F) can still be served,
+    all by the latest deadline among them. Two lower bounds on the time a path from here
+    through m of them takes; the bound is the largest m that fits under both:
 
     * inbound: each user costs its service plus its cheapest inbound leg from here or
       from another user of F (`preds`), the first leg its real length;
@@ -136,6 +160,9 @@ def remaining_bound(mask: int, t: float, pos: int, travel: np.ndarray, service: 
       in-and-out pair (in from here or F, out to F: `succs`); the last user only half
       its cheapest inbound leg, here half its shortest leg to F. Stronger than the
       inbound bound where users have two close neighbours (long paths).
+
+    Legs are directed: legs[i, j + 1] is the leg from position i into user j, so inbound
+    costs read columns and outbound costs rows.
 
     The caller prunes below `need`: when the inbound bound is already below it, the
     degree bound is not computed. `feas` (bool, U) and `scratch` (float, 4 x U) are
@@ -146,14 +173,14 @@ def remaining_bound(mask: int, t: float, pos: int, travel: np.ndarray, service: 
     f = 0
     out_here = np.inf
     for j in range(u):
-        leg = travel[pos, j + 1]
+        leg = legs[pos, j + 1]
         feas[j] = not (mask >> j) & 1 and t + leg + service[j] <= deadline[j] + DEADLINE_SLACK_S
         if feas[j]:
             latest = max(latest, deadline[j])
             out_here = min(out_here, leg)
             f += 1
     if f <= 1:
-        return f  # the feasibility test is exact for one user
+        return f  # no user, or at most the one
     budget = latest - t + DEADLINE_SLACK_S
     cost = scratch[0]  # inbound: service + cheapest inbound leg, ascending
     in_min = scratch[1]  # per user: its cheapest inbound leg
@@ -162,15 +189,15 @@ def remaining_bound(mask: int, t: float, pos: int, travel: np.ndarray, service: 
     for j in range(u):
         if not feas[j]:
             continue
-        m = travel[pos, j + 1]
+        m = legs[pos, j + 1]
         for i in preds[j]:  # the nearest position that can still precede j
             if i == pos:
                 break
             if i > 0 and feas[i - 1]:
-                m = travel[i, j + 1]
+                m = legs[i, j + 1]
                 break
         in_min[j] = m
-        first = min(first, travel[pos, j + 1] - m)
+        first = min(first, legs[pos, j + 1] - m)
         c = m + service[j]
         k = a  # insertion sort: cost[:a + 1] ascending
         while k > 0 and cost[k - 1] > c:
@@ -197,17 +224,17 @@ def remaining_bound(mask: int, t: float, pos: int, travel: np.ndarray, service: 
         for i in preds[j]:  # the two nearest positions that can still precede j
             if i == pos or (i > 0 and feas[i - 1]):
                 if from1 < 0:
-                    in1, from1 = travel[i, j + 1], i
+                    in1, from1 = legs[i, j + 1], i
                 else:
-                    in2 = travel[i, j + 1]
+                    in2 = legs[i, j + 1]
                     break
         out1, out2, to1 = np.inf, np.inf, -1
         for i in succs[j]:  # the two nearest users of F that can follow j
             if feas[i]:
                 if to1 < 0:
-                    out1, to1 = travel[j + 1, i + 1], i + 1
+                    out1, to1 = legs[j + 1, i + 1], i + 1
                 else:
-                    out2 = travel[j + 1, i + 1]
+                    out2 = legs[j + 1, i + 1]
                     break
         pair = in1 + out1 if from1 != to1 else min(in1 + out2, in2 + out1)
         c = service[j] + 0.5 * pair
@@ -238,7 +265,11 @@ def remaining_bound(mask: int, t: float, pos: int, travel: np.ndarray, service: 
 @njit(cache=True)
 def _children(mask: int, t: float, pos: int, travel: np.ndarray, service: np.ndarray,
               deadline: np.ndarray, users: np.ndarray, done: np.ndarray) -> int:
-    """The users that can be served next and when they would finish, soonest first."""
+    """The users that can be served next and when they would finish, soonest first.
+
+    Only the next step is filtered: a user too late now is tried again below (after a
+    detour it may not be, when legs break the triangle inequality).
+    """
     n = 0
     for j in range(service.shape[0]):
         if (mask >> j) & 1:
@@ -300,7 +331,10 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     recorded: the search stays exact, only slower.
     """
     u = service.shape[0]
-    preds = predecessors(travel)
+    # the bound reads the shortest legs (admissible without the triangle inequality), the
+    # search itself the real ones
+    legs = shortest_legs(travel)
+    preds = predecessors(legs)
     succs = np.empty((0, 0), np.int64)
     feas = np.empty(u, np.bool_)
     scratch = np.empty((4, u))
@@ -309,11 +343,11 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         ints[3] = greedy.shape[0]
         best[:ints[3]] = greedy
         # the inbound bound alone first (need > U): often enough to prove the greedy
-        ints[4] = remaining_bound(0, 0.0, 0, travel, service, deadline, preds, succs, feas,
+        ints[4] = remaining_bound(0, 0.0, 0, legs, service, deadline, preds, succs, feas,
                                   scratch, u + 1)
         if ints[4] > ints[3]:
-            succs = successors(travel)
-            ints[4] = remaining_bound(0, 0.0, 0, travel, service, deadline, preds, succs,
+            succs = successors(legs)
+            ints[4] = remaining_bound(0, 0.0, 0, legs, service, deadline, preds, succs,
                                       feas, scratch)
         n_child[0] = _children(0, 0.0, 0, travel, service, deadline, users[0], done[0])
         next_child[0] = 0
@@ -326,7 +360,7 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     if best_n >= ceiling:
         return _PROVEN  # the bound is reached
     if succs.shape[0] == 0:
-        succs = successors(travel)
+        succs = successors(legs)
     cap = table.shape[0]
     base = float(gen) * _KEY_SPAN
     shift = np.uint64(64 - bits)
@@ -372,7 +406,7 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
                 break
         if count == u:
             continue
-        more = remaining_bound(mask, t, j + 1, travel, service, deadline, preds, succs, feas,
+        more = remaining_bound(mask, t, j + 1, legs, service, deadline, preds, succs, feas,
                                scratch, best_n + 1 - count)
         if count + more < best_n + 1:
             continue  # cannot beat the best order found
