@@ -60,7 +60,9 @@ def nearest_users(travel: np.ndarray, k: int | None = None) -> np.ndarray:
     inner = travel[1:, 1:]
     for lo in range(0, u, _BLOCK):
         hi = min(u, lo + _BLOCK)
-        cost = inner[lo:hi, :] + inner[:, lo:hi].T  # cost[r, x]: user lo+r to x and back
+        # cost[r, x]: user lo+r to x plus x back to lo+r (row = from): the sum of both
+        # directions, so the lists do not depend on which way the wind blows
+        cost = inner[lo:hi, :] + inner[:, lo:hi].T
         cost[np.arange(hi - lo), np.arange(lo, hi)] = np.inf
         part = np.argpartition(cost, k - 1, axis=1)[:, :k]
         rank = np.argsort(np.take_along_axis(cost, part, axis=1), axis=1, kind="stable")
@@ -133,11 +135,14 @@ def _best_position(j: int, route: np.ndarray, leg: np.ndarray, n: int, posof: np
                    done: np.ndarray, suf: np.ndarray, pb: tuple) -> tuple[float, int]:
     """User j's cheapest candidate insertion (cost, position); position -1 when none.
 
-    Only positions in a window can be feasible (triangle inequality): before p_hi the
-    UAV can still reach j and finish it in time, from p_lo on the users after it have
-    the slack to wait for j's service. Next to a neighbour x, one leg is x's (kept with
+    Only positions in a window are tried: before p_hi the UAV can still reach j and
+    finish it in time (any legs), from p_lo on the users after it have the slack to wait
+    for j's service (a delay of at least that under the triangle inequality; without it
+    a position before p_lo may be feasible and is missed, never an infeasible one taken:
+    `_shift` checks every candidate). Next to a neighbour x, one leg is x's (kept with
     the candidate lists) and the other at least j's shortest one, which rules most
-    positions out without reading the matrix.
+    positions out without reading the matrix. Legs are directed: x's leg is nbr_out
+    (j -> x) when j goes just before x, nbr_in (x -> j) just after.
     """
     travel, service, due, min_in, min_out, nbr, nbr_in, nbr_out = pb
     s = service[j]
@@ -268,7 +273,8 @@ def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
     full (which also moves its window's edges); it is inserted when it still costs no
     more than the next key, else it goes back with its new cost.
     A user with no feasible candidate position is not tried again in this call: more
-    users on the route only delay the others (triangle inequality).
+    users on the route only delay the others (triangle inequality; without it a user may
+    be missed, but every insertion is checked in full, so the route stays feasible).
     """
     travel, service, due = pb[0], pb[1], pb[2]
     rev_ptr, rev_idx = rev
@@ -373,6 +379,34 @@ def _ruin(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray, nbr: np
 
 
 @njit(cache=True)
+def _drop_late(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
+               travel: np.ndarray, service: np.ndarray, due: np.ndarray) -> int:
+    """Drop, in route order, the users that finish late; the new length.
+
+    A ruin replaces a removed stretch by one direct leg. Under the triangle inequality
+    that leg is never longer, so nothing is dropped; with wind or overheads a detour can
+    beat the direct leg, the users after the stretch finish later, and without this the
+    route would count users it does not serve in time.
+    """
+    t = 0.0
+    kept = 0
+    for m in range(n):
+        j = route[m]
+        prev = route[kept - 1] + 1 if kept > 0 else 0  # the last stop kept (row = from)
+        lg = leg[m] if kept == m else travel[prev, j + 1]
+        d = t + lg + service[j]
+        if d > due[j]:
+            posof[j] = -1
+            continue
+        route[kept] = j
+        leg[kept] = lg
+        posof[j] = kept
+        kept += 1
+        t = d
+    return kept
+
+
+@njit(cache=True)
 def _restore(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
              src: np.ndarray, src_leg: np.ndarray, src_n: int) -> int:
     """Make the working route (and its legs) a copy of `src`; its length."""
@@ -398,7 +432,7 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     np.random.seed(seed)
     due = deadline + DEADLINE_SLACK_S
     min_in = np.full(u, np.inf)  # each user's shortest leg in (from the start too)
-    min_out = np.full(u, np.inf)  # and out
+    min_out = np.full(u, np.inf)  # and out (to users: the return home is never flown)
     for a in range(u + 1):
         for j in range(u):
             if a != j + 1:
@@ -413,6 +447,8 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
             nbr_in[j, c] = travel[nbr[j, c] + 1, j + 1]
             nbr_out[j, c] = travel[j + 1, nbr[j, c] + 1]
     pb = (travel, service, due, min_in, min_out, nbr, nbr_in, nbr_out)
+    # users that can be served at all: straight from the start (with a detour faster than
+    # that leg, a user out of it might still fit; it is left out, a loss, not an error)
     alive = np.empty(u, np.bool_)
     for j in range(u):
         alive[j] = travel[0, j + 1] + service[j] <= due[j]
@@ -448,6 +484,7 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         if control[0] != 0 or cur_n == 0:
             break
         n = _ruin(route, leg, n, posof, nbr, travel, 10, gone)
+        n = _drop_late(route, leg, n, posof, travel, service, due)
         _schedule(route, leg, n, service, due, done, suf, 0)
         noise = (_NOISE if it % 2 == 0 else _NOISE_WIDE) * scale
         n = _recreate(route, leg, n, posof, done, suf, pb, alive, noise, rev, cache, heap)
