@@ -250,7 +250,9 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                 # the users feasible at this clock and the optimistic initial values of the
                 # unwritten ones: 1 + gamma * (discounted return of B more users), B an
                 # admissible bound on the users still possible after a. Only users
-                # feasible then can be served (legs obey the triangle inequality), each
+                # feasible then can be served (if legs obey the triangle inequality; if
+                # not, e.g. wind, the value may fall short: it only steers exploration,
+                # the actions are masked on the real legs, so orders stay feasible), each
                 # costs at least min_inbound, the next one its real leg, all must finish by
                 # the latest of their deadlines: count the cheapest that fit plus the
                 # fraction of the next (the LP relaxation of this knapsack; the fraction
