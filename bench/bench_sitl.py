@@ -9,7 +9,16 @@ whether upload + verify exited 0. The baseline, computed in the same run from th
 plans: the users the previous planner (exact, fractional holds, which ArduPilot cuts to
 whole seconds) would have promised and then cut short.
 
+With --winds the same scenarios are planned and flown in each steady wind (m/s) from
+each of --directions (degrees, where it blows from), SITL's SIM_WIND_* set to it, with
+--gusts (SIM_WIND_TURB, m/s) on top. A plan that plan-mission refuses (a wind beyond
+the vehicle) is counted as refused and not flown. The wind baseline, from the same run:
+the calm plan of each scenario flown in that wind (what the planner promised before it
+knew about wind).
+
     ARDUPILOT_SITL=.../arducopter python bench/bench_sitl.py [--scenarios 10] [--out FILE]
+    ARDUPILOT_SITL=... python bench/bench_sitl.py --scenarios 4 --winds 0,4,6,8 \
+        --directions 0,90,180,270 [--gusts 2 --confidence 0.95] [--speedup 20]
 """
 
 from __future__ import annotations
@@ -56,17 +65,108 @@ def scenario(seed: int) -> dict[str, Any]:
     }
 
 
+def fly(mission: Path, binary: str, speedup: float, wind: str | None = None,
+        gusts: float | None = None) -> tuple[int, dict[str, Any], float]:
+    """validate-mission --sitl on a plan (in another wind than planned if given):
+    its exit code, report and wall time."""
+    report = mission.with_suffix(".html")
+    argv = [str(mission), "-o", str(report), "--sitl", binary, "-q", "--speedup", f"{speedup:g}"]
+    if wind is not None:
+        argv += ["--wind", wind]
+    if gusts is not None:
+        argv += ["--gusts", f"{gusts:g}"]
+    t0 = time.perf_counter()
+    rc = validate_main(argv)
+    wall = time.perf_counter() - t0
+    return rc, json.loads(report.with_suffix(".json").read_text()), wall
+
+
+def judged(data: dict[str, Any], pct: float, floor_s: float) -> dict[str, Any]:
+    """A flown report's numbers: completion errors against max(pct %, floor_s)."""
+    users = [u for u in data["users"] if u["flown_done_s"] is not None]
+    errs = [abs(u["flown_done_s"] - u["planned_done_s"]) for u in users]
+    within = len(users) == len(data["users"]) and all(
+        e <= max(pct / 100 * u["planned_done_s"], floor_s)
+        for e, u in zip(errs, users, strict=True))
+    promised = [u for u in data["users"] if u["satisfied_planned"]]
+    kept = sum(1 for u in promised if u["satisfied_flown"] and u["service_covered"])
+    legs = [lg for lg in data["legs"] if lg["error_percent"] is not None]
+    return {"max_err_s": max(errs, default=0.0), "within": within,
+            "promised": len(promised), "kept": kept,
+            "total_err_pct": data["mission"]["error_percent"],
+            "worst_leg_pct": max((abs(lg["error_percent"]) for lg in legs), default=0.0)}
+
+
+def run_wind(seed: int, binary: str, folder: Path, speed: float, from_deg: float,
+             gusts: float, confidence: float | None, speedup: float) -> dict[str, Any]:
+    """One scenario planned in one wind (refused or flown), and its calm plan flown in it."""
+    src = folder / f"s{seed}.yaml"
+    src.write_text(yaml.safe_dump(scenario(seed), sort_keys=False))
+    wind = f"{speed:g}@{from_deg:g}" if speed > 0 else "0"
+    tag = f"s{seed}-w{speed:g}-d{from_deg:g}"
+    mission = folder / f"{tag}.plan"
+    argv = [str(src), "-o", str(mission), "-q", "--wind", wind, "--gusts", f"{gusts:g}"]
+    if confidence is not None:
+        argv += ["--confidence", f"{confidence:g}"]
+    row: dict[str, Any] = {"seed": seed, "wind": speed, "from": from_deg, "gusts": gusts}
+    if plan_main(argv) == 2:
+        row["refused"] = True
+        return row
+    row["refused"] = False
+    rc, data, wall = fly(mission, binary, speedup)
+    row |= judged(data, 3.0, 1.5) | {"rc": rc, "wall_s": wall,
+                                     "planned_s": data["mission"]["planned_s"]}
+    calm = folder / f"s{seed}-calm.plan"
+    if not calm.exists():
+        assert plan_main([str(src), "-o", str(calm), "-q"]) == 0
+    if speed > 0:  # the baseline: planned in still air, flown in this wind
+        _, base, _ = fly(calm, binary, speedup, wind, gusts)
+        b = judged(base, 3.0, 1.5)
+        row |= {"calm_plan_promised": b["promised"], "calm_plan_kept": b["kept"],
+                "calm_plan_total_err_pct": b["total_err_pct"]}
+    return row
+
+
+def wind_table(rows: list[dict[str, Any]]) -> str:
+    """The wind sweep as markdown, with the targets' counts."""
+    head = ("| seed | wind m/s | from deg | gusts | promised | kept when flown | worst completion "
+            "error | within max(3 %, 1.5 s) | mission total | worst leg | calm plan in this "
+            "wind: promised / kept |\n|---|---|---|---|---|---|---|---|---|---|---|")
+    lines = [head]
+    for r in rows:
+        if r["refused"]:
+            lines.append(f"| {r['seed']} | {r['wind']:g} | {r['from']:g} | {r['gusts']:g} | "
+                         "refused before flight | | | | | | |")
+            continue
+        base = (f"{r['calm_plan_promised']} / {r['calm_plan_kept']}" if "calm_plan_kept" in r
+                else "-")
+        lines.append(
+            f"| {r['seed']} | {r['wind']:g} | {r['from']:g} | {r['gusts']:g} | {r['promised']} | "
+            f"{r['kept']} | {r['max_err_s']:.2f} s | {'yes' if r['within'] else 'NO'} | "
+            f"{r['total_err_pct']:+.2f} % | {r['worst_leg_pct']:.1f} % | {base} |")
+    flown = [r for r in rows if not r["refused"]]
+    n = len(flown)
+    promised = sum(r["promised"] for r in flown)
+    kept = sum(r["kept"] for r in flown)
+    windy = [r for r in flown if "calm_plan_kept" in r]
+    summary = (
+        f"\n{len(rows)} plans, {len(rows) - n} refused before flight, {n} flown: completions "
+        f"within max(3 %, 1.5 s) in {sum(r['within'] for r in flown)}/{n}; mission total "
+        f"within 3 % in {sum(abs(r['total_err_pct']) <= 3 for r in flown)}/{n}; promised users "
+        f"kept {kept}/{promised} ({100 * kept / max(promised, 1):.1f} %). Baseline, the calm "
+        f"plans flown in the same winds: promised users kept "
+        f"{sum(r['calm_plan_kept'] for r in windy)}/{sum(r['calm_plan_promised'] for r in windy)}"
+        f". Mean wall time per flight {sum(r['wall_s'] for r in flown) / max(n, 1):.1f} s.")
+    return "\n".join(lines) + "\n" + summary + "\n"
+
+
 def run(seed: int, binary: str, folder: Path) -> dict[str, Any]:
     """Plan and fly one scenario; the numbers of its row."""
     src = folder / f"s{seed}.yaml"
     src.write_text(yaml.safe_dump(scenario(seed), sort_keys=False))
     mission = folder / f"s{seed}.plan"
     assert plan_main([str(src), "-o", str(mission), "-q"]) == 0
-    t0 = time.perf_counter()
-    report = folder / f"s{seed}.html"
-    rc = validate_main([str(mission), "-o", str(report), "--sitl", binary, "-q"])
-    wall = time.perf_counter() - t0
-    data = json.loads(report.with_suffix(".json").read_text())
+    rc, data, wall = fly(mission, binary, 10.0)
     errs = [abs(u["flown_done_s"] - u["planned_done_s"]) for u in data["users"]]
     rel = [e / u["planned_done_s"] for e, u in zip(errs, data["users"], strict=True)]
     within = all(e <= max(0.02 * u["planned_done_s"], 1.0)
@@ -91,12 +191,20 @@ def main() -> int:
     parser.add_argument("--scenarios", type=int, default=10)
     parser.add_argument("--first-seed", type=int, default=1)
     parser.add_argument("--out", type=Path, help="also write the table (markdown) here")
+    parser.add_argument("--winds", help="comma-separated steady wind speeds, m/s: the sweep")
+    parser.add_argument("--directions", default="0,90,180,270",
+                        help="comma-separated directions the wind blows from, degrees")
+    parser.add_argument("--gusts", type=float, default=0.0, help="SIM_WIND_TURB, m/s")
+    parser.add_argument("--confidence", type=float, help="plan-mission --confidence")
+    parser.add_argument("--speedup", type=float, default=10.0, help="SITL speed-up")
     args = parser.parse_args()
     binary = os.environ.get("ARDUPILOT_SITL")
     if not binary:
         print("set ARDUPILOT_SITL to an arducopter SITL binary (build-sitl builds one)",
               file=sys.stderr)
         return 2
+    if args.winds:
+        return sweep(args, binary)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for seed in range(args.first_seed, args.first_seed + args.scenarios):
@@ -122,6 +230,26 @@ def main() -> int:
         f"{sum(r['old_promised'] for r in rows)} promised users cut short by ArduPilot's whole "
         f"seconds. Mean wall time per flight {sum(r['wall_s'] for r in rows) / max(n, 1):.1f} s.")
     text = "\n".join(lines) + "\n" + summary + "\n"
+    print(text)
+    if args.out:
+        args.out.write_text(text)
+    return 0
+
+
+def sweep(args: argparse.Namespace, binary: str) -> int:
+    """The wind sweep: every scenario x wind x direction (calm once per scenario)."""
+    winds = [float(w) for w in args.winds.split(",")]
+    dirs = [float(d) for d in args.directions.split(",")]
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for seed in range(args.first_seed, args.first_seed + args.scenarios):
+            for speed in winds:
+                for from_deg in dirs if speed > 0 else [0.0]:
+                    row = run_wind(seed, binary, Path(tmp), speed, from_deg, args.gusts,
+                                   args.confidence, args.speedup)
+                    rows.append(row)
+                    print(f"{row}", file=sys.stderr, flush=True)
+    text = wind_table(rows)
     print(text)
     if args.out:
         args.out.write_text(text)

@@ -33,7 +33,7 @@ from ruckig import Trajectory as RuckigTrajectory
 
 from planner.errors import InfeasibleTrajectory
 from planner.profiles import PROFILES, VehicleProfile, get_profile, profile_with
-from planner.wind import CALM, Wind, ground_speed_limit
+from planner.wind import CALM, Wind, effective_airspeed_m_s, ground_speed_limit, leg_time_sd_s
 
 __all__ = [
     "PROFILES",
@@ -53,6 +53,7 @@ __all__ = [
     "rest_to_rest_duration",
     "ruckig_segment",
     "travel_time_matrix",
+    "travel_time_sd_matrix",
     "wind_speeds",
 ]
 
@@ -167,17 +168,18 @@ def wind_speeds(delta_enu_m: ArrayLike, profile: VehicleProfile, wind: Wind,
 
     Raises InfeasibleTrajectory when the wind is at or above the top airspeed: the
     vehicle could neither hold a hover point nor make headway into it."""
-    if wind.speed_m_s == 0.0 or profile.max_airspeed_m_s is None:
+    if wind.calm or profile.max_airspeed_m_s is None:
         return None
-    if wind.speed_m_s >= profile.max_airspeed_m_s:
+    top = effective_airspeed_m_s(profile.max_airspeed_m_s, wind)
+    if wind.speed_m_s >= top:
+        gusty = f" (gusts leave {top:.2f})" if top < profile.max_airspeed_m_s else ""
         raise InfeasibleTrajectory(
             f"{wind.describe()} is at or above the {profile.name} profile's top "
-            f"airspeed {profile.max_airspeed_m_s:g} m/s: the vehicle can neither hold a "
-            "hover point nor make headway into it")
+            f"airspeed {profile.max_airspeed_m_s:g} m/s{gusty}: the vehicle can neither "
+            "hold a hover point nor make headway into it")
     delta = np.asarray(delta_enu_m, dtype=np.float64)
     cap = profile.max_speed_m_s if speed_m_s is None else speed_m_s
-    limit = ground_speed_limit(delta[..., :2], wind.air_velocity_en_m_s,
-                               profile.max_airspeed_m_s)
+    limit = ground_speed_limit(delta[..., :2], wind.air_velocity_en_m_s, top)
     return np.minimum(cap, limit)
 
 
@@ -282,6 +284,35 @@ def travel_time_matrix(
         times = np.where((h > 0.0) & (speeds < min_headway_m_s), UNFLYABLE_S, times)
     np.fill_diagonal(times, 0.0)
     return times
+
+
+def travel_time_sd_matrix(
+    start_enu_m: ArrayLike,
+    hover_points_enu_m: ArrayLike,
+    altitude_m: float,
+    profile: VehicleProfile,
+    wind: Wind,
+) -> FloatArray:
+    """Standard deviation (s) of each leg's flown time in the wind's gusts, (U+1, U+1),
+    indexed as `travel_time_matrix`: legs that fly at the airspeed limit spread
+    (`planner.wind.leg_time_sd_s`, their cruise taken as the whole leg), the others do not.
+    Zero in calm air, without gusts or without an airspeed limit."""
+    start = _as_point(start_enu_m, "start_enu_m")
+    hover = _as_points(hover_points_enu_m, "hover_points_enu_m")
+    nodes = _node_points(start, hover, _check_altitude(altitude_m, start))
+    dx = nodes[None, :, 0] - nodes[:, None, 0]
+    dy = nodes[None, :, 1] - nodes[:, None, 1]
+    zero = np.zeros(dx.shape)
+    if wind.turbulence_m_s == 0.0:
+        return zero
+    speeds = wind_speeds(np.stack([dx, dy, zero], axis=-1), profile, wind)
+    if speeds is None:
+        return zero
+    h = np.hypot(dx, dy)
+    limited = (h > 0.0) & (speeds < profile.max_speed_m_s)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cruise = np.where(limited, h / speeds, 0.0)
+    return leg_time_sd_s(cruise, np.where(limited, speeds, 1.0), wind)
 
 
 def paper_travel_time_matrix(

@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import dataclasses
 import io
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from statistics import NormalDist
 from typing import Any
 
 import numpy as np
@@ -18,7 +20,14 @@ from numpy.typing import NDArray
 from planner.errors import InfeasibleTrajectory, PlannerError, ScenarioError
 from planner.geo import GeoPoint, enu_to_geodetic
 from planner.mavlink.plan_file import Autopilot, MissionPlan, Waypoint, build_mission
-from planner.motion import START_ID, Stop, Trajectory, build_trajectory, wind_speeds
+from planner.motion import (
+    START_ID,
+    Stop,
+    Trajectory,
+    build_trajectory,
+    travel_time_sd_matrix,
+    wind_speeds,
+)
 from planner.profiles import VehicleProfile, get_profile
 from planner.radio import hover_points, user_rates_bps
 from planner.scenario import Scenario
@@ -62,6 +71,10 @@ class PlannedMission:
     data_s: NDArray[np.float64]
     autopilot: str
     warnings: tuple[str, ...]  # c_U beyond the profile or the airframe (envelope_warnings)
+    # --confidence P: the P planned for, and each visit's probability of being served in
+    # time under the wind's gusts (the normal model of `served_probabilities`)
+    confidence: float | None = None
+    p_served: tuple[float, ...] | None = None
 
     @property
     def satisfied(self) -> int:
@@ -78,11 +91,15 @@ def plan(
     stage: Stage | None = None,
     autopilot: str = "ardupilot",
     time_limit_s: float | None = None,
+    confidence: float | None = None,
 ) -> PlannedMission:
     """Plan the service order of a scenario for `autopilot` (its holds are the service).
 
     `time_limit_s` (default: the scenario's planner.time_limit_s) bounds the heuristic's
-    search, for `heuristic` and for double-q above LARGE_USERS users.
+    search, for `heuristic` and for double-q above LARGE_USERS users. `confidence` P
+    (default planner.confidence; ruckig timing) plans on each leg's P-quantile under the
+    wind's gusts (`motion.travel_time_sd_matrix`), so that every promised user is served
+    in time with probability at least P; the timeline stays the mean one.
     Raises PlannerError for unusable settings.
     """
     cfg = scenario.planner
@@ -90,6 +107,9 @@ def plan(
     seed = cfg.seed if seed is None else seed
     timing = timing or cfg.timing
     limit = cfg.time_limit_s if time_limit_s is None else time_limit_s
+    confidence = cfg.confidence if confidence is None else confidence
+    if timing != "ruckig":
+        confidence = None  # the paper's timing has no gusts
     note = stage or (lambda _s: None)
     note("radio model and travel times")
     pts = hover_points(scenario)
@@ -118,12 +138,19 @@ def plan(
         except ValueError as exc:
             raise PlannerError(str(exc)) from None
 
-    solution = run(problem, algorithm)
+    sd = None
+    planned = problem  # what the solvers see: the legs' P-quantiles with --confidence
+    if confidence is not None:
+        sd = travel_time_sd_matrix(scenario.uav.start_enu_m, pts, scenario.uav.altitude_m,
+                                   profile, scenario.wind)
+        z = NormalDist().inv_cdf(confidence)
+        planned = dataclasses.replace(problem, travel_s=problem.travel_s + z * sd)
+    solution = run(planned, algorithm)
     optimum = None
     if problem.n_users <= cfg.exact_max_users:
         note("exact optimum (branch and bound)")
         optimum = len(solution.order) if algorithm == "exact" else len(
-            run(problem, "exact").order)
+            run(planned, "exact").order)
     trajectory = None
     paper_check = None
     if timing == "ruckig":
@@ -149,7 +176,28 @@ def plan(
     return PlannedMission(scenario, problem, solution, visits,
                           optimum, rates, pts, profile, trajectory, paper_check,
                           data_s=exact_problem.service_s, autopilot=autopilot,
-                          warnings=warnings)
+                          warnings=warnings, confidence=confidence,
+                          p_served=None if sd is None else served_probabilities(visits, sd))
+
+
+def served_probabilities(visits: tuple[Visit, ...], sd_s: NDArray[np.float64]) -> tuple[
+        float, ...]:
+    """Each visit's probability of being served in time: its completion is the mean
+    timeline's plus the sum of the independent normal spreads `sd_s` (U+1, U+1) of the
+    legs flown up to it, P = Phi(margin / sqrt(sum of variances)); 1 or 0 where nothing
+    spreads (the margin's sign)."""
+    out = []
+    var = 0.0
+    pos = 0
+    for v in visits:
+        var += float(sd_s[pos, v.index + 1]) ** 2
+        pos = v.index + 1
+        margin = v.deadline_s - v.done_s
+        if var > 0.0:
+            out.append(NormalDist().cdf(margin / math.sqrt(var)))
+        else:
+            out.append(1.0 if v.satisfied else 0.0)
+    return tuple(out)
 
 
 # A promised user whose margin the wind shrinks by more than this share gets a warning.
@@ -327,6 +375,7 @@ def summary_dict(result: PlannedMission, travel_s_file: str | None = None) -> di
         "travel_s_file": None if inline else travel_s_file,
         "travel_s_shape": list(pb.travel_s.shape),
         "order": [v.id for v in result.visits],
+        "confidence": result.confidence,
         "timeline": [
             {
                 "id": v.id,
@@ -335,8 +384,9 @@ def summary_dict(result: PlannedMission, travel_s_file: str | None = None) -> di
                 "done_s": v.done_s,
                 "deadline_s": v.deadline_s,
                 "satisfied": v.satisfied,
+                "p_served": None if result.p_served is None else result.p_served[k],
             }
-            for v in result.visits
+            for k, v in enumerate(result.visits)
         ],
         "satisfied": result.satisfied,
         "profile": dataclasses.asdict(result.profile) if pb.timing == "ruckig" else None,

@@ -265,6 +265,11 @@ class PlannerModel(_Strict):
                             _NUMBER] | None = Field(
         None, description="seconds the heuristic may search (the heuristic, and double-q "
         "above 100 users); null: its iteration count alone; --time-limit overrides")
+    confidence: Annotated[float, Field(ge=0.5, lt=1.0, allow_inf_nan=False),
+                          _NUMBER] | None = Field(
+        None, description="plan so that each promised user is served in time with at least "
+        "this probability under the wind's gusts (0.5 to 0.999...); null: the mean leg "
+        "times; --confidence overrides")
 
 
 class WindModel(_Strict):
@@ -391,6 +396,7 @@ class PlannerConfig:
     exact_max_users: int = 20
     end: Literal["rtl", "land"] = "rtl"
     time_limit_s: float | None = None
+    confidence: float | None = None
 
 
 @dataclass(frozen=True)

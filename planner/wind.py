@@ -28,7 +28,16 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["CALM", "MIN_HEADWAY_M_S", "Wind", "ground_speed_limit", "min_headway_m_s", "parse_wind"]
+__all__ = [
+    "CALM",
+    "MIN_HEADWAY_M_S",
+    "Wind",
+    "effective_airspeed_m_s",
+    "ground_speed_limit",
+    "leg_time_sd_s",
+    "min_headway_m_s",
+    "parse_wind",
+]
 
 WIND_SPEED_MAX_M_S = 50.0  # a storm: beyond any multirotor, and beyond a typo's reach
 TURBULENCE_MAX_M_S = 20.0
@@ -148,12 +157,43 @@ def ground_speed_limit(track_en: ArrayLike, air_en_m_s: tuple[float, float],
     return np.where(length > 0.0, u, np.inf)
 
 
-# A leg is flown only with at least this ground speed along its track, plus two standard
-# deviations of the gusts: slower, a gust stops the vehicle or sets it back, and a small
-# error in the top airspeed turns into a large error in the leg's time.
+# ArduPilot SITL's gusts (SIM_WIND_TURB; SIM_Aircraft::update_wind): at every physics
+# step (the copter's 400 Hz loop) a horizontal gust along a direction drawn anew, so that
+# its part along a track is white noise at that step, and the gust's standard deviation
+# is the parameter itself.
+GUST_STEP_S = 1.0 / 400.0
+
+
+def effective_airspeed_m_s(max_airspeed_m_s: float, wind: Wind) -> float:
+    """The top airspeed left in gusts: drag grows with the square of the airspeed, so
+    gusts of standard deviation s (s^2 / 2 on each horizontal axis) cost on average what
+    an extra s^2 / 2 of squared airspeed would: sqrt(V_a^2 - s^2 / 2)."""
+    s = wind.turbulence_m_s
+    return math.sqrt(max(max_airspeed_m_s * max_airspeed_m_s - 0.5 * s * s, 0.0))
+
+
+def leg_time_sd_s(cruise_s: ArrayLike, ground_speed_m_s: ArrayLike,
+                  wind: Wind) -> NDArray[np.float64]:
+    """Standard deviation (s) of the time of legs that fly `cruise_s` at the airspeed
+    limit, at `ground_speed_m_s` along track, in the wind's gusts: the mean along-track
+    gust over the leg (white, variance s^2 / 2 per GUST_STEP_S) changes the ground speed
+    and so the time: sd = s sqrt(cruise_s GUST_STEP_S / 2) / u. A leg below the limit
+    holds its commanded speed whatever the gusts (the position controller takes them):
+    give it cruise_s 0."""
+    t = np.asarray(cruise_s, dtype=np.float64)
+    u = np.asarray(ground_speed_m_s, dtype=np.float64)
+    s = wind.turbulence_m_s
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sd = s * np.sqrt(np.maximum(t, 0.0) * GUST_STEP_S / 2.0) / u
+    return np.where((t > 0.0) & (u > 0.0), sd, 0.0)
+
+
+# A leg is flown only with at least this ground speed along its track (and at least one
+# standard deviation of the gusts): slower, a small error in the top airspeed becomes a
+# large error in the leg's time, and a gust front would stop the vehicle.
 MIN_HEADWAY_M_S = 1.0
 
 
 def min_headway_m_s(wind: Wind) -> float:
     """The least ground speed (m/s) along a track that the planner accepts in `wind`."""
-    return MIN_HEADWAY_M_S + 2.0 * wind.turbulence_m_s
+    return max(MIN_HEADWAY_M_S, wind.turbulence_m_s)

@@ -21,16 +21,19 @@ from planner.motion import (
     get_profile,
     leg_duration_s,
     travel_time_matrix,
+    travel_time_sd_matrix,
 )
-from planner.pipeline import plan
+from planner.pipeline import plan, served_probabilities
 from planner.scenario import load_scenario
 from planner.timing import timeline
 from planner.wind import (
     CALM,
     Wind,
     compass,
+    effective_airspeed_m_s,
     from_air_velocity,
     ground_speed_limit,
+    leg_time_sd_s,
     min_headway_m_s,
     parse_wind,
 )
@@ -163,7 +166,7 @@ def test_legs_without_headway_cost_unflyable() -> None:
     m = travel_time_matrix((0, 0, 0), pts, 60.0, ARDU, wind, min_headway_m_s(wind))
     assert m[0, 1] == UNFLYABLE_S and m[2, 0] == UNFLYABLE_S and m[2, 1] == UNFLYABLE_S
     assert m[0, 2] < 100.0 and m[1, 0] < 100.0  # downwind is fine
-    assert min_headway_m_s(Wind(5.0, 0.0, 2.0)) == pytest.approx(5.0)
+    assert min_headway_m_s(Wind(5.0, 0.0, 2.0)) == 2.0 and min_headway_m_s(Wind(5.0, 0.0)) == 1.0
 
 
 def _example(wind: Wind) -> object:
@@ -210,3 +213,43 @@ def test_gusts_have_the_sitl_standard_deviation_and_no_mean() -> None:
     assert Gusts(2.0, seed=1).stepper(0.005)(airborne=False) == (0.0, 0.0, 0.0)
     a = [Gusts(1.0, seed=9).stepper(0.005)() for _ in range(3)]
     assert a == [Gusts(1.0, seed=9).stepper(0.005)() for _ in range(3)]
+
+
+def test_gusts_cost_top_airspeed_and_spread_only_limited_legs() -> None:
+    gusty = Wind(6.0, 90.0, 2.0)
+    # drag ~ airspeed^2: gusts of sd 2 m/s (2 m^2/s^2 on each horizontal axis) leave
+    # sqrt(10.6^2 - 2) of the top airspeed
+    assert effective_airspeed_m_s(10.6, gusty) == pytest.approx(math.sqrt(112.36 - 2.0))
+    assert effective_airspeed_m_s(10.6, Wind(6.0, 90.0)) == 10.6
+    # 40 s at 4 m/s: sd = 2 sqrt(40 / 400 / 2) / 4 = 0.1118 s
+    assert float(leg_time_sd_s(40.0, 4.0, gusty)) == pytest.approx(
+        2.0 * math.sqrt(40.0 / 400.0 / 2.0) / 4.0)
+    assert float(leg_time_sd_s(0.0, 4.0, gusty)) == 0.0
+    pts = np.array([[200.0, 0.0, 60.0], [-200.0, 0.0, 60.0]])
+    sd = travel_time_sd_matrix((0, 0, 0), pts, 60.0, ARDU, gusty)
+    assert sd[0, 1] > 0.0 and sd[2, 1] > 0.0  # eastwards, into the wind: at the limit
+    assert sd[0, 2] == 0.0 and sd[1, 2] == 0.0  # westwards: the commanded 10 m/s holds
+    assert np.all(travel_time_sd_matrix((0, 0, 0), pts, 60.0, ARDU, Wind(6.0, 90.0)) == 0)
+
+
+def test_served_probabilities_add_the_spreads_of_the_legs_flown() -> None:
+    from planner.timing import Visit
+
+    visits = (Visit(1, "a", 0.0, 10.0, 12.0, 13.0, True),
+              Visit(0, "b", 12.0, 20.0, 22.0, 22.0, True))
+    sd = np.zeros((3, 3))
+    sd[0, 2], sd[2, 1] = 0.5, 0.5 * math.sqrt(3.0)  # start -> a, a -> b
+    p = served_probabilities(visits, sd)
+    assert p[0] == pytest.approx(0.5 + 0.5 * math.erf(1.0 / 0.5 / math.sqrt(2)))  # 2 sd
+    assert p[1] == pytest.approx(0.5)  # no margin: a coin toss, sd 1 s
+    assert served_probabilities(visits, np.zeros((3, 3))) == (1.0, 1.0)
+
+
+def test_confidence_plans_on_quantiles_and_reports_each_probability() -> None:
+    sc = _example(Wind(8.0, 90.0, 2.0))
+    result = plan(sc, confidence=0.95)  # type: ignore[arg-type]
+    assert result.confidence == 0.95 and result.p_served is not None
+    assert len(result.p_served) == len(result.visits)
+    assert all(p >= 0.95 for p, v in zip(result.p_served, result.visits, strict=True)
+               if v.satisfied)
+    assert plan(sc).p_served is None  # without --confidence no probabilities

@@ -87,6 +87,17 @@ def _seconds_in(hi: float) -> Callable[[str], float]:
     return parse
 
 
+def _probability(text: str) -> float:
+    """argparse type of --confidence: a probability in [0.5, 1)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a probability, got {text!r}") from None
+    if not 0.5 <= value < 1.0:  # NaN fails too
+        raise argparse.ArgumentTypeError(f"must be within [0.5, 1), got {text}")
+    return value
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="plan-mission",
@@ -137,6 +148,11 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--airframe",
                    help="airframe for --within-envelope (default: the profile's, else quad_x)")
     add_wind_arguments(p)
+    p.add_argument("--confidence", type=_probability, metavar="P",
+                   help="plan so that each promised user is served in time with probability "
+                   "at least P (0.5 to 0.999) under the wind's gusts (--gusts, "
+                   "wind.turbulence_m_s); the table gives each user's probability "
+                   "(overrides planner.confidence)")
     p.add_argument("-q", "--quiet", action="store_true", help="no table, no progress bar")
     g = p.add_argument_group("other actions")
     g.add_argument(
@@ -158,15 +174,17 @@ def _print_table(result: object) -> None:
     assert isinstance(result, PlannedMission)
     sc = result.scenario
     kinds = {u.id: u.kind for u in sc.users}
+    p_col = result.p_served is not None
     print(
         f"{'#':>3}  {'user':<10} {'kind':<7} {'arrive s':>9} {'data s':>7} {'hold s':>7} "
-        f"{'done s':>9} {'deadline s':>10} {'margin s':>9}"
+        f"{'done s':>9} {'deadline s':>10} {'margin s':>9}" + (f" {'P':>6}" if p_col else "")
     )
     for k, v in enumerate(result.visits, 1):
         data, hold = result.data_s[v.index], result.problem.service_s[v.index]
+        p = f" {result.p_served[k - 1]:>6.3f}" if result.p_served is not None else ""
         print(
             f"{k:>3}  {v.id:<10} {kinds[v.id]:<7} {v.arrive_s:>9.2f} {data:>7.2f} {hold:>7.2f} "
-            f"{v.done_s:>9.2f} {v.deadline_s:>10.2f} {v.margin_s:>9.2f}"
+            f"{v.done_s:>9.2f} {v.deadline_s:>10.2f} {v.margin_s:>9.2f}{p}"
         )
     opt = "not computed" if result.optimum is None else str(result.optimum)
     print(
@@ -180,6 +198,9 @@ def _print_table(result: object) -> None:
         print(f"mission {result.trajectory.duration_s:.1f} s with the {prof.name} profile "
               f"({prof.max_speed_m_s:g} m/s, {prof.max_accel_m_s2:g} m/s^2, "
               f"{prof.max_jerk_m_s3:g} m/s^3){wind}")
+    if result.confidence is not None:
+        print(f"planned for P >= {result.confidence:g} per promised user under gusts of "
+              f"{sc.wind.turbulence_m_s:g} m/s (P: each user's probability)")
     for w in result.warnings:
         print(f"warning: {w}")
     if result.paper_order_check is not None:
@@ -364,6 +385,7 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
                 autopilot=args.autopilot,
                 stage=progress.stage,
                 time_limit_s=args.time_limit,
+                confidence=args.confidence,
             )
         progress.stage("writing the mission")
         mission = mission_plan(result, args.autopilot)
