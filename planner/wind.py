@@ -6,17 +6,24 @@ The velocity of the air is the opposite vector: a wind from 90 deg (east) moves 
 west. `turbulence_m_s` is the standard deviation of the gusts on top of it (ArduPilot
 SITL's SIM_WIND_TURB has exactly that meaning; docs/wind.md).
 
-A multirotor that flies a straight track at a commanded ground speed v_c keeps its
-velocity through the air within its top airspeed V_a. Along the track's unit vector t
-the ground speed u is the largest that keeps |u t - w| <= V_a (w the air velocity):
+A multirotor that flies a straight track at a commanded ground speed v_c, nose along
+the track (ArduCopter's WP_YAW_BEHAVIOR default), leans at most its lean-angle limit
+against the drag of the air that meets it. Its drag acts on each body axis with the
+square of the airspeed along that axis (ArduPilot SITL's frame model, SIM_Frame.cpp), so
+the limit is on (a_x^4 + a_y^4)^(1/4) <= V_a, a_x and a_y the air velocity along and
+across the nose, V_a the top airspeed straight into the wind. Along the track's unit
+vector t, with w the air velocity, a_x = u - w . t and a_y = w x t, and the ground speed
+u is the largest that keeps within it:
 
-    u_max(t) = w . t + sqrt(V_a^2 - (w x t)^2)
+    u_max(t) = w . t + (V_a^4 - (w x t)^4)^(1/4)
 
 and it flies min(v_c, u_max). In a tailwind that is v_c; into a headwind of w it is
-V_a - w; across a wind w it is sqrt(V_a^2 - w^2). The set of ground velocities the
-vehicle can fly is the intersection of two discs (|g| <= v_c, |g - w| <= V_a), convex
-and holding the origin while |w| < V_a, so the leg times keep the triangle inequality.
-Wind shear, gust fronts and the ground's boundary layer are not modelled.
+V_a - w; across a wind w it is (V_a^4 - w^4)^(1/4), more than a round drag law would
+give (sqrt(V_a^2 - w^2)), as SITL flies it (docs/wind.md has the measurements). There is
+headway in every direction while |w| < V_a. The legs are checked to keep the triangle
+inequality (tests), and the solvers do not rely on it.
+Wind shear, gust fronts and the ground's boundary layer are not modelled: the wind is
+the same at every height (give the wind at the service altitude).
 """
 
 from __future__ import annotations
@@ -138,7 +145,8 @@ def ground_speed_limit(track_en: ArrayLike, air_en_m_s: tuple[float, float],
                        max_airspeed_m_s: float | None) -> NDArray[np.float64]:
     """The fastest ground speed (m/s) along each horizontal track of `track_en` (..., 2)
     (east, north; any length, zero-length tracks give +inf) that keeps the airspeed
-    within `max_airspeed_m_s` in the air velocity `air_en_m_s`. +inf everywhere without
+    within `max_airspeed_m_s` (the body-axis drag law of the module docstring) in the air
+    velocity `air_en_m_s`. +inf everywhere without
     a limit or in calm air; 0 where the wind's crosswind part alone exceeds the limit or
     the headway is negative (the vehicle cannot make good that track)."""
     track = np.asarray(track_en, dtype=np.float64)
@@ -151,8 +159,8 @@ def ground_speed_limit(track_en: ArrayLike, air_en_m_s: tuple[float, float],
     te, tn = track[..., 0] / safe, track[..., 1] / safe
     along = we * te + wn * tn
     cross = we * tn - wn * te
-    room = max_airspeed_m_s * max_airspeed_m_s - cross * cross
-    u = along + np.sqrt(np.maximum(room, 0.0))
+    room = max_airspeed_m_s**4 - cross**4
+    u = along + np.sqrt(np.sqrt(np.maximum(room, 0.0)))
     u = np.where(room > 0.0, np.maximum(u, 0.0), 0.0)
     return np.where(length > 0.0, u, np.inf)
 

@@ -343,6 +343,7 @@ def _paper_example(tmp_path: Path, users: int, seed: int) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_large_summary_keeps_the_matrix_in_a_npy_sidecar(tmp_path: Path,
                                                          capsys: pytest.CaptureFixture[str]
                                                          ) -> None:

@@ -79,7 +79,7 @@ def test_wind_triangle_by_hand() -> None:
     u = ground_speed_limit(tracks, air, 10.6)
     assert u[0] == pytest.approx(4.6)  # into the wind: 10.6 - 6
     assert u[1] == pytest.approx(16.6)  # with it: 10.6 + 6
-    assert u[2] == pytest.approx(math.sqrt(10.6**2 - 36.0))  # across it: 8.738 m/s
+    assert u[2] == pytest.approx((10.6**4 - 6.0**4) ** 0.25)  # across it: 10.06 m/s
     assert u[3] == math.inf  # no track, no limit
     assert np.all(ground_speed_limit(tracks, air, None) == math.inf)
     assert np.all(ground_speed_limit(tracks, (0.0, 0.0), 10.6) == math.inf)
@@ -94,8 +94,10 @@ def test_the_ground_speed_limit_is_the_fastest_within_the_airspeed(
     t = np.array([math.sin(heading), math.cos(heading)])
     u = float(ground_speed_limit(t[None, :], (air[0], air[1]), va)[0])
     assert u > 0.0  # a wind below the top airspeed leaves headway in every direction
-    assert np.linalg.norm(u * t - air) == pytest.approx(va, rel=1e-9, abs=1e-9)
-    assert np.linalg.norm((u + 1e-6) * t - air) > va
+    a = u * t - air  # the air meeting the vehicle, nose along t: along and across it
+    along, across = float(a @ t), float(a[0] * t[1] - a[1] * t[0])
+    assert (along**4 + across**4) ** 0.25 == pytest.approx(va, rel=1e-9, abs=1e-9)
+    assert ((along + 1e-6) ** 4 + across**4) ** 0.25 > va
 
 
 def test_a_leg_into_the_wind_by_hand() -> None:
@@ -193,14 +195,21 @@ def test_a_wind_above_the_top_airspeed_is_refused_naming_it() -> None:
 
 
 def test_a_return_leg_without_headway_is_refused_naming_the_leg() -> None:
-    with pytest.raises(ScenarioError, match=r"less than 1 m/s of ground speed on "
-                       r"'carpark' -> home \(0\.6 m/s\)"):
-        plan(_example(Wind(10.0, 90.0)))  # type: ignore[arg-type]
+    va = ARDU.max_airspeed_m_s
+    assert va is not None
+    speed = round(va - 0.2, 2)  # from the east: the last user, carpark (-150, -60), is west
+    t = np.array([150.0, 60.0]) / math.hypot(150.0, 60.0)  # carpark -> home
+    along, cross = -speed * t[0], speed * t[1]
+    u = along + (va**4 - cross**4) ** 0.25  # by the body-axis drag law, by hand
+    assert 0.0 < u < 1.0
+    with pytest.raises(ScenarioError, match=rf"less than 1 m/s of ground speed on "
+                       rf"'carpark' -> home \({u:.1f} m/s\)"):
+        plan(_example(Wind(speed, 90.0)))  # type: ignore[arg-type]
 
 
 def test_sitl_wind_parameters() -> None:
     assert sitl_wind_params(Wind(6.0, 90.0, 2.0)) == {
-        "SIM_WIND_SPD": 6.0, "SIM_WIND_DIR": 90.0, "SIM_WIND_TURB": 2.0}
+        "SIM_WIND_SPD": 6.0, "SIM_WIND_DIR": 90.0, "SIM_WIND_TURB": 2.0, "SIM_WIND_T": 1}
 
 
 def test_gusts_have_the_sitl_standard_deviation_and_no_mean() -> None:
