@@ -1,4 +1,4 @@
-"""The mission on a map: GeoJSON (RFC 7946) and KML 2.2.
+"""The mission on a map: GeoJSON (RFC 7946) and KML 2.2, and plan-mission --kml/--geojson.
 
 Positions are checked against hand-computed degrees: a metre north is 1 / M degrees of
 latitude, M = 111 132.954 - 559.822 cos 2phi + 1.175 cos 4phi m per degree, and a metre
@@ -20,6 +20,7 @@ import jsonschema
 import numpy as np
 import pytest
 
+from planner.cli.plan import main
 from planner.geo import GeoPoint, enu_to_geodetic, enu_to_geodetic_array
 from planner.mapfiles import KML_NS, geojson_dict, geojson_text, kml_text, mission_map
 from planner.pipeline import PlannedMission, plan
@@ -330,3 +331,46 @@ def test_enu_to_geodetic_array_equals_the_point_function() -> None:
     for row, p in zip(many, enu, strict=True):
         one = enu_to_geodetic(p, origin)
         assert tuple(row) == (one.lat_deg, one.lon_deg, one.alt_amsl_m)
+
+
+# --- plan-mission --kml / --geojson ------------------------------------------------------
+
+
+def test_plan_mission_writes_both_maps(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                       planned: PlannedMission) -> None:
+    src = _write(tmp_path, SCENARIO)
+    out, kml, geo = tmp_path / "m.plan", tmp_path / "m.kml", tmp_path / "m.geojson"
+    assert main([str(src), "-o", str(out), "--kml", str(kml), "--geojson", str(geo)]) == 0
+    assert f"wrote the map: {kml}, {geo}" in capsys.readouterr().out
+    assert out.exists() and (tmp_path / "m.summary.json").exists()
+    root = ET.parse(kml).getroot()
+    assert root.tag == f"{K}kml"
+    doc = json.loads(geo.read_text(encoding="utf-8"))
+    assert doc == json.loads(geojson_text(mission_map(plan(load_scenario(src)))))
+    assert [f["properties"]["id"] for f in _features(doc, "hover")] == json.loads(
+        (tmp_path / "m.summary.json").read_text())["order"]
+
+
+@pytest.mark.parametrize("args", [["--kml", "m.kmz"], ["--geojson", "m.json"],
+                                  ["--kml", "m.geojson"], ["--geojson", "m.kml"],
+                                  ["--kml", "m"]])
+def test_plan_mission_refuses_a_map_with_the_wrong_extension(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str]) -> None:
+    (tmp_path / "in").mkdir()
+    src = _write(tmp_path / "in", SCENARIO)
+    out = tmp_path / "out"
+    out.mkdir()
+    code = main([str(src), "-o", str(out / "m.plan"), args[0], str(out / args[1]), "-q"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert f"{args[0]} {out / args[1]}: unknown extension" in err and "Traceback" not in err
+    assert list(out.iterdir()) == []
+
+
+def test_a_map_that_cannot_be_written_leaves_no_plan(tmp_path: Path) -> None:
+    src = _write(tmp_path, SCENARIO)
+    (tmp_path / "m.kml").mkdir()  # a directory where the KML should go
+    code = main([str(src), "-o", str(tmp_path / "m.plan"), "--kml", str(tmp_path / "m.kml"),
+                 "--geojson", str(tmp_path / "m.geojson"), "-q"])
+    assert code == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.kml", "users.yaml"]

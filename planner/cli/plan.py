@@ -136,6 +136,11 @@ def _parser() -> argparse.ArgumentParser:
                    "(what validate-mission reports the vehicle can hold) before planning")
     p.add_argument("--airframe",
                    help="airframe for --within-envelope (default: the profile's, else quad_x)")
+    p.add_argument("--kml", type=Path, metavar="FILE",
+                   help="also write the mission on a map as KML (.kml: Google Earth, QGIS, "
+                   "QGroundControl): route, hover points, users, served or not")
+    p.add_argument("--geojson", type=Path, metavar="FILE",
+                   help="also write the same map as GeoJSON (.geojson, RFC 7946: QGIS)")
     add_wind_arguments(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no table, no progress bar")
     g = p.add_argument_group("other actions")
@@ -319,6 +324,11 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         args.output = Path("mission.plan")
     if args.output.suffix.lower() not in (".plan", ".waypoints"):
         raise MissionFileError(f"{args.output}: unknown extension; use .plan or .waypoints")
+    maps = [(opt, path) for opt, path in (("--kml", args.kml), ("--geojson", args.geojson))
+            if path is not None]
+    for opt, path in maps:
+        if path.suffix.lower() != (ext := "." + opt.removeprefix("--")):
+            raise MissionFileError(f"{opt} {path}: unknown extension; use {ext}")
     _check_summary_is_ours(args.output)
 
     from planner.mavlink.plan_file import mission_text
@@ -378,7 +388,13 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         ]
         if sidecar is not None:
             files.append((_travel_path(args.output), sidecar))
-        # the plan, its summary and its sidecar are one output: all replaced, or none
+        if maps:
+            from planner.mapfiles import geojson_text, kml_text, mission_map
+
+            where = mission_map(result)
+            files += [(path, kml_text(where) if opt == "--kml" else geojson_text(where))
+                      for opt, path in maps]
+        # the plan, its summary, its sidecar and its maps are one output: all or none
         atomic_write_files(files)
         progress.finish()
     finally:
@@ -387,6 +403,8 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         _print_table(result)
         extra = "" if sidecar is None else f" (travel times in {_travel_path(args.output)})"
         print(f"wrote {args.output} and {_summary_path(args.output)}{extra}")
+        if maps:
+            print("wrote the map: " + ", ".join(str(path) for _, path in maps))
     return EXIT_OK
 
 
