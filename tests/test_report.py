@@ -137,10 +137,11 @@ def test_report_json_contents(report: tuple[Path, str, dict[str, Any]]) -> None:
     _, _, data = report
     assert set(data) == {
         "schema", "input", "scenario", "verdict", "reasons", "envelope_reasons", "hint",
-        "notes", "airframe", "algorithm", "end", "profile", "within_envelope", "conditions",
-        "limits", "envelope", "key", "legs", "users", "figures",
+        "notes", "airframe", "algorithm", "end", "origin", "profile", "within_envelope",
+        "conditions", "limits", "envelope", "key", "legs", "users", "figures",
     }
     assert data["schema"] == REPORT_SCHEMA
+    assert data["origin"] == {"lat_deg": -35.363262, "lon_deg": 149.165237, "alt_amsl_m": 584.0}
     assert data["verdict"] == "pass" and data["reasons"] == [] and data["hint"] is None
     assert set(data["key"]) >= {
         "tracking_error_max_m", "tracking_error_rms_m", "max_tilt_deg", "saturation_share_pct",
@@ -168,6 +169,16 @@ def test_report_json_contents(report: tuple[Path, str, dict[str, Any]]) -> None:
 
 def test_html_is_self_contained(report: tuple[Path, str, dict[str, Any]]) -> None:
     _, page, _ = report
+    # the one address is a link for a person to open the origin on a map; nothing loads it
+    osm = ('<a href="https://www.openstreetmap.org/?mlat=-35.363262&amp;mlon=149.165237'
+           '#map=17/-35.363262/149.165237">open it on OpenStreetMap</a>')
+    assert page.count(osm) == 1
+    # under the top view: after its image, before the next figure
+    assert (page.index('id="fig-top-view"') < page.index('<p class="where">')
+            < page.index('id="fig-altitude"'))
+    assert "latitude <span data-key=\"origin.lat_deg\">-35.363262</span>" in page
+    assert "(35.363262° S, 149.165237° E), 584 m AMSL" in page
+    page = page.replace(osm, "")
     assert page.startswith("<!DOCTYPE html>")
     assert "<style>" in page
     assert "<script" not in page and "<link" not in page
@@ -189,6 +200,11 @@ def test_html_is_rendered_from_the_json_alone(report: tuple[Path, str, dict[str,
     old = copy.deepcopy(data)
     del old["limits"]["hover_radius_m"]
     assert render_html(old) == page
+    # ... and one from before the origin was in it, without the line that says where it is
+    where = re.search(r'<p class="where">.*?</p>', page)
+    assert where is not None
+    del old["origin"]
+    assert render_html(old) == page.replace(where.group(0), "")
 
 
 def test_failed_report_and_write(tmp_path: Path) -> None:

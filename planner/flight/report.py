@@ -343,6 +343,14 @@ def _profile_dict(p: VehicleProfile) -> dict[str, Any]:
     }
 
 
+def _origin_dict(m: FlyableMission) -> dict[str, float] | None:
+    """Where ENU (0, 0, 0) is: degrees to 7 decimals (1 cm), as the HTML shows them."""
+    o = m.origin
+    return None if o is None else {"lat_deg": round(o.lat_deg, 7),
+                                   "lon_deg": round(o.lon_deg, 7),
+                                   "alt_amsl_m": round(o.alt_amsl_m, 2)}
+
+
 def report_data(
     validation: Validation,
     figures: Sequence[FigurePng] = (),
@@ -373,6 +381,7 @@ def report_data(
         "airframe": v.airframe,
         "algorithm": m.algorithm,
         "end": m.end,
+        "origin": _origin_dict(m),
         "profile": _profile_dict(m.profile),
         "within_envelope": None
         if requested_profile is None
@@ -719,13 +728,30 @@ def _html_legs(data: Mapping[str, Any]) -> str:
     )
 
 
+def _html_where(origin: Mapping[str, Any] | None) -> str:
+    """The line under the top view: where its east 0, north 0 is, and a link to the map
+    (for a person to open; the page itself loads nothing)."""
+    if origin is None:
+        return ""
+    lat, lon = origin["lat_deg"], origin["lon_deg"]
+    osm = (f"https://www.openstreetmap.org/?mlat={lat:.6f}&mlon={lon:.6f}"
+           f"#map=17/{lat:.6f}/{lon:.6f}")
+    return (f'<p class="where">East 0, north 0 of the top view (the origin) is at latitude '
+            f'<span data-key="origin.lat_deg">{lat}</span>, longitude '
+            f'<span data-key="origin.lon_deg">{lon}</span> '
+            f"({abs(lat):.6f}° {'N' if lat >= 0 else 'S'}, "
+            f"{abs(lon):.6f}° {'E' if lon >= 0 else 'W'}), {origin['alt_amsl_m']:g} m AMSL: "
+            f'<a href="{_e(osm)}">open it on OpenStreetMap</a>.</p>')
+
+
 def _html_figures(data: Mapping[str, Any]) -> str:
     out = ["<section><h2>Figures</h2>"]
     for f in data["figures"]:
         out.append(
             f'<figure id="fig-{_e(f["name"])}"><h3>{_e(f["title"])}</h3>'
             f'<img src="data:image/png;base64,{f["png_base64"]}" alt="{_e(f["title"])}">'
-            f"<figcaption>{_e(f['caption'])}</figcaption></figure>"
+            + (_html_where(data.get("origin")) if f["name"] == "top-view" else "")
+            + f"<figcaption>{_e(f['caption'])}</figcaption></figure>"
         )
     out.append("</section>")
     return "".join(out)
@@ -875,6 +901,7 @@ def flown_report_data(cmp: FlownComparison, mission: FlyableMission, flown: Flow
         "users": users,
         "legs": legs,
         "extra": dict(extra or {}),
+        "origin": _origin_dict(mission),
         "figures": [
             {"name": f.name, "title": f.title, "caption": f.caption,
              "png_base64": base64.b64encode(f.png).decode("ascii")}
@@ -995,7 +1022,8 @@ def render_flown_html(data: Mapping[str, Any]) -> str:
     figs = "".join(
         f'<section id="{_e(f["name"])}"><h2>{_e(f["title"])}</h2><img alt="{_e(f["title"])}" '
         f'src="data:image/png;base64,{f["png_base64"]}"><p class="sub">{_e(f["caption"])}'
-        "</p></section>" for f in data["figures"])
+        "</p>" + (_html_where(data.get("origin")) if f["name"] == "top-view" else "")
+        + "</section>" for f in data["figures"])
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>{_e(verdict.upper())} - flown - {_e(data['input'])}</title>"
             f"<style>{_CSS}</style></head><body><main>" + head + reasons + cards + users

@@ -144,6 +144,7 @@ class FlyableMission:
     algorithm: str | None = None
     notes: tuple[str, ...] = ()
     wind: Wind = CALM  # the wind it was planned in (its trajectory's)
+    origin: GeoPoint | None = None  # where ENU (0, 0, 0) is on WGS-84, when known
 
     @property
     def speed_m_s(self) -> float:
@@ -203,6 +204,7 @@ def mission_from_planned(result: PlannedMission) -> FlyableMission:
         trajectory=result.trajectory,
         algorithm=result.solution.algorithm,
         wind=sc.wind,
+        origin=sc.origin,
     )
 
 
@@ -410,6 +412,7 @@ def mission_from_summary(
         algorithm=algorithm if isinstance(algorithm, str) else None,
         notes=tuple(notes),
         wind=wind,
+        origin=origin,
     )
 
 
