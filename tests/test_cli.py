@@ -456,3 +456,19 @@ def test_home_altitude_is_the_input_value(tmp_path: Path) -> None:
     assert main([str(REPO / "missions" / "example.yaml"), "-o", str(out), "-q"]) == 0
     home = json.loads(out.read_text())["mission"]["plannedHomePosition"]
     assert home == [-35.363262, 149.165237, 584.0]  # exactly the example's origin
+
+
+@pytest.mark.slow
+def test_the_first_run_says_it_compiles_and_the_second_does_not(tmp_path: Path) -> None:
+    """A cold numba cache (a fresh NUMBA_CACHE_DIR, as after an install) gets one line
+    saying what the silent minute is; the run after it finds the compiled code."""
+    import os
+
+    env = os.environ | {"NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    argv = [sys.executable, "-m", "planner.cli.plan", str(REPO / "missions" / "example.yaml"),
+            "-o", str(tmp_path / "m.plan")]
+    first = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=600)
+    second = subprocess.run(argv, capture_output=True, text=True, env=env, timeout=600)
+    assert first.returncode == second.returncode == 0, first.stderr + second.stderr
+    assert "compiling the solvers for this machine first" in first.stderr
+    assert "compiling" not in second.stderr

@@ -313,6 +313,23 @@ def _progress_for(scenario: Scenario, args: argparse.Namespace) -> _Progress:
     return _Progress(count, mode)
 
 
+def _say_if_compiling(scenario: Scenario, args: argparse.Namespace) -> None:
+    """One line on stderr when this run must compile the solvers first (the first run
+    after an install or an update), so that a silent minute is not taken for a hang."""
+    from planner.solvers.solve import ENTRY_KERNELS, LARGE_USERS, uncompiled_kernels
+
+    algorithm = args.algorithm or scenario.planner.algorithm
+    names = set(ENTRY_KERNELS.get(algorithm, ()))
+    if len(scenario.users) <= scenario.planner.exact_max_users:
+        names |= set(ENTRY_KERNELS["exact"])
+    if algorithm == "heuristic" or len(scenario.users) > LARGE_USERS:
+        names |= set(ENTRY_KERNELS["heuristic"])
+    if uncompiled_kernels(tuple(sorted(names))):
+        print("plan-mission: compiling the solvers for this machine first (once after an "
+              "install or update: up to a minute on 2 cores; later runs reuse the "
+              "compiled code)", file=sys.stderr, flush=True)
+
+
 def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if args.schema:
         from planner.scenario import scenario_json_schema
@@ -383,6 +400,8 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         if not args.quiet:
             print(f"within the {airframe} envelope: c_U {before:g} -> "
                   f"{scenario.uav.speed_m_s:g} m/s", file=sys.stderr)
+    if not args.quiet:
+        _say_if_compiling(scenario, args)
     progress = _progress_for(scenario, args)
     try:
         with report_progress(progress.solver):

@@ -319,3 +319,30 @@ def _solve_large(problem: Problem, algorithm: str, seed: int, episodes: int | No
         method += "the heuristic's order kept"
     return Solution(order, algorithm, seed, learned.episodes, time.perf_counter() - t0,
                     method=method, stopped_by_time_limit=timed_out)
+
+
+# The kernels each solver enters (those call the rest, compiled and cached with them).
+ENTRY_KERNELS: dict[str, tuple[str, ...]] = {
+    "double-q": ("tabular.learn",), "q-learning": ("tabular.learn",),
+    "double-q-paper": ("literal.learn_literal",), "q-learning-paper": ("literal.learn_literal",),
+    "exact": ("exact._search",), "heuristic": ("heuristic.search",), "random": (),
+}
+
+
+def uncompiled_kernels(names: tuple[str, ...]) -> int:
+    """How many of the numba kernels `names` ('module.function' under planner.solvers)
+    have no valid compiled copy in numba's cache (beside the sources, or
+    NUMBA_CACHE_DIR): the first run after an install or an update compiles them, which
+    takes up to a minute on 2 cores. 0 when it cannot tell (numba's cache is its own)."""
+    import importlib
+
+    missing = 0
+    try:
+        for name in names:
+            module, _, func = name.partition(".")
+            kernel = getattr(importlib.import_module(f"planner.solvers.{module}"), func)
+            if not kernel._cache._cache_file._load_index():
+                missing += 1
+    except Exception:  # a numba whose cache is laid out otherwise: say nothing
+        return 0
+    return missing
