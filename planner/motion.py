@@ -160,11 +160,14 @@ def path_limits(
 
 
 def wind_speeds(delta_enu_m: ArrayLike, profile: VehicleProfile, wind: Wind,
-                speed_m_s: float | None = None) -> FloatArray | None:
+                speed_m_s: float | None = None,
+                height_m: ArrayLike | None = None) -> FloatArray | None:
     """Horizontal ground-speed limits (m/s) of legs `delta_enu_m` (..., 3) in `wind`: the
     commanded `speed_m_s` (default the profile's) where the wind triangle allows it, less
-    where the profile's top airspeed does not (`planner.wind.ground_speed_limit`). None
-    in calm air or without an airspeed limit: the commanded speed everywhere.
+    where the profile's top airspeed does not (`planner.wind.ground_speed_limit`), in the
+    wind at each leg's `height_m` above the take-off point (its mean height; None: the
+    wind's full speed). None in calm air or without an airspeed limit: the commanded
+    speed everywhere.
 
     Raises InfeasibleTrajectory when the wind is at or above the top airspeed: the
     vehicle could neither hold a hover point nor make headway into it."""
@@ -179,7 +182,10 @@ def wind_speeds(delta_enu_m: ArrayLike, profile: VehicleProfile, wind: Wind,
             "hold a hover point nor make headway into it")
     delta = np.asarray(delta_enu_m, dtype=np.float64)
     cap = profile.max_speed_m_s if speed_m_s is None else speed_m_s
-    limit = ground_speed_limit(delta[..., :2], wind.air_velocity_en_m_s, top)
+    air = np.asarray(wind.air_velocity_en_m_s)
+    if height_m is not None:
+        air = wind.factor_at(height_m)[..., None] * air
+    limit = ground_speed_limit(delta[..., :2], air, top)
     return np.minimum(cap, limit)
 
 
@@ -273,7 +279,8 @@ def travel_time_matrix(
     dz = nodes[None, :, 2] - nodes[:, None, 2]
     h = np.hypot(dx, dy)
     length = np.hypot(h, dz)
-    speeds = wind_speeds(np.stack([dx, dy, dz], axis=-1), profile, wind)
+    heights = 0.5 * (nodes[None, :, 2] + nodes[:, None, 2]) - start[2]
+    speeds = wind_speeds(np.stack([dx, dy, dz], axis=-1), profile, wind, height_m=heights)
     v, a, j = path_limits(h, dz, profile, speeds)
     times = np.asarray(rest_to_rest_duration(length, v, a, j))
     if profile.waypoint_overhead_s > 0.0:
@@ -305,7 +312,8 @@ def travel_time_sd_matrix(
     zero = np.zeros(dx.shape)
     if wind.turbulence_m_s == 0.0:
         return zero
-    speeds = wind_speeds(np.stack([dx, dy, zero], axis=-1), profile, wind)
+    heights = 0.5 * (nodes[None, :, 2] + nodes[:, None, 2]) - start[2]
+    speeds = wind_speeds(np.stack([dx, dy, zero], axis=-1), profile, wind, height_m=heights)
     if speeds is None:
         return zero
     h = np.hypot(dx, dy)
@@ -666,7 +674,7 @@ def build_trajectory(
         distance = float(np.hypot(h, delta[2]))
         traj = None
         if distance > 0.0:
-            speed = wind_speeds(delta, prof, wind)
+            speed = wind_speeds(delta, prof, wind, height_m=0.5 * (a[2] + b[2]) - start[2])
             v, acc, jerk = (float(x) for x in path_limits(h, float(delta[2]), prof, speed))
             traj = ruckig_segment(
                 distance, v, acc, jerk, otg=otg, what=f"{kind} leg {from_id!r} -> {to_id!r}"

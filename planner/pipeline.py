@@ -215,7 +215,8 @@ def check_headway(scenario: Scenario, trajectory: Trajectory) -> None:
         delta = np.subtract(leg.end_enu_m, leg.start_enu_m)
         if leg.kind != "cruise" or not np.hypot(delta[0], delta[1]) > 0.0:
             continue
-        speeds = wind_speeds(delta, trajectory.profile, wind)
+        height = 0.5 * (leg.start_enu_m[2] + leg.end_enu_m[2]) - trajectory.start_enu_m[2]
+        speeds = wind_speeds(delta, trajectory.profile, wind, height_m=height)
         if speeds is not None and float(speeds) < need:
             to = "home" if leg.to_id == START_ID else repr(leg.to_id)
             slow.append(f"{leg.from_id!r} -> {to} ({float(speeds):.1f} m/s)")

@@ -41,6 +41,8 @@ from planner.geo import GeoPoint, geodetic_to_enu
 from planner.profiles import PROFILES
 from planner.wind import (
     CALM,
+    HEIGHT_MAX_M,
+    REFERENCE_HEIGHT_M,
     TURBULENCE_MAX_M_S,
     WIND_SPEED_MAX_M_S,
     Wind,
@@ -282,6 +284,10 @@ class WindModel(_Strict):
         "(meteorological, as SIM_WIND_DIR): 90 is a wind from the east")
     turbulence_m_s: Annotated[float, _real(0.0, TURBULENCE_MAX_M_S), _NUMBER] = Field(
         0.0, description="standard deviation of the gusts, m/s (SIM_WIND_TURB)")
+    height_m: Annotated[float, _real(0.0, HEIGHT_MAX_M), _NUMBER] = Field(
+        REFERENCE_HEIGHT_M, description="the height above the take-off point where the "
+        "wind blows at speed_m_s (and above it); below, it weakens as sqrt(height / "
+        "height_m), as in ArduPilot SITL (SIM_WIND_T_ALT); 0: the same wind at every height")
 
 
 class FlightModel(_Strict):
@@ -748,7 +754,8 @@ def _build(model: ScenarioModel, source: str) -> Scenario:
             turbulence=model.flight.turbulence,
             turbulence_seed=model.flight.turbulence_seed,
         ),
-        wind=Wind(model.wind.speed_m_s, model.wind.from_deg, model.wind.turbulence_m_s),
+        wind=Wind(model.wind.speed_m_s, model.wind.from_deg, model.wind.turbulence_m_s,
+                  model.wind.height_m),
     )
 
 

@@ -48,18 +48,29 @@ __all__ = [
 
 WIND_SPEED_MAX_M_S = 50.0  # a storm: beyond any multirotor, and beyond a typo's reach
 TURBULENCE_MAX_M_S = 20.0
+HEIGHT_MAX_M = 1000.0
+# The height at and above which the wind blows at its given speed: ArduPilot SITL's
+# SIM_WIND_T_ALT default.
+REFERENCE_HEIGHT_M = 60.0
 
 
 @dataclass(frozen=True)
 class Wind:
-    """A steady wind: speed (m/s), the direction it blows from (deg clockwise from north,
-    0 <= from_deg < 360) and the standard deviation of its gusts (m/s)."""
+    """A steady wind: speed (m/s) at `height_m` above the take-off point and higher, the
+    direction it blows from (deg clockwise from north, 0 <= from_deg < 360) and the
+    standard deviation of its gusts (m/s). Below `height_m` the wind weakens as
+    sqrt(height / height_m) (`factor_at`); `height_m` 0: the same wind at every height."""
 
     speed_m_s: float = 0.0
     from_deg: float = 0.0
     turbulence_m_s: float = 0.0
+    height_m: float = REFERENCE_HEIGHT_M
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.height_m, int | float) and math.isfinite(self.height_m)
+                and 0.0 <= self.height_m <= HEIGHT_MAX_M):
+            raise ValueError(f"height_m must be within [0, {HEIGHT_MAX_M:g}] m, "
+                             f"got {self.height_m!r}")
         for name, hi in (("speed_m_s", WIND_SPEED_MAX_M_S),
                          ("turbulence_m_s", TURBULENCE_MAX_M_S)):
             value = getattr(self, name)
@@ -71,6 +82,15 @@ class Wind:
             raise ValueError(f"from_deg must be within [0, 360] degrees, got {self.from_deg!r}")
         if self.from_deg == 360.0:
             object.__setattr__(self, "from_deg", 0.0)
+
+    def factor_at(self, height_m: ArrayLike) -> NDArray[np.float64]:
+        """The share of `speed_m_s` blowing at `height_m` above the take-off point:
+        sqrt(height / height_m) below height_m (0 on the ground), 1 above. The law of
+        ArduPilot SITL's default wind (SIM_WIND_T 0, SIM_WIND_T_ALT; SITL_State.cpp)."""
+        h = np.asarray(height_m, dtype=np.float64)
+        if self.height_m == 0.0:
+            return np.ones(h.shape)
+        return np.sqrt(np.clip(h / self.height_m, 0.0, 1.0))
 
     @property
     def calm(self) -> bool:
@@ -94,6 +114,8 @@ class Wind:
         if self.calm:
             return "calm"
         text = f"{self.speed_m_s:g} m/s from {self.from_deg:g} deg ({compass(self.from_deg)})"
+        if self.height_m > 0.0:
+            text += f" at {self.height_m:g} m"
         if self.turbulence_m_s:
             text += f", gusts {self.turbulence_m_s:g} m/s"
         return text
@@ -109,18 +131,22 @@ def compass(deg: float) -> str:
     return names[round((deg % 360.0) / 22.5) % 16]
 
 
-def from_air_velocity(east_m_s: float, north_m_s: float) -> Wind:
-    """The Wind whose air moves at (east, north) m/s: for old files that gave the vector."""
+def from_air_velocity(east_m_s: float, north_m_s: float, height_m: float = 0.0) -> Wind:
+    """The Wind whose air moves at (east, north) m/s (at every height, unless `height_m`
+    says where): for old files that gave the vector, and for what a log or a flight
+    model reports."""
     speed = math.hypot(east_m_s, north_m_s)
     if speed == 0.0:
-        return CALM
-    return Wind(speed, round(math.degrees(math.atan2(-east_m_s, -north_m_s)) % 360.0, 6))
+        return Wind(height_m=height_m)
+    return Wind(speed, round(math.degrees(math.atan2(-east_m_s, -north_m_s)) % 360.0, 6),
+                height_m=height_m)
 
 
 _WIND_ARG = re.compile(r"^\s*([0-9.eE+-]+)\s*(?:@\s*([0-9.eE+-]+)\s*)?$")
 
 
-def parse_wind(text: str, turbulence_m_s: float = 0.0) -> Wind:
+def parse_wind(text: str, turbulence_m_s: float = 0.0,
+               height_m: float = REFERENCE_HEIGHT_M) -> Wind:
     """`SPEED[@FROM_DEG]` as the command line gives it ('6@90': 6 m/s from the east;
     '0': calm); ValueError saying what is expected."""
     m = _WIND_ARG.match(text)
@@ -136,23 +162,24 @@ def parse_wind(text: str, turbulence_m_s: float = 0.0) -> Wind:
         raise ValueError(f"{text!r}: give the direction the wind blows from, e.g. "
                          f"{m.group(1)}@90 (from the east)")
     try:
-        return Wind(speed, from_deg, turbulence_m_s)
+        return Wind(speed, from_deg, turbulence_m_s, height_m)
     except ValueError as exc:
         raise ValueError(f"{text!r}: {exc}") from None
 
 
-def ground_speed_limit(track_en: ArrayLike, air_en_m_s: tuple[float, float],
+def ground_speed_limit(track_en: ArrayLike, air_en_m_s: ArrayLike,
                        max_airspeed_m_s: float | None) -> NDArray[np.float64]:
     """The fastest ground speed (m/s) along each horizontal track of `track_en` (..., 2)
     (east, north; any length, zero-length tracks give +inf) that keeps the airspeed
     within `max_airspeed_m_s` (the body-axis drag law of the module docstring) in the air
-    velocity `air_en_m_s`. +inf everywhere without
+    velocity `air_en_m_s` (one, or one per track). +inf everywhere without
     a limit or in calm air; 0 where the wind's crosswind part alone exceeds the limit or
     the headway is negative (the vehicle cannot make good that track)."""
     track = np.asarray(track_en, dtype=np.float64)
-    shape = track.shape[:-1]
-    we, wn = air_en_m_s
-    if max_airspeed_m_s is None or (we == 0.0 and wn == 0.0):
+    air = np.asarray(air_en_m_s, dtype=np.float64)  # (2,) or one per track (..., 2)
+    shape = np.broadcast_shapes(track.shape[:-1], air.shape[:-1])
+    we, wn = air[..., 0], air[..., 1]
+    if max_airspeed_m_s is None or not np.any(air):
         return np.full(shape, np.inf)
     length = np.hypot(track[..., 0], track[..., 1])
     safe = np.where(length > 0.0, length, 1.0)

@@ -386,7 +386,7 @@ def test_cli_wind_and_turbulence(tmp_path: Path, small_yaml: Path) -> None:
     data = _report(out)
     assert rc == (0 if data["verdict"] == "pass" else 1)
     # from the west: the air moves east; planned in the same wind (a users.yaml)
-    wind = {"speed_m_s": 3.0, "from_deg": 270.0, "turbulence_m_s": 0.5}
+    wind = {"speed_m_s": 3.0, "from_deg": 270.0, "turbulence_m_s": 0.5, "height_m": 60.0}
     assert data["conditions"]["wind"] == pytest.approx(wind)
     assert data["conditions"]["planned_wind"] == wind
     assert data["conditions"]["wind_enu_m_s"] == pytest.approx([3.0, 0.0, 0.0], abs=1e-12)
@@ -394,6 +394,7 @@ def test_cli_wind_and_turbulence(tmp_path: Path, small_yaml: Path) -> None:
         "wind_20ft_m_s": round(15 * 0.514444, 2), "severity": 3, "seed": 7,
     }
     assert data["limits"]["max_saturation_s"] == 0.8
+    assert data["conditions"]["wind_height_m"] == 60.0
     assert any("flown in a steady wind of 3.0 m/s" in n and "SITL gusts of 0.5 m/s" in n
                for n in data["notes"])
 

@@ -48,16 +48,30 @@ def test_a_wind_from_the_east_moves_the_air_west() -> None:
     e, n = Wind(4.0, 225.0).air_velocity_en_m_s  # from the south-west: to the north-east
     assert e == pytest.approx(4.0 / math.sqrt(2)) and n == pytest.approx(4.0 / math.sqrt(2))
     assert compass(90.0) == "E" and compass(337.5) == "NNW" and compass(359.0) == "N"
-    assert Wind(6.0, 90.0).describe() == "6 m/s from 90 deg (E)"
+    assert Wind(6.0, 90.0).describe() == "6 m/s from 90 deg (E) at 60 m"
+    assert Wind(6.0, 90.0, height_m=0.0).describe() == "6 m/s from 90 deg (E)"
     assert CALM.describe() == "calm" and CALM.calm
 
 
+def test_the_wind_weakens_below_its_height_as_sitl_has_it() -> None:
+    w = Wind(6.0, 90.0)  # 6 m/s at 60 m and above
+    assert w.factor_at([0.0, 15.0, 60.0, 200.0]).tolist() == [0.0, 0.5, 1.0, 1.0]
+    assert Wind(6.0, 90.0, height_m=0.0).factor_at([0.0, 15.0]).tolist() == [1.0, 1.0]
+    # a 200 m leg east at 15 m: into 3 m/s, at 60 m: into 6 m/s
+    low = travel_time_matrix((0, 0, 0), [[200.0, 0.0, 15.0]], 15.0, ARDU, w)[0, 1]
+    high = travel_time_matrix((0, 0, 0), [[200.0, 0.0, 60.0]], 60.0, ARDU, w)[0, 1]
+    three = travel_time_matrix((0, 0, 0), [[200.0, 0.0, 15.0]], 15.0, ARDU,
+                               Wind(3.0, 90.0, height_m=0.0))[0, 1]
+    assert low == pytest.approx(three) and high > low
+
+
 def test_old_vectors_translate_to_speed_and_direction() -> None:
-    assert from_air_velocity(-6.0, 0.0) == Wind(6.0, 90.0)
+    assert from_air_velocity(-6.0, 0.0) == Wind(6.0, 90.0, height_m=0.0)  # at every height
+    assert from_air_velocity(-6.0, 0.0, 60.0) == Wind(6.0, 90.0)
     w = from_air_velocity(3.0, -1.0)  # air to the east-south-east: from west-north-west
     assert w.speed_m_s == pytest.approx(math.hypot(3, 1))
     assert w.from_deg == pytest.approx(math.degrees(math.atan2(-3.0, 1.0)) + 360.0)
-    assert from_air_velocity(0.0, 0.0) == CALM
+    assert from_air_velocity(0.0, 0.0).calm
 
 
 @pytest.mark.parametrize(("text", "wind"), [
@@ -189,8 +203,8 @@ def test_the_plan_in_wind_times_every_user_as_the_matrix_does() -> None:
 
 
 def test_a_wind_above_the_top_airspeed_is_refused_naming_it() -> None:
-    with pytest.raises(ScenarioError, match=r"wind: 12 m/s from 90 deg \(E\) is at or above "
-                       r"the arducopter profile's top airspeed 10\.6 m/s"):
+    with pytest.raises(ScenarioError, match=r"wind: 12 m/s from 90 deg \(E\) at 60 m is at or "
+                       r"above the arducopter profile's top airspeed 10\.6 m/s"):
         plan(_example(Wind(12.0, 90.0)))  # type: ignore[arg-type]
 
 
@@ -209,7 +223,10 @@ def test_a_return_leg_without_headway_is_refused_naming_the_leg() -> None:
 
 def test_sitl_wind_parameters() -> None:
     assert sitl_wind_params(Wind(6.0, 90.0, 2.0)) == {
-        "SIM_WIND_SPD": 6.0, "SIM_WIND_DIR": 90.0, "SIM_WIND_TURB": 2.0, "SIM_WIND_T": 1}
+        "SIM_WIND_SPD": 6.0, "SIM_WIND_DIR": 90.0, "SIM_WIND_TURB": 2.0, "SIM_WIND_T": 0,
+        "SIM_WIND_T_ALT": 60.0}  # SITL's own square-root boundary layer below 60 m
+    assert sitl_wind_params(Wind(6.0, 90.0, height_m=0.0)) == {
+        "SIM_WIND_SPD": 6.0, "SIM_WIND_DIR": 90.0, "SIM_WIND_TURB": 0.0, "SIM_WIND_T": 1}
 
 
 def test_gusts_have_the_sitl_standard_deviation_and_no_mean() -> None:

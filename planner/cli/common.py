@@ -114,13 +114,11 @@ def scenario_in_wind(scenario: Any, args: argparse.Namespace) -> Any:
     """`scenario` with --wind / --gusts applied (each overrides its part of wind:)."""
     import dataclasses
 
-    from planner.wind import Wind
-
     wind = scenario.wind
     if getattr(args, "wind", None) is not None:
-        wind = Wind(args.wind[0], args.wind[1], wind.turbulence_m_s)
+        wind = dataclasses.replace(wind, speed_m_s=args.wind[0], from_deg=args.wind[1])
     if getattr(args, "gusts", None) is not None:
-        wind = Wind(wind.speed_m_s, wind.from_deg, args.gusts)
+        wind = dataclasses.replace(wind, turbulence_m_s=args.gusts)
     return scenario if wind == scenario.wind else dataclasses.replace(scenario, wind=wind)
 
 

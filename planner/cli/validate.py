@@ -352,7 +352,7 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     try:
         v = fly_mission(mission, airframe, wind_enu_m_s=wind.air_velocity_enu_m_s,
                         turbulence=turbulence, limits=limits, progress=progress, notes=notes,
-                        gusts=gusts)
+                        gusts=gusts, wind_height_m=wind.height_m)
     finally:
         for bar in bars:
             bar.close()
@@ -394,7 +394,7 @@ def _run_montecarlo(args: argparse.Namespace, mission: Any, airframe: str,
     airframe_envelope(airframe)  # an unknown airframe fails here, not in N workers
     work = pieces(mission, airframe, wind_enu_m_s=wind.air_velocity_enu_m_s,
                   turbulence=turbulence, runs=args.runs, limits=limits,
-                  gusts_m_s=wind.turbulence_m_s, seed=seed)
+                  gusts_m_s=wind.turbulence_m_s, seed=seed, wind_height_m=wind.height_m)
     jobs = min(args.jobs or os.cpu_count() or 1, args.runs)
     client = None
     if args.scheduler is not None:
@@ -524,7 +524,7 @@ def flown_wind(planned: Wind, args: argparse.Namespace) -> Wind:
     """The wind to fly in: the one planned in, with --wind / --gusts applied."""
     speed, from_deg = (planned.speed_m_s, planned.from_deg) if args.wind is None else args.wind
     gusts = planned.turbulence_m_s if args.gusts is None else args.gusts
-    return Wind(speed, from_deg, gusts)
+    return Wind(speed, from_deg, gusts, planned.height_m)
 
 
 def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,

@@ -102,6 +102,7 @@ class FlightPiece:
     dt_s: float = 0.005
     keep_log: bool = False
     gusts_m_s: float = 0.0
+    wind_height_m: float = 0.0
 
     @property
     def turbulence(self) -> Turbulence | None:
@@ -119,7 +120,8 @@ class FlightPiece:
 
 def pieces(mission: FlyableMission, airframe: str, *, wind_enu_m_s: Sequence[float],
            turbulence: Turbulence | None, runs: int, limits: FlightLimits,
-           dt_s: float = 0.005, gusts_m_s: float = 0.0, seed: int = 1) -> list[FlightPiece]:
+           dt_s: float = 0.005, gusts_m_s: float = 0.0, seed: int = 1,
+           wind_height_m: float = 0.0) -> list[FlightPiece]:
     """The `runs` pieces of `mission`, seeds seed (turbulence.seed with Dryden), +1, ...;
     the first keeps its log. Raises ValueError for runs < 1, or for neither turbulence
     nor gusts (every seed would fly the same flight).
@@ -136,7 +138,7 @@ def pieces(mission: FlyableMission, airframe: str, *, wind_enu_m_s: Sequence[flo
                     wind_20ft_m_s=None if turbulence is None else turbulence.wind_20ft_m_s,
                     severity=0 if turbulence is None else turbulence.severity,
                     seed=first + k, limits=limits, dt_s=dt_s, keep_log=k == 0,
-                    gusts_m_s=gusts_m_s)
+                    gusts_m_s=gusts_m_s, wind_height_m=wind_height_m)
         for k in range(runs)
     ]
 
@@ -180,7 +182,7 @@ def fly_piece(piece: FlightPiece) -> RunResult:
     """Fly one piece in JSBSim and judge it (deterministic: same piece, same result)."""
     v = fly_mission(piece.mission, piece.airframe, wind_enu_m_s=piece.wind_enu_m_s,
                     turbulence=piece.turbulence, limits=piece.limits, dt_s=piece.dt_s,
-                    gusts=piece.gusts)
+                    gusts=piece.gusts, wind_height_m=piece.wind_height_m)
     result = run_result(piece.seed, v)
     return dataclasses.replace(result, log=v.log) if piece.keep_log else result
 

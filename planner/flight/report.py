@@ -388,10 +388,11 @@ def report_data(
         else {"margin": margin, "requested_profile": _profile_dict(requested_profile)},
         "conditions": {
             "wind": dict(vars(dataclasses.replace(
-                from_air_velocity(log.wind_enu_m_s[0], log.wind_enu_m_s[1]),
+                from_air_velocity(log.wind_enu_m_s[0], log.wind_enu_m_s[1], log.wind_height_m),
                 turbulence_m_s=0.0 if log.gusts is None else log.gusts.sigma_m_s))),
             "planned_wind": dict(vars(m.wind)),
             "wind_enu_m_s": [float(c) for c in log.wind_enu_m_s],
+            "wind_height_m": log.wind_height_m,
             "turbulence": None
             if turb is None
             else {

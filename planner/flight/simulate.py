@@ -163,6 +163,7 @@ class FlightLog:
     turbulence: Turbulence | None = None
     wind_estimate_m_s: np.ndarray | None = None
     gusts: Gusts | None = None
+    wind_height_m: float = 0.0  # > 0: the steady wind weakens below it (fly)
 
     def __post_init__(self) -> None:
         for f in (
@@ -520,6 +521,7 @@ def fly(
     gains: Gains | None = None,
     hold_s: float = 5.0,
     gusts: Gusts | None = None,
+    wind_height_m: float = 0.0,
 ) -> FlightLog:
     """Fly `traj` in JSBSim with the cascade controller and record what happened.
 
@@ -527,7 +529,10 @@ def fly(
     held), at `dt_s` (at most 5 ms). `wind_enu_m_s` is the steady velocity of the air
     (east, north, up; m/s, where it blows to); `turbulence` adds JSBSim's Dryden
     turbulence, `gusts` ArduPilot SITL's own gust model (`Gusts`) on top of the steady
-    wind. `progress(t_s, total_s)` is called about once per simulated second.
+    wind. With `wind_height_m` > 0 the steady wind blows at that height above the start
+    and higher, and weakens below it as sqrt(height / wind_height_m)
+    (`planner.wind.Wind.factor_at`). `progress(t_s, total_s)` is called about once per
+    simulated second.
     The motors idle while the plan sits on the ground. Deterministic: the same inputs
     give the same log. Raises FlightCheckError when the model cannot be loaded and
     ValueError for bad arguments.
@@ -586,6 +591,7 @@ def fly(
             gains,
             rho,
             gusts,
+            wind_height_m,
         )
 
 
@@ -604,10 +610,12 @@ def _run_loop(
     gains: Gains | None,
     rho: float,
     gusts: Gusts | None = None,
+    wind_height_m: float = 0.0,
 ) -> FlightLog:
     """The 200 Hz loop: read state, control, write throttles, step JSBSim, log."""
     pm = fdm.get_property_manager()
     gust_step = None if gusts is None or gusts.sigma_m_s == 0.0 else gusts.stepper(dt_s)
+    sheared = wind_height_m > 0.0 and any(wind)
 
     def node(name: str) -> Any:
         n = pm.get_node(name)
@@ -736,11 +744,14 @@ def _run_loop(
             j += 1
         if progress is not None and k % progress_every == 0:
             progress(t, total_s)
-        if gust_step is not None:
-            ge, gn, gu = gust_step(airborne=height > 0.05)
-            wind_n[0].set_double_value((wind[0] + ge) / ft)
-            wind_n[1].set_double_value((wind[1] + gn) / ft)
-            wind_n[2].set_double_value(-(wind[2] + gu) / ft)
+        if gust_step is not None or sheared:
+            ge, gn, gu = (0.0, 0.0, 0.0) if gust_step is None else gust_step(
+                airborne=height > 0.05)
+            # the steady wind at this height: sqrt(height / wind_height_m) below it
+            share = math.sqrt(min(max(height, 0.0) / wind_height_m, 1.0)) if sheared else 1.0
+            wind_n[0].set_double_value((wind[0] * share + ge) / ft)
+            wind_n[1].set_double_value((wind[1] * share + gn) / ft)
+            wind_n[2].set_double_value(-(wind[2] * share + gu) / ft)
         if k + 1 < n_steps:
             fdm.run()
 
@@ -762,6 +773,7 @@ def _run_loop(
         turbulence=turbulence,
         wind_estimate_m_s=wind_log[:j],
         gusts=gusts,
+        wind_height_m=wind_height_m,
     )
 
 

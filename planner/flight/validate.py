@@ -426,7 +426,8 @@ def _summary_wind(summary: Mapping[str, Any], rd: _Reader) -> Wind:
     try:
         return Wind(rd.number(raw, "speed_m_s", "wind.speed_m_s"),
                     rd.number(raw, "from_deg", "wind.from_deg"),
-                    rd.number(raw, "turbulence_m_s", "wind.turbulence_m_s"))
+                    rd.number(raw, "turbulence_m_s", "wind.turbulence_m_s"),
+                    rd.number(raw, "height_m", "wind.height_m"))
     except ValueError as exc:
         raise rd.fail("wind", str(exc)) from None
 
@@ -757,12 +758,14 @@ def fly_mission(
     dt_s: float = 0.005,
     notes: Sequence[str] = (),
     gusts: Gusts | None = None,
+    wind_height_m: float = 0.0,
 ) -> Validation:
     """Fly `mission` in JSBSim and judge it (`evaluate`).
 
     `airframe` defaults to the profile's (`resolve_airframe`); `wind_enu_m_s` is the
-    steady air velocity (m/s, east, north, up), `turbulence` JSBSim's Dryden model,
-    `gusts` SITL's gust model;
+    steady air velocity (m/s, east, north, up) at `wind_height_m` and above (weaker
+    below; 0: at every height), `turbulence` JSBSim's Dryden model, `gusts` SITL's gust
+    model;
     `progress(t_s, total_s)` is called about once per simulated second. Deterministic
     for given inputs; `notes` go into the result. Raises FlightCheckError for an unknown
     airframe.
@@ -770,6 +773,7 @@ def fly_mission(
     name = resolve_airframe(mission.profile, airframe)
     airframe_envelope(name)  # an unknown airframe fails here, before the flight
     log = fly(mission.trajectory, name, dt_s=dt_s, wind_enu_m_s=tuple(wind_enu_m_s),
-              turbulence=turbulence, progress=progress, gusts=gusts)
+              turbulence=turbulence, progress=progress, gusts=gusts,
+              wind_height_m=wind_height_m)
     return evaluate(mission, log, limits, notes=notes)
 

@@ -116,11 +116,15 @@ class SitlProcess:
 def sitl_wind_params(wind: Wind) -> dict[str, float]:
     """SITL's wind parameters for `wind`: SIM_WIND_SPD (m/s), SIM_WIND_DIR (the direction
     it blows from, degrees, as ours; libraries/SITL/SIM_Aircraft.cpp update_wind),
-    SIM_WIND_TURB (m/s, the gusts' standard deviation) and SIM_WIND_T 1: the same wind at
-    every height, as the planner's. SITL's default (0) weakens it as sqrt(height / 60 m)
-    below SIM_WIND_T_ALT (SITL_State.cpp), a shear the planner does not model."""
-    return {"SIM_WIND_SPD": wind.speed_m_s, "SIM_WIND_DIR": wind.from_deg,
-            "SIM_WIND_TURB": wind.turbulence_m_s, "SIM_WIND_T": 1}
+    SIM_WIND_TURB (m/s, the gusts' standard deviation) and the boundary layer: below
+    SIM_WIND_T_ALT the wind weakens as sqrt(height / SIM_WIND_T_ALT) (SIM_WIND_T 0,
+    SITL_State.cpp), the planner's law with its height_m; height_m 0 is the same wind at
+    every height (SIM_WIND_T 1)."""
+    params: dict[str, float] = {"SIM_WIND_SPD": wind.speed_m_s, "SIM_WIND_DIR": wind.from_deg,
+                                "SIM_WIND_TURB": wind.turbulence_m_s}
+    if wind.height_m > 0.0:
+        return params | {"SIM_WIND_T": 0, "SIM_WIND_T_ALT": wind.height_m}
+    return params | {"SIM_WIND_T": 1}
 
 
 @contextlib.contextmanager
