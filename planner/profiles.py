@@ -176,9 +176,9 @@ PROFILES: dict[str, VehicleProfile] = {
         land_alt_low_m=10.0,
         land_speed_m_s=0.5,
         land_detect_s=1.5 + LAND_DETECT_MEASURED_S,
-        # the SITL quad's top speed through the air in AUTO (ANGLE_MAX 30 deg against its
-        # drag), measured into head winds of 4-8 m/s (docs/wind.md)
-        max_airspeed_m_s=10.6,
+        # the SITL quad's top speed through the air straight into the wind in AUTO, at
+        # ANGLE_MAX 30 deg: 10.30 m/s measured in head winds of 3.3-6.5 m/s (docs/wind.md)
+        max_airspeed_m_s=10.3,
         airframe="quad_x",
         source="ArduCopter 4.7 defaults (AC_WPNav, AC_PosControl), checked on a SITL log",
     ),

@@ -8,20 +8,21 @@ SITL's SIM_WIND_TURB has exactly that meaning; docs/wind.md).
 
 A multirotor that flies a straight track at a commanded ground speed v_c, nose along
 the track (ArduCopter's WP_YAW_BEHAVIOR default), leans at most its lean-angle limit
-against the drag of the air that meets it. Its drag acts on each body axis with the
-square of the airspeed along that axis (ArduPilot SITL's frame model, SIM_Frame.cpp), so
-the limit is on (a_x^4 + a_y^4)^(1/4) <= V_a, a_x and a_y the air velocity along and
-across the nose, V_a the top airspeed straight into the wind. Along the track's unit
-vector t, with w the air velocity, a_x = u - w . t and a_y = w x t, and the ground speed
-u is the largest that keeps within it:
+against the drag of the air that meets it. Its drag is not the same in every direction
+of the body: ArduPilot SITL's frame model (SIM_Frame.cpp) has a quadratic drag on each
+body axis and a linear rotor (momentum) drag. At the lean limit SITL's quad flies
+(|a_x|^p + |a_y|^p)^(1/p) = V_a with p = 3 (DRAG_NORM_P), a_x and a_y the air velocity
+along and across the nose, V_a its top airspeed straight into the wind: fitted on SITL
+flights, head and cross winds of 4-8 m/s, within about 1 % (docs/wind.md). Along the
+track's unit vector t, with w the air velocity, a_x = u - w . t and a_y = w x t, and the
+ground speed u is the largest that keeps within it:
 
-    u_max(t) = w . t + (V_a^4 - (w x t)^4)^(1/4)
+    u_max(t) = w . t + (V_a^p - |w x t|^p)^(1/p)
 
 and it flies min(v_c, u_max). In a tailwind that is v_c; into a headwind of w it is
-V_a - w; across a wind w it is (V_a^4 - w^4)^(1/4), more than a round drag law would
-give (sqrt(V_a^2 - w^2)), as SITL flies it (docs/wind.md has the measurements). There is
-headway in every direction while |w| < V_a. The legs are checked to keep the triangle
-inequality (tests), and the solvers do not rely on it.
+V_a - w; across a wind w it is (V_a^3 - w^3)^(1/3), more than a round drag law (p = 2)
+gives. There is headway in every direction while |w| < V_a. The legs are checked to
+keep the triangle inequality (tests), and the solvers do not rely on it.
 Wind shear, gust fronts and the ground's boundary layer are not modelled: the wind is
 the same at every height (give the wind at the service altitude).
 """
@@ -49,6 +50,9 @@ __all__ = [
 WIND_SPEED_MAX_M_S = 50.0  # a storm: beyond any multirotor, and beyond a typo's reach
 TURBULENCE_MAX_M_S = 20.0
 HEIGHT_MAX_M = 1000.0
+# The norm of the air velocity (along, across the nose) that the lean limit bounds:
+# fitted to ArduPilot SITL's quad (module docstring).
+DRAG_NORM_P = 3.0
 # The height at and above which the wind blows at its given speed: ArduPilot SITL's
 # SIM_WIND_T_ALT default.
 REFERENCE_HEIGHT_M = 60.0
@@ -186,8 +190,8 @@ def ground_speed_limit(track_en: ArrayLike, air_en_m_s: ArrayLike,
     te, tn = track[..., 0] / safe, track[..., 1] / safe
     along = we * te + wn * tn
     cross = we * tn - wn * te
-    room = max_airspeed_m_s**4 - cross**4
-    u = along + np.sqrt(np.sqrt(np.maximum(room, 0.0)))
+    room = max_airspeed_m_s**DRAG_NORM_P - np.abs(cross) ** DRAG_NORM_P
+    u = along + np.maximum(room, 0.0) ** (1.0 / DRAG_NORM_P)
     u = np.where(room > 0.0, np.maximum(u, 0.0), 0.0)
     return np.where(length > 0.0, u, np.inf)
 

@@ -39,7 +39,7 @@ from planner.wind import (
 )
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "missions" / "example.yaml"
-ARDU = get_profile("arducopter")  # 10 m/s commanded, 10.6 m/s top airspeed
+ARDU = get_profile("arducopter")  # 10 m/s commanded, 10.3 m/s top airspeed
 
 
 def test_a_wind_from_the_east_moves_the_air_west() -> None:
@@ -93,7 +93,7 @@ def test_wind_triangle_by_hand() -> None:
     u = ground_speed_limit(tracks, air, 10.6)
     assert u[0] == pytest.approx(4.6)  # into the wind: 10.6 - 6
     assert u[1] == pytest.approx(16.6)  # with it: 10.6 + 6
-    assert u[2] == pytest.approx((10.6**4 - 6.0**4) ** 0.25)  # across it: 10.06 m/s
+    assert u[2] == pytest.approx((10.6**3 - 6.0**3) ** (1 / 3))  # across it: 9.78 m/s
     assert u[3] == math.inf  # no track, no limit
     assert np.all(ground_speed_limit(tracks, air, None) == math.inf)
     assert np.all(ground_speed_limit(tracks, (0.0, 0.0), 10.6) == math.inf)
@@ -109,15 +109,15 @@ def test_the_ground_speed_limit_is_the_fastest_within_the_airspeed(
     u = float(ground_speed_limit(t[None, :], (air[0], air[1]), va)[0])
     assert u > 0.0  # a wind below the top airspeed leaves headway in every direction
     a = u * t - air  # the air meeting the vehicle, nose along t: along and across it
-    along, across = float(a @ t), float(a[0] * t[1] - a[1] * t[0])
-    assert (along**4 + across**4) ** 0.25 == pytest.approx(va, rel=1e-9, abs=1e-9)
-    assert ((along + 1e-6) ** 4 + across**4) ** 0.25 > va
+    along, across = abs(float(a @ t)), abs(float(a[0] * t[1] - a[1] * t[0]))
+    assert (along**3 + across**3) ** (1 / 3) == pytest.approx(va, rel=1e-9, abs=1e-9)
+    assert ((along + 1e-6) ** 3 + across**3) ** (1 / 3) > va
 
 
 def test_a_leg_into_the_wind_by_hand() -> None:
-    # 200 m east into 6 m/s from the east: cruise at 4.6 m/s ground speed; a* =
-    # min(2.5, sqrt(4.6 * 1)) = 2.1448 m/s^2, so T = d/v + v/a* + a*/j
-    v = 4.6
+    # 200 m east into 6 m/s from the east: cruise at 10.3 - 6 = 4.3 m/s ground speed;
+    # a* = min(2.5, sqrt(4.3 * 1)) = 2.0736 m/s^2, so T = d/v + v/a* + a*/j
+    v = 4.3
     a = math.sqrt(v * 1.0)
     expected = 200.0 / v + v / a + a / 1.0
     got = leg_duration_s((200.0, 0.0, 0.0), ARDU, Wind(6.0, 90.0))
@@ -204,7 +204,7 @@ def test_the_plan_in_wind_times_every_user_as_the_matrix_does() -> None:
 
 def test_a_wind_above_the_top_airspeed_is_refused_naming_it() -> None:
     with pytest.raises(ScenarioError, match=r"wind: 12 m/s from 90 deg \(E\) at 60 m is at or "
-                       r"above the arducopter profile's top airspeed 10\.6 m/s"):
+                       r"above the arducopter profile's top airspeed 10\.3 m/s"):
         plan(_example(Wind(12.0, 90.0)))  # type: ignore[arg-type]
 
 
@@ -214,7 +214,7 @@ def test_a_return_leg_without_headway_is_refused_naming_the_leg() -> None:
     speed = round(va - 0.2, 2)  # from the east: the last user, carpark (-150, -60), is west
     t = np.array([150.0, 60.0]) / math.hypot(150.0, 60.0)  # carpark -> home
     along, cross = -speed * t[0], speed * t[1]
-    u = along + (va**4 - cross**4) ** 0.25  # by the body-axis drag law, by hand
+    u = along + (va**3 - cross**3) ** (1 / 3)  # by the fitted drag law, by hand
     assert 0.0 < u < 1.0
     with pytest.raises(ScenarioError, match=rf"less than 1 m/s of ground speed on "
                        rf"'carpark' -> home \({u:.1f} m/s\)"):
