@@ -33,7 +33,14 @@ from ruckig import Trajectory as RuckigTrajectory
 
 from planner.errors import InfeasibleTrajectory
 from planner.profiles import PROFILES, VehicleProfile, get_profile, profile_with
-from planner.wind import CALM, Wind, effective_airspeed_m_s, ground_speed_limit, leg_time_sd_s
+from planner.wind import (
+    CALM,
+    Wind,
+    effective_airspeed_m_s,
+    ground_speed_limit,
+    ground_speed_limit_nose,
+    leg_time_sd_s,
+)
 
 __all__ = [
     "PROFILES",
@@ -161,13 +168,15 @@ def path_limits(
 
 def wind_speeds(delta_enu_m: ArrayLike, profile: VehicleProfile, wind: Wind,
                 speed_m_s: float | None = None,
-                height_m: ArrayLike | None = None) -> FloatArray | None:
+                height_m: ArrayLike | None = None,
+                nose_en: tuple[float, float] | None = None) -> FloatArray | None:
     """Horizontal ground-speed limits (m/s) of legs `delta_enu_m` (..., 3) in `wind`: the
     commanded `speed_m_s` (default the profile's) where the wind triangle allows it, less
     where the profile's top airspeed does not (`planner.wind.ground_speed_limit`), in the
     wind at each leg's `height_m` above the take-off point (its mean height; None: the
-    wind's full speed). None in calm air or without an airspeed limit: the commanded
-    speed everywhere.
+    wind's full speed). The nose points along each track, or along `nose_en` for one
+    leg (`planner.wind.ground_speed_limit_nose`). None in calm air or without an
+    airspeed limit: the commanded speed everywhere.
 
     Raises InfeasibleTrajectory when the wind is at or above the top airspeed: the
     vehicle could neither hold a hover point nor make headway into it."""
@@ -185,6 +194,9 @@ def wind_speeds(delta_enu_m: ArrayLike, profile: VehicleProfile, wind: Wind,
     air = np.asarray(wind.air_velocity_en_m_s)
     if height_m is not None:
         air = wind.factor_at(height_m)[..., None] * air
+    if nose_en is not None and delta.shape == (3,) and np.hypot(delta[0], delta[1]) > 0.0:
+        return np.asarray(min(cap, ground_speed_limit_nose(
+            (float(delta[0]), float(delta[1])), (float(air[0]), float(air[1])), nose_en, top)))
     limit = ground_speed_limit(delta[..., :2], air, top)
     return np.minimum(cap, limit)
 
@@ -433,6 +445,8 @@ class Leg:
     distance_m: float
     start_enu_m: tuple[float, float, float]
     end_enu_m: tuple[float, float, float]
+    # the horizontal ground speed the wind allowed it (m/s); None: the commanded speed
+    wind_speed_m_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -668,19 +682,23 @@ def build_trajectory(
         a: tuple[float, float, float],
         b: tuple[float, float, float],
         prof: VehicleProfile = profile,
+        nose: tuple[float, float] | None = None,
     ) -> float:
         delta = np.subtract(b, a)
         h = float(np.hypot(delta[0], delta[1]))
         distance = float(np.hypot(h, delta[2]))
         traj = None
+        speed = None
         if distance > 0.0:
-            speed = wind_speeds(delta, prof, wind, height_m=0.5 * (a[2] + b[2]) - start[2])
+            speed = wind_speeds(delta, prof, wind, height_m=0.5 * (a[2] + b[2]) - start[2],
+                                nose_en=nose)
             v, acc, jerk = (float(x) for x in path_limits(h, float(delta[2]), prof, speed))
             traj = ruckig_segment(
                 distance, v, acc, jerk, otg=otg, what=f"{kind} leg {from_id!r} -> {to_id!r}"
             )
         t0, t1 = pieces.leg(a, b, traj, distance)
-        legs.append(Leg(kind, from_id, to_id, t0, t1, distance, a, b))
+        legs.append(Leg(kind, from_id, to_id, t0, t1, distance, a, b,
+                        None if speed is None or h == 0.0 else float(speed)))
         return distance
 
     def wait(
@@ -727,7 +745,13 @@ def build_trajectory(
         above = (start[0], start[1], rtl_z)
         home_speed = profile if profile.rtl_speed_m_s is None else profile_with(
             profile, max_speed_m_s=profile.rtl_speed_m_s)
-        if fly("cruise", here_id, START_ID, here, above, home_speed) > 0.0:
+        # ArduCopter's RTL keeps the heading of the last leg (WP_YAW_BEHAVIOR 2, "face
+        # the next waypoint except in RTL"): the wind meets it there, not along the track
+        cruises = [lg for lg in legs if lg.kind == "cruise" and lg.distance_m > 0.0]
+        last = (np.subtract(cruises[-1].end_enu_m, cruises[-1].start_enu_m)[:2]
+                if cruises else np.zeros(2))
+        nose = (float(last[0]), float(last[1])) if np.hypot(*last) > 0.0 else None
+        if fly("cruise", here_id, START_ID, here, above, home_speed, nose) > 0.0:
             wait("waypoint", START_ID, above, profile.waypoint_overhead_s)
         arrivals[START_ID] = pieces.t_s
         wait("loiter", START_ID, above, profile.rtl_loiter_s)

@@ -26,7 +26,6 @@ from planner.motion import (
     Trajectory,
     build_trajectory,
     travel_time_sd_matrix,
-    wind_speeds,
 )
 from planner.profiles import VehicleProfile, get_profile
 from planner.radio import hover_points, user_rates_bps
@@ -212,14 +211,10 @@ def check_headway(scenario: Scenario, trajectory: Trajectory) -> None:
     need = min_headway_m_s(wind)
     slow = []
     for leg in trajectory.legs:
-        delta = np.subtract(leg.end_enu_m, leg.start_enu_m)
-        if leg.kind != "cruise" or not np.hypot(delta[0], delta[1]) > 0.0:
-            continue
-        height = 0.5 * (leg.start_enu_m[2] + leg.end_enu_m[2]) - trajectory.start_enu_m[2]
-        speeds = wind_speeds(delta, trajectory.profile, wind, height_m=height)
-        if speeds is not None and float(speeds) < need:
+        speed = leg.wind_speed_m_s  # what build_trajectory flew it with in this wind
+        if leg.kind == "cruise" and speed is not None and speed < need:
             to = "home" if leg.to_id == START_ID else repr(leg.to_id)
-            slow.append(f"{leg.from_id!r} -> {to} ({float(speeds):.1f} m/s)")
+            slow.append(f"{leg.from_id!r} -> {to} ({speed:.1f} m/s)")
     if slow:
         raise ScenarioError(scenario.source, [
             f"wind: {wind.describe()} leaves the {trajectory.profile.name} profile (top "

@@ -171,6 +171,33 @@ def parse_wind(text: str, turbulence_m_s: float = 0.0,
         raise ValueError(f"{text!r}: {exc}") from None
 
 
+def ground_speed_limit_nose(track_en: tuple[float, float], air_en_m_s: tuple[float, float],
+                            nose_en: tuple[float, float], max_airspeed_m_s: float) -> float:
+    """As `ground_speed_limit` for one track flown with the nose along `nose_en` instead
+    of the track (ArduCopter's RTL keeps the heading it had: WP_YAW_BEHAVIOR 2): the
+    largest u with (|a.n|^p + |a x n|^p)^(1/p) <= V_a, a = u t - w, by bisection (the
+    norm is convex in u). 0 when even u = 0 is beyond the limit."""
+    t = np.array(track_en, dtype=np.float64)
+    n = np.array(nose_en, dtype=np.float64)
+    w = np.array(air_en_m_s, dtype=np.float64)
+    t /= np.hypot(*t)
+    n /= np.hypot(*n)
+
+    def excess(u: float) -> float:
+        a = u * t - w
+        along, across = a @ n, a[0] * n[1] - a[1] * n[0]
+        return float((abs(along) ** DRAG_NORM_P + abs(across) ** DRAG_NORM_P)
+                     ** (1.0 / DRAG_NORM_P) - max_airspeed_m_s)
+
+    if excess(0.0) > 0.0:
+        return 0.0
+    lo, hi = 0.0, float(np.hypot(*w)) + max_airspeed_m_s  # beyond hi the norm exceeds V_a
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if excess(mid) <= 0.0 else (lo, mid)
+    return lo
+
+
 def ground_speed_limit(track_en: ArrayLike, air_en_m_s: ArrayLike,
                        max_airspeed_m_s: float | None) -> NDArray[np.float64]:
     """The fastest ground speed (m/s) along each horizontal track of `track_en` (..., 2)

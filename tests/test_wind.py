@@ -24,7 +24,7 @@ from planner.motion import (
     travel_time_sd_matrix,
 )
 from planner.pipeline import plan, served_probabilities
-from planner.scenario import load_scenario
+from planner.scenario import load_scenario, scenario_from_dict
 from planner.timing import timeline
 from planner.wind import (
     CALM,
@@ -33,6 +33,7 @@ from planner.wind import (
     effective_airspeed_m_s,
     from_air_velocity,
     ground_speed_limit,
+    ground_speed_limit_nose,
     leg_time_sd_s,
     min_headway_m_s,
     parse_wind,
@@ -209,16 +210,32 @@ def test_a_wind_above_the_top_airspeed_is_refused_naming_it() -> None:
 
 
 def test_a_return_leg_without_headway_is_refused_naming_the_leg() -> None:
+    """Out west with the wind behind, home into it: RTL keeps the nose west, so the air
+    meets the tail and the headway is V_a - w = 0.5 m/s, under the 1 m/s a leg needs."""
     va = ARDU.max_airspeed_m_s
     assert va is not None
-    speed = round(va - 0.2, 2)  # from the east: the last user, carpark (-150, -60), is west
-    t = np.array([150.0, 60.0]) / math.hypot(150.0, 60.0)  # carpark -> home
-    along, cross = -speed * t[0], speed * t[1]
-    u = along + (va**3 - cross**3) ** (1 / 3)  # by the fitted drag law, by hand
-    assert 0.0 < u < 1.0
-    with pytest.raises(ScenarioError, match=rf"less than 1 m/s of ground speed on "
-                       rf"'carpark' -> home \({u:.1f} m/s\)"):
-        plan(_example(Wind(speed, 90.0)))  # type: ignore[arg-type]
+    sc = scenario_from_dict({
+        "origin": {"lat_deg": -35.36, "lon_deg": 149.16, "alt_amsl_m": 584.0},
+        "uav": {"altitude_m": 60, "speed_m_s": 10, "profile": "arducopter"},
+        "wind": {"speed_m_s": va - 0.5, "from_deg": 90, "height_m": 0},
+        "users": [{"id": "west", "kind": "ground", "enu_m": [-300, 0, 0], "data_mbit": 1,
+                   "endurance_s": 500}]})
+    with pytest.raises(ScenarioError, match=r"less than 1 m/s of ground speed on "
+                       r"'west' -> home \(0\.5 m/s\)"):
+        plan(sc)
+
+
+def test_a_leg_flown_with_the_nose_elsewhere() -> None:
+    air = Wind(6.0, 90.0).air_velocity_en_m_s
+    va = 10.3
+    for track in ((1.0, 0.0), (0.6, 0.8), (0.0, -1.0)):
+        along_track = float(ground_speed_limit(np.array([track]), air, va)[0])
+        assert ground_speed_limit_nose(track, air, track, va) == pytest.approx(along_track)
+        back = (-track[0], -track[1])  # the air meets the tail: the same drag
+        assert ground_speed_limit_nose(track, air, back, va) == pytest.approx(along_track)
+    # east into the wind with the nose north: the air is all across the nose, u + 6 <= V_a
+    assert ground_speed_limit_nose((1.0, 0.0), air, (0.0, 1.0), va) == pytest.approx(va - 6.0)
+    assert ground_speed_limit_nose((1.0, 0.0), (-11.0, 0.0), (1.0, 0.0), va) == 0.0
 
 
 def test_sitl_wind_parameters() -> None:
