@@ -745,12 +745,12 @@ def build_trajectory(
         above = (start[0], start[1], rtl_z)
         home_speed = profile if profile.rtl_speed_m_s is None else profile_with(
             profile, max_speed_m_s=profile.rtl_speed_m_s)
-        # ArduCopter's RTL keeps the heading of the last leg (WP_YAW_BEHAVIOR 2, "face
-        # the next waypoint except in RTL"): the wind meets it there, not along the track
-        cruises = [lg for lg in legs if lg.kind == "cruise" and lg.distance_m > 0.0]
-        last = (np.subtract(cruises[-1].end_enu_m, cruises[-1].start_enu_m)[:2]
-                if cruises else np.zeros(2))
-        nose = (float(last[0]), float(last[1])) if np.hypot(*last) > 0.0 else None
+        # ArduCopter's RTL keeps the heading it has (WP_YAW_BEHAVIOR 2, "face the next
+        # waypoint except in RTL"), and hovering in wind SITL's quad turns side-on to it:
+        # the RTL meets the air along or across its nose, not along the track (the
+        # drag law is the same for both: `planner.wind`)
+        air = wind.air_velocity_en_m_s
+        nose = None if wind.speed_m_s == 0.0 else air
         if fly("cruise", here_id, START_ID, here, above, home_speed, nose) > 0.0:
             wait("waypoint", START_ID, above, profile.waypoint_overhead_s)
         arrivals[START_ID] = pieces.t_s

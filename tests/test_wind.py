@@ -210,8 +210,8 @@ def test_a_wind_above_the_top_airspeed_is_refused_naming_it() -> None:
 
 
 def test_a_return_leg_without_headway_is_refused_naming_the_leg() -> None:
-    """Out west with the wind behind, home into it: RTL keeps the nose west, so the air
-    meets the tail and the headway is V_a - w = 0.5 m/s, under the 1 m/s a leg needs."""
+    """Out west with the wind behind, home into it with the nose along the wind's axis
+    (RTL): the headway is V_a - w = 0.5 m/s, under the 1 m/s a leg needs."""
     va = ARDU.max_airspeed_m_s
     assert va is not None
     sc = scenario_from_dict({
