@@ -296,3 +296,18 @@ def test_confidence_plans_on_quantiles_and_reports_each_probability() -> None:
     assert all(p >= 0.95 for p, v in zip(result.p_served, result.visits, strict=True)
                if v.satisfied)
     assert plan(sc).p_served is None  # without --confidence no probabilities
+
+
+def test_the_flight_check_says_no_to_a_plan_that_asks_more_air_than_the_vehicle_has() -> None:
+    from planner.flight.validate import airspeed_reasons
+
+    wind = Wind(6.0, 90.0)
+    calm = plan(_example(CALM)).trajectory  # type: ignore[arg-type]
+    windy = plan(_example(wind)).trajectory  # type: ignore[arg-type]
+    assert calm is not None and windy is not None
+    reasons = airspeed_reasons(calm, wind)
+    # its first leg, east-north-east at 10 m/s into 6 m/s from the east: about 15.7 m/s
+    assert reasons and reasons[0].startswith("leg 'start' -> 'cafe' asks up to 15.")
+    assert "the arducopter profile flies at most 10.3 m/s" in reasons[0]
+    assert airspeed_reasons(windy, wind) == []  # planned in it: within the vehicle
+    assert airspeed_reasons(calm, CALM) == []

@@ -27,6 +27,8 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
+import numpy as np
+
 from planner.errors import InfeasibleTrajectory, MissionFileError, PlannerError
 from planner.flight import (
     Envelope,
@@ -45,7 +47,7 @@ from planner.motion import Stop, Trajectory, build_trajectory
 from planner.profiles import VehicleProfile, profile_with
 from planner.scenario import Scenario
 from planner.timing import DEADLINE_SLACK_S, vehicle_profile
-from planner.wind import CALM, Wind
+from planner.wind import CALM, DRAG_NORM_P, Wind, from_air_velocity
 
 if TYPE_CHECKING:
     from planner.mavlink.plan_file import MissionPlan
@@ -685,6 +687,40 @@ def _user_results(mission: FlyableMission, check: FlightCheck) -> list[UserResul
     return out
 
 
+def airspeed_reasons(traj: Trajectory, wind: Wind) -> list[str]:
+    """A sentence for each cruise leg of `traj` that asks more airspeed in `wind` than
+    its profile's top airspeed (the drag law of `planner.wind`, nose along the track;
+    the RTL's along the wind): the autopilot flies such a leg slower than planned, and
+    a flight model that is stronger than the vehicle would not show it. None when the
+    profile has no top airspeed or the air is calm."""
+    va = traj.profile.max_airspeed_m_s
+    if va is None or wind.speed_m_s == 0.0:
+        return []
+    p = DRAG_NORM_P
+    w = np.asarray(wind.air_velocity_en_m_s)
+    ground = traj.start_enu_m[2]
+    out = []
+    for leg in traj.legs:
+        track = np.subtract(leg.end_enu_m, leg.start_enu_m)[:2]
+        if leg.kind != "cruise" or not np.hypot(*track) > 0.0:
+            continue
+        n = (w if leg.to_id == "start" else track) / np.hypot(*(
+            w if leg.to_id == "start" else track))
+        worst = 0.0
+        for t in np.linspace(leg.start_s, leg.end_s, 25):
+            pos, vel, _ = traj.state_at(float(t))
+            a = vel[:2] - w * float(wind.factor_at(pos[2] - ground))
+            along, across = abs(a @ n), abs(a[0] * n[1] - a[1] * n[0])
+            worst = max(worst, float((along**p + across**p) ** (1.0 / p)))
+        if worst > va * 1.01:
+            to = "home" if leg.to_id == "start" else repr(leg.to_id)
+            out.append(f"leg {leg.from_id!r} -> {to} asks up to {worst:.1f} m/s through the "
+                       f"air in {wind.describe()}; the {traj.profile.name} profile flies at "
+                       f"most {va:g} m/s: the autopilot will fly it slower than planned (plan "
+                       "it in this wind: plan-mission --wind)")
+    return out
+
+
 def evaluate(
     mission: FlyableMission,
     log: FlightLog,
@@ -708,6 +744,9 @@ def evaluate(
     legs = _leg_results(check)
     users = _user_results(mission, check)
     reasons = list(check.reasons)  # check_flight lists the envelope reasons first
+    flown_wind = from_air_velocity(log.wind_enu_m_s[0], log.wind_enu_m_s[1],
+                                   log.wind_height_m)
+    reasons += airspeed_reasons(traj, flown_wind)
     for u in users:
         if u.satisfied_planned and not u.satisfied_flown:
             if u.flown_done_s is None:
