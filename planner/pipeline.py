@@ -280,7 +280,10 @@ def travel_sidecar(result: PlannedMission) -> bytes | None:
 def summary_dict(result: PlannedMission, travel_s_file: str | None = None) -> dict[str, Any]:
     """The mission.summary.json content (schema planner.summary/1).
 
-    Up to SUMMARY_INLINE_TRAVEL_MAX_USERS users `travel_s` holds the matrix; above, it is
+    Each user carries `data_s`, the transmission time its data needs (eq. (10)), and
+    `hold_s`, the hold the autopilot is commanded and flies (ArduPilot: whole seconds);
+    summaries written before `data_s` called it `service_s`. Up to
+    SUMMARY_INLINE_TRAVEL_MAX_USERS users `travel_s` holds the matrix; above, it is
     null and `travel_s_file` names the .npy sidecar (`travel_sidecar`) beside the summary.
     """
     inline = result.problem.n_users <= SUMMARY_INLINE_TRAVEL_MAX_USERS
@@ -297,8 +300,8 @@ def summary_dict(result: PlannedMission, travel_s_file: str | None = None) -> di
             "data_mbit": u.data_mbit,
             "endurance_s": u.endurance_s,
             "rate_mbps": float(result.rates_bps[i] / 1e6),
-            "service_s": float(result.data_s[i]),  # what the data needs
-            "hold_s": float(pb.service_s[i]),  # what the autopilot is commanded
+            "data_s": float(result.data_s[i]),  # what the data needs (eq. (10))
+            "hold_s": float(pb.service_s[i]),  # what the autopilot is commanded and flies
         }
         for i, u in enumerate(sc.users)
     ]

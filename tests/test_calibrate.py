@@ -45,7 +45,7 @@ def test_predicted_legs_add_up_to_the_planned_trajectory(name: str) -> None:
     traj = mission.trajectory
     total = sum(predict_s(lg, mission.profile) for lg in legs)
     assert total == pytest.approx(traj.duration_s, abs=0.01)
-    arrivals = [traj.arrive_s(uid) + mission.user(uid).service_s for uid in mission.order]
+    arrivals = [traj.arrive_s(uid) + mission.user(uid).hold_s for uid in mission.order]
     t = 0.0
     for lg, done in zip(legs[1:], arrivals, strict=False):
         t_prev = t

@@ -36,6 +36,11 @@ def test_plan_mission_writes_plan_and_summary(
     assert check["satisfied_when_flown"] <= len(check["order"])
     assert summary["algorithm"] == "double-q"
     n = len(summary["users"])
+    for u in summary["users"]:
+        # one name, one meaning: data_s what the data needs (eq. (10)), hold_s the hold
+        assert "service_s" not in u
+        assert u["data_s"] == pytest.approx(u["data_mbit"] / u["rate_mbps"], rel=1e-12)
+        assert u["hold_s"] == max(1, math.ceil(u["data_s"])) >= u["data_s"]
     assert len(summary["travel_s"]) == n + 1 and all(len(r) == n + 1 for r in summary["travel_s"])
     # check the timeline independently from the summary's own numbers
     idx = {u["id"]: i for i, u in enumerate(summary["users"])}
@@ -44,9 +49,9 @@ def test_plan_mission_writes_plan_and_summary(
         i = idx[uid]
         assert entry["depart_s"] == pytest.approx(t)
         assert entry["arrive_s"] == pytest.approx(t + summary["travel_s"][pos][i + 1])
-        # ArduPilot holds whole seconds (at least 1): the hold is the service flown
+        # ArduPilot holds whole seconds (at least 1): the hold covers the data time
         hold = summary["users"][i]["hold_s"]
-        assert hold == max(1, math.ceil(summary["users"][i]["service_s"]))
+        assert hold == max(1, math.ceil(summary["users"][i]["data_s"]))
         t = entry["arrive_s"] + hold
         assert entry["done_s"] == pytest.approx(t)
         assert entry["satisfied"] == (t <= entry["deadline_s"] + DEADLINE_SLACK_S)

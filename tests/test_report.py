@@ -10,6 +10,7 @@ from __future__ import annotations
 import base64
 import copy
 import json
+import math
 import re
 from html.parser import HTMLParser
 from pathlib import Path
@@ -164,6 +165,12 @@ def test_report_json_contents(report: tuple[Path, str, dict[str, Any]]) -> None:
     for u in users.values():
         if u["served"]:
             assert u["satisfied_flown"] == (u["flown_done_s"] <= u["endurance_s"])
+            # the flown completion is the arrival plus the hold the autopilot flies
+            assert u["flown_done_s"] == pytest.approx(u["flown_arrive_s"] + u["hold_s"],
+                                                      abs=0.011)
+        # data_s the time the data needs, hold_s the whole seconds ArduPilot holds
+        assert "service_s" not in u
+        assert u["hold_s"] == max(1, math.ceil(u["data_s"])) and u["data_s"] < u["hold_s"]
 
 
 def test_html_is_self_contained(report: tuple[Path, str, dict[str, Any]]) -> None:
@@ -175,6 +182,8 @@ def test_html_is_self_contained(report: tuple[Path, str, dict[str, Any]]) -> Non
     assert "http://" not in page and "https://" not in page
     assert '<div class="verdict pass" data-key="verdict">PASS</div>' in page
     assert "not served" in page
+    assert '<th class="num">data s</th><th class="num">hold s</th>' in page
+    assert "service s" not in page and "service_s" not in page
     assert "Arrival: within 0.3 m of the leg's end point and below 0.25 m/s" in page
     assert "the vehicle must stay within 0.3 m of the point" in page
     assert "<th>arrival test</th><td>within 0.3 m and below 0.25 m/s; hover circle 0.3 m" in page

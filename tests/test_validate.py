@@ -123,7 +123,7 @@ def test_small_mission_passes(small_validation: Validation, small_planned: Any) 
         assert u.planned_arrive_s == pytest.approx(visits[u.id].arrive_s, abs=1e-6)
         assert u.planned_done_s == pytest.approx(visits[u.id].done_s, abs=1e-6)
         assert u.flown_arrive_s is not None and u.flown_done_s is not None
-        assert u.flown_done_s == pytest.approx(u.flown_arrive_s + u.service_s, abs=1e-12)
+        assert u.flown_done_s == pytest.approx(u.flown_arrive_s + u.hold_s, abs=1e-12)
         assert u.satisfied_flown == (u.flown_done_s <= u.endurance_s)
         # the planned arrival (the hover's start) comes after the waypoint overhead;
         # the flown one is when the vehicle is first at the point and at rest, which
@@ -244,6 +244,29 @@ def test_mission_from_summary_rebuilds_the_trajectory(planned_files: Path) -> No
         assert mission.trajectory.arrive_s(row["id"]) == pytest.approx(row["arrive_s"],
                                                                        abs=1e-3)
     assert mission.notes == ()
+
+
+def test_summary_names_data_and_hold_and_old_summaries_still_read(
+        planned_files: Path) -> None:
+    """data_s is what the data needs, hold_s what the autopilot flies; a summary written
+    before data_s (service_s, with or without hold_s) rebuilds the same mission."""
+    summary = _summary(planned_files)
+    mission = mission_from_summary(summary)
+    for raw in summary["users"]:
+        u = mission.user(raw["id"])
+        assert "service_s" not in raw
+        assert u.hold_s == raw["hold_s"] == max(1, math.ceil(raw["data_s"]))
+        assert u.data_s == pytest.approx(raw["data_s"], rel=1e-12) and u.data_s < u.hold_s
+    both = copy.deepcopy(summary)  # the summaries of the last release: service_s + hold_s
+    only = copy.deepcopy(summary)  # and before: service_s alone, the hold
+    for b, o in zip(both["users"], only["users"], strict=True):
+        b["service_s"] = b.pop("data_s")
+        o["service_s"] = o.pop("hold_s")
+        del o["data_s"]
+    for old in (both, only):
+        again = mission_from_summary(old)
+        assert [u.hold_s for u in again.users] == [u.hold_s for u in mission.users]
+        assert again.trajectory.duration_s == mission.trajectory.duration_s
 
 
 def _set(path: tuple[Any, ...], value: Any) -> Any:

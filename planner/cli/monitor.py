@@ -115,7 +115,7 @@ def served_line(uid: str, done_s: float, mission: Any) -> str:
     from planner.timing import DEADLINE_SLACK_S
 
     u = mission.user(uid)
-    planned = mission.trajectory.arrive_s(uid) + u.service_s
+    planned = mission.trajectory.arrive_s(uid) + u.hold_s
     margin = u.endurance_s - done_s
     state = "on time" if margin >= -DEADLINE_SLACK_S else "LATE"
     err = done_s - planned

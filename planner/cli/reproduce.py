@@ -471,7 +471,7 @@ def _write_example(run: int, out: Path) -> list[Path]:
                          int(v is not None)))
     paths = [out / "fig8.csv", out / "fig8.png"]
     _write_csv(paths[0], ("algorithm", "step", "user", "kind", "x_m", "y_m", "z_m",
-                          "data_mbit", "service_s", "done_s", "deadline_s", "served"), rows)
+                          "data_mbit", "data_s", "done_s", "deadline_s", "served"), rows)
     _save_png(plots_paper.trajectory_figure(ex), paths[1])
     return paths
 

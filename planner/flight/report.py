@@ -456,7 +456,8 @@ def report_data(
                 "served": u.served,
                 "position": m.order.index(u.id) + 1 if u.served else None,
                 "endurance_s": _r(u.endurance_s, "time"),
-                "service_s": _r(u.service_s, "time"),
+                "data_s": _r(u.data_s, "time"),  # what the data needs (eq. (10))
+                "hold_s": _r(u.hold_s, "time"),  # what the autopilot is commanded, flown
                 "planned_arrive_s": _r(u.planned_arrive_s, "time"),
                 "planned_done_s": _r(u.planned_done_s, "time"),
                 "flown_arrive_s": _r(u.flown_arrive_s, "time"),
@@ -640,7 +641,8 @@ def _flag(ok: bool, yes: str = "yes", no: str = "no") -> str:
 
 def _html_users(data: Mapping[str, Any]) -> str:
     head = ("<tr><th>#</th><th>user</th><th>kind</th>"
-            '<th class="num">endurance s</th><th class="num">service s</th>'
+            '<th class="num">endurance s</th><th class="num">data s</th>'
+            '<th class="num">hold s</th>'
             '<th class="num">planned arrival s</th><th class="num">planned done s</th>'
             '<th class="num">flown arrival s</th><th class="num">flown done s</th>'
             '<th class="num">flown margin s</th><th>satisfied planned</th>'
@@ -655,7 +657,10 @@ def _html_users(data: Mapping[str, Any]) -> str:
             f'<td data-key="{key}.id">{_e(u["id"])}</td>',
             f"<td>{_e(u['kind'])}</td>",
             _num(f"{key}.endurance_s", u["endurance_s"], "time"),
-            _num(f"{key}.service_s", u["service_s"], "time"),
+            _num(f"{key}.data_s", u.get("data_s"), "time"),
+            # reports written before data_s called the hold service_s
+            _num(f"{key}.hold_s" if "hold_s" in u else f"{key}.service_s",
+                 u.get("hold_s", u.get("service_s")), "time"),
             _num(f"{key}.planned_arrive_s", u["planned_arrive_s"], "time"),
             _num(f"{key}.planned_done_s", u["planned_done_s"], "time"),
             _num(f"{key}.flown_arrive_s", u["flown_arrive_s"], "time"),
@@ -674,7 +679,9 @@ def _html_users(data: Mapping[str, Any]) -> str:
             f"{lim['arrival_speed_m_s']:g} m/s (at the point and at rest); the planned "
             "arrival comes after the waypoint overhead. From its arrival to the hover's "
             f"planned end the vehicle must stay within {_hover_radius(lim):g} m of the point. "
-            "Flown done = flown arrival + service time; satisfied when done by the endurance "
+            "Data s: the transmission time the user's data needs; hold s: the hold the "
+            "autopilot is commanded and flies, which covers it (ArduPilot: whole seconds). "
+            "Flown done = flown arrival + hold; satisfied when done by the endurance "
             "time.</p><table>"
             + head + "".join(rows) + "</table></section>")
 
@@ -1077,7 +1084,7 @@ def _fig_mc_margins(mc: MonteCarlo) -> FigurePng:
     ax.grid(axis="x", alpha=0.3)
     return FigurePng("mc-margins", "Flown completion against the plan, every run",
                      "Per user, one point per run: when its service was done when flown "
-                     "(arrival at the hover point + service time) minus when the plan has "
+                     "(arrival at the hover point + hold) minus when the plan has "
                      "it done; the black bar is the median, the dashed line the plan, the "
                      "red bar (or arrow) the user's deadline. Points right of the red bar "
                      "are late. Runs that never reached the point are not drawn.", _png(fig))
@@ -1256,8 +1263,8 @@ def _html_montecarlo_top(data: Mapping[str, Any]) -> str:
     section = (
         f"<section><h2>Monte Carlo: {mc['runs']} flights</h2><p class=\"sub\">The same "
         "mission flown once per seed in the same steady wind, its turbulence or gusts "
-        "seeded differently each run. Served in time: the flown completion (arrival + service "
-        "time) by the user's endurance time. Intervals: Wilson score, 95 %.</p>"
+        "seeded differently each run. Served in time: the flown completion (arrival + hold) "
+        "by the user's endurance time. Intervals: Wilson score, 95 %.</p>"
         f'<div class="cards">{"".join(cards)}</div><h3>Users</h3><table>{head}'
         f'{"".join(rows)}</table>{figs}<details><summary>Every run</summary><table>'
         "<tr><th class=\"num\">seed</th><th>verdict</th><th class=\"num\">flown duration s"

@@ -109,9 +109,10 @@ Progress = Callable[[float, float], None]
 class MissionUser:
     """One user of the scenario: where it is, where the UAV serves it, how long it takes.
 
-    Positions ENU metres; `service_s` the hover at the point: the hold the autopilot
-    is commanded, which covers the transmission time (ArduPilot: whole seconds);
-    `endurance_s` the time (s from mission start) by which its download must be done.
+    Positions ENU metres; `hold_s` the hover at the point: the hold the autopilot is
+    commanded and flies, which covers `data_s`, the transmission time (ArduPilot:
+    whole seconds); `endurance_s` the time (s from mission start) by which its download
+    must be done.
     """
 
     id: str
@@ -120,8 +121,13 @@ class MissionUser:
     hover_enu_m: tuple[float, float, float]
     data_mbit: float
     endurance_s: float
-    service_s: float
+    hold_s: float
     rate_mbps: float
+
+    @property
+    def data_s(self) -> float:
+        """The transmission time the data needs (s, eq. (10)); inf without a link."""
+        return self.data_mbit / self.rate_mbps if self.rate_mbps > 0 else math.inf
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,7 +170,7 @@ def _xyz(values: Sequence[float]) -> tuple[float, float, float]:
 
 def _stops(users: Sequence[MissionUser], order: Sequence[str]) -> list[Stop]:
     by_id = {u.id: u for u in users}
-    return [Stop(i, by_id[i].hover_enu_m, by_id[i].service_s) for i in order]
+    return [Stop(i, by_id[i].hover_enu_m, by_id[i].hold_s) for i in order]
 
 
 def mission_from_planned(result: PlannedMission) -> FlyableMission:
@@ -187,7 +193,7 @@ def mission_from_planned(result: PlannedMission) -> FlyableMission:
             hover_enu_m=_xyz(result.hover_enu_m[i]),
             data_mbit=float(u.data_mbit),
             endurance_s=float(u.endurance_s),
-            service_s=float(pb.service_s[i]),
+            hold_s=float(pb.service_s[i]),  # the commanded hold
             rate_mbps=float(result.rates_bps[i] / 1e6),
         )
         for i, u in enumerate(sc.users)
@@ -305,8 +311,9 @@ def mission_from_summary(
     """Rebuild the mission of a mission.summary.json (schema planner.summary/1).
 
     The trajectory is built from the summary's `order`, the users' `hover_enu_m` and
-    `service_s`, `start_enu_m`, `altitude_m` and `profile`; the end of the mission
-    (RTL or land) from the last item of `plan` (a `MissionPlan`), RTL without one.
+    `hold_s` (older summaries: `service_s`), `start_enu_m`, `altitude_m` and `profile`;
+    the end of the mission (RTL or land) from the last item of `plan` (a `MissionPlan`),
+    RTL without one.
     When `plan` is given its waypoints must be the summary's hover points (within 1 m).
     Raises MissionFileError naming the file and the field for anything missing or
     malformed, or for a summary planned with paper timing (its profile is null).
@@ -351,7 +358,7 @@ def mission_from_summary(
                 data_mbit=rd.number(u, "data_mbit", f"{where}.data_mbit", positive=True),
                 endurance_s=rd.number(u, "endurance_s", f"{where}.endurance_s", positive=True),
                 # the hold the autopilot flies (older summaries: the service time)
-                service_s=rd.number(u, "hold_s" if "hold_s" in u else "service_s",
+                hold_s=rd.number(u, "hold_s" if "hold_s" in u else "service_s",
                                     f"{where}.hold_s", non_negative=True),
                 rate_mbps=rd.number(u, "rate_mbps", f"{where}.rate_mbps", non_negative=True),
             )
@@ -575,15 +582,17 @@ class UserResult:
     """One user: planned and flown arrival and completion against the endurance time.
 
     The flown arrival is the arrival test at the hover point (`HoverCheck.flown_start_s`);
-    the flown completion is the flown arrival plus the service time. Times None when
-    the user is not served, or (flown) when the hover point was never reached.
+    the flown completion is the flown arrival plus the hold (`hold_s`, the hold the
+    autopilot is commanded, which covers `data_s`, the time the data needs). Times None
+    when the user is not served, or (flown) when the hover point was never reached.
     """
 
     id: str
     kind: str
     served: bool
     endurance_s: float
-    service_s: float
+    data_s: float
+    hold_s: float
     planned_arrive_s: float | None
     planned_done_s: float | None
     flown_arrive_s: float | None
@@ -661,7 +670,7 @@ def _user_results(mission: FlyableMission, check: FlightCheck) -> list[UserResul
             hc = flown.get(u.id)
             if hc is not None and hc.flown_start_s is not None:
                 f_arr = float(hc.flown_start_s)
-                f_done = f_arr + u.service_s
+                f_done = f_arr + u.hold_s
         deadline = u.endurance_s + DEADLINE_SLACK_S
         out.append(
             UserResult(
@@ -669,7 +678,8 @@ def _user_results(mission: FlyableMission, check: FlightCheck) -> list[UserResul
                 kind=u.kind,
                 served=served,
                 endurance_s=u.endurance_s,
-                service_s=u.service_s,
+                data_s=u.data_s,
+                hold_s=u.hold_s,
                 planned_arrive_s=p_arr,
                 planned_done_s=p_done,
                 flown_arrive_s=f_arr,

@@ -133,10 +133,10 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan,
         u = mission.user(uid)
         item = next(w for w in wire if w.seq == seq)
         arrive = traj.arrive_s(uid)
-        done = arrive + u.service_s
-        data_s = u.data_mbit / u.rate_mbps if u.rate_mbps > 0 else float("inf")
+        done = arrive + u.hold_s
+        data_s = u.data_s
         got = flown.completed.get(seq)
-        flown_arrive = None if got is None else got - u.service_s
+        flown_arrive = None if got is None else got - u.hold_s
         dwell = None
         if got is not None:
             pt = geodetic_to_enu(GeoPoint(item.x / 1e7, item.y / 1e7, home.alt_amsl_m), home)
@@ -144,7 +144,7 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan,
                                   flown.started.get(seq, prev_flown), got)
         planned_ok = done <= u.endurance_s + DEADLINE_SLACK_S
         flown_ok = got is not None and got <= u.endurance_s + DEADLINE_SLACK_S
-        fu = FlownUser(uid, seq, data_s, u.service_s, u.endurance_s, arrive, done,
+        fu = FlownUser(uid, seq, data_s, u.hold_s, u.endurance_s, arrive, done,
                        flown_arrive, got, dwell, planned_ok, flown_ok)
         users.append(fu)
         legs.append(FlownLeg(f"to {uid}", done - prev_planned,
@@ -156,7 +156,7 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan,
                            f"deadline {u.endurance_s:.2f} s (planned {done:.2f} s)")
         if got is not None and not fu.covered:
             reasons.append(f"{uid}: the vehicle stayed {dwell:.2f} s at the hover point, the "
-                           f"data needs {data_s:.2f} s (hold commanded {u.service_s:g} s)")
+                           f"data needs {data_s:.2f} s (hold commanded {u.hold_s:g} s)")
         prev_planned = done
         prev_flown = got if got is not None else prev_flown
     flown_total = flown.disarmed_s
