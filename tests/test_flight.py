@@ -297,7 +297,7 @@ def test_plan_at_50_m_s_is_beyond_the_envelope():
     # the 1000 m leg is still ~500 m short when the log ends: not arrived, no duration
     cruise = next(lc for lc in check.legs if lc.kind == "cruise")
     assert (cruise.status, cruise.flown_end_s, cruise.flown_s) == ("not arrived", None, None)
-    assert "leg cruise start->a never arrived at its end point" in " ".join(check.reasons)
+    assert "leg start -> a never arrived at its end point" in " ".join(check.reasons)
     _assert_timed_consistently(check)
 
 
@@ -337,7 +337,7 @@ def test_wall_of_wind_leg_never_arrives():
     check = check_flight(traj, fly(traj, wind_enu_m_s=(-15.0, 0.0, 0.0)))
     cruise = check.legs[1]
     assert (cruise.status, cruise.flown_s) == ("not arrived", None)
-    assert "leg cruise start->a never arrived at its end point (within 0.3 m, below 0.25 m/s)" \
+    assert "leg start -> a never arrived at its end point (within 0.3 m, below 0.25 m/s)" \
         in check.reasons
     assert not check.passed
     # the reason says why: it flew at the tilt limit, the plan is beyond the envelope
@@ -359,7 +359,7 @@ def test_late_leg_fails_and_early_leg_does_not(leg_200m):
     cruise = check.legs[1]
     assert cruise.status == "late" and cruise.flown_s is not None
     assert cruise.flown_s - cruise.planned_s > max(0.05 * cruise.planned_s, 1.0)
-    assert any(r.startswith("leg cruise start->a took ") for r in check.reasons)
+    assert any(r.startswith("leg start -> a took ") for r in check.reasons)
     # early: the 10 m/s flight judged against a plan at 8 m/s, as if it flew faster
     _, log_10 = leg_200m
     slower = build_trajectory((0, 0, 0), [Stop("a", (200.0, 0.0, 20.0), 5.0)], 20.0,

@@ -337,12 +337,13 @@ def test_validate_mission_log_writes_the_flown_report(tmp_path: Path, suffix: st
     data = json.loads(out.with_suffix(".json").read_text())
     assert data["schema"] == "planner.flown.compare/1" and data["verdict"] == "pass"
     assert [lg["name"] for lg in data["legs"]] == [
-        "take-off", *(f"to u{k}" for k in range(1, 7)), "RTL and landing"]
+        "take-off climb", "leg start -> u1", *(f"leg u{k} -> u{k + 1}" for k in range(1, 6)),
+        "return home and landing"]
     for u in data["users"]:
         assert u["satisfied_flown"] and abs(u["error_percent"]) < 2.0
         assert u["flown_arrive_s"] == pytest.approx(u["flown_done_s"] - u["hold_s"])
     assert abs(data["mission"]["error_percent"]) < 1.0
-    assert "RTL and landing" in capsys.readouterr().out
+    assert "return home and landing" in capsys.readouterr().out
 
 
 def _truncated(tmp: Path, src: Path, keep: int) -> Path:

@@ -150,9 +150,16 @@ def test_report_json_contents(report: tuple[Path, str, dict[str, Any]]) -> None:
     assert data["limits"]["max_tilt_deg"] == 35.0 and data["limits"]["max_saturation_s"] == 0.5
     assert data["envelope"]["max_speed_m_s"] == 18.57
     assert set(data["legs"][0]) == {
-        "index", "kind", "from", "to", "distance_m", "planned_start_s", "planned_s",
+        "index", "label", "kind", "from", "to", "distance_m", "planned_start_s", "planned_s",
         "flown_s", "lag_s", "status",
     }
+    # legs named as a person would, the two descents of the land controller apart
+    order = [u["id"] for u in sorted((u for u in data["users"] if u["served"]),
+                                     key=lambda u: u["position"])]
+    assert [lg["label"] for lg in data["legs"]] == [
+        "take-off climb", *(f"leg {a} -> {b}" for a, b in zip(["start", *order], order,
+                                                             strict=False)),
+        "return home", "descent to 10 m", "landing"]
     # check_flight's statuses; this mission flies every leg as planned
     assert [lg["status"] for lg in data["legs"]] == ["ok"] * len(data["legs"])
     assert data["limits"]["arrival_radius_m"] == 0.3
@@ -182,6 +189,8 @@ def test_html_is_self_contained(report: tuple[Path, str, dict[str, Any]]) -> Non
     assert "http://" not in page and "https://" not in page
     assert '<div class="verdict pass" data-key="verdict">PASS</div>' in page
     assert "not served" in page
+    assert '<td data-key="legs.0.label">take-off climb</td>' in page
+    assert "start &rarr; start" not in page and "start -&gt; start" not in page
     assert '<th class="num">data s</th><th class="num">hold s</th>' in page
     assert "service s" not in page and "service_s" not in page
     assert "Arrival: within 0.3 m of the leg's end point and below 0.25 m/s" in page
@@ -198,6 +207,10 @@ def test_html_is_rendered_from_the_json_alone(report: tuple[Path, str, dict[str,
     old = copy.deepcopy(data)
     del old["limits"]["hover_radius_m"]
     assert render_html(old) == page
+    # one written before legs had labels names them by kind and ends
+    for lg in old["legs"]:
+        del lg["label"]
+    assert "<td>climb start -&gt; start</td>" in render_html(old)
 
 
 def test_failed_report_and_write(tmp_path: Path) -> None:

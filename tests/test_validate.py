@@ -11,6 +11,7 @@ import copy
 import dataclasses
 import json
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -23,6 +24,7 @@ from planner.cli.plan import main as plan_main
 from planner.cli.validate import main
 from planner.errors import MissionFileError
 from planner.flight import FlightLimits, airframe_envelope, check_plan
+from planner.flight.report import fmt
 from planner.flight.validate import (
     DEFAULT_AIRFRAME,
     Validation,
@@ -317,6 +319,48 @@ def test_summary_of_another_plan_is_rejected(planned_files: Path) -> None:
 
 def _report(html: Path) -> dict[str, Any]:
     return json.loads(html.with_suffix(".json").read_text())
+
+
+def _column_ends(line: str) -> set[int]:
+    return {m.end() for m in re.finditer(r"\S+", line)}
+
+
+def test_cli_tables_name_legs_and_align_under_their_headers(
+    tmp_path: Path, small_yaml: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "report.html"
+    capsys.readouterr()
+    assert main([str(small_yaml), "-o", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    data = _report(out)
+    wide = [x for x in lines if len(x) > 80 and not x.startswith("wrote ")]  # but paths
+    assert not wide, wide
+    legs = lines[lines.index("legs (s):") + 1:lines.index("")]
+    assert legs[0].split() == ["#", "leg", "planned", "flown", "lag", "status"]
+    labels = [lg["label"] for lg in data["legs"]]
+    assert labels[0] == "take-off climb" and labels[-3:] == [
+        "return home", "descent to 10 m", "landing"]
+    for row, lg in zip(legs[1:], data["legs"], strict=True):
+        assert row.split("  ")[1].strip() == lg["label"]
+        # the numbers (planned, flown, lag) end where their titles end
+        assert set(sorted(_column_ends(legs[0]))[2:5]) <= _column_ends(row)
+    at = lines.index(next(x for x in lines if x.startswith("users (s")))
+    top, titles, *rows = lines[at + 1:at + 3 + len(data["users"])]
+    assert titles.split() == ["#", "user", "kind", "deadline", "arrival", "done", "arrival",
+                              "done", "when", "flown"]
+    assert top.split() == ["planned", "planned", "flown", "flown", "satisfied"]
+    # each two-line title is one column: its lines end together, over the numbers
+    numbers = sorted(_column_ends(titles))[3:8]  # deadline, arrival, done, arrival, done
+    assert sorted(_column_ends(top))[:4] == numbers[1:]
+    served = [u for u in data["users"] if u["served"]]
+    for k, (row, u) in enumerate(zip(rows, sorted(served, key=lambda u: u["position"]),
+                                     strict=False), 1):
+        cells = row.split()
+        assert cells[:3] == [str(k), u["id"], u["kind"]]
+        assert cells[3:8] == [fmt(u[f], "time") for f in (
+            "endurance_s", "planned_arrive_s", "planned_done_s", "flown_arrive_s",
+            "flown_done_s")]
+        assert set(numbers) <= _column_ends(row)
 
 
 def test_cli_plan_at_50_m_s_fails_naming_the_envelope(

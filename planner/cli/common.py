@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any, NoReturn
 
 from planner.errors import OutputError, PlannerError
@@ -22,12 +22,40 @@ if TYPE_CHECKING:
 __all__ = ["EXIT_BAD_INPUT", "EXIT_FAIL", "EXIT_INTERRUPTED", "EXIT_OK", "OutputError",
            "PathLike", "add_wind_arguments", "atomic_write", "atomic_write_files",
            "percent_progress", "run_guarded", "scenario_in_wind", "scheduler_address",
-           "stderr_bar"]
+           "stderr_bar", "text_table"]
 
 EXIT_OK = 0
 EXIT_FAIL = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for a command killed by Ctrl-C
+
+
+def text_table(header: Sequence[str], rows: Sequence[Sequence[str]], align: str,
+               gap: int = 2) -> list[str]:
+    """A plain table for the terminal, as lines without trailing spaces.
+
+    Each column is as wide as its widest cell and `gap` spaces from the next; `align`
+    has one letter per column, "l" (text) or "r" (numbers). A header title may hold
+    "\n": its lines stack, the last one on the row just above the data, so that a
+    narrow column can carry a long title ("planned\narrival").
+    Raises ValueError when a row or `align` does not have one entry per column.
+    """
+    n = len(header)
+    if len(align) != n or any(len(r) != n for r in rows) or set(align) - {"l", "r"}:
+        raise ValueError(f"a table of {n} columns needs {n} cells per row and {n} "
+                         f"alignments (l or r), got {align!r}")
+    titles = [h.split("\n") for h in header]
+    depth = max((len(t) for t in titles), default=0)
+    titles = [[""] * (depth - len(t)) + t for t in titles]
+    widths = [max([len(x) for x in t] + [len(r[k]) for r in rows])
+              for k, t in enumerate(titles)]
+
+    def line(cells: Sequence[str]) -> str:
+        out = [c.ljust(w) if a == "l" else c.rjust(w)
+               for c, w, a in zip(cells, widths, align, strict=True)]
+        return (" " * gap).join(out).rstrip()
+
+    return [line([t[k] for t in titles]) for k in range(depth)] + [line(r) for r in rows]
 
 
 def stderr_bar(**options: Any) -> tqdm[NoReturn]:

@@ -20,6 +20,7 @@ from planner.cli.common import (
     scenario_in_wind,
     scheduler_address,
     stderr_bar,
+    text_table,
 )
 from planner.errors import MissionFileError, ScenarioError
 from planner.wind import Wind
@@ -185,28 +186,38 @@ def _load_summary(path: Path) -> Any:
 def _print_tables(v: Any) -> None:
     from planner.flight.report import fmt
 
-    print(f"{'#':>2}  {'leg':<8} {'from -> to':<24} {'planned s':>9} {'flown s':>8}  status")
-    for lg in v.legs:
-        route = f"{lg.from_id} -> {lg.to_id}"
-        print(f"{lg.index + 1:>2}  {lg.kind:<8} {route:<24} {fmt(lg.planned_s, 'time'):>9} "
-              f"{fmt(lg.flown_s, 'time'):>8}  {lg.status}")
+    print("legs (s):")
+    for line in text_table(
+        ("#", "leg", "planned", "flown", "lag", "status"),
+        [(str(lg.index + 1), lg.label, fmt(lg.planned_s, "time"), fmt(lg.flown_s, "time"),
+          fmt(lg.lag_s, "time"), lg.status) for lg in v.legs],
+        "rlrrrl"):
+        print(line)
     print()
-    print(f"{'user':<12} {'kind':<7} {'endur. s':>8} {'plan done':>9} {'flown arr':>9} "
-          f"{'flown done':>10}  satisfied flown")
-    for u in sorted(v.users, key=lambda u: not u.served):
+    print("users (s from the mission start; served in the order flown, then the others):")
+    order = {uid: k for k, uid in enumerate(v.mission.order, 1)}
+    rows = []
+    for u in sorted(v.users, key=lambda u: order.get(u.id, len(order) + 1)):
         state = ("yes" if u.satisfied_flown else "NO") if u.served else "not served"
-        print(f"{u.id:<12} {u.kind:<7} {fmt(u.endurance_s, 'time'):>8} "
-              f"{fmt(u.planned_done_s, 'time'):>9} {fmt(u.flown_arrive_s, 'time'):>9} "
-              f"{fmt(u.flown_done_s, 'time'):>10}  {state}")
+        rows.append((str(order[u.id]) if u.served else "", u.id, u.kind,
+                     fmt(u.endurance_s, "time"), fmt(u.planned_arrive_s, "time"),
+                     fmt(u.planned_done_s, "time"), fmt(u.flown_arrive_s, "time"),
+                     fmt(u.flown_done_s, "time"), state))
+    for line in text_table(
+        ("#", "user", "kind", "deadline", "planned\narrival", "planned\ndone",
+         "flown\narrival", "flown\ndone", "satisfied\nwhen flown"), rows, "rllrrrrrl"):
+        print(line)
     c = v.check
     print()
-    print(f"satisfied when flown {v.satisfied_flown} of {len(v.users)} users "
-          f"(planned {v.satisfied_planned}); tracking error max "
-          f"{fmt(c.tracking_error_max_m, 'error')} m, RMS {fmt(c.tracking_error_rms_m, 'error')}"
-          f" m; highest tilt {fmt(c.max_tilt_deg, 'angle')} deg; saturated "
-          f"{fmt(100 * c.saturation_share, 'percent')} % (longest "
-          f"{fmt(c.longest_saturation_s, 'time')} s); highest speed "
-          f"{fmt(c.max_speed_m_s, 'speed')} m/s (c_U {fmt(v.mission.speed_m_s, 'speed')} m/s)")
+    print(f"satisfied when flown: {v.satisfied_flown} of {len(v.users)} users (planned "
+          f"{v.satisfied_planned})")
+    print(f"tracking error max {fmt(c.tracking_error_max_m, 'error')} m, RMS "
+          f"{fmt(c.tracking_error_rms_m, 'error')} m; highest tilt "
+          f"{fmt(c.max_tilt_deg, 'angle')} deg")
+    print(f"motors saturated {fmt(100 * c.saturation_share, 'percent')} % of the time "
+          f"(longest stretch {fmt(c.longest_saturation_s, 'time')} s)")
+    print(f"highest speed {fmt(c.max_speed_m_s, 'speed')} m/s (c_U "
+          f"{fmt(v.mission.speed_m_s, 'speed')} m/s)")
 
 
 def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
@@ -617,21 +628,32 @@ def write_flown(args: argparse.Namespace, mission: Any, mission_plan: Any, path:
                              flown), extra=extra)
     html_path, json_path = write_flown_report(args.output, data)
     if not args.quiet:
-        print(f"{'user':<12} {'hold s':>6} {'deadline':>8} {'planned done':>12} "
-              f"{'flown done':>10} {'error':>7} {'dwell s':>7}  satisfied")
-        for u in cmp.users:
-            err = "-" if u.error_s is None else f"{u.error_s:+.2f}"
-            flown_done = "-" if u.flown_done_s is None else f"{u.flown_done_s:.2f}"
-            dwell = "-" if u.dwell_s is None else f"{u.dwell_s:.2f}"
-            ok = "yes" if u.satisfied_flown and u.covered else "NO"
-            print(f"{u.id:<12} {u.hold_s:>6g} {u.deadline_s:>8.2f} {u.planned_done_s:>12.2f} "
-                  f"{flown_done:>10} {err:>7} {dwell:>7}  {ok}")
-        print(f"{'leg':<20} {'planned s':>9} {'flown s':>8} {'error':>7}")
-        for lg in cmp.legs:
-            fl = "-" if lg.flown_s is None else f"{lg.flown_s:.2f}"
-            er = "-" if lg.error_s is None or lg.planned_s <= 0 else \
-                f"{100 * lg.error_s / lg.planned_s:+.1f}%"
-            print(f"{lg.name:<20} {lg.planned_s:>9.2f} {fl:>8} {er:>7}")
+        def t(x: float | None, spec: str = ".2f") -> str:
+            return "-" if x is None else format(x, spec)
+
+        print("users (s; deadline, arrival and done from the mission start):")
+        for line in text_table(
+            ("#", "user", "data", "hold", "deadline", "planned\narrival", "planned\ndone",
+             "flown\ndone", "error", "dwell", "satisfied\nflown"),
+            [(str(k), u.id, t(u.data_s), t(u.hold_s, "g"), t(u.deadline_s),
+              t(u.planned_arrive_s), t(u.planned_done_s), t(u.flown_done_s),
+              t(u.error_s, "+.2f"), t(u.dwell_s),
+              "yes" if u.satisfied_flown and u.covered else "NO")
+             for k, u in enumerate(cmp.users, 1)],
+            "rlrrrrrrrrl"):
+            print(line)
+        print("data: the time the user's data needs; hold: what the autopilot holds; dwell: "
+              "how\nlong the telemetry shows the vehicle at the point (it must cover the data)")
+        print()
+        print("legs (s, each to the end of its hold):")
+        for line in text_table(
+            ("leg", "planned", "flown", "error"),
+            [(lg.name, f"{lg.planned_s:.2f}", t(lg.flown_s),
+              "-" if lg.error_s is None or lg.planned_s <= 0
+              else f"{100 * lg.error_s / lg.planned_s:+.1f} %") for lg in cmp.legs],
+            "lrrr"):
+            print(line)
+        print()
         flown_total = "-" if cmp.flown_total_s is None else f"{cmp.flown_total_s:.2f}"
         print(f"mission: planned {cmp.planned_total_s:.2f} s, flown {flown_total} s "
               "(to disarm)")

@@ -437,6 +437,7 @@ def report_data(
         "legs": [
             {
                 "index": lg.index,
+                "label": lg.label,  # as a person names it: "leg start -> cafe", "landing"
                 "kind": lg.kind,
                 "from": lg.from_id,
                 "to": lg.to_id,
@@ -692,9 +693,14 @@ def _hover_radius(lim: Mapping[str, Any]) -> float:
     return float(lim.get("hover_radius_m", lim["arrival_radius_m"]))
 
 
+def _leg_name(lg: Mapping[str, Any]) -> str:
+    """A leg's label; reports written before labels named it by kind and ends."""
+    return str(lg.get("label") or f"{lg['kind']} {lg['from']} -> {lg['to']}")
+
+
 def _html_legs(data: Mapping[str, Any]) -> str:
     lim = data["limits"]
-    head = ("<tr><th>#</th><th>leg</th><th>from &rarr; to</th>"
+    head = ("<tr><th>#</th><th>leg</th>"
             '<th class="num">distance m</th><th class="num">planned start s</th>'
             '<th class="num">planned s</th><th class="num">flown s</th>'
             '<th class="num">lag s</th><th>status</th></tr>')
@@ -705,8 +711,9 @@ def _html_legs(data: Mapping[str, Any]) -> str:
         cls = "bad" if status in ("late", "not arrived") else ("ok" if status == "ok" else "")
         rows.append(
             "<tr>"
-            f"<td>{lg['index'] + 1}</td><td>{_e(lg['kind'])}</td>"
-            f"<td>{_e(lg['from'])} &rarr; {_e(lg['to'])}</td>"
+            f"<td>{lg['index'] + 1}</td>"
+            + (f'<td data-key="{key}.label">' if "label" in lg else "<td>")
+            + f"{_e(_leg_name(lg))}</td>"
             + _num(f"{key}.distance_m", lg["distance_m"], "distance")
             + _num(f"{key}.planned_start_s", lg["planned_start_s"], "time")
             + _num(f"{key}.planned_s", lg["planned_s"], "time")

@@ -31,6 +31,7 @@ from planner.flight.model import (
     new_fdm,
     quiet_jsbsim,
 )
+from planner.legs import leg_labels
 
 __all__ = [
     "Envelope",
@@ -296,6 +297,8 @@ class LegCheck:
       vehicle passed the test.
     - `status`: "ok"; "late" (slower than planned beyond the tolerance: a failure);
       "early" (faster beyond it: reported, not a failure); "not arrived" (a failure).
+    - `label`: the leg as a person names it (`planner.legs.leg_labels`): "take-off
+      climb", "leg start -> a", "RTL climb", "return home", "descent to 10 m", "landing".
     """
 
     kind: str
@@ -311,6 +314,7 @@ class LegCheck:
     planned_arrival_s: float
     flown_start_s: float
     status: LegStatus
+    label: str
 
     @property
     def arrival_lead_s(self) -> float:
@@ -855,7 +859,8 @@ def _judge_legs(
     out: list[LegCheck] = []
     bounds: list[float] = []
     prev_arrival: float | None = 0.0
-    for leg in legs:
+    labels = leg_labels(legs, float(traj.state_at(0.0)[0][2]))  # the ground: the start
+    for leg, label in zip(legs, labels, strict=True):
         start, end = float(leg.start_s), float(leg.end_s)
         end_pos, _, _ = traj.state_at(end)
         point = np.asarray(end_pos, float)
@@ -885,6 +890,7 @@ def _judge_legs(
                 planned_arrival_s=planned_arrival,
                 flown_start_s=flown_start,
                 status=_leg_status(flown, planned, lim),
+                label=label,
             )
         )
         bounds.append(until)
@@ -944,7 +950,7 @@ def check_flight(
 
     legs, bounds = _judge_legs(traj, log, lim, speed)
     for lc in legs:
-        name = f"leg {lc.kind} {lc.from_id}->{lc.to_id}"
+        name = lc.label
         if lc.status == "not arrived":
             reasons.append(f"{name} never arrived at its end point ({test})")
         elif lc.status == "late" and lc.flown_s is not None:

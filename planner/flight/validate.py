@@ -562,7 +562,7 @@ class LegResult:
     `status`: "ok"; "late" (flown slower than the plan by more than the larger of
     `leg_time_tolerance` and `leg_time_slack_s`: a failure); "early" (faster by as
     much: not a failure); "not arrived" (never at its end point and at rest: a
-    failure).
+    failure). `label` names the leg as a person would (`planner.legs.leg_labels`).
     """
 
     index: int
@@ -575,6 +575,7 @@ class LegResult:
     flown_s: float | None
     lag_s: float | None
     status: str
+    label: str
 
 
 @dataclass(frozen=True)
@@ -652,7 +653,7 @@ def _leg_results(check: FlightCheck) -> list[LegResult]:
     """check_flight's per-leg timing, one LegResult per leg (it judges them too)."""
     return [
         LegResult(k, lc.kind, str(lc.from_id), str(lc.to_id), lc.distance_m,
-                  lc.planned_start_s, lc.planned_s, lc.flown_s, lc.lag_s, lc.status)
+                  lc.planned_start_s, lc.planned_s, lc.flown_s, lc.lag_s, lc.status, lc.label)
         for k, lc in enumerate(check.legs)
     ]
 

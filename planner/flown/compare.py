@@ -24,6 +24,7 @@ from planner.flight.validate import FlyableMission
 from planner.flown.logs import FlownMission
 from planner.geo import GeoPoint, geodetic_to_enu
 from planner.mavlink.plan_file import MissionPlan, WireItem, mav, to_mavlink_items
+from planner.motion import START_ID
 from planner.timing import DEADLINE_SLACK_S
 
 __all__ = [
@@ -126,9 +127,10 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan,
     if takeoff is not None and traj.legs:
         climb_end = traj.legs[0].end_s
         got = flown.completed.get(takeoff)
-        legs.append(FlownLeg("take-off", climb_end, got))
+        legs.append(FlownLeg("take-off climb", climb_end, got))
         prev_planned, prev_flown = climb_end, got if got is not None else 0.0
     home = plan.home
+    here = START_ID
     for seq, uid in zip(wps, mission.order, strict=True):
         u = mission.user(uid)
         item = next(w for w in wire if w.seq == seq)
@@ -147,7 +149,8 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan,
         fu = FlownUser(uid, seq, data_s, u.hold_s, u.endurance_s, arrive, done,
                        flown_arrive, got, dwell, planned_ok, flown_ok)
         users.append(fu)
-        legs.append(FlownLeg(f"to {uid}", done - prev_planned,
+        # the leg as the report names it (planner.legs), with the hold at its end
+        legs.append(FlownLeg(f"leg {here} -> {uid}", done - prev_planned,
                              None if got is None else got - prev_flown))
         if got is None:
             reasons.append(f"{uid}: its waypoint (seq {seq}) was never completed in the log")
@@ -159,8 +162,9 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan,
                            f"data needs {data_s:.2f} s (hold commanded {u.hold_s:g} s)")
         prev_planned = done
         prev_flown = got if got is not None else prev_flown
+        here = uid
     flown_total = flown.disarmed_s
-    end_name = "RTL and landing" if mission.end == "rtl" else "landing"
+    end_name = "return home and landing" if mission.end == "rtl" else "landing"
     legs.append(FlownLeg(end_name, traj.duration_s - prev_planned,
                          None if flown_total is None else flown_total - prev_flown))
     if flown_total is None:
