@@ -10,6 +10,7 @@ on them run in any clone.
 
 from __future__ import annotations
 
+import base64
 import json
 import lzma
 from pathlib import Path
@@ -344,6 +345,9 @@ def test_validate_mission_log_writes_the_flown_report(tmp_path: Path, suffix: st
         assert u["flown_arrive_s"] == pytest.approx(u["flown_done_s"] - u["hold_s"])
     assert abs(data["mission"]["error_percent"]) < 1.0
     assert "return home and landing" in capsys.readouterr().out
+    for f in data["figures"]:  # as wide as the JSBSim report's figures
+        png = base64.b64decode(f["png_base64"])
+        assert int.from_bytes(png[16:20], "big") == 900, f["name"]
 
 
 def _truncated(tmp: Path, src: Path, keep: int) -> Path:

@@ -10,6 +10,7 @@ that simulates in under a second).
 
 from __future__ import annotations
 
+import base64
 import html
 import json
 import math
@@ -236,6 +237,10 @@ def test_cli_monte_carlo_report(local_json: dict[str, Any], small_yaml: Path,
     assert mc["passed"] == passed
     assert data["verdict"] == ("pass" if passed == RUNS else "fail")
     assert [f["name"] for f in mc["figures"]] == ["mc-users", "mc-margins", "mc-durations"]
+    # every figure of the page is as wide as the others (900 px)
+    for f in mc["figures"] + data["figures"]:
+        png = base64.b64decode(f["png_base64"])
+        assert int.from_bytes(png[16:20], "big") == 900, f["name"]
     # the first run in detail is an ordinary single-flight report
     assert {u["id"] for u in data["users"]} == {"g1", "a1", "g2"} and data["legs"]
 

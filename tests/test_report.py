@@ -104,6 +104,64 @@ def test_all_figures_are_embedded(report: tuple[Path, str, dict[str, Any]]) -> N
         assert IMG + f["png_base64"] + '"' in page  # the same image in both files
 
 
+def _png_size(png: bytes) -> tuple[int, int]:
+    return int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")
+
+
+def test_figures_keep_legends_and_labels_off_the_data(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every figure of the report: one width, legends outside the axes, every point label
+    inside them, each motor in a panel of its own, the deadlines named off the bars."""
+    from matplotlib.text import Annotation
+
+    from planner.flight import report as report_module
+
+    drawn: list[Any] = []
+    real_png = report_module._png
+
+    def keep(fig: Any) -> bytes:
+        drawn.append(fig)
+        return real_png(fig)
+
+    monkeypatch.setattr(report_module, "_png", keep)
+    scenario = tmp_path / "users.yaml"
+    scenario.write_text(SMALL, encoding="utf-8")
+    v = fly_mission(mission_from_planned(plan(load_scenario(scenario))))
+    figures = render_figures(v)
+    assert len(drawn) == len(figures) == len(FIGURES)
+    assert {_png_size(f.png)[0] for f in figures} == {900}
+    for name, fig in zip(FIGURES, drawn, strict=True):
+        fig.canvas.draw()
+        boxes = [ax.get_window_extent() for ax in fig.axes]
+        assert all(ax.get_legend() is None for ax in fig.axes), name
+        assert len(fig.legends) == 1, name
+        legend = fig.legends[0].get_window_extent()
+        assert not any(legend.overlaps(b) for b in boxes), name
+        for ax, box in zip(fig.axes, boxes, strict=True):
+            for t in ax.texts:
+                bb = t.get_window_extent()
+                assert box.x0 <= bb.x0 and bb.x1 <= box.x1 and box.y0 <= bb.y0 \
+                    and bb.y1 <= box.y1, (name, t.get_text())
+    top = drawn[FIGURES.index("top-view")]
+    # 'late (not served)' is the easternmost user: right of its point, its label would
+    # run out of the axes, so it goes to the left
+    labels = {t.get_text(): t for t in top.axes[0].texts if isinstance(t, Annotation)}
+    assert len(labels) == 4
+    assert labels["late (not served)"].get_horizontalalignment() == "right"
+    assert labels["late (not served)"].xyann[0] < 0
+    tilt = drawn[FIGURES.index("tilt-motors")]
+    motors = tilt.axes[1:]
+    assert len(motors) == v.log.motor_cmd.shape[1] == 4
+    assert [ax.get_ylabel() for ax in motors] == ["motor 1", "motor 2", "motor 3", "motor 4"]
+    assert all(len(ax.lines) == 1 for ax in motors)
+    assert len({ax.lines[0].get_color() for ax in motors}) == 4
+    timeline = drawn[FIGURES.index("timeline")].axes[0]
+    assert len(timeline.texts) == 0  # no deadline label among the bars
+    ticks = [t.get_text() for t in timeline.get_yticklabels()]
+    assert ticks[-1] == "late (not served)\ndeadline 12 s"
+    assert all("\ndeadline " in t for t in ticks)
+
+
 def test_numbers_in_the_html_equal_the_json(report: tuple[Path, str, dict[str, Any]]) -> None:
     _, page, data = report
     parser = _Keyed()

@@ -116,12 +116,16 @@ def json_path_for(html_path: str | Path) -> Path:
 
 # --- figures --------------------------------------------------------------------------
 
+FIGURE_WIDTH_IN = 9.0
+"""Every figure of the reports is this wide (inches, at 100 dpi: 900 px), so that they
+line up on the page; only their heights differ."""
 
-def _new_figure(width_in: float, height_in: float) -> Any:
+
+def _new_figure(height_in: float) -> Any:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(width_in, height_in), dpi=100, layout="constrained")
+    fig = Figure(figsize=(FIGURE_WIDTH_IN, height_in), dpi=100, layout="constrained")
     FigureCanvasAgg(fig)
     return fig
 
@@ -130,6 +134,39 @@ def _png(fig: Any) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", metadata={"Software": None})
     return buf.getvalue()
+
+
+def _legend_above(fig: Any, handles: Sequence[Any], ncol: int) -> None:
+    """The legend in a row above the axes, off the data (constrained layout makes room)."""
+    fig.legend(handles=list(handles), loc="outside upper center", ncol=ncol, fontsize=8,
+               frameon=False)
+
+
+# point labels stay readable where they cross a path
+_LABEL_BOX = {"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.75}
+
+
+def _keep_inside(fig: Any, ax: Any, labels: Sequence[Any], dx_pt: float = 7.0,
+                 dy_pt: float = 6.0) -> None:
+    """Move point labels (annotations up and right of their point) that would run out of
+    the axes at the right or the top to the left of or below their point, so that every
+    label stays inside the axes.
+
+    The axes' limits are only final once the figure is drawn (equal aspect, data
+    limits), hence the draw first.
+    """
+    fig.canvas.draw()
+    box = ax.get_window_extent()
+    for ann in labels:
+        bb = ann.get_window_extent()
+        x, y = dx_pt, dy_pt
+        if bb.x1 > box.x1:
+            ann.set_horizontalalignment("right")
+            x = -dx_pt
+        if bb.y1 > box.y1:
+            ann.set_verticalalignment("top")
+            y = -dy_pt
+        ann.xyann = (x, y)
 
 
 def _user_colour(u: Any) -> str:
@@ -149,11 +186,18 @@ def _shade_hovers(ax: Any, v: Validation) -> None:
         ax.axvspan(h.start_s, h.end_s, color=_SERVICE, alpha=0.18, lw=0)
 
 
-def _fig_top_view(v: Validation) -> FigurePng:
+def _hold_patch() -> Any:
+    from matplotlib.patches import Patch
+
+    return Patch(color=_SERVICE, alpha=0.35, label="planned hold at a user")
+
+
+def _top_view(v: Validation) -> Any:
+    """The top view as a matplotlib Figure (drawn; `_fig_top_view` makes it a PNG)."""
     from matplotlib.lines import Line2D
 
     m, log = v.mission, v.log
-    fig = _new_figure(8.0, 6.4)
+    fig = _new_figure(6.4)
     ax = fig.add_subplot()
     _, pos, _, _ = m.trajectory.sample(0.1)
     ax.plot(log.pos_enu_m[:, 0], log.pos_enu_m[:, 1], "-", color=_FLOWN, lw=2.6, alpha=0.9,
@@ -161,6 +205,7 @@ def _fig_top_view(v: Validation) -> FigurePng:
     ax.plot(pos[:, 0], pos[:, 1], "--", color=_PLANNED, lw=1.3, label="planned (ruckig)")
     ax.plot(*m.start_enu_m[:2], "s", color="black", ms=9, label="start")
     results = {u.id: u for u in v.users}
+    labels = []
     for u in m.users:
         r = results[u.id]
         marker = "o" if u.kind == "ground" else "^"
@@ -172,48 +217,59 @@ def _fig_top_view(v: Validation) -> FigurePng:
         ax.plot(*u.enu_m[:2], marker, ms=11, mfc=colour, mec="black", mew=0.8)
         n = m.order.index(u.id) + 1 if u.id in m.order else None
         label = f"{n}. {u.id}" if n else f"{u.id} (not served)"
-        ax.annotate(label, u.enu_m[:2], xytext=(7, 6), textcoords="offset points", fontsize=9)
+        labels.append(ax.annotate(label, u.enu_m[:2], xytext=(7, 6),
+                                  textcoords="offset points", fontsize=9, bbox=_LABEL_BOX))
     handles, _ = ax.get_legend_handles_labels()
     handles += [
         Line2D([], [], ls="", marker="o", mfc="white", mec="black", ms=9, label="ground user"),
         Line2D([], [], ls="", marker="^", mfc="white", mec="black", ms=9, label="aerial user"),
+        Line2D([], [], ls="", marker="x", color="black", ms=7, label="hover point (aerial)"),
         Line2D([], [], ls="", marker="s", color=_OK, ms=9, label="satisfied when flown"),
         Line2D([], [], ls="", marker="s", color=_BAD, ms=9, label="not satisfied when flown"),
         Line2D([], [], ls="", marker="s", color=_GREY, ms=9, label="not served"),
-        Line2D([], [], ls="", marker="x", color="black", ms=7, label="hover point (aerial)"),
     ]
-    ax.legend(handles=handles, loc="best", fontsize=8, framealpha=0.85)
+    fig.legend(handles=handles, loc="outside right upper", fontsize=8, frameon=False)
     ax.set_aspect("equal", adjustable="datalim")
+    ax.margins(0.08)
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
     ax.grid(alpha=0.3)
+    _keep_inside(fig, ax, labels)
+    return fig
+
+
+def _fig_top_view(v: Validation) -> FigurePng:
     return FigurePng(
         "top-view",
         "Top view",
         "Users by kind (circle ground, triangle aerial), coloured by whether they are "
         "satisfied when flown; planned path dashed, flown path solid.",
-        _png(fig),
+        _png(_top_view(v)),
     )
 
 
 def _fig_altitude(v: Validation) -> FigurePng:
+    from matplotlib.lines import Line2D
+
     log = v.log
-    fig = _new_figure(9.0, 3.6)
+    fig = _new_figure(3.6)
     ax = fig.add_subplot()
     _shade_hovers(ax, v)
-    ax.plot(log.t_s, log.pos_enu_m[:, 2], "-", color=_FLOWN, lw=2.6, alpha=0.9, label="flown")
-    ax.plot(log.t_s, log.planned_pos_enu_m[:, 2], "--", color=_PLANNED, lw=1.3, label="planned")
+    ax.plot(log.t_s, log.pos_enu_m[:, 2], "-", color=_FLOWN, lw=2.6, alpha=0.9)
+    ax.plot(log.t_s, log.planned_pos_enu_m[:, 2], "--", color=_PLANNED, lw=1.3)
+    _legend_above(fig, [Line2D([], [], color=_FLOWN, lw=2.6, label="flown"),
+                        Line2D([], [], color=_PLANNED, ls="--", lw=1.3, label="planned"),
+                        _hold_patch()], 3)
     ax.set_xlabel("time from mission start (s)")
     ax.set_ylabel("altitude (m)")
-    ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
-    return FigurePng("altitude", "Altitude", "Altitude over time; shaded: planned service "
+    return FigurePng("altitude", "Altitude", "Altitude over time; shaded: the planned hold "
                      "(hover) at each user.", _png(fig))
 
 
 def _fig_speed(v: Validation) -> FigurePng:
     log = v.log
-    fig = _new_figure(9.0, 3.6)
+    fig = _new_figure(3.6)
     ax = fig.add_subplot()
     _shade_hovers(ax, v)
     ax.plot(log.t_s, np.linalg.norm(log.vel_enu_m_s, axis=1), "-", color=_FLOWN, lw=2.6,
@@ -224,51 +280,73 @@ def _fig_speed(v: Validation) -> FigurePng:
                label=f"c_U {v.mission.speed_m_s:g} m/s")
     ax.axhline(v.envelope.max_speed_m_s, color=_BAD, ls=":", lw=1.4,
                label=f"{v.airframe} envelope {v.envelope.max_speed_m_s:.1f} m/s")
+    handles, _ = ax.get_legend_handles_labels()
+    _legend_above(fig, [*handles, _hold_patch()], 5)
+    ax.set_ylim(bottom=min(0.0, ax.get_ylim()[0]))
     ax.set_xlabel("time from mission start (s)")
     ax.set_ylabel("speed (m/s)")
-    ax.legend(loc="best", fontsize=8)
     ax.grid(alpha=0.3)
     return FigurePng("speed", "Speed", "Speed over time against the cruise speed c_U and the "
-                     "airframe's envelope.", _png(fig))
+                     "airframe's envelope; shaded: the planned hold at each user.", _png(fig))
+
+
+# one colour per motor (Okabe-Ito), each in its own panel
+_MOTOR_COLOURS = ("#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00")
 
 
 def _fig_tilt_motors(v: Validation) -> FigurePng:
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
     log = v.log
-    fig = _new_figure(9.0, 5.6)
-    ax_t, ax_m = fig.subplots(2, 1, sharex=True)
+    n = log.motor_cmd.shape[1]
+    fig = _new_figure(2.6 + 1.05 * n)
+    axes = fig.subplots(1 + n, 1, sharex=True,
+                        gridspec_kw={"height_ratios": [2.2] + [1.0] * n})
+    ax_t, motors = axes[0], axes[1:]
     limit = v.limits.max_tilt_deg if v.limits.max_tilt_deg is not None else v.envelope.max_tilt_deg
-    ax_t.plot(log.t_s, log.tilt_deg, color=_FLOWN, lw=1.1, label="tilt")
-    ax_t.axhline(limit, color=_BAD, ls="--", lw=1.2, label=f"limit {limit:g} deg")
+    ax_t.plot(log.t_s, log.tilt_deg, color=_FLOWN, lw=1.1)
+    ax_t.axhline(limit, color=_BAD, ls="--", lw=1.2)
+    ax_t.set_ylim(0.0, 1.12 * max(limit, float(np.max(log.tilt_deg, initial=0.0))))
     ax_t.set_ylabel("tilt (deg)")
-    ax_t.legend(loc="upper right", fontsize=8)
     ax_t.grid(alpha=0.3)
-    for k in range(log.motor_cmd.shape[1]):
-        ax_m.plot(log.t_s, log.motor_cmd[:, k], lw=0.9, label=f"motor {k}")
+    for k, ax in enumerate(motors):
+        ax.plot(log.t_s, log.motor_cmd[:, k], lw=1.0, color=_MOTOR_COLOURS[k % 6])
+        ax.set_ylim(-0.04, 1.04)
+        ax.set_yticks([0.0, 0.5, 1.0])
+        ax.set_ylabel(f"motor {k + 1}", fontsize=9)
+        ax.grid(alpha=0.3)
     step_s = float(log.t_s[1] - log.t_s[0]) if len(log.t_s) > 1 else 0.05
     for a, b in _runs(np.asarray(log.saturated, bool)):
-        for ax in (ax_t, ax_m):
+        for ax in axes:
             ax.axvspan(log.t_s[a] - step_s, log.t_s[b], color=_BAD, alpha=0.25, lw=0)
-    ax_m.set_ylim(-0.02, 1.02)
-    ax_m.set_ylabel("throttle command")
-    ax_m.set_xlabel("time from mission start (s)")
-    ax_m.legend(loc="upper right", fontsize=8, ncol=4)
-    ax_m.grid(alpha=0.3)
+    motors[-1].set_xlabel("time from mission start (s)")
+    _legend_above(fig, [
+        Line2D([], [], color=_FLOWN, lw=1.1, label="tilt of the thrust axis"),
+        Line2D([], [], color=_BAD, ls="--", lw=1.2, label=f"tilt limit {limit:g} deg"),
+        Patch(color=_BAD, alpha=0.25, label="a motor limit changed the allocation"),
+    ], 3)
     return FigurePng("tilt-motors", "Tilt and motor commands",
-                     "Tilt of the thrust axis and the four throttle commands; red bands: a "
-                     "motor limit changed the allocation (saturation).", _png(fig))
+                     f"Tilt of the thrust axis against its limit, and below it the throttle "
+                     f"command (0 to 1) of each of the {n} motors in a panel of its own; red "
+                     "bands: a motor limit changed the allocation (saturation).", _png(fig))
 
 
 def _fig_timeline(v: Validation) -> FigurePng:
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
     m = v.mission
     results = {u.id: u for u in v.users}
     served = [results[i] for i in m.order]
     others = [u for u in v.users if not u.served]
     rows = served + others
-    fig = _new_figure(9.0, 1.2 + 0.55 * len(rows))
+    fig = _new_figure(1.5 + 0.6 * len(rows))
     ax = fig.add_subplot()
     legs_to = {lg.to_id: lg for lg in v.check.legs if lg.kind == "cruise"}
     prev_planned = 0.0
     prev_flown = 0.0
+    right = 0.0
     for y, u in enumerate(rows):
         if u.served and u.planned_arrive_s is not None and u.planned_done_s is not None:
             ax.broken_barh([(prev_planned, u.planned_arrive_s - prev_planned)], (y - 0.38, 0.34),
@@ -276,6 +354,7 @@ def _fig_timeline(v: Validation) -> FigurePng:
             ax.broken_barh([(u.planned_arrive_s, u.planned_done_s - u.planned_arrive_s)],
                            (y - 0.38, 0.34), color=_PLANNED)
             prev_planned = u.planned_done_s
+            right = max(right, u.planned_done_s)
             lg = legs_to.get(u.id)
             if u.flown_arrive_s is not None and u.flown_done_s is not None:
                 # the first flight includes take-off and climb, as planned; later ones
@@ -288,31 +367,35 @@ def _fig_timeline(v: Validation) -> FigurePng:
                 ax.broken_barh([(u.flown_arrive_s, u.flown_done_s - u.flown_arrive_s)],
                                (y + 0.04, 0.34), color=_FLOWN)
                 prev_flown = u.flown_done_s
-        colour = _user_colour(u)
-        ax.plot([u.endurance_s, u.endurance_s], [y - 0.45, y + 0.45], color=colour, lw=2.5)
-        ax.annotate("deadline", (u.endurance_s, y + 0.45), xytext=(3, -9),
-                    textcoords="offset points", fontsize=7, color=colour)
-    from matplotlib.patches import Patch
-
-    ax.legend(handles=[
+                right = max(right, u.flown_done_s)
+        # the deadline's value goes with the user's name, off the bars: no two labels
+        # can meet, however close the deadlines of neighbouring rows are
+        ax.plot([u.endurance_s, u.endurance_s], [y - 0.45, y + 0.45], color=_user_colour(u),
+                lw=2.5)
+        right = max(right, u.endurance_s)
+    _legend_above(fig, [
         Patch(color=_PLANNED, alpha=0.35, label="planned flight"),
-        Patch(color=_PLANNED, label="planned service"),
+        Patch(color=_PLANNED, label="planned hold"),
         Patch(color=_FLOWN, alpha=0.35, label="flown flight"),
-        Patch(color=_FLOWN, label="flown service"),
-    ], loc="lower right", fontsize=8, ncol=2)
+        Patch(color=_FLOWN, label="flown hold"),
+        Line2D([], [], color=_OK, lw=2.5, label="deadline, met when flown"),
+        Line2D([], [], color=_BAD, lw=2.5, label="deadline, missed when flown"),
+        Line2D([], [], color=_GREY, lw=2.5, label="deadline of a user not served"),
+    ], 4)
     ax.set_yticks(range(len(rows)))
     ax.set_yticklabels(
-        [f"{k + 1}. {u.id}" for k, u in enumerate(served)] + [f"{u.id} (not served)"
-                                                              for u in others]
-    )
-    ax.invert_yaxis()
+        [f"{k + 1}. {u.id}\ndeadline {u.endurance_s:g} s" for k, u in enumerate(served)]
+        + [f"{u.id} (not served)\ndeadline {u.endurance_s:g} s" for u in others],
+        fontsize=9)
+    ax.set_ylim(len(rows) - 0.5, -0.5)  # the first served on top
     ax.set_xlabel("time from mission start (s)")
-    ax.set_xlim(left=0.0)
+    ax.set_xlim(0.0, 1.03 * right if right > 0 else 1.0)
     ax.grid(axis="x", alpha=0.3)
     return FigurePng("timeline", "Service timeline",
-                     "Flight and service per user, planned (upper bar) and flown (lower "
-                     "bar), with each user's endurance time (deadline), coloured green "
-                     "when the flown service ends in time.", _png(fig))
+                     "Flight and hold per user, planned (upper bar) and flown (lower bar), "
+                     "with each user's endurance time (deadline, the vertical bar and the "
+                     "value under its name), green when the flown hold ends in time.",
+                     _png(fig))
 
 
 def render_figures(validation: Validation) -> list[FigurePng]:
@@ -900,28 +983,41 @@ def flown_report_data(cmp: FlownComparison, mission: FlyableMission, flown: Flow
 def render_flown_figures(cmp: FlownComparison, mission: FlyableMission,
                          flown: FlownMission) -> list[FigurePng]:
     """Top view (planned and flown paths) and the service timeline, planned vs flown."""
-    fig = _new_figure(7.5, 6.0)
+    from matplotlib.lines import Line2D
+
+    fig = _new_figure(6.4)
     ax = fig.add_subplot()
     _, pos, _, _ = mission.trajectory.sample(0.2)
     ax.plot(flown.pos_enu_m[:, 0], flown.pos_enu_m[:, 1], "-", color=_FLOWN, lw=2.6,
             alpha=0.9, label="flown (autopilot)")
     ax.plot(pos[:, 0], pos[:, 1], "--", color=_PLANNED, lw=1.3, label="planned (ruckig)")
     ax.plot(*mission.start_enu_m[:2], "s", color="black", ms=9, label="start")
+    labels = []
     for u in cmp.users:
         mu = mission.user(u.id)
         colour = _OK if u.satisfied_flown and u.covered else _BAD
         ax.plot(*mu.hover_enu_m[:2], "o", ms=10, mfc=colour, mec="black")
-        ax.annotate(f"{mission.order.index(u.id) + 1}. {u.id}", mu.hover_enu_m[:2],
-                    xytext=(7, 6), textcoords="offset points", fontsize=9)
-    ax.legend(loc="best", fontsize=8)
+        labels.append(ax.annotate(f"{mission.order.index(u.id) + 1}. {u.id}",
+                                  mu.hover_enu_m[:2], xytext=(7, 6),
+                                  textcoords="offset points", fontsize=9, bbox=_LABEL_BOX))
+    handles, _ = ax.get_legend_handles_labels()
+    handles += [
+        Line2D([], [], ls="", marker="o", color=_OK, mec="black", ms=9,
+               label="served in time when flown"),
+        Line2D([], [], ls="", marker="o", color=_BAD, mec="black", ms=9,
+               label="late or cut short when flown"),
+    ]
+    fig.legend(handles=handles, loc="outside right upper", fontsize=8, frameon=False)
     ax.set_aspect("equal", adjustable="datalim")
+    ax.margins(0.08)
     ax.set_xlabel("east (m)")
     ax.set_ylabel("north (m)")
     ax.grid(alpha=0.3)
+    _keep_inside(fig, ax, labels)
     top = FigurePng("top-view", "Top view", "Hover points coloured by whether the user was "
                     "served in time when flown; planned path dashed, flown path solid.",
                     _png(fig))
-    fig = _new_figure(8.0, 0.6 * len(cmp.users) + 1.6)
+    fig = _new_figure(0.6 * len(cmp.users) + 1.8)
     ax = fig.add_subplot()
     for k, u in enumerate(cmp.users):
         y = len(cmp.users) - k
@@ -936,7 +1032,8 @@ def render_flown_figures(cmp: FlownComparison, mission: FlyableMission,
                   [u.id for u in cmp.users])
     ax.set_xlim(left=0.0)
     ax.set_xlabel("time from mission start (s)")
-    ax.legend(loc="upper left", fontsize=8)
+    handles, _ = ax.get_legend_handles_labels()
+    _legend_above(fig, handles, 3)
     ax.grid(axis="x", alpha=0.3)
     timeline = FigurePng("timeline", "Service timeline", "Each served user's hold, planned "
                          "(blue) and flown (orange, from the autopilot's clock), against its "
@@ -1032,7 +1129,7 @@ def write_flown_report(path: str | Path, data: Mapping[str, Any]) -> tuple[Path,
 
 def _fig_mc_users(mc: MonteCarlo) -> FigurePng:
     users = mc.users
-    fig = _new_figure(9.0, 1.4 + 0.45 * max(len(users), 1))
+    fig = _new_figure(1.4 + 0.45 * max(len(users), 1))
     ax = fig.add_subplot()
     ys = np.arange(len(users))
     p = np.array([u.p_served for u in users])
@@ -1057,7 +1154,7 @@ def _fig_mc_users(mc: MonteCarlo) -> FigurePng:
 
 def _fig_mc_margins(mc: MonteCarlo) -> FigurePng:
     users = mc.users
-    fig = _new_figure(9.0, 1.4 + 0.45 * max(len(users), 1))
+    fig = _new_figure(1.4 + 0.45 * max(len(users), 1))
     ax = fig.add_subplot()
     # each user on the same scale: flown completion - planned completion (s); the user's
     # deadline sits at its planned slack (endurance - planned completion)
@@ -1098,7 +1195,7 @@ def _fig_mc_margins(mc: MonteCarlo) -> FigurePng:
 
 
 def _fig_mc_durations(mc: MonteCarlo) -> FigurePng:
-    fig = _new_figure(9.0, 2.8)
+    fig = _new_figure(2.8)
     ax = fig.add_subplot()
     d = [x for x in mc.durations_s if x is not None]
     if d:
