@@ -53,12 +53,30 @@ def test_smoke_run_writes_csv_and_pngs(smoke: tuple[Path, str]) -> None:
         (x, a) for x in xs for a in CURVES]
     assert all(r["runs"] == "3" for r in rows)
     for name in ("fig3.png", "fig8.png"):
-        assert (out / name).read_bytes()[:8] == PNG_MAGIC
+        png = (out / name).read_bytes()
+        assert png[:8] == PNG_MAGIC
+        assert int.from_bytes(png[16:20], "big") == 1200, name  # large enough to read
     fig8 = _rows(out / "fig8.csv")
+    assert "data_s" in fig8[0] and "service_s" not in fig8[0]  # the time the data needs
     assert {r["algorithm"] for r in fig8} == {"double-q-paper", "double-q", "exact"}
     assert all(len([r for r in fig8 if r["algorithm"] == a]) == 20 for a in ("exact",))
     summary = json.loads((out / "summary.json").read_text())
     assert summary["new_runs"] == 4 * len(CURVES) * 3
+
+
+def test_sweep_figure_keeps_its_legend_off_the_data() -> None:
+    from planner.paper.experiments import SweepRow
+    from planner.paper.figures import DPI, WIDTH_IN, sweep_figure
+
+    xs = [x for x, _ in FIGURES[2].points]
+    rows = [SweepRow(x, a, 2.0 + k + 0.1 * x, 1.0, 5) for k, a in enumerate(CURVES)
+            for x in xs]
+    fig = sweep_figure(FIGURES[2], rows)
+    fig.draw_without_rendering()  # lays it out as saving does
+    assert WIDTH_IN * DPI == 1200
+    assert fig.axes[0].get_legend() is None and len(fig.legends) == 1
+    assert not fig.legends[0].get_window_extent().overlaps(fig.axes[0].get_window_extent())
+    assert len(fig.legends[0].get_texts()) == len(CURVES)
 
 
 def test_exact_is_at_least_every_algorithm_paired(smoke: tuple[Path, str]) -> None:

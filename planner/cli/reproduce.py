@@ -386,8 +386,10 @@ def _fmt(v: float) -> str:
 
 
 def _save_png(fig: Any, path: Path) -> None:
+    from planner.paper.figures import DPI
+
     with atomic_write(path, "wb") as fh:
-        fig.savefig(fh, format="png", dpi=100)
+        fig.savefig(fh, format="png", dpi=DPI)
 
 
 def _write_sweep(num: int, store: ResultStore, budget: RunBudget, out: Path) -> list[Path]:

@@ -25,6 +25,7 @@ from planner.radio import hover_points
 from planner.timing import timeline
 
 if TYPE_CHECKING:
+    from matplotlib.artist import Artist
     from matplotlib.figure import Figure as MplFigure
     from matplotlib.patches import Circle
 
@@ -39,17 +40,23 @@ STYLE: dict[str, dict[str, object]] = {
 }
 
 
-def _new(width_in: float = 6.0, height_in: float = 4.2, ncols: int = 1) -> MplFigure:
+WIDTH_IN = 10.0
+DPI = 120
+"""Every figure is WIDTH_IN wide and saved at DPI: 1200 px, text readable at full size."""
+
+
+def _new(height_in: float, ncols: int = 1) -> MplFigure:
     from matplotlib.figure import Figure as MplFigure
 
-    fig = MplFigure(figsize=(width_in, height_in), dpi=100, layout="constrained")
+    fig = MplFigure(figsize=(WIDTH_IN, height_in), dpi=DPI, layout="constrained")
     fig.subplots(1, ncols, squeeze=False)
     return fig
 
 
 def sweep_figure(fig_def: Figure, rows: Sequence[SweepRow]) -> MplFigure:
-    """Satisfied users against the figure's x, one line per algorithm, +-1 std error bar."""
-    fig = _new()
+    """Satisfied users against the figure's x, one line per algorithm, with the 95 %
+    confidence interval of its mean as error bars; the legend right of the axes."""
+    fig = _new(5.8)
     ax = fig.axes[0]
     for alg in CURVES:
         pts = sorted((r for r in rows if r.algorithm == alg), key=lambda r: r.x)
@@ -65,7 +72,9 @@ def sweep_figure(fig_def: Figure, rows: Sequence[SweepRow]) -> MplFigure:
     ax.set_ylabel("satisfied users (mean over runs)")
     ax.set_title(f"Fig. {fig_def.number}: {fig_def.title}", fontsize=10)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, title="error bars: 95 % CI of the mean", title_fontsize=7)
+    fig.legend(loc="outside right upper", fontsize=9, frameon=False,
+               title="error bars: 95 % CI\nof the mean", title_fontsize=9,
+               alignment="left")
     return fig
 
 
@@ -78,9 +87,11 @@ def convergence_figure(fig_def: Figure, traces: dict[tuple[int, str], TraceStats
     With a single U (fig. 6) and run SINGLE_RUN's own traces at hand, a middle row shows
     that run's Q^A and Q^B alone: the mean over runs makes the two tables equal by
     symmetry (either is updated with probability 1/2), one run shows them apart and
-    meeting, as the paper's fig. 6 does.
+    meeting, as the paper's fig. 6 does. One legend for all panels, below them.
     """
     from matplotlib.figure import Figure as MplFigure
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     algs = sorted({a for _, a in traces}, key=lambda a: CURVES.index(a))
     ncols = max(1, len(algs))
@@ -88,7 +99,7 @@ def convergence_figure(fig_def: Figure, traces: dict[tuple[int, str], TraceStats
     single = len(users) == 1
     one_run = single and any(st.single for st in traces.values())
     nrows = 3 if one_run else 2
-    fig = MplFigure(figsize=(5.2 * ncols, 3.5 * nrows), dpi=100, layout="constrained")
+    fig = MplFigure(figsize=(WIDTH_IN, 3.1 * nrows + 0.6), dpi=DPI, layout="constrained")
     axes = fig.subplots(nrows, ncols, squeeze=False, sharex="col")
     palette = ["tab:purple", "tab:blue", "tab:green", "tab:red", "tab:brown", "tab:olive"]
     colours = dict(zip(users, palette, strict=False))
@@ -121,7 +132,6 @@ def convergence_figure(fig_def: Figure, traces: dict[tuple[int, str], TraceStats
                 mid.set_title(f"run {SINGLE_RUN} alone", fontsize=9)
                 mid.set_ylabel(r"$\max_a Q(s_0, a)$, one run")
                 mid.grid(alpha=0.3)
-                mid.legend(fontsize=7)
         runs = sorted({traces[k].runs for k in traces if k[1] == alg})
         top.set_title(f"{LABELS[alg]} ({'/'.join(map(str, runs))} runs)", fontsize=9)
         top.set_ylabel(r"mean of $\max_a Q(s_0, a)$")
@@ -129,8 +139,19 @@ def convergence_figure(fig_def: Figure, traces: dict[tuple[int, str], TraceStats
         bottom.set_xlabel("episode (iteration)")
         for ax in (top, bottom):
             ax.grid(alpha=0.3)
-        top.legend(fontsize=7, ncol=1 if single else 2)
-        bottom.legend(fontsize=7, ncol=2)
+    dotted = Line2D([], [], color="gray", linestyle=":", label="Q converged")
+    if single:
+        handles = [Line2D([], [], color="tab:blue", label="$Q^A$"),
+                   Line2D([], [], color="tab:red", linestyle="--", label="$Q^B$"),
+                   Patch(color="tab:blue", alpha=0.12, label="$Q^A$ +- 1 std over runs"),
+                   Line2D([], [], color="tab:green", label=f"satisfied users (U = {users[0]})"),
+                   dotted]
+    else:
+        handles = [Line2D([], [], color=colours[u], label=f"U = {u}") for u in users]
+        handles += [Line2D([], [], color="black", label="$Q^A$"),
+                    Line2D([], [], color="black", linestyle="--", label="$Q^B$"), dotted]
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=9,
+               frameon=False)
     fig.suptitle(f"Fig. {fig_def.number}: {fig_def.title}  (dotted: Q converged, within "
                  "1 % of its final value)", fontsize=10)
     return fig
@@ -140,10 +161,11 @@ def trajectory_figure(example: Example) -> MplFigure:
     """Top view of the example: users by kind, served or not, the path as arrows.
 
     Arrows join the hover points the UAV serves from (above a ground user; beside an
-    aerial user flying near the service altitude), numbered in service order.
+    aerial user flying near the service altitude), numbered in service order. One
+    legend for the panels, below them.
     """
     algs = list(example.orders)
-    fig = _new(4.6 * len(algs), 4.8, len(algs))
+    fig = _new(4.3, len(algs))
     sc = example.scenario
     xy = sc.positions_enu_m()[:, :2]
     hover = hover_points(sc)[:, :2]  # where the UAV serves from (offset near altitude H)
@@ -159,7 +181,7 @@ def trajectory_figure(example: Example) -> MplFigure:
             for ok, face in ((True, None), (False, "none")):
                 sel = mask & (served == ok)
                 if sel.any():
-                    ax.scatter(xy[sel, 0], xy[sel, 1], marker=marker, s=45,
+                    ax.scatter(xy[sel, 0], xy[sel, 1], marker=marker, s=40,
                                facecolors=face or ("tab:green" if kind == "ground"
                                                    else "tab:purple"),
                                edgecolors="tab:green" if kind == "ground" else "tab:purple",
@@ -167,23 +189,30 @@ def trajectory_figure(example: Example) -> MplFigure:
         path = np.vstack([start, hover[list(order)]]) if order else start[None, :]
         for k in range(len(path) - 1):
             ax.annotate("", xy=tuple(path[k + 1]), xytext=tuple(path[k]),
-                        arrowprops={"arrowstyle": "->", "color": "tab:blue", "lw": 1.2})
+                        arrowprops={"arrowstyle": "->", "color": "tab:blue", "lw": 1.1})
         for k, i in enumerate(order, 1):
             ax.text(hover[i, 0] + 5, hover[i, 1] + 5, str(k), fontsize=7, color="tab:blue")
-        ax.plot(*start, marker="*", color="black", markersize=12, linestyle="none",
+        ax.plot(*start, marker="*", color="black", markersize=11, linestyle="none",
                 label="start")
         visits = timeline(example.problem, order)
         n_aer = int(aerial[list(order)].sum()) if order else 0
         end = visits[-1].done_s if visits else 0.0
-        ax.set_title(f"{LABELS.get(alg, alg)}: {len(order)} served "
-                     f"({n_aer} aerial), done at {end:.1f} s", fontsize=9)
+        ax.set_title(f"{LABELS.get(alg, alg)}\n{len(order)} served ({n_aer} aerial), done "
+                     f"at {end:.1f} s", fontsize=9)
         ax.set_aspect("equal")
         ax.set_xlim(-1.1 * r, 1.1 * r)
         ax.set_ylim(-1.1 * r, 1.1 * r)
-        ax.set_xlabel("east (m)")
-        ax.set_ylabel("north (m)")
+        ax.tick_params(labelsize=8)
+        ax.set_xlabel("east (m)", fontsize=9)
+        ax.set_ylabel("north (m)", fontsize=9)
         ax.grid(alpha=0.3)
-    fig.axes[0].legend(fontsize=7, loc="lower left")
+    # every kind that occurs in any panel, once
+    seen: dict[str, Artist] = {}
+    for ax in fig.axes:
+        for h, lab in zip(*ax.get_legend_handles_labels(), strict=True):
+            seen.setdefault(lab, h)
+    fig.legend(list(seen.values()), list(seen), loc="outside lower center", ncol=len(seen),
+               fontsize=9, frameon=False)
     s = example.setting
     fig.suptitle(f"Fig. 8: example trajectory (U = {s.n_users}, T = {s.endurance_s:g} s, "
                  f"{s.n_aerial} aerial, run {example.run})", fontsize=10)
