@@ -70,6 +70,21 @@ def test_plan_mission_writes_plan_and_summary(
     assert len(mission.items) == len(items)
 
 
+def test_plan_mission_says_what_the_paper_timing_comparison_compares(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "mission.plan"
+    assert main([str(REPO / "missions" / "example.yaml"), "-o", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    check = json.loads((tmp_path / "mission.summary.json").read_text())["paper_timing_order"]
+    promised, flown = len(check["order"]), check["satisfied_when_flown"]
+    assert flown < promised  # the example: 2 of 7
+    at = lines.index("for comparison: an order planned with the paper's timing (distance / c_U)")
+    assert lines[at + 1] == (f"promises {promised} users; flown with real leg times, only "
+                             f"{flown} of them finish in time")
+    assert all(len(x) <= 80 for x in lines if not x.startswith("wrote "))
+
+
 def test_same_seed_same_summary(tmp_path: Path) -> None:
     a, b = tmp_path / "a.plan", tmp_path / "b.plan"
     for out in (a, b):

@@ -6,12 +6,13 @@ from __future__ import annotations
 import csv
 import itertools
 import json
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from planner.cli.reproduce import claims_markdown, main
+from planner.cli.reproduce import claims_markdown, claims_text, main, range_text
 from planner.paper.experiments import (
     CURVES,
     PAPER_ONLY,
@@ -27,6 +28,8 @@ from planner.paper.experiments import (
 from planner.solvers import ALGORITHMS, solve
 from planner.solvers.random_order import random_order, random_order_all
 from planner.timing import Problem, satisfied_count, skip_unsatisfiable, timeline
+
+REPO = Path(__file__).resolve().parents[1]
 
 
 def _three_users() -> Problem:
@@ -120,10 +123,52 @@ def test_claims_table_sets_the_paper_beside_both_readings() -> None:
     md = claims_markdown({"gains": gains, "optimality": [], "convergence": []})
     assert ("| 3 | 19.4 % | +10.3 % (+-1.0) at 10 | +1.3 % (+-1.0) at 10 | 14.1 % | "
             "-1.7 % (+-1.0) at 10 |") in md
-    assert ("the literal double Q gains up to +10.3 to +10.5 % over the random order that "
-            "flies to every user and up to +1.3 to +1.5 % over the one that skips late "
-            "users") in md
-    assert "Over Q-learning the paper claims 6.7 to 14.1 %; measured: up to -1.7 to -1.5 %" in md
+    assert ("Over random, the paper claims 19.4 to 22.1 % (figs. 3-5). The literal double "
+            "Q's largest gain in each figure is +10.3 to +10.5 % over the random order that "
+            "flies to every user and +1.3 to +1.5 % over the one that skips late users") in md
+    assert ("Over Q-learning the paper claims 6.7 to 14.1 %; the literal double Q's largest "
+            "gain in each figure is -1.7 to -1.5 %.") in md
+    assert "read both ways" not in md
+
+
+def test_claims_of_one_figure_say_one_value() -> None:
+    """With one figure a range is one value: '19.4 %', never '19.4 to 19.4 %'."""
+    ups = {"random": 0.184, "random-all": 0.286, "q-learning-paper": 0.125}
+    md = claims_markdown({"gains": [_gain(3, b, u) for b, u in ups.items()],
+                          "optimality": [], "convergence": []})
+    assert ("Over random, the paper claims 19.4 % (fig. 3). The literal double Q's largest "
+            "gain is +28.6 % over the random order that flies to every user and +18.4 % over "
+            "the one that skips late users. Over Q-learning the paper claims 14.1 %; the "
+            "literal double Q's largest gain is +12.5 %.") in md
+    assert re.search(r"\d %? to [+-]?\d", md) is None  # no "19.4 to 19.4 %"
+
+
+def test_range_text() -> None:
+    assert range_text([19.4]) == "19.4 %"
+    assert range_text([22.1, 19.4, 20.1]) == "19.4 to 22.1 %"
+    assert range_text([28.61, 28.64], "+.1f") == "+28.6 %"  # the same once rounded
+    assert range_text([0.5, 2.0], ".0f", " s") == "0 to 2 s"
+    with pytest.raises(ValueError, match="at least one value"):
+        range_text([])
+
+
+def test_claims_on_the_terminal_fit_100_columns() -> None:
+    """The committed summary of a full run, as reproduce-paper prints it: plain aligned
+    tables that fit 100 columns; the file claims.md stays Markdown."""
+    summary = json.loads((REPO / "docs" / "results" / "summary.json").read_text())
+    text = claims_text(summary)
+    lines = text.splitlines()
+    assert max(len(x) for x in lines) <= 100
+    assert not any(x.startswith("|") for x in lines)
+    gains = next(k for k, x in enumerate(lines) if x.startswith("fig.  double Q"))
+    # a table row: every number right-aligned under its title
+    assert lines[gains + 1].split()[:5] == ["2", "double", "Q,", "literal", "random,"]
+    title = lines[gains]
+    ends = {title.index("CI)") + 3, title.index("down to") + 7, title.rindex("at x") + 4,
+            len(title)}
+    for row in lines[gains + 1:gains + 1 + len(summary["gains"])]:
+        assert {m.end() for m in re.finditer(r"\S+", row)} >= ends, row
+    assert (REPO / "docs" / "results" / "claims.md").read_text() == claims_markdown(summary)
 
 
 def test_single_run_traces_are_kept_for_run_0_only() -> None:

@@ -184,8 +184,10 @@ def _print_table(result: object) -> None:
         print(f"warning: {w}")
     if result.paper_order_check is not None:
         order, flown = result.paper_order_check
-        print(f"an order planned on paper timing (d / c_U) would satisfy {flown} "
-              f"of its {len(order)} users when flown")
+        # every user of a planned order is in time by the timing it was planned with
+        share = "all of them finish" if flown == len(order) else f"only {flown} of them finish"
+        print("for comparison: an order planned with the paper's timing (distance / c_U)\n"
+              f"promises {len(order)} users; flown with real leg times, {share} in time")
 
 
 def _summary_path(output: Path) -> Path:

@@ -17,6 +17,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -517,7 +518,41 @@ def _summary(figures: Sequence[int], store: ResultStore, budget: RunBudget) -> d
     return out
 
 
-def _readings(summary: dict[str, Any]) -> list[str]:
+# Shorter names of the curves for the terminal tables, which must fit 100 columns.
+SHORT_LABELS: dict[str, str] = {
+    "random": "random, skips late",
+    "random-all": "random, flies to all",
+    "q-learning-paper": "Q-learning, paper",
+    "double-q-paper": "double Q, literal",
+    "double-q": "double Q, ours",
+    "exact": "exact optimum",
+}
+TERMINAL_WIDTH = 100
+
+
+def range_text(values: Iterable[float], spec: str = ".1f", unit: str = " %") -> str:
+    """'a to b' + unit for the smallest and largest of `values` as formatted by `spec`,
+    or the one value when they read the same ("19.4 %", never "19.4 to 19.4 %")."""
+    shown = sorted(float(v) for v in values)
+    if not shown:
+        raise ValueError("range_text needs at least one value")
+    lo, hi = format(shown[0], spec), format(shown[-1], spec)
+    return f"{lo}{unit}" if lo == hi else f"{lo} to {hi}{unit}"
+
+
+@dataclass(frozen=True)
+class _Table:
+    """One table of the claims: Markdown titles and the terminal's ("\\n" splits a
+    title over two lines), and the rows of each."""
+
+    header: tuple[str, ...]
+    short_header: tuple[str, ...]
+    rows: Sequence[tuple[str, ...]]
+    short_rows: Sequence[tuple[str, ...]]
+    align: str
+
+
+def _readings(summary: dict[str, Any]) -> list[str | _Table]:
     """The paper's gains of figs. 3-5 beside the literal double Q's against both readings
     of its random baseline and against its Q-learning, and what that says, in words."""
     from planner.paper.experiments import PAPER_GAINS
@@ -529,67 +564,142 @@ def _readings(summary: dict[str, Any]) -> list[str]:
     if not figs:
         return []
 
-    def cell(n: int, base: str) -> str:
+    def cell(n: int, base: str, pm: str = " (+-{:.1f})") -> str:
         g = up[(n, base)]
-        return f"{100 * g['max_gain']:+.1f} % (+-{100 * g['ci95']:.1f}) at {g['at_x']:g}"
+        return (f"{100 * g['max_gain']:+.1f} %" + pm.format(100 * g["ci95"])
+                + f" at {g['at_x']:g}")
 
-    lines = ["The paper's random baseline read both ways (literal double Q, up to, 95 % CI, "
-             "at x):", "",
-             "| fig. | paper: over random | over random flying to all (eq. (13)) | over random "
-             "skipping late users | paper: over Q-learning | over Q-learning (paper) |",
-             "|---|---|---|---|---|---|"]
-    for n in figs:
-        lines.append(f"| {n} | {100 * PAPER_GAINS[n]['random']:.1f} % | "
-                     f"{cell(n, 'random-all')} | {cell(n, 'random')} | "
-                     f"{100 * PAPER_GAINS[n]['q-learning-paper']:.1f} % | "
-                     f"{cell(n, 'q-learning-paper')} |")
+    def row(pm: str) -> list[tuple[str, ...]]:
+        return [(str(n), f"{100 * PAPER_GAINS[n]['random']:.1f} %",
+                 cell(n, "random-all", pm), cell(n, "random", pm),
+                 f"{100 * PAPER_GAINS[n]['q-learning-paper']:.1f} %",
+                 cell(n, "q-learning-paper", pm)) for n in figs]
 
-    def span(base: str) -> str:
-        v = sorted(100 * up[(n, base)]["max_gain"] for n in figs)
-        return f"{v[0]:+.1f} to {v[-1]:+.1f} %"
+    table = _Table(
+        ("fig.", "paper: over random", "over random flying to all (eq. (13))",
+         "over random skipping late users", "paper: over Q-learning",
+         "over Q-learning (paper)"),
+        ("fig.", "paper:\nover random", "over random,\nflies to all", "over random,\nskips late",
+         "paper: over\nQ-learning", "over\nQ-learning"),
+        row(" (+-{:.1f})"), row(" \u00b1{:.1f}"), "rrrrrr")
 
-    paper_r = sorted(100 * PAPER_GAINS[n]["random"] for n in figs)
-    paper_q = sorted(100 * PAPER_GAINS[n]["q-learning-paper"] for n in figs)
-    lines += ["", f"Over random, the paper claims {paper_r[0]:.1f} to {paper_r[-1]:.1f} %; "
-              f"the literal double Q gains up to {span('random-all')} over the random order "
-              f"that flies to every user and up to {span('random')} over the one that "
-              f"skips late users. Over Q-learning the paper claims {paper_q[0]:.1f} to "
-              f"{paper_q[-1]:.1f} %; measured: up to {span('q-learning-paper')}.", ""]
-    return lines
+    def best(base: str) -> str:
+        return range_text((100 * up[(n, base)]["max_gain"] for n in figs), "+.1f")
+
+    which = f"fig. {figs[0]}" if len(figs) == 1 else f"figs. {figs[0]}-{figs[-1]}"
+    best_is = ("The literal double Q's largest gain is" if len(figs) == 1
+               else "The literal double Q's largest gain in each figure is")
+    paper_r = range_text(100 * PAPER_GAINS[n]["random"] for n in figs)
+    paper_q = range_text(100 * PAPER_GAINS[n]["q-learning-paper"] for n in figs)
+    return [
+        "The paper does not say whether its random baseline skips users that can no "
+        "longer finish in time or flies to every user (eq. (13) read literally), so its "
+        "claimed gain over random is set beside both. Each measured cell gives the largest "
+        "gain of double Q as the paper writes it (\"literal\") over that baseline among "
+        "the figure's points, plus or minus the half-width of its 95 % confidence "
+        "interval, and the x value where that gain occurs.",
+        table,
+        f"Over random, the paper claims {paper_r} ({which}). {best_is} "
+        f"{best('random-all')} over the random order that flies to every user and "
+        f"{best('random')} over the one that skips late users. Over Q-learning the paper "
+        f"claims {paper_q}; {best_is[0].lower()}{best_is[1:]} {best('q-learning-paper')}.",
+    ]
+
+
+def _claims(summary: dict[str, Any]) -> list[str | _Table]:
+    """The claims as paragraphs and tables (the two readings of the paper's random
+    baseline, gains, distance to the optimum, convergence)."""
+    from planner.paper.experiments import LABELS, PAPER_CONVERGENCE
+
+    out = _readings(summary)
+    gains = summary["gains"]
+
+    def gain_row(g: dict[str, Any], names: dict[str, str],
+                 pm: str = " (+-{:.1f})") -> tuple[str, ...]:
+        paper = "" if g["paper"] is None else f"{100 * g['paper']:.1f} %"
+        return (str(g["figure"]), names[g["learner"]], names[g["baseline"]], paper,
+                f"{100 * g['max_gain']:+.1f} %" + pm.format(100 * g["ci95"]), f"{g['at_x']:g}",
+                f"{100 * g['min_gain']:+.1f} %", f"{g['min_at_x']:g}", str(g["runs"]))
+
+    out.append(_Table(
+        ("fig.", "double Q", "over", "paper: up to", "measured: up to (95 % CI)", "at x",
+         "measured: down to", "at x", "paired runs"),
+        ("fig.", "double Q", "over", "paper:\nup to", "measured\nup to (95 % CI)", "at x",
+         "measured\ndown to", "at x", "runs"),
+        [gain_row(g, LABELS) for g in gains],
+        [gain_row(g, SHORT_LABELS, " \u00b1{:.1f}") for g in gains],
+        "rllrrrrrr"))
+
+    def opt_row(o: dict[str, Any], names: dict[str, str]) -> tuple[str, ...]:
+        return (str(o["figure"]), names[o["algorithm"]], f"{100 * o['worst_ratio']:.1f} %",
+                f"{o['worst_x']:g}", f"{100 * o['mean_ratio']:.1f} %", str(o["runs"]),
+                str(o["exceed"]))
+
+    opt = summary["optimality"]
+    out.append(_Table(
+        ("fig.", "algorithm", "mean / exact, worst point", "at x", "average over points",
+         "paired runs", "runs above exact"),
+        ("fig.", "algorithm", "mean / exact,\nworst point", "at x", "average over\npoints",
+         "paired\nruns", "runs above\nexact"),
+        [opt_row(o, LABELS) for o in opt], [opt_row(o, SHORT_LABELS) for o in opt],
+        "rlrrrrr"))
+    if summary["convergence"]:
+        def conv_row(c: dict[str, Any], names: dict[str, str]) -> tuple[str, ...]:
+            short = "" if c["converged_at_1000"] is None else str(c["converged_at_1000"])
+            return (str(c["n_users"]), names[c["algorithm"]],
+                    str(PAPER_CONVERGENCE.get(c["n_users"], "")),
+                    f"{c['converged_at']} (of {c['episodes']})", short,
+                    f"{c['final_qa']:.2f} / {c['final_qb']:.2f}",
+                    f"{c['return_first10']:.2f} / {c['return_last10']:.2f}", str(c["runs"]))
+
+        conv = summary["convergence"]
+        out.append(_Table(
+            ("U", "algorithm", "paper", "Q converged at (of horizon)", "Q, first 1000 only",
+             "final Q^A / Q^B", "training satisfied, first / last 10 %", "runs"),
+            ("U", "algorithm", "paper", "Q converged at\n(of horizon)", "within the\nfirst 1000",
+             "final\nQ^A / Q^B", "training satisfied\nfirst / last 10 %", "runs"),
+            [conv_row(c, LABELS) for c in conv], [conv_row(c, SHORT_LABELS) for c in conv],
+            "rlrrrrrr"))
+    return out
 
 
 def claims_markdown(summary: dict[str, Any]) -> str:
-    """The summary as markdown tables (the two readings of the paper's random baseline,
-    gains, distance to the optimum, convergence)."""
-    from planner.paper.experiments import LABELS, PAPER_CONVERGENCE
+    """The summary as Markdown: paragraphs and pipe tables (claims.md)."""
+    lines: list[str] = []
+    for block in _claims(summary):
+        if isinstance(block, str):
+            lines += [block, ""]
+            continue
+        lines += ["| " + " | ".join(block.header) + " |",
+                  "|" + "---|" * len(block.header)]
+        lines += ["| " + " | ".join(r) + " |" for r in block.rows]
+        lines.append("")
+    return "\n".join(lines[:-1]) + "\n" if lines else "\n"
 
-    lines = _readings(summary)
-    lines += ["| fig. | double Q | over | paper: up to | measured: up to (95 % CI) | at x | "
-              "measured: down to | at x | paired runs |", "|---|---|---|---|---|---|---|---|---|"]
-    for g in summary["gains"]:
-        paper = "" if g["paper"] is None else f"{100 * g['paper']:.1f} %"
-        lines.append(f"| {g['figure']} | {LABELS[g['learner']]} | {LABELS[g['baseline']]} | "
-                     f"{paper} | {100 * g['max_gain']:+.1f} % (+-{100 * g['ci95']:.1f}) | "
-                     f"{g['at_x']:g} | {100 * g['min_gain']:+.1f} % | {g['min_at_x']:g} | "
-                     f"{g['runs']} |")
-    lines += ["", "| fig. | algorithm | mean / exact, worst point | at x | average over points |"
-              " paired runs | runs above exact |", "|---|---|---|---|---|---|---|"]
-    for o in summary["optimality"]:
-        lines.append(f"| {o['figure']} | {LABELS[o['algorithm']]} | "
-                     f"{100 * o['worst_ratio']:.1f} % | {o['worst_x']:g} | "
-                     f"{100 * o['mean_ratio']:.1f} % | {o['runs']} | {o['exceed']} |")
-    if summary["convergence"]:
-        lines += ["", "| U | algorithm | paper | Q converged at (of horizon) | Q, first 1000 "
-                  "only | final Q^A / Q^B | training satisfied, first / last 10 % | runs |",
-                  "|---|---|---|---|---|---|---|---|"]
-        for c in summary["convergence"]:
-            short = "" if c["converged_at_1000"] is None else str(c["converged_at_1000"])
-            lines.append(f"| {c['n_users']} | {LABELS[c['algorithm']]} | "
-                         f"{PAPER_CONVERGENCE.get(c['n_users'], '')} | {c['converged_at']} "
-                         f"(of {c['episodes']}) | {short} | "
-                         f"{c['final_qa']:.2f} / {c['final_qb']:.2f} | "
-                         f"{c['return_first10']:.2f} / {c['return_last10']:.2f} | "
-                         f"{c['runs']} |")
+
+def claims_text(summary: dict[str, Any], width: int = TERMINAL_WIDTH) -> str:
+    """The summary for the terminal: paragraphs wrapped at `width` columns and aligned
+    plain tables with the short curve names (they fit 100 columns)."""
+    import textwrap
+
+    from planner.cli.common import text_table
+    from planner.paper.experiments import LABELS
+
+    def wrap(text: str) -> list[str]:
+        # a number keeps its unit on its line: "+1.5 %", never "+1.5" and "%"
+        return [x.replace("\u00a0", " ")
+                for x in textwrap.wrap(text.replace(" %", "\u00a0%"), width)]
+
+    lines: list[str] = []
+    for block in _claims(summary):
+        if isinstance(block, str):
+            lines += [*wrap(block), ""]
+            continue
+        lines += [*text_table(block.short_header, block.short_rows, block.align), ""]
+    key = "; ".join(f"{short} = {LABELS[k]}" for k, short in SHORT_LABELS.items()
+                    if short != LABELS[k])
+    lines += wrap(f"Names in the tables: {key}. Runs: the runs both curves of a comparison "
+                  "ran (paired).")
     return "\n".join(lines) + "\n"
 
 
@@ -659,7 +769,7 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if exceed:
         print(f"warning: {exceed} runs beat the exact optimum: a solver bug", file=sys.stderr)
     if not args.quiet:
-        print(md, end="")
+        print(claims_text(summary), end="")
         print("wrote " + ", ".join(str(p) for p in written))
     return EXIT_OK
 
@@ -675,5 +785,5 @@ if __name__ == "__main__":
     sys.exit(main())
 
 
-__all__ = ["claims_markdown", "code_fingerprint", "evaluate_fingerprinted", "load_cache",
-           "main", "process_fingerprint", "run_tasks"]
+__all__ = ["claims_markdown", "claims_text", "code_fingerprint", "evaluate_fingerprinted",
+           "load_cache", "main", "process_fingerprint", "range_text", "run_tasks"]
