@@ -32,7 +32,8 @@ examples:
   calibrate-profile --log flight.tlog --plan mission.plan -o fitted.yaml
 
 exit codes: 0 fitted, 2 bad input (a log that is not a log, a log without a mission and
-no --plan, a plan that is not the log's mission), 1 any other failure.
+no --plan, a plan that is not the log's mission), 1 any other failure, 130 interrupted
+(Ctrl-C; nothing written).
 """
 
 

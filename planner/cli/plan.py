@@ -47,13 +47,15 @@ above 100 users the matrix goes to OUTPUT-stem.travel_s.npy beside them instead.
 
 EPILOG = """\
 examples:
-  plan-mission missions/canberra-20.yaml -o mission.plan
-  plan-mission users.yaml -o mission.plan --algorithm exact --timing paper
+  plan-mission missions/example.yaml -o mission.plan
+  plan-mission missions/example.yaml -o mission.plan --timing paper
+  plan-mission missions/paper-u20-seed1.yaml -o paper.plan --algorithm exact
+  plan-mission --example paper --users 2000 --seed 1 > users-2000.yaml
   plan-mission users-2000.yaml -o mission.plan --time-limit 5
-  plan-mission --example paper --users 20 --seed 1 > users.yaml
   plan-mission --schema > users.schema.json
 
-exit codes: 0 planned, 2 bad input (the message names the file and the field), 1 other failure.
+exit codes: 0 planned, 2 bad input (the message names the file and the field), 1 other
+failure, 130 interrupted (Ctrl-C; nothing written).
 """
 
 

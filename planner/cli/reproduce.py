@@ -74,7 +74,8 @@ another. --jobs does not apply then (the workers' threads set the parallelism).
 double Q: runs 0..N-1 of each point); every comparison with them (distance to the
 optimum, gains) uses those paired runs only. The CSV's runs column says how many.
 
-exit codes: 0 done, 2 bad arguments, 1 other failure, 130 interrupted (resumable).
+exit codes: 0 done, 2 bad arguments, 1 other failure, 130 interrupted (Ctrl-C; the runs
+done so far are kept: the same command resumes).
 """
 
 

@@ -41,7 +41,7 @@ examples:
   validate-mission mission.plan -o flown.html --sitl
 
 exit codes: 0 built, 1 the build failed (the log names the step), 2 not an ArduPilot tree
-or a tool is missing.
+or a tool is missing, 130 interrupted (Ctrl-C).
 """
 
 

@@ -29,7 +29,8 @@ MISSION_ITEM_INT per request), then read back and compared item by item with wha
 sent; the command succeeds only when they match (--no-verify skips the read-back).
 ArduPilot plans put the home position at sequence 0; PX4 plans start with the first item.
 
-exit codes: 0 uploaded (and verified), 1 upload or verification failed, 2 bad input file
+exit codes: 0 uploaded (and verified), 1 upload or verification failed, 2 bad input file,
+130 interrupted (Ctrl-C; an upload under way is cancelled on the vehicle)
 """
 _EPILOG_DOWNLOAD = """\
 examples:
@@ -40,7 +41,8 @@ The output format follows the extension (.plan or .waypoints); the file is writt
 atomically. The layout (home at sequence 0 or not) follows the vehicle's heartbeat
 unless --autopilot is given.
 
-exit codes: 0 downloaded, 1 download failed, 2 bad arguments (e.g. output extension)
+exit codes: 0 downloaded, 1 download failed, 2 bad arguments (e.g. output extension),
+130 interrupted (Ctrl-C; nothing written)
 """
 
 

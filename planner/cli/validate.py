@@ -49,11 +49,12 @@ EPILOG = """\
 examples:
   validate-mission missions/example.yaml -o report.html
   validate-mission mission.plan -o report.html --wind 4@270 --turbulence light --seed 7
-  validate-mission users.yaml -o report.html --within-envelope
-  validate-mission users.yaml -o report.html --turbulence severe --arrival-radius 0.5
+  validate-mission missions/paper-u20-seed1.yaml -o report.html --within-envelope
+  validate-mission missions/example.yaml -o report.html --turbulence severe
+  validate-mission mission.plan -o report.html --arrival-radius 0.5 --arrival-speed 0.3
 
-  validate-mission users.yaml -o mc.html --runs 100 --turbulence moderate --wind 4@270
-  validate-mission users.yaml -o mc.html --runs 500 --scheduler tcp://10.0.0.5:8786
+  validate-mission missions/example.yaml -o mc.html --runs 100 --turbulence moderate
+  validate-mission mission.plan -o mc.html --runs 500 --scheduler tcp://10.0.0.5:8786
 
   validate-mission mission.plan -o flown.html --sitl ~/ardupilot/build/sitl/bin/arducopter
   validate-mission mission.plan -o flown.html --log flight.tlog      # or .bin / .bin.xz / .ulg
@@ -63,7 +64,7 @@ report says why; with --sitl: a user promised as satisfied is late or cut short 
 flown, or the upload or flight failed; with --runs: a run fails, or no Dask scheduler
 answers at --scheduler), 2 bad input (the message names the file and the field;
 nothing is written; with --log also a log that is not a log, ends before the mission
-did, or holds another mission). Ctrl-C: 130, no report written.
+did, or holds another mission), 130 interrupted (Ctrl-C; no report written).
 """
 
 TURBULENCE_CHOICES = ("light", "moderate", "severe")
