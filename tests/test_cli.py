@@ -36,6 +36,11 @@ def test_plan_mission_writes_plan_and_summary(
     assert check["satisfied_when_flown"] <= len(check["order"])
     assert summary["algorithm"] == "double-q"
     n = len(summary["users"])
+    for u in summary["users"]:
+        # one name, one meaning: data_s what the data needs (eq. (10)), hold_s the hold
+        assert "service_s" not in u
+        assert u["data_s"] == pytest.approx(u["data_mbit"] / u["rate_mbps"], rel=1e-12)
+        assert u["hold_s"] == max(1, math.ceil(u["data_s"])) >= u["data_s"]
     assert len(summary["travel_s"]) == n + 1 and all(len(r) == n + 1 for r in summary["travel_s"])
     # check the timeline independently from the summary's own numbers
     idx = {u["id"]: i for i, u in enumerate(summary["users"])}
@@ -44,9 +49,9 @@ def test_plan_mission_writes_plan_and_summary(
         i = idx[uid]
         assert entry["depart_s"] == pytest.approx(t)
         assert entry["arrive_s"] == pytest.approx(t + summary["travel_s"][pos][i + 1])
-        # ArduPilot holds whole seconds (at least 1): the hold is the service flown
+        # ArduPilot holds whole seconds (at least 1): the hold covers the data time
         hold = summary["users"][i]["hold_s"]
-        assert hold == max(1, math.ceil(summary["users"][i]["service_s"]))
+        assert hold == max(1, math.ceil(summary["users"][i]["data_s"]))
         t = entry["arrive_s"] + hold
         assert entry["done_s"] == pytest.approx(t)
         assert entry["satisfied"] == (t <= entry["deadline_s"] + DEADLINE_SLACK_S)
@@ -63,6 +68,21 @@ def test_plan_mission_writes_plan_and_summary(
         assert it["params"][0] == summary["users"][idx[uid]]["hold_s"]
     mission = load_mission(out)
     assert len(mission.items) == len(items)
+
+
+def test_plan_mission_says_what_the_paper_timing_comparison_compares(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "mission.plan"
+    assert main([str(REPO / "missions" / "example.yaml"), "-o", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    check = json.loads((tmp_path / "mission.summary.json").read_text())["paper_timing_order"]
+    promised, flown = len(check["order"]), check["satisfied_when_flown"]
+    assert flown < promised  # the example: 2 of 7
+    at = lines.index("for comparison: an order planned with the paper's timing (distance / c_U)")
+    assert lines[at + 1] == (f"promises {promised} users; flown with real leg times, only "
+                             f"{flown} of them finish in time")
+    assert all(len(x) <= 80 for x in lines if not x.startswith("wrote "))
 
 
 def test_same_seed_same_summary(tmp_path: Path) -> None:

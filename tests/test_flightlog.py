@@ -10,6 +10,7 @@ on them run in any clone.
 
 from __future__ import annotations
 
+import base64
 import json
 import lzma
 from pathlib import Path
@@ -337,12 +338,16 @@ def test_validate_mission_log_writes_the_flown_report(tmp_path: Path, suffix: st
     data = json.loads(out.with_suffix(".json").read_text())
     assert data["schema"] == "planner.flown.compare/1" and data["verdict"] == "pass"
     assert [lg["name"] for lg in data["legs"]] == [
-        "take-off", *(f"to u{k}" for k in range(1, 7)), "RTL and landing"]
+        "take-off climb", "leg start -> u1", *(f"leg u{k} -> u{k + 1}" for k in range(1, 6)),
+        "return home and landing"]
     for u in data["users"]:
         assert u["satisfied_flown"] and abs(u["error_percent"]) < 2.0
         assert u["flown_arrive_s"] == pytest.approx(u["flown_done_s"] - u["hold_s"])
     assert abs(data["mission"]["error_percent"]) < 1.0
-    assert "RTL and landing" in capsys.readouterr().out
+    assert "return home and landing" in capsys.readouterr().out
+    for f in data["figures"]:  # as wide as the JSBSim report's figures
+        png = base64.b64decode(f["png_base64"])
+        assert int.from_bytes(png[16:20], "big") == 900, f["name"]
 
 
 def _truncated(tmp: Path, src: Path, keep: int) -> Path:

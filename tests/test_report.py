@@ -10,6 +10,7 @@ from __future__ import annotations
 import base64
 import copy
 import json
+import math
 import re
 from html.parser import HTMLParser
 from pathlib import Path
@@ -103,6 +104,64 @@ def test_all_figures_are_embedded(report: tuple[Path, str, dict[str, Any]]) -> N
         assert IMG + f["png_base64"] + '"' in page  # the same image in both files
 
 
+def _png_size(png: bytes) -> tuple[int, int]:
+    return int.from_bytes(png[16:20], "big"), int.from_bytes(png[20:24], "big")
+
+
+def test_figures_keep_legends_and_labels_off_the_data(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every figure of the report: one width, legends outside the axes, every point label
+    inside them, each motor in a panel of its own, the deadlines named off the bars."""
+    from matplotlib.text import Annotation
+
+    from planner.flight import report as report_module
+
+    drawn: list[Any] = []
+    real_png = report_module._png
+
+    def keep(fig: Any) -> bytes:
+        drawn.append(fig)
+        return real_png(fig)
+
+    monkeypatch.setattr(report_module, "_png", keep)
+    scenario = tmp_path / "users.yaml"
+    scenario.write_text(SMALL, encoding="utf-8")
+    v = fly_mission(mission_from_planned(plan(load_scenario(scenario))))
+    figures = render_figures(v)
+    assert len(drawn) == len(figures) == len(FIGURES)
+    assert {_png_size(f.png)[0] for f in figures} == {900}
+    for name, fig in zip(FIGURES, drawn, strict=True):
+        fig.canvas.draw()
+        boxes = [ax.get_window_extent() for ax in fig.axes]
+        assert all(ax.get_legend() is None for ax in fig.axes), name
+        assert len(fig.legends) == 1, name
+        legend = fig.legends[0].get_window_extent()
+        assert not any(legend.overlaps(b) for b in boxes), name
+        for ax, box in zip(fig.axes, boxes, strict=True):
+            for t in ax.texts:
+                bb = t.get_window_extent()
+                assert box.x0 <= bb.x0 and bb.x1 <= box.x1 and box.y0 <= bb.y0 \
+                    and bb.y1 <= box.y1, (name, t.get_text())
+    top = drawn[FIGURES.index("top-view")]
+    # 'late (not served)' is the easternmost user: right of its point, its label would
+    # run out of the axes, so it goes to the left
+    labels = {t.get_text(): t for t in top.axes[0].texts if isinstance(t, Annotation)}
+    assert len(labels) == 4
+    assert labels["late (not served)"].get_horizontalalignment() == "right"
+    assert labels["late (not served)"].xyann[0] < 0
+    tilt = drawn[FIGURES.index("tilt-motors")]
+    motors = tilt.axes[1:]
+    assert len(motors) == v.log.motor_cmd.shape[1] == 4
+    assert [ax.get_ylabel() for ax in motors] == ["motor 1", "motor 2", "motor 3", "motor 4"]
+    assert all(len(ax.lines) == 1 for ax in motors)
+    assert len({ax.lines[0].get_color() for ax in motors}) == 4
+    timeline = drawn[FIGURES.index("timeline")].axes[0]
+    assert len(timeline.texts) == 0  # no deadline label among the bars
+    ticks = [t.get_text() for t in timeline.get_yticklabels()]
+    assert ticks[-1] == "late (not served)\ndeadline 12 s"
+    assert all("\ndeadline " in t for t in ticks)
+
+
 def test_numbers_in_the_html_equal_the_json(report: tuple[Path, str, dict[str, Any]]) -> None:
     _, page, data = report
     parser = _Keyed()
@@ -150,9 +209,16 @@ def test_report_json_contents(report: tuple[Path, str, dict[str, Any]]) -> None:
     assert data["limits"]["max_tilt_deg"] == 35.0 and data["limits"]["max_saturation_s"] == 0.5
     assert data["envelope"]["max_speed_m_s"] == 18.57
     assert set(data["legs"][0]) == {
-        "index", "kind", "from", "to", "distance_m", "planned_start_s", "planned_s",
+        "index", "label", "kind", "from", "to", "distance_m", "planned_start_s", "planned_s",
         "flown_s", "lag_s", "status",
     }
+    # legs named as a person would, the two descents of the land controller apart
+    order = [u["id"] for u in sorted((u for u in data["users"] if u["served"]),
+                                     key=lambda u: u["position"])]
+    assert [lg["label"] for lg in data["legs"]] == [
+        "take-off climb", *(f"leg {a} -> {b}" for a, b in zip(["start", *order], order,
+                                                             strict=False)),
+        "return home", "descent to 10 m", "landing"]
     # check_flight's statuses; this mission flies every leg as planned
     assert [lg["status"] for lg in data["legs"]] == ["ok"] * len(data["legs"])
     assert data["limits"]["arrival_radius_m"] == 0.3
@@ -165,6 +231,12 @@ def test_report_json_contents(report: tuple[Path, str, dict[str, Any]]) -> None:
     for u in users.values():
         if u["served"]:
             assert u["satisfied_flown"] == (u["flown_done_s"] <= u["endurance_s"])
+            # the flown completion is the arrival plus the hold the autopilot flies
+            assert u["flown_done_s"] == pytest.approx(u["flown_arrive_s"] + u["hold_s"],
+                                                      abs=0.011)
+        # data_s the time the data needs, hold_s the whole seconds ArduPilot holds
+        assert "service_s" not in u
+        assert u["hold_s"] == max(1, math.ceil(u["data_s"])) and u["data_s"] < u["hold_s"]
 
 
 def test_html_is_self_contained(report: tuple[Path, str, dict[str, Any]]) -> None:
@@ -186,6 +258,10 @@ def test_html_is_self_contained(report: tuple[Path, str, dict[str, Any]]) -> Non
     assert "http://" not in page and "https://" not in page
     assert '<div class="verdict pass" data-key="verdict">PASS</div>' in page
     assert "not served" in page
+    assert '<td data-key="legs.0.label">take-off climb</td>' in page
+    assert "start &rarr; start" not in page and "start -&gt; start" not in page
+    assert '<th class="num">data s</th><th class="num">hold s</th>' in page
+    assert "service s" not in page and "service_s" not in page
     assert "Arrival: within 0.3 m of the leg's end point and below 0.25 m/s" in page
     assert "the vehicle must stay within 0.3 m of the point" in page
     assert "<th>arrival test</th><td>within 0.3 m and below 0.25 m/s; hover circle 0.3 m" in page
@@ -203,8 +279,13 @@ def test_html_is_rendered_from_the_json_alone(report: tuple[Path, str, dict[str,
     # ... and one from before the origin was in it, without the line that says where it is
     where = re.search(r'<p class="where">.*?</p>', page)
     assert where is not None
-    del old["origin"]
-    assert render_html(old) == page.replace(where.group(0), "")
+    no_origin = copy.deepcopy(old)
+    del no_origin["origin"]
+    assert render_html(no_origin) == page.replace(where.group(0), "")
+    # one written before legs had labels names them by kind and ends
+    for lg in old["legs"]:
+        del lg["label"]
+    assert "<td>climb start -&gt; start</td>" in render_html(old)
 
 
 def test_failed_report_and_write(tmp_path: Path) -> None:

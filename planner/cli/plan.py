@@ -47,13 +47,15 @@ above 100 users the matrix goes to OUTPUT-stem.travel_s.npy beside them instead.
 
 EPILOG = """\
 examples:
-  plan-mission missions/canberra-20.yaml -o mission.plan
-  plan-mission users.yaml -o mission.plan --algorithm exact --timing paper
+  plan-mission missions/example.yaml -o mission.plan
+  plan-mission missions/example.yaml -o mission.plan --timing paper
+  plan-mission missions/paper-u20-seed1.yaml -o paper.plan --algorithm exact
+  plan-mission --example paper --users 2000 --seed 1 > users-2000.yaml
   plan-mission users-2000.yaml -o mission.plan --time-limit 5
-  plan-mission --example paper --users 20 --seed 1 > users.yaml
   plan-mission --schema > users.schema.json
 
-exit codes: 0 planned, 2 bad input (the message names the file and the field), 1 other failure.
+exit codes: 0 planned, 2 bad input (the message names the file and the field), 1 other
+failure, 130 interrupted (Ctrl-C; nothing written).
 """
 
 
@@ -210,8 +212,10 @@ def _print_table(result: object) -> None:
         print(f"warning: {w}")
     if result.paper_order_check is not None:
         order, flown = result.paper_order_check
-        print(f"an order planned on paper timing (d / c_U) would satisfy {flown} "
-              f"of its {len(order)} users when flown")
+        # every user of a planned order is in time by the timing it was planned with
+        share = "all of them finish" if flown == len(order) else f"only {flown} of them finish"
+        print("for comparison: an order planned with the paper's timing (distance / c_U)\n"
+              f"promises {len(order)} users; flown with real leg times, {share} in time")
 
 
 def _summary_path(output: Path) -> Path:

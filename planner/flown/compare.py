@@ -24,6 +24,7 @@ from planner.flight.validate import FlyableMission
 from planner.flown.logs import FlownMission
 from planner.geo import GeoPoint, geodetic_to_enu
 from planner.mavlink.plan_file import MissionPlan, WireItem, mav, to_mavlink_items
+from planner.motion import START_ID
 from planner.timing import DEADLINE_SLACK_S
 
 __all__ = [
@@ -126,17 +127,18 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan,
     if takeoff is not None and traj.legs:
         climb_end = traj.legs[0].end_s
         got = flown.completed.get(takeoff)
-        legs.append(FlownLeg("take-off", climb_end, got))
+        legs.append(FlownLeg("take-off climb", climb_end, got))
         prev_planned, prev_flown = climb_end, got if got is not None else 0.0
     home = plan.home
+    here = START_ID
     for seq, uid in zip(wps, mission.order, strict=True):
         u = mission.user(uid)
         item = next(w for w in wire if w.seq == seq)
         arrive = traj.arrive_s(uid)
-        done = arrive + u.service_s
-        data_s = u.data_mbit / u.rate_mbps if u.rate_mbps > 0 else float("inf")
+        done = arrive + u.hold_s
+        data_s = u.data_s
         got = flown.completed.get(seq)
-        flown_arrive = None if got is None else got - u.service_s
+        flown_arrive = None if got is None else got - u.hold_s
         dwell = None
         if got is not None:
             pt = geodetic_to_enu(GeoPoint(item.x / 1e7, item.y / 1e7, home.alt_amsl_m), home)
@@ -144,10 +146,11 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan,
                                   flown.started.get(seq, prev_flown), got)
         planned_ok = done <= u.endurance_s + DEADLINE_SLACK_S
         flown_ok = got is not None and got <= u.endurance_s + DEADLINE_SLACK_S
-        fu = FlownUser(uid, seq, data_s, u.service_s, u.endurance_s, arrive, done,
+        fu = FlownUser(uid, seq, data_s, u.hold_s, u.endurance_s, arrive, done,
                        flown_arrive, got, dwell, planned_ok, flown_ok)
         users.append(fu)
-        legs.append(FlownLeg(f"to {uid}", done - prev_planned,
+        # the leg as the report names it (planner.legs), with the hold at its end
+        legs.append(FlownLeg(f"leg {here} -> {uid}", done - prev_planned,
                              None if got is None else got - prev_flown))
         if got is None:
             reasons.append(f"{uid}: its waypoint (seq {seq}) was never completed in the log")
@@ -156,11 +159,12 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan,
                            f"deadline {u.endurance_s:.2f} s (planned {done:.2f} s)")
         if got is not None and not fu.covered:
             reasons.append(f"{uid}: the vehicle stayed {dwell:.2f} s at the hover point, the "
-                           f"data needs {data_s:.2f} s (hold commanded {u.service_s:g} s)")
+                           f"data needs {data_s:.2f} s (hold commanded {u.hold_s:g} s)")
         prev_planned = done
         prev_flown = got if got is not None else prev_flown
+        here = uid
     flown_total = flown.disarmed_s
-    end_name = "RTL and landing" if mission.end == "rtl" else "landing"
+    end_name = "return home and landing" if mission.end == "rtl" else "landing"
     legs.append(FlownLeg(end_name, traj.duration_s - prev_planned,
                          None if flown_total is None else flown_total - prev_flown))
     if flown_total is None:
