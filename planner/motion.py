@@ -61,6 +61,7 @@ __all__ = [
     "ruckig_segment",
     "travel_time_matrix",
     "travel_time_sd_matrix",
+    "wind_limited_legs",
     "wind_speeds",
 ]
 
@@ -305,6 +306,29 @@ def travel_time_matrix(
     return times
 
 
+def wind_limited_legs(
+    start_enu_m: ArrayLike,
+    hover_points_enu_m: ArrayLike,
+    altitude_m: float,
+    profile: VehicleProfile,
+    wind: Wind,
+) -> tuple[NDArray[np.bool_], FloatArray]:
+    """Which legs the wind slows below the commanded speed (the vehicle at its lean
+    limit), (U+1, U+1) indexed as `travel_time_matrix`, and each leg's horizontal
+    ground speed (m/s; the commanded speed where not limited)."""
+    start = _as_point(start_enu_m, "start_enu_m")
+    hover = _as_points(hover_points_enu_m, "hover_points_enu_m")
+    nodes = _node_points(start, hover, _check_altitude(altitude_m, start))
+    dx = nodes[None, :, 0] - nodes[:, None, 0]
+    dy = nodes[None, :, 1] - nodes[:, None, 1]
+    heights = 0.5 * (nodes[None, :, 2] + nodes[:, None, 2]) - start[2]
+    speeds = wind_speeds(np.stack([dx, dy, np.zeros(dx.shape)], axis=-1), profile, wind,
+                         height_m=heights)
+    if speeds is None:
+        return np.zeros(dx.shape, dtype=bool), np.full(dx.shape, profile.max_speed_m_s)
+    return (np.hypot(dx, dy) > 0.0) & (speeds < profile.max_speed_m_s), speeds
+
+
 def travel_time_sd_matrix(
     start_enu_m: ArrayLike,
     hover_points_enu_m: ArrayLike,
@@ -316,20 +340,14 @@ def travel_time_sd_matrix(
     indexed as `travel_time_matrix`: legs that fly at the airspeed limit spread
     (`planner.wind.leg_time_sd_s`, their cruise taken as the whole leg), the others do not.
     Zero in calm air, without gusts or without an airspeed limit."""
+    limited, speeds = wind_limited_legs(start_enu_m, hover_points_enu_m, altitude_m,
+                                        profile, wind)
+    if wind.turbulence_m_s == 0.0 or not limited.any():
+        return np.zeros(limited.shape)
     start = _as_point(start_enu_m, "start_enu_m")
-    hover = _as_points(hover_points_enu_m, "hover_points_enu_m")
-    nodes = _node_points(start, hover, _check_altitude(altitude_m, start))
-    dx = nodes[None, :, 0] - nodes[:, None, 0]
-    dy = nodes[None, :, 1] - nodes[:, None, 1]
-    zero = np.zeros(dx.shape)
-    if wind.turbulence_m_s == 0.0:
-        return zero
-    heights = 0.5 * (nodes[None, :, 2] + nodes[:, None, 2]) - start[2]
-    speeds = wind_speeds(np.stack([dx, dy, zero], axis=-1), profile, wind, height_m=heights)
-    if speeds is None:
-        return zero
-    h = np.hypot(dx, dy)
-    limited = (h > 0.0) & (speeds < profile.max_speed_m_s)
+    nodes = _node_points(start, _as_points(hover_points_enu_m, "hover_points_enu_m"),
+                         altitude_m)
+    h = np.hypot(nodes[None, :, 0] - nodes[:, None, 0], nodes[None, :, 1] - nodes[:, None, 1])
     with np.errstate(divide="ignore", invalid="ignore"):
         cruise = np.where(limited, h / speeds, 0.0)
     return leg_time_sd_s(cruise, np.where(limited, speeds, 1.0), wind)

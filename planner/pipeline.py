@@ -22,10 +22,12 @@ from planner.geo import GeoPoint, enu_to_geodetic
 from planner.mavlink.plan_file import Autopilot, MissionPlan, Waypoint, build_mission
 from planner.motion import (
     START_ID,
+    UNFLYABLE_S,
     Stop,
     Trajectory,
     build_trajectory,
     travel_time_sd_matrix,
+    wind_limited_legs,
 )
 from planner.profiles import VehicleProfile, get_profile
 from planner.radio import hover_points, user_rates_bps
@@ -40,7 +42,7 @@ from planner.timing import (
     vehicle_profile,
     with_commanded_holds,
 )
-from planner.wind import CALM, min_headway_m_s
+from planner.wind import CALM, WIND_LIMITED_ALLOWANCE, min_headway_m_s
 
 SUMMARY_SCHEMA = "planner.summary/1"
 # Above this many users the summary's `travel_s` is null and the matrix goes to a binary
@@ -138,12 +140,20 @@ def plan(
             raise PlannerError(str(exc)) from None
 
     sd = None
-    planned = problem  # what the solvers see: the legs' P-quantiles with --confidence
+    # what the solvers see: legs the wind slows to the lean limit with their allowance
+    # (WIND_LIMITED_ALLOWANCE), and with --confidence the legs' P-quantiles in the gusts
+    planned = problem
+    if timing == "ruckig" and scenario.wind.speed_m_s > 0.0:
+        limited, _ = wind_limited_legs(scenario.uav.start_enu_m, pts, scenario.uav.altitude_m,
+                                       profile, scenario.wind)
+        margin = np.where(limited & (problem.travel_s < UNFLYABLE_S),
+                          WIND_LIMITED_ALLOWANCE * problem.travel_s, 0.0)
+        planned = dataclasses.replace(problem, travel_s=problem.travel_s + margin)
     if confidence is not None:
         sd = travel_time_sd_matrix(scenario.uav.start_enu_m, pts, scenario.uav.altitude_m,
                                    profile, scenario.wind)
         z = NormalDist().inv_cdf(confidence)
-        planned = dataclasses.replace(problem, travel_s=problem.travel_s + z * sd)
+        planned = dataclasses.replace(planned, travel_s=planned.travel_s + z * sd)
     solution = run(planned, algorithm)
     optimum = None
     if problem.n_users <= cfg.exact_max_users:

@@ -11,16 +11,16 @@ the track (ArduCopter's WP_YAW_BEHAVIOR default), leans at most its lean-angle l
 against the drag of the air that meets it. Its drag is not the same in every direction
 of the body: ArduPilot SITL's frame model (SIM_Frame.cpp) has a quadratic drag on each
 body axis and a linear rotor (momentum) drag. At the lean limit SITL's quad flies
-(|a_x|^p + |a_y|^p)^(1/p) = V_a with p = 3 (DRAG_NORM_P), a_x and a_y the air velocity
+(|a_x|^p + |a_y|^p)^(1/p) = V_a with p = 2.5 (DRAG_NORM_P), a_x and a_y the air velocity
 along and across the nose, V_a its top airspeed straight into the wind: fitted on SITL
-flights, head and cross winds of 4-8 m/s, within about 1 % (docs/wind.md). Along the
+flights in head and cross winds of 3-7 m/s, where p came out 2.4 to 2.8 (docs/wind.md). Along the
 track's unit vector t, with w the air velocity, a_x = u - w . t and a_y = w x t, and the
 ground speed u is the largest that keeps within it:
 
     u_max(t) = w . t + (V_a^p - |w x t|^p)^(1/p)
 
 and it flies min(v_c, u_max). In a tailwind that is v_c; into a headwind of w it is
-V_a - w; across a wind w it is (V_a^3 - w^3)^(1/3), more than a round drag law (p = 2)
+V_a - w; across a wind w it is (V_a^p - w^p)^(1/p), more than a round drag law (p = 2)
 gives. There is headway in every direction while |w| < V_a. The legs are checked to
 keep the triangle inequality (tests), and the solvers do not rely on it.
 Wind shear, gust fronts and the ground's boundary layer are not modelled: the wind is
@@ -52,7 +52,12 @@ TURBULENCE_MAX_M_S = 20.0
 HEIGHT_MAX_M = 1000.0
 # The norm of the air velocity (along, across the nose) that the lean limit bounds:
 # fitted to ArduPilot SITL's quad (module docstring).
-DRAG_NORM_P = 3.0
+DRAG_NORM_P = 2.5
+# What the solvers add to every leg the wind slows to the lean limit, as a share of its
+# time, before they promise a user: on SITL such legs flew 1.9 % (sd 2.1 %, at most
+# 1.2 s) later than planned, legs below the limit 0.1 % (docs/wind.md). The timeline
+# the plan predicts stays the mean one; only the promise keeps this margin.
+WIND_LIMITED_ALLOWANCE = 0.05
 # The height at and above which the wind blows at its given speed: ArduPilot SITL's
 # SIM_WIND_T_ALT default.
 REFERENCE_HEIGHT_M = 60.0

@@ -24,7 +24,7 @@ from planner.motion import (
     travel_time_sd_matrix,
 )
 from planner.pipeline import plan, served_probabilities
-from planner.scenario import load_scenario, scenario_from_dict
+from planner.scenario import Scenario, load_scenario, scenario_from_dict
 from planner.timing import timeline
 from planner.wind import (
     CALM,
@@ -94,7 +94,7 @@ def test_wind_triangle_by_hand() -> None:
     u = ground_speed_limit(tracks, air, 10.6)
     assert u[0] == pytest.approx(4.6)  # into the wind: 10.6 - 6
     assert u[1] == pytest.approx(16.6)  # with it: 10.6 + 6
-    assert u[2] == pytest.approx((10.6**3 - 6.0**3) ** (1 / 3))  # across it: 9.78 m/s
+    assert u[2] == pytest.approx((10.6**2.5 - 6.0**2.5) ** (1 / 2.5))  # across it: 9.54 m/s
     assert u[3] == math.inf  # no track, no limit
     assert np.all(ground_speed_limit(tracks, air, None) == math.inf)
     assert np.all(ground_speed_limit(tracks, (0.0, 0.0), 10.6) == math.inf)
@@ -111,8 +111,8 @@ def test_the_ground_speed_limit_is_the_fastest_within_the_airspeed(
     assert u > 0.0  # a wind below the top airspeed leaves headway in every direction
     a = u * t - air  # the air meeting the vehicle, nose along t: along and across it
     along, across = abs(float(a @ t)), abs(float(a[0] * t[1] - a[1] * t[0]))
-    assert (along**3 + across**3) ** (1 / 3) == pytest.approx(va, rel=1e-9, abs=1e-9)
-    assert ((along + 1e-6) ** 3 + across**3) ** (1 / 3) > va
+    assert (along**2.5 + across**2.5) ** (1 / 2.5) == pytest.approx(va, rel=1e-9, abs=1e-9)
+    assert ((along + 1e-6) ** 2.5 + across**2.5) ** (1 / 2.5) > va
 
 
 def test_a_leg_into_the_wind_by_hand() -> None:
@@ -166,7 +166,7 @@ def test_trajectory_arrivals_are_the_matrix_timeline_in_wind() -> None:
     wind = Wind(6.5, 120.0)
     m = travel_time_matrix((0, 0, 0), pts, 60.0, ARDU, wind)
     order = [3, 0, 4, 1]
-    stops = [Stop(f"u{i}", tuple(float(c) for c in pts[i]), 2.0) for i in order]
+    stops = [Stop(f"u{i}", (float(pts[i, 0]), float(pts[i, 1]), float(pts[i, 2])), 2.0) for i in order]
     traj = build_trajectory((0, 0, 0), stops, 60.0, ARDU, "rtl", wind)
     t, pos = 0.0, 0
     for i in order:
@@ -186,27 +186,62 @@ def test_legs_without_headway_cost_unflyable() -> None:
     assert min_headway_m_s(Wind(5.0, 0.0, 2.0)) == 2.0 and min_headway_m_s(Wind(5.0, 0.0)) == 1.0
 
 
-def _example(wind: Wind) -> object:
+def _example(wind: Wind) -> Scenario:
     return dataclasses.replace(load_scenario(EXAMPLE), wind=wind)
 
 
 def test_the_plan_in_wind_times_every_user_as_the_matrix_does() -> None:
-    result = plan(_example(Wind(6.0, 90.0)))  # type: ignore[arg-type]
-    calm = plan(_example(CALM))  # type: ignore[arg-type]
-    assert result.trajectory is not None and result.trajectory.wind == Wind(6.0, 90.0)
+    wind = Wind(6.0, 90.0)
+    result = plan(_example(wind))
+    calm = plan(_example(CALM))
+    assert result.trajectory is not None and result.trajectory.wind == wind
     for v in result.visits:
         assert result.trajectory.arrive_s(v.id) == pytest.approx(v.arrive_s, abs=1e-6)
-    assert result.trajectory.duration_s > calm.trajectory.duration_s  # type: ignore[union-attr]
     assert [v.id for v in result.visits] == [v.id for v in timeline(
         result.problem, result.solution.order)]
-    # the wind eats more than half of survey-1's calm margin: a warning says so
-    assert any("survey-1's" in w and "margin" in w for w in result.warnings)
+    # the still-air order, flown in this wind, finishes every user later than in calm air
+    late = timeline(result.problem, calm.solution.order)
+    assert all(w.done_s >= c.done_s - 1e-9 for w, c in zip(late, calm.visits, strict=True))
+    assert any(w.done_s > c.done_s + 1.0 for w, c in zip(late, calm.visits, strict=True))
+    assert result.satisfied <= calm.satisfied
+
+
+def test_legs_at_the_lean_limit_keep_an_allowance_before_a_promise() -> None:
+    """The promise keeps WIND_LIMITED_ALLOWANCE of every wind-limited leg as margin."""
+    from planner.motion import wind_limited_legs
+    from planner.radio import hover_points
+    from planner.wind import WIND_LIMITED_ALLOWANCE
+
+    sc = _example(Wind(6.0, 90.0))
+    result = plan(sc)
+    limited, _ = wind_limited_legs(sc.uav.start_enu_m, hover_points(sc),
+                                   sc.uav.altitude_m, result.profile, sc.wind)
+    assert limited.any()
+    extra, pos = 0.0, 0
+    for v in result.visits:
+        if limited[pos, v.index + 1]:
+            extra += WIND_LIMITED_ALLOWANCE * result.problem.travel_s[pos, v.index + 1]
+        assert v.margin_s >= extra - 1e-9, v
+        pos = v.index + 1
+
+
+def test_a_wind_that_eats_half_a_margin_is_a_warning() -> None:
+    from planner.pipeline import wind_warnings
+    from planner.timing import Visit
+
+    windy = (Visit(0, "a", 0.0, 40.0, 46.0, 50.0, True),
+             Visit(1, "b", 46.0, 60.0, 62.0, 90.0, True))
+    calm = (Visit(0, "a", 0.0, 30.0, 36.0, 50.0, True),
+            Visit(1, "b", 36.0, 50.0, 52.0, 90.0, True))
+    warnings = wind_warnings(_example(Wind(6.0, 90.0)), windy, calm)
+    # a: 14 s calm, 4 s in wind: 10 s lost (71 %); b: 38 -> 28 s (26 %), no warning
+    assert len(warnings) == 1 and "takes 10.0 s of a's 14.0 s margin (71 %)" in warnings[0]
 
 
 def test_a_wind_above_the_top_airspeed_is_refused_naming_it() -> None:
     with pytest.raises(ScenarioError, match=r"wind: 12 m/s from 90 deg \(E\) at 60 m is at or "
                        r"above the arducopter profile's top airspeed 10\.3 m/s"):
-        plan(_example(Wind(12.0, 90.0)))  # type: ignore[arg-type]
+        plan(_example(Wind(12.0, 90.0)))
 
 
 def test_a_return_leg_without_headway_is_refused_naming_the_leg() -> None:
@@ -290,7 +325,7 @@ def test_served_probabilities_add_the_spreads_of_the_legs_flown() -> None:
 
 def test_confidence_plans_on_quantiles_and_reports_each_probability() -> None:
     sc = _example(Wind(8.0, 90.0, 2.0))
-    result = plan(sc, confidence=0.95)  # type: ignore[arg-type]
+    result = plan(sc, confidence=0.95)
     assert result.confidence == 0.95 and result.p_served is not None
     assert len(result.p_served) == len(result.visits)
     assert all(p >= 0.95 for p, v in zip(result.p_served, result.visits, strict=True)
@@ -302,8 +337,8 @@ def test_the_flight_check_says_no_to_a_plan_that_asks_more_air_than_the_vehicle_
     from planner.flight.validate import airspeed_reasons
 
     wind = Wind(6.0, 90.0)
-    calm = plan(_example(CALM)).trajectory  # type: ignore[arg-type]
-    windy = plan(_example(wind)).trajectory  # type: ignore[arg-type]
+    calm = plan(_example(CALM)).trajectory
+    windy = plan(_example(wind)).trajectory
     assert calm is not None and windy is not None
     reasons = airspeed_reasons(calm, wind)
     # its first leg, east-north-east at 10 m/s into 6 m/s from the east: about 15.7 m/s
