@@ -166,7 +166,8 @@ def test_trajectory_arrivals_are_the_matrix_timeline_in_wind() -> None:
     wind = Wind(6.5, 120.0)
     m = travel_time_matrix((0, 0, 0), pts, 60.0, ARDU, wind)
     order = [3, 0, 4, 1]
-    stops = [Stop(f"u{i}", (float(pts[i, 0]), float(pts[i, 1]), float(pts[i, 2])), 2.0) for i in order]
+    stops = [Stop(f"u{i}", (float(pts[i, 0]), float(pts[i, 1]), float(pts[i, 2])), 2.0)
+             for i in order]
     traj = build_trajectory((0, 0, 0), stops, 60.0, ARDU, "rtl", wind)
     t, pos = 0.0, 0
     for i in order:
