@@ -203,18 +203,21 @@ def wind_speeds(delta_enu_m: ArrayLike, profile: VehicleProfile, wind: Wind,
 
 
 def leg_duration_s(delta_enu_m: ArrayLike, profile: VehicleProfile,
-                   wind: Wind = CALM) -> FloatArray | float:
+                   wind: Wind = CALM, *, height_m: ArrayLike | None = None,
+                   nose_en: tuple[float, float] | None = None) -> FloatArray | float:
     """Rest-to-rest flight time (s) of straight legs, without any overhead.
 
     `delta_enu_m` is one displacement (3,) or an array (..., 3) of them (end - start,
-    metres east/north/up). Limits come from `path_limits`, in `wind` (`wind_speeds`).
+    metres east/north/up). Limits come from `path_limits`, in `wind` at the legs'
+    `height_m` with the nose along `nose_en` (`wind_speeds`).
     """
     delta = np.asarray(delta_enu_m, dtype=np.float64)
     if delta.shape[-1:] != (3,):
         raise ValueError(f"delta_enu_m must have shape (..., 3), got {delta.shape}")
     h = np.hypot(delta[..., 0], delta[..., 1])
     dz = delta[..., 2]
-    v, a, j = path_limits(h, dz, profile, wind_speeds(delta, profile, wind))
+    v, a, j = path_limits(h, dz, profile, wind_speeds(delta, profile, wind, height_m=height_m,
+                                                      nose_en=nose_en))
     return rest_to_rest_duration(np.hypot(h, dz), v, a, j)
 
 

@@ -11,9 +11,9 @@ the track (ArduCopter's WP_YAW_BEHAVIOR default), leans at most its lean-angle l
 against the drag of the air that meets it. Its drag is not the same in every direction
 of the body: ArduPilot SITL's frame model (SIM_Frame.cpp) has a quadratic drag on each
 body axis and a linear rotor (momentum) drag. At the lean limit SITL's quad flies
-(|a_x|^p + |a_y|^p)^(1/p) = V_a with p = 2.5 (DRAG_NORM_P), a_x and a_y the air velocity
+(|a_x|^p + |a_y|^p)^(1/p) = V_a with p = 2.7 (DRAG_NORM_P), a_x and a_y the air velocity
 along and across the nose, V_a its top airspeed straight into the wind: fitted on SITL
-flights in head and cross winds of 3-7 m/s, where p came out 2.4 to 2.8 (docs/wind.md). Along the
+flights in head and cross winds of 3-8 m/s, where p came out 2.4 to 3.0 (docs/wind.md). Along the
 track's unit vector t, with w the air velocity, a_x = u - w . t and a_y = w x t, and the
 ground speed u is the largest that keeps within it:
 
@@ -52,7 +52,7 @@ TURBULENCE_MAX_M_S = 20.0
 HEIGHT_MAX_M = 1000.0
 # The norm of the air velocity (along, across the nose) that the lean limit bounds:
 # fitted to ArduPilot SITL's quad (module docstring).
-DRAG_NORM_P = 2.5
+DRAG_NORM_P = 2.7
 # What the solvers add to every leg the wind slows to the lean limit, as a share of its
 # time, before they promise a user: on SITL such legs flew 1.9 % (sd 2.1 %, at most
 # 1.2 s) later than planned, legs below the limit 0.1 % (docs/wind.md). The timeline

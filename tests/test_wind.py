@@ -94,7 +94,7 @@ def test_wind_triangle_by_hand() -> None:
     u = ground_speed_limit(tracks, air, 10.6)
     assert u[0] == pytest.approx(4.6)  # into the wind: 10.6 - 6
     assert u[1] == pytest.approx(16.6)  # with it: 10.6 + 6
-    assert u[2] == pytest.approx((10.6**2.5 - 6.0**2.5) ** (1 / 2.5))  # across it: 9.54 m/s
+    assert u[2] == pytest.approx((10.6**2.7 - 6.0**2.7) ** (1 / 2.7))  # across it: 9.64 m/s
     assert u[3] == math.inf  # no track, no limit
     assert np.all(ground_speed_limit(tracks, air, None) == math.inf)
     assert np.all(ground_speed_limit(tracks, (0.0, 0.0), 10.6) == math.inf)
@@ -111,8 +111,8 @@ def test_the_ground_speed_limit_is_the_fastest_within_the_airspeed(
     assert u > 0.0  # a wind below the top airspeed leaves headway in every direction
     a = u * t - air  # the air meeting the vehicle, nose along t: along and across it
     along, across = abs(float(a @ t)), abs(float(a[0] * t[1] - a[1] * t[0]))
-    assert (along**2.5 + across**2.5) ** (1 / 2.5) == pytest.approx(va, rel=1e-9, abs=1e-9)
-    assert ((along + 1e-6) ** 2.5 + across**2.5) ** (1 / 2.5) > va
+    assert (along**2.7 + across**2.7) ** (1 / 2.7) == pytest.approx(va, rel=1e-9, abs=1e-9)
+    assert ((along + 1e-6) ** 2.7 + across**2.7) ** (1 / 2.7) > va
 
 
 def test_a_leg_into_the_wind_by_hand() -> None:

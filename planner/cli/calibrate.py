@@ -7,12 +7,20 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from planner.cli.common import EXIT_OK, atomic_write, percent_progress, run_guarded, stderr_bar
+from planner.cli.common import (
+    EXIT_OK,
+    atomic_write,
+    percent_progress,
+    run_guarded,
+    stderr_bar,
+    wind_argument,
+)
 from planner.errors import MissionFileError
 
 DESCRIPTION = """\
 Fit the profile's limits and overheads (acceleration, jerk, climb and descent speed,
-RTL speed, per-waypoint and take-off overheads, landing detection) to the legs of one
+RTL speed, per-waypoint and take-off overheads, landing detection, and with --wind the
+top airspeed) to the legs of one
 or more flights, print the fitted profile as YAML (the `uav:` overrides users.yaml
 takes, and the fields it cannot take as a profile block), and each leg's prediction
 error before and after. With two flights or more, also leave-one-out: fit on all but
@@ -48,6 +56,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", default="arducopter",
                    help="the profile to start from (and fall back to where the legs cannot "
                    "tell a field); default arducopter")
+    p.add_argument("--wind", type=wind_argument, metavar="SPEED[@FROM_DEG]",
+                   help="the wind the logs were flown in (at 60 m, as users.yaml's wind:); "
+                   "legs flown in wind fit max_airspeed_m_s, the top airspeed")
     p.add_argument("-o", "--output", type=Path, help="also write the YAML to this file")
     p.add_argument("-q", "--quiet", action="store_true", help="the YAML only, no tables")
     return p
@@ -59,6 +70,7 @@ def _load(args: argparse.Namespace) -> dict[str, Any]:
     from planner.flown.compare import match_log_mission
     from planner.flown.logs import read_flight_log
     from planner.mavlink.plan_file import load_mission
+    from planner.wind import CALM, Wind
 
     logs: list[Path] = args.log
     plans: list[Path] = args.plan
@@ -91,8 +103,9 @@ def _load(args: argparse.Namespace) -> dict[str, Any]:
         name = log.name
         while name in flights:
             name += "'"
+        wind = CALM if args.wind is None else Wind(args.wind[0], args.wind[1])
         try:
-            flights[name] = flight_legs(flown, items, name)
+            flights[name] = flight_legs(flown, items, name, wind)
         except ValueError as exc:
             raise MissionFileError(f"{log}: {exc}") from None
     return flights
@@ -106,7 +119,8 @@ def profile_yaml(profile: Any, flights: int, legs: int) -> str:
              f"from the {profile.source.split()[0]} profile",
              "# users.yaml (the cruise speed c_U stays uav.speed_m_s: the mission commands it)",
              "uav:", f"  profile: {profile.source.split()[0]}"]
-    lines += [f"  {f}: {getattr(profile, f):.3f}" for f in USERS_YAML_FIELDS]
+    lines += [f"  {f}: {getattr(profile, f):.3f}" for f in USERS_YAML_FIELDS
+              if getattr(profile, f) is not None]
     rest = [f for f in FITTED if f not in USERS_YAML_FIELDS]
     lines += ["", "# users.yaml cannot take these (VehicleProfile fields: a profile of",
               "# planner/profiles.py, e.g. VehicleProfile(..., **this block)):",

@@ -30,6 +30,7 @@ from planner.geo import GeoPoint, geodetic_to_enu
 from planner.mavlink.plan_file import MissionPlan, mav, to_mavlink_items
 from planner.motion import leg_duration_s
 from planner.profiles import VehicleProfile, profile_with
+from planner.wind import CALM, Wind
 
 __all__ = [
     "FITTED",
@@ -55,9 +56,11 @@ FITTED: Mapping[str, Literal["log", "add"]] = {
     "waypoint_overhead_s": "add",
     "takeoff_overhead_s": "add",
     "land_detect_s": "add",
+    "max_airspeed_m_s": "log",  # only legs flown in wind can tell it (fit_profile)
 }
 # the profile fields a users.yaml `uav:` block can override (planner.scenario)
-USERS_YAML_FIELDS = ("max_accel_m_s2", "max_jerk_m_s3", "climb_speed_m_s", "descent_speed_m_s")
+USERS_YAML_FIELDS = ("max_accel_m_s2", "max_jerk_m_s3", "climb_speed_m_s", "descent_speed_m_s",
+                     "max_airspeed_m_s")
 PRIOR_WEIGHT = 1e-6  # pull towards the prior, against squared relative leg errors
 
 LegKind = Literal["takeoff", "cruise", "rtl", "land"]
@@ -68,7 +71,8 @@ class CalibrationLeg:
     """One flown leg: what the closed form needs, and its flown duration (s).
 
     `start_enu_m` / `end_enu_m` from home (up = above home); `speed_m_s` the commanded
-    cruise speed (None: the profile's); `hold_s` the waypoint's hold.
+    cruise speed (None: the profile's); `hold_s` the waypoint's hold; `wind` the wind
+    it was flown in (what the top airspeed is fitted from).
     """
 
     flight: str
@@ -79,6 +83,7 @@ class CalibrationLeg:
     speed_m_s: float | None
     hold_s: float
     flown_s: float
+    wind: Wind = CALM
 
 
 def items_from_plan(plan: MissionPlan) -> tuple[LoggedItem, ...]:
@@ -93,8 +98,9 @@ def _enu(item: LoggedItem, home: GeoPoint) -> tuple[float, float, float]:
 
 
 def flight_legs(flown: FlownMission, items: Sequence[LoggedItem],
-                name: str = "") -> tuple[CalibrationLeg, ...]:
-    """The legs of one flight; ValueError when the mission or the log lacks one.
+                name: str = "", wind: Wind = CALM) -> tuple[CalibrationLeg, ...]:
+    """The legs of one flight, flown in `wind`; ValueError when the mission or the log
+    lacks one.
 
     Items whose completion is missing end the cut (a log cut short gives its legs so far).
     """
@@ -117,18 +123,18 @@ def flight_legs(flown: FlownMission, items: Sequence[LoggedItem],
         if it.command == mav.MAV_CMD_NAV_TAKEOFF:
             end = (here[0], here[1], float(it.alt_m))
             legs.append(CalibrationLeg(name, "take-off", "takeoff", here, end, None, 0.0,
-                                       done - prev_done))
+                                       done - prev_done, wind))
         elif it.command == mav.MAV_CMD_NAV_WAYPOINT:
             end = _enu(it, home)
             legs.append(CalibrationLeg(name, f"to item {it.seq}", "cruise", here, end, speed,
-                                       float(it.param1), done - prev_done))
+                                       float(it.param1), done - prev_done, wind))
         elif it.command in (mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, mav.MAV_CMD_NAV_LAND):
             if flown.disarmed_s is None:
                 break
             kind: LegKind = "rtl" if it.command == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH else "land"
             legs.append(CalibrationLeg(name, "RTL and landing" if kind == "rtl" else "landing",
                                        kind, here, (0.0, 0.0, 0.0) if kind == "rtl" else here,
-                                       None, 0.0, flown.disarmed_s - prev_done))
+                                       None, 0.0, flown.disarmed_s - prev_done, wind))
             break
         else:
             raise ValueError(f"{name}: item {it.seq} (command {it.command}) is not timed by "
@@ -157,7 +163,7 @@ def predict_s(leg: CalibrationLeg, p: VehicleProfile) -> float:
         return p.takeoff_overhead_s + float(leg_duration_s(b - a, p))
     if leg.kind == "cruise":
         cruise = p if leg.speed_m_s is None else profile_with(p, max_speed_m_s=leg.speed_m_s)
-        move = float(leg_duration_s(b - a, cruise))
+        move = float(leg_duration_s(b - a, cruise, leg.wind, height_m=0.5 * (a[2] + b[2])))
         return move + (p.waypoint_overhead_s if np.any(b != a) else 0.0) + leg.hold_s
     if leg.kind == "land":
         return _land_s(float(a[2]), p)
@@ -167,8 +173,10 @@ def predict_s(leg: CalibrationLeg, p: VehicleProfile) -> float:
         t += float(leg_duration_s((0.0, 0.0, rtl_z - float(a[2])), p))
     home = p if p.rtl_speed_m_s is None else profile_with(p, max_speed_m_s=p.rtl_speed_m_s)
     back = np.array([-a[0], -a[1], 0.0])
-    if np.any(back != 0.0):
-        t += float(leg_duration_s(back, home)) + p.waypoint_overhead_s
+    if np.any(back != 0.0):  # RTL meets the wind along its axis (motion.build_trajectory)
+        nose = None if leg.wind.speed_m_s == 0.0 else leg.wind.air_velocity_en_m_s
+        t += float(leg_duration_s(back, home, leg.wind, height_m=rtl_z,
+                                  nose_en=nose)) + p.waypoint_overhead_s
     return t + p.rtl_loiter_s + _land_s(rtl_z, p)
 
 
@@ -185,7 +193,13 @@ def _value(p: VehicleProfile, field: str) -> float:
     v = getattr(p, field)
     if v is None and field == "rtl_speed_m_s":
         return p.max_speed_m_s
+    if v is None and field == "max_airspeed_m_s":
+        return NO_AIRSPEED_PRIOR_M_S
     return float(v)
+
+
+# Where the top airspeed's search starts for a profile that has none (legs in wind fit it)
+NO_AIRSPEED_PRIOR_M_S = 15.0
 
 
 @dataclass(frozen=True)
@@ -211,8 +225,12 @@ def fit_profile(legs: Sequence[CalibrationLeg], prior: VehicleProfile,
     unknown = sorted(set(fields) - set(FITTED))
     if unknown:
         raise ValueError(f"cannot fit {', '.join(unknown)}; fitted fields: {', '.join(FITTED)}")
+    if all(lg.wind.speed_m_s == 0.0 for lg in legs):  # still air cannot tell the top airspeed
+        fields = tuple(f for f in fields if f != "max_airspeed_m_s")
     best = prior if prior.rtl_speed_m_s is not None else profile_with(
         prior, rtl_speed_m_s=prior.max_speed_m_s)
+    if "max_airspeed_m_s" in fields and best.max_airspeed_m_s is None:
+        best = profile_with(best, max_airspeed_m_s=NO_AIRSPEED_PRIOR_M_S)
     loss = _loss(legs, best, prior)
     step = dict.fromkeys(fields, 0.2)  # 20 % (log fields) or 0.2 s (overheads)
     it = 0
