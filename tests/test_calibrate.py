@@ -4,6 +4,7 @@ known profile, and a profile fitted on some SITL flights predicts another (leave
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -24,6 +25,7 @@ from planner.flown.calibrate import (
 from planner.flown.logs import read_flight_log
 from planner.mavlink.plan_file import load_mission
 from planner.profiles import PROFILES, profile_with
+from planner.wind import CALM, Wind
 
 DATA = Path(__file__).resolve().parent / "data" / "flightlogs"
 FLIGHTS = ("sitl-B", "sitl-C", "sitl-D")
@@ -141,3 +143,22 @@ def test_cli_bad_input_exits_2(args: list[str], message: str,
     assert calibrate_main([*args, "-q"]) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_legs_flown_in_wind_fit_the_top_airspeed() -> None:
+    """Cruise legs timed by a known top airspeed (9.5 m/s) in 6 m/s from the east: the
+    fit, from the arducopter profile's 10.3 m/s, finds it; in still air it is left alone."""
+    wind = Wind(6.0, 90.0, height_m=0.0)
+    truth = profile_with(PROFILES["arducopter"], max_airspeed_m_s=9.5)
+    ends = [(200.0, 0.0, 50.0), (200.0, 150.0, 50.0), (0.0, 150.0, 50.0), (-120.0, -80.0, 50.0)]
+    legs, here = [], (0.0, 0.0, 50.0)
+    for k, end in enumerate(ends):
+        leg = CalibrationLeg("windy", f"to {k}", "cruise", here, end, 10.0, 2.0, 1.0, wind)
+        legs.append(dataclasses.replace(leg, flown_s=predict_s(leg, truth)))
+        here = end
+    fit = fit_profile(legs, PROFILES["arducopter"], fields=("max_airspeed_m_s",))
+    assert fit.profile.max_airspeed_m_s == pytest.approx(9.5, rel=2e-3)
+    calm = [dataclasses.replace(lg, wind=CALM) for lg in legs]
+    assert fit_profile(calm, PROFILES["arducopter"]).profile.max_airspeed_m_s == 10.3
+    # the first leg, straight into the wind, is slower than in calm air by the truth
+    assert predict_s(legs[0], truth) > predict_s(calm[0], truth) + 10.0
