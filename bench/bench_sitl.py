@@ -18,7 +18,8 @@ knew about wind).
 
     ARDUPILOT_SITL=.../arducopter python bench/bench_sitl.py [--scenarios 10] [--out FILE]
     ARDUPILOT_SITL=... python bench/bench_sitl.py --scenarios 4 --winds 0,4,6,8 \
-        --directions 0,90,180,270 [--gusts 2 --confidence 0.95] [--speedup 20]
+        --directions 0,90,180,270 [--gusts 2 --confidence 0.95] [--speedup 20] [--keep DIR]
+    python bench/bench_sitl.py --compare-jsbsim DIR    # the JSBSim check against SITL
 """
 
 from __future__ import annotations
@@ -197,7 +198,18 @@ def main() -> int:
     parser.add_argument("--gusts", type=float, default=0.0, help="SIM_WIND_TURB, m/s")
     parser.add_argument("--confidence", type=float, help="plan-mission --confidence")
     parser.add_argument("--speedup", type=float, default=10.0, help="SITL speed-up")
+    parser.add_argument("--compare-jsbsim", type=Path, metavar="DIR",
+                        help="no flights: compare the JSBSim check with the SITL reports "
+                        "of the plans a sweep left in DIR (--keep)")
+    parser.add_argument("--keep", type=Path, metavar="DIR",
+                        help="keep the sweep's plans and reports in DIR")
     args = parser.parse_args()
+    if args.compare_jsbsim:
+        text = compare_jsbsim(args.compare_jsbsim)
+        print(text)
+        if args.out:
+            args.out.write_text(text)
+        return 0
     binary = os.environ.get("ARDUPILOT_SITL")
     if not binary:
         print("set ARDUPILOT_SITL to an arducopter SITL binary (build-sitl builds one)",
@@ -236,16 +248,53 @@ def main() -> int:
     return 0
 
 
+def compare_jsbsim(folder: Path) -> str:
+    """The JSBSim check against SITL on the same plans: for every plan in `folder` with a
+    SITL report beside it (s*-w*-d*.plan, .json), fly it in JSBSim in the wind it was
+    planned in and compare the time between successive served users' completions (the
+    legs with their holds) with SITL's, and the mission's last completion."""
+    errs: list[float] = []
+    rows = []
+    for plan_path in sorted(folder.glob("s*-w*-d*.plan")):
+        sitl = json.loads(plan_path.with_suffix(".json").read_text())
+        out = folder / "jsbsim" / plan_path.with_suffix(".html").name
+        out.parent.mkdir(exist_ok=True)
+        validate_main([str(plan_path), "-o", str(out), "-q"])
+        jsb = json.loads(out.with_suffix(".json").read_text())
+        done_j = {u["id"]: u["flown_done_s"] for u in jsb["users"]}
+        prev_s = prev_j = 0.0
+        worst = 0.0
+        for u in sitl["users"]:  # in service order
+            fs, fj = u["flown_done_s"], done_j.get(u["id"])
+            if fs is None or fj is None:
+                continue
+            leg_s, leg_j = fs - prev_s, fj - prev_j
+            e = leg_j / leg_s - 1.0
+            errs.append(e)
+            worst = max(worst, abs(e))
+            prev_s, prev_j = fs, fj
+        rows.append(f"| {plan_path.stem} | {len(sitl['users'])} | {100 * worst:.1f} % |")
+    n = len(errs)
+    within = sum(abs(e) <= 0.03 for e in errs)
+    head = "| plan | users | worst leg, JSBSim against SITL |\n|---|---|---|"
+    return (head + "\n" + "\n".join(rows) + f"\n\n{n} legs (completion to completion): "
+            f"JSBSim within 3 % of SITL on {within} ({100 * within / max(n, 1):.0f} %); "
+            f"mean {100 * sum(errs) / max(n, 1):+.2f} %, worst "
+            f"{100 * max((abs(e) for e in errs), default=0.0):.1f} %.\n")
+
+
 def sweep(args: argparse.Namespace, binary: str) -> int:
     """The wind sweep: every scenario x wind x direction (calm once per scenario)."""
     winds = [float(w) for w in args.winds.split(",")]
     dirs = [float(d) for d in args.directions.split(",")]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
+        folder = args.keep or Path(tmp)
+        folder.mkdir(parents=True, exist_ok=True)
         for seed in range(args.first_seed, args.first_seed + args.scenarios):
             for speed in winds:
                 for from_deg in dirs if speed > 0 else [0.0]:
-                    row = run_wind(seed, binary, Path(tmp), speed, from_deg, args.gusts,
+                    row = run_wind(seed, binary, folder, speed, from_deg, args.gusts,
                                    args.confidence, args.speedup)
                     rows.append(row)
                     print(f"{row}", file=sys.stderr, flush=True)
