@@ -75,9 +75,10 @@ PIECES = ("plan-example", "timing-example", "validate-example", "report-picture"
 PLAN_PIECES = frozenset({"plan-example", "timing-example"})
 VALIDATE_PIECES = frozenset({"validate-example", "report-picture"})  # need a flight
 
-BLOCK = re.compile(r"<!-- regen: (?P<name>[\w-]+) -->\n(?P<body>.*?)\n?<!-- /regen -->",
-                   re.DOTALL)
-OPENING = re.compile(r"<!-- regen: (?P<name>[\w-]+) -->")
+# markers count only on lines of their own, so that a doc can name them in its text
+BLOCK = re.compile(r"^<!-- regen: (?P<name>[\w-]+) -->\n(?P<body>.*?)\n?^<!-- /regen -->$",
+                   re.DOTALL | re.MULTILINE)
+OPENING = re.compile(r"^<!-- regen: (?P<name>[\w-]+) -->$", re.MULTILINE)
 SOLVER_TIME = re.compile(r"^solver: .* in [0-9.]+ s$")
 EMBEDDED_IMAGE = re.compile(r"data:image/[\w+.-]+;base64,[A-Za-z0-9+/=]+")
 
