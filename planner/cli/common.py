@@ -129,9 +129,9 @@ def add_wind_arguments(parser: argparse.ArgumentParser | argparse._ArgumentGroup
     """--wind and --gusts, the same on every command that plans or flies."""
     parser.add_argument(
         "--wind", type=wind_argument, metavar="SPEED[@FROM_DEG]",
-        help="the mission's steady wind (overrides users.yaml wind:): m/s, and the "
-        "direction it blows from in degrees clockwise from north, e.g. 6@90 for 6 m/s "
-        "from the east; 0 for calm air")
+        help="the mission's steady wind (overrides users.yaml wind:): m/s at wind.height_m "
+        "(60 m) and above, weaker below, and the direction it blows from in degrees "
+        "clockwise from north, e.g. 6@90 for 6 m/s from the east; 0 for calm air")
     parser.add_argument(
         "--gusts", type=gusts_argument, metavar="M_S",
         help="standard deviation of the gusts on top of it, m/s (overrides "

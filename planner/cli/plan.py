@@ -49,13 +49,15 @@ EPILOG = """\
 examples:
   plan-mission missions/example.yaml -o mission.plan
   plan-mission missions/example.yaml -o mission.plan --timing paper
+  plan-mission missions/example.yaml -o mission.plan --wind 6@90 --gusts 1 --confidence 0.95
   plan-mission missions/paper-u20-seed1.yaml -o paper.plan --algorithm exact
   plan-mission --example paper --users 2000 --seed 1 > users-2000.yaml
   plan-mission users-2000.yaml -o mission.plan --time-limit 5
   plan-mission --schema > users.schema.json
 
-exit codes: 0 planned, 2 bad input (the message names the file and the field), 1 other
-failure, 130 interrupted (Ctrl-C; nothing written).
+exit codes: 0 planned, 2 bad input (the message names the file and the field; also a
+wind the vehicle cannot fly in), 1 other failure, 130 interrupted (Ctrl-C; nothing
+written).
 """
 
 
