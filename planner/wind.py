@@ -13,9 +13,9 @@ of the body: ArduPilot SITL's frame model (SIM_Frame.cpp) has a quadratic drag o
 body axis and a linear rotor (momentum) drag. At the lean limit SITL's quad flies
 (|a_x|^p + |a_y|^p)^(1/p) = V_a with p = 2.7 (DRAG_NORM_P), a_x and a_y the air velocity
 along and across the nose, V_a its top airspeed straight into the wind: fitted on SITL
-flights in head and cross winds of 3-8 m/s, where p came out 2.4 to 3.0 (docs/wind.md). Along the
-track's unit vector t, with w the air velocity, a_x = u - w . t and a_y = w x t, and the
-ground speed u is the largest that keeps within it:
+flights in head and cross winds of 3-8 m/s, where p came out 2.4 to 3.0 (docs/wind.md).
+Along the track's unit vector t, with w the air velocity, a_x = u - w . t and
+a_y = w x t, and the ground speed u is the largest that keeps within it:
 
     u_max(t) = w . t + (V_a^p - |w x t|^p)^(1/p)
 
@@ -23,8 +23,9 @@ and it flies min(v_c, u_max). In a tailwind that is v_c; into a headwind of w it
 V_a - w; across a wind w it is (V_a^p - w^p)^(1/p), more than a round drag law (p = 2)
 gives. There is headway in every direction while |w| < V_a. The legs are checked to
 keep the triangle inequality (tests), and the solvers do not rely on it.
-Wind shear, gust fronts and the ground's boundary layer are not modelled: the wind is
-the same at every height (give the wind at the service altitude).
+Below `height_m` the wind weakens as sqrt(height / height_m), the boundary layer of
+ArduPilot SITL's default wind; gust fronts, a wind that changes during the mission and a
+direction that turns with height are not modelled.
 """
 
 from __future__ import annotations
@@ -38,10 +39,15 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "CALM",
+    "DRAG_NORM_P",
     "MIN_HEADWAY_M_S",
+    "WIND_LIMITED_ALLOWANCE",
     "Wind",
+    "compass",
     "effective_airspeed_m_s",
+    "from_air_velocity",
     "ground_speed_limit",
+    "ground_speed_limit_nose",
     "leg_time_sd_s",
     "min_headway_m_s",
     "parse_wind",
