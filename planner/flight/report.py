@@ -1073,10 +1073,12 @@ def render_flown_html(data: Mapping[str, Any]) -> str:
     """The flight report as one self-contained HTML page."""
     m = data["mission"]
     verdict = data["verdict"]
+    raw_wind = data.get("extra", {}).get("wind")  # --sitl: the wind SITL flew in
+    wind = "" if raw_wind is None else f" &middot; wind {_e(Wind(**raw_wind).describe())}"
     head = (f"<header><h1>Flown on {_e(data['autopilot'])} &mdash; {_e(data['input'])}</h1>"
             f'<div class="verdict {_e(verdict)}" data-key="verdict">{_e(verdict.upper())}</div>'
             f'<div class="sub">profile <b>{_e(data["profile"]["name"])}</b> &middot; c_U '
-            f'{_e(fmt(data["speed_c_u_m_s"], "speed"))} m/s &middot; telemetry '
+            f'{_e(fmt(data["speed_c_u_m_s"], "speed"))} m/s{wind} &middot; telemetry '
             f'{_e(data["tlog"])}</div></header>')
     reasons = "<section><h2>Verdict</h2>"
     if data["reasons"]:
