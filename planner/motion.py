@@ -52,6 +52,7 @@ __all__ = [
     "Trajectory",
     "VehicleProfile",
     "build_trajectory",
+    "check_hover_wind",
     "get_profile",
     "leg_duration_s",
     "paper_travel_time_matrix",
@@ -176,20 +177,12 @@ def wind_speeds(delta_enu_m: ArrayLike, profile: VehicleProfile, wind: Wind,
     where the profile's top airspeed does not (`planner.wind.ground_speed_limit`), in the
     wind at each leg's `height_m` above the take-off point (its mean height; None: the
     wind's full speed). The nose points along each track, or along `nose_en` for one
-    leg (`planner.wind.ground_speed_limit_nose`). None in calm air or without an
-    airspeed limit: the commanded speed everywhere.
-
-    Raises InfeasibleTrajectory when the wind is at or above the top airspeed: the
-    vehicle could neither hold a hover point nor make headway into it."""
+    leg (`planner.wind.ground_speed_limit_nose`). 0 where the wind at that height is too
+    strong to make headway at all. None in calm air or without an airspeed limit: the
+    commanded speed everywhere."""
     if wind.calm or profile.max_airspeed_m_s is None:
         return None
     top = effective_airspeed_m_s(profile.max_airspeed_m_s, wind)
-    if wind.speed_m_s >= top:
-        gusty = f" (gusts leave {top:.2f})" if top < profile.max_airspeed_m_s else ""
-        raise InfeasibleTrajectory(
-            f"{wind.describe()} is at or above the {profile.name} profile's top "
-            f"airspeed {profile.max_airspeed_m_s:g} m/s{gusty}: the vehicle can neither "
-            "hold a hover point nor make headway into it")
     delta = np.asarray(delta_enu_m, dtype=np.float64)
     cap = profile.max_speed_m_s if speed_m_s is None else speed_m_s
     air = np.asarray(wind.air_velocity_en_m_s)
@@ -200,6 +193,24 @@ def wind_speeds(delta_enu_m: ArrayLike, profile: VehicleProfile, wind: Wind,
             (float(delta[0]), float(delta[1])), (float(air[0]), float(air[1])), nose_en, top)))
     limit = ground_speed_limit(delta[..., :2], air, top)
     return np.minimum(cap, limit)
+
+
+def check_hover_wind(profile: VehicleProfile, wind: Wind, height_m: float) -> None:
+    """InfeasibleTrajectory when the wind at `height_m` above the take-off point (the
+    service altitude, where the climb ends and the RTL flies) is at or above the
+    profile's top airspeed: the vehicle could neither hold a point there nor make
+    headway into the wind."""
+    if wind.calm or profile.max_airspeed_m_s is None:
+        return
+    top = effective_airspeed_m_s(profile.max_airspeed_m_s, wind)
+    here = wind.speed_m_s * float(wind.factor_at(height_m))
+    if here >= top:
+        gusty = f" (gusts leave {top:.2f})" if top < profile.max_airspeed_m_s else ""
+        at = "" if here == wind.speed_m_s else f" ({here:.1f} m/s at {height_m:g} m)"
+        raise InfeasibleTrajectory(
+            f"{wind.describe()}{at} is at or above the {profile.name} profile's top "
+            f"airspeed {profile.max_airspeed_m_s:g} m/s{gusty} at the service altitude: "
+            "the vehicle can neither hold a hover point there nor make headway into it")
 
 
 def leg_duration_s(delta_enu_m: ArrayLike, profile: VehicleProfile,
@@ -216,8 +227,11 @@ def leg_duration_s(delta_enu_m: ArrayLike, profile: VehicleProfile,
         raise ValueError(f"delta_enu_m must have shape (..., 3), got {delta.shape}")
     h = np.hypot(delta[..., 0], delta[..., 1])
     dz = delta[..., 2]
-    v, a, j = path_limits(h, dz, profile, wind_speeds(delta, profile, wind, height_m=height_m,
-                                                      nose_en=nose_en))
+    speeds = wind_speeds(delta, profile, wind, height_m=height_m, nose_en=nose_en)
+    if speeds is not None and np.any((speeds <= 0.0) & (h > 0.0)):
+        raise InfeasibleTrajectory(f"{wind.describe()}: no headway on a leg of "
+                                   f"{float(np.max(h)):.0f} m")
+    v, a, j = path_limits(h, dz, profile, speeds)
     return rest_to_rest_duration(np.hypot(h, dz), v, a, j)
 
 
@@ -295,9 +309,11 @@ def travel_time_matrix(
     dz = nodes[None, :, 2] - nodes[:, None, 2]
     h = np.hypot(dx, dy)
     length = np.hypot(h, dz)
+    check_hover_wind(profile, wind, altitude - start[2])
     heights = 0.5 * (nodes[None, :, 2] + nodes[:, None, 2]) - start[2]
     speeds = wind_speeds(np.stack([dx, dy, dz], axis=-1), profile, wind, height_m=heights)
-    v, a, j = path_limits(h, dz, profile, speeds)
+    # a leg without headway is timed at a crawl only to be marked UNFLYABLE_S below
+    v, a, j = path_limits(h, dz, profile, None if speeds is None else np.maximum(speeds, 0.01))
     times = np.asarray(rest_to_rest_duration(length, v, a, j))
     if profile.waypoint_overhead_s > 0.0:
         times = times + np.where(length > 0.0, profile.waypoint_overhead_s, 0.0)
@@ -689,6 +705,7 @@ def build_trajectory(
             raise ValueError(f"duplicate stop id {stop.id!r}")
         seen.add(stop.id)
 
+    check_hover_wind(profile, wind, altitude - start[2])
     otg = Ruckig(1)
     pieces = _PieceBuilder()
     legs: list[Leg] = []
@@ -713,6 +730,10 @@ def build_trajectory(
         if distance > 0.0:
             speed = wind_speeds(delta, prof, wind, height_m=0.5 * (a[2] + b[2]) - start[2],
                                 nose_en=nose)
+            if speed is not None and h > 0.0 and float(speed) <= 0.0:
+                raise InfeasibleTrajectory(
+                    f"{kind} leg {from_id!r} -> {to_id!r}: {wind.describe()} leaves no "
+                    "headway on it")
             v, acc, jerk = (float(x) for x in path_limits(h, float(delta[2]), prof, speed))
             traj = ruckig_segment(
                 distance, v, acc, jerk, otg=otg, what=f"{kind} leg {from_id!r} -> {to_id!r}"

@@ -347,3 +347,18 @@ def test_the_flight_check_says_no_to_a_plan_that_asks_more_air_than_the_vehicle_
     assert "the arducopter profile flies at most 10.3 m/s" in reasons[0]
     assert airspeed_reasons(windy, wind) == []  # planned in it: within the vehicle
     assert airspeed_reasons(calm, CALM) == []
+
+
+def test_the_wind_is_judged_at_the_height_the_mission_flies() -> None:
+    """11 m/s at 60 m is beyond the vehicle there; at a 40 m service altitude it blows
+    11 sqrt(40 / 60) = 8.98 m/s, which the vehicle flies in."""
+    sc = _example(Wind(11.0, 90.0))
+    with pytest.raises(ScenarioError, match=r"at or above the arducopter profile's top "
+                       r"airspeed 10\.3 m/s at the service altitude"):
+        plan(sc)
+    low = dataclasses.replace(sc, uav=dataclasses.replace(sc.uav, altitude_m=40.0))
+    result = plan(low)
+    assert result.satisfied >= 1 and result.trajectory is not None
+    # no leg it flies is without headway, and every one keeps at least the 1 m/s
+    assert all(lg.wind_speed_m_s is None or lg.wind_speed_m_s >= 1.0
+               for lg in result.trajectory.legs if lg.kind == "cruise")
