@@ -8,8 +8,10 @@ import json
 import math
 import signal
 import sys
+from collections.abc import Callable
+from contextlib import AbstractContextManager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from planner.cli.common import (
     EXIT_FAIL,
@@ -24,6 +26,9 @@ from planner.cli.common import (
 )
 from planner.errors import MissionFileError, ScenarioError
 from planner.wind import Wind
+
+if TYPE_CHECKING:
+    from planner.mavlink.plan_file import Autopilot
 
 DESCRIPTION = """\
 Fly a mission in JSBSim (the quad_x multirotor model and our controller) and report
@@ -57,6 +62,8 @@ examples:
   validate-mission mission.plan -o mc.html --runs 500 --scheduler tcp://10.0.0.5:8786
 
   validate-mission mission.plan -o flown.html --sitl ~/ardupilot/build/sitl/bin/arducopter
+  validate-mission px4.plan -o flown.html --sitl ~/PX4-Autopilot/build/px4_sitl_default
+  validate-mission missions/example.yaml -o flown.html --sitl --autopilot px4  # $PX4_SITL_DIR
   validate-mission mission.plan -o flown.html --log flight.tlog      # or .bin / .bin.xz / .ulg
 
 exit codes: 0 the mission passes (with --runs: every run passes), 1 it fails (the
@@ -64,10 +71,13 @@ report says why; with --sitl: a user promised as satisfied is late or cut short 
 flown, or the upload or flight failed; with --runs: a run fails, or no Dask scheduler
 answers at --scheduler), 2 bad input (the message names the file and the field;
 nothing is written; with --log also a log that is not a log, ends before the mission
-did, or holds another mission), 130 interrupted (Ctrl-C; no report written).
+did, or holds another mission; with --sitl also no SITL where PATH or the environment
+says, or a wind PX4 SIH cannot fly), 130 interrupted (Ctrl-C; the simulator is stopped,
+no report written).
 """
 
 TURBULENCE_CHOICES = ("light", "moderate", "severe")
+AUTOPILOT_CHOICES = ("ardupilot", "px4")
 
 
 def _count(text: str) -> int:
@@ -140,17 +150,27 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--scheduler", metavar="ADDRESS", type=scheduler_address,
                    help="with --runs: fly on the Dask cluster whose scheduler is at ADDRESS "
                    "(tcp://host:port; needs the cluster extra)")
-    g = p.add_argument_group("a real autopilot (ArduCopter SITL) instead of JSBSim")
-    g.add_argument("--sitl", nargs="?", const="", metavar="BINARY",
-                   help="fly the mission in ArduCopter SITL: start BINARY (default: "
-                   "$ARDUPILOT_SITL; build one with build-sitl) headless on loopback, upload "
-                   "with upload-mission's code and verify, arm, fly AUTO until disarm, and "
+    g = p.add_argument_group("a real autopilot (ArduCopter SITL or PX4 SIH) instead of JSBSim")
+    g.add_argument("--sitl", nargs="?", const="", metavar="PATH",
+                   help="fly the mission on its autopilot's SITL: ArduCopter (PATH the "
+                   "arducopter binary, default $ARDUPILOT_SITL; build-sitl builds one) or PX4 "
+                   "SIH (PATH the build folder px4_sitl_default, default $PX4_SITL_DIR); "
+                   "start it headless on loopback at the plan's home, upload with "
+                   "upload-mission's code and verify, arm, fly the mission until disarm, and "
                    "report planned against flown times by the autopilot's clock")
+    g.add_argument("--autopilot", choices=AUTOPILOT_CHOICES,
+                   help="with --sitl or --log: the autopilot; a users.yaml is planned in its "
+                   "dialect (default ardupilot), a mission.plan flies on the one it was "
+                   "written for (plan-mission --autopilot), so there it may only repeat it")
     g.add_argument("--speedup", type=_positive, default=10.0,
-                   help="SITL speed-up over real time (default 10)")
+                   help="SITL speed-up over real time (default 10; PX4 runs in lockstep, "
+                   "as fast as the machine allows up to it)")
     g.add_argument("--tlog", type=Path,
-                   help="where to keep the flight's telemetry log (default: the report's "
-                   "name with .tlog)")
+                   help="ArduCopter: where to keep the flight's telemetry log (default: the "
+                   "report's name with .tlog)")
+    g.add_argument("--ulog", type=Path,
+                   help="PX4: where to keep PX4's own ULog of the flight, which the report "
+                   "is read from (default: the report's name with .ulg)")
     g = p.add_argument_group("a flight already flown")
     g.add_argument("--log", type=Path, metavar="FLIGHT",
                    help="instead of flying, read the flight log of this mission: a MAVLink "
@@ -228,6 +248,8 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         parser.error("--envelope-margin must be in (0, 1]")
     if args.log is not None and args.sitl is not None:
         parser.error("--log and --sitl exclude each other: report a flight flown, or fly one")
+    if args.autopilot is not None and args.sitl is None and args.log is None:
+        parser.error("--autopilot needs --sitl or --log (it says which autopilot flies)")
     if args.runs is None:
         for flag, value in (("--jobs", args.jobs), ("--scheduler", args.scheduler)):
             if value is not None:
@@ -297,21 +319,25 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             requested = vehicle_profile(scenario)
             scenario = scenario_within_envelope(scenario, airframe_envelope(airframe), margin)
             notes.append(f"re-planned within {100 * margin:g} % of the {airframe} envelope")
-        planned = plan(scenario, timing="ruckig")
+        # the holds as the autopilot keeps them (ArduPilot: whole seconds; PX4: exact)
+        dialect: Autopilot = "px4" if args.autopilot == "px4" else "ardupilot"
+        planned = plan(scenario, timing="ruckig", autopilot=dialect)
         mission = mission_from_planned(planned)
         wind = mission.wind
-        if args.sitl is not None:
+        if args.sitl is not None or args.log is not None:
             from planner.pipeline import mission_plan as build_plan
 
-            return _run_sitl(args, mission, build_plan(planned, "ardupilot"), path, wind)
-        if args.log is not None:
-            from planner.pipeline import mission_plan as build_plan
-
-            return _run_log(args, mission, build_plan(planned, "ardupilot"), path)
+            if args.sitl is not None:
+                return _run_sitl(args, mission, build_plan(planned, dialect), path, wind)
+            return _run_log(args, mission, build_plan(planned, dialect), path)
     elif suffix in (".plan", ".waypoints"):
         from planner.mavlink.plan_file import load_mission
 
         mission_plan = load_mission(path)
+        if args.autopilot not in (None, mission_plan.autopilot):
+            raise MissionFileError(f"{path}: a {mission_plan.autopilot} mission, not "
+                                   f"{args.autopilot} (--autopilot); plan it again with "
+                                   f"plan-mission --autopilot {args.autopilot}")
         summary_path = _summary_path(path)
         mission = mission_from_summary(_load_summary(summary_path), mission_plan,
                                        source=str(summary_path), plan_source=str(path))
@@ -527,6 +553,10 @@ def _sitl_binary(args: argparse.Namespace) -> Path:
         raise MissionFileError(f"--sitl: give the arducopter SITL binary (--sitl BINARY) or "
                                f"set {SITL_ENV}; build-sitl builds one from an ArduPilot tree")
     binary = Path(text).expanduser()
+    if binary.is_dir():
+        raise MissionFileError(f"--sitl {binary}: a folder; an ardupilot mission flies on "
+                               "ArduCopter SITL, give the arducopter binary (a PX4 build "
+                               "folder flies missions of plan-mission --autopilot px4)")
     if not (binary.is_file() and os.access(binary, os.X_OK)):
         raise MissionFileError(f"--sitl {binary}: not an executable file")
     return binary
@@ -541,46 +571,108 @@ def flown_wind(planned: Wind, args: argparse.Namespace) -> Wind:
 
 def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,
               wind: Wind) -> int:
-    """Fly `mission_plan` in ArduCopter SITL, in `wind` (SIM_WIND_*), and write the
-    planned-against-flown report."""
-    from tqdm import tqdm
-
+    """Fly `mission_plan` on its autopilot's SITL and write the planned-against-flown
+    report: ArduCopter in `wind` (SIM_WIND_*), from the tlog; PX4 SIH, from its ULog."""
+    if mission_plan.autopilot == "px4":
+        return _run_px4(args, mission, mission_plan, path, wind)
     from planner.flown.logs import read_tlog
     from planner.flown.sitl import fly_in_sitl, run_sitl
 
+    if args.ulog is not None:
+        raise MissionFileError("--ulog: PX4 writes ULogs; ArduCopter SITL keeps a --tlog")
     binary = _sitl_binary(args)
-    if mission_plan.autopilot != "ardupilot":
-        raise MissionFileError(f"{path}: a {mission_plan.autopilot} mission cannot fly on "
-                               "ArduCopter SITL; plan it with --autopilot ardupilot")
     tlog = args.tlog or args.output.with_suffix(".tlog")
     expected = mission.trajectory.duration_s
-    total_s = round(expected)
-    bar = tqdm(total=total_s, desc="ArduCopter SITL", unit="s",
+    flight = _fly_with_bar(
+        args, "ArduCopter SITL", expected,
+        run_sitl(binary, home=mission_plan.home, speedup=args.speedup, wind=wind),
+        lambda sitl, progress: fly_in_sitl(mission_plan, sitl, tlog, expected_s=expected,
+                                           progress=progress))
+    flown = read_tlog(tlog, mission_plan.home)
+    extra = {"sitl": str(binary), **_flight_extra(args, flight, wind)}
+    return write_flown(args, mission, mission_plan, path, flown, autopilot="ArduCopter SITL",
+                       tlog=tlog, extra=extra)
+
+
+def _px4_build(args: argparse.Namespace) -> Path:
+    """The PX4 SITL build folder of --sitl PATH or $PX4_SITL_DIR; MissionFileError (exit 2)
+    when neither names one."""
+    import os
+
+    from planner.flown.px4 import PX4_ENV, build_problem
+
+    text = args.sitl or os.environ.get(PX4_ENV, "")
+    if not text:
+        raise MissionFileError(f"--sitl: a px4 mission flies on PX4 SITL; give its build "
+                               f"folder (--sitl PX4-Autopilot/build/px4_sitl_default) or set "
+                               f"{PX4_ENV}; make px4_sitl_default builds it (docs/sitl.md)")
+    build = Path(text).expanduser()
+    if (problem := build_problem(build)) is not None:
+        raise MissionFileError(f"--sitl {problem}")
+    return build
+
+
+def _run_px4(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,
+             wind: Wind) -> int:
+    """Fly `mission_plan` (px4 dialect) on PX4 SIH and write the planned-against-flown
+    report from PX4's own ULog, by PX4's clock."""
+    from planner.flown.logs import read_ulog
+    from planner.flown.px4 import fly_in_px4, run_px4_sitl
+
+    if args.tlog is not None:
+        raise MissionFileError("--tlog: PX4 SITL keeps its own ULog; say where with --ulog")
+    build = _px4_build(args)
+    if not wind.calm:
+        raise MissionFileError(f"{path}: PX4 SIH (v1.14) simulates no wind, and this flight "
+                               f"is in {wind.describe()}; fly it in still air (--wind 0) or "
+                               "on ArduCopter SITL")
+    ulog = args.ulog or args.output.with_suffix(".ulg")
+    expected = mission.trajectory.duration_s
+    flight = _fly_with_bar(
+        args, "PX4 SIH", expected,
+        run_px4_sitl(build, home=mission_plan.home, speedup=args.speedup),
+        lambda px4, progress: fly_in_px4(mission_plan, px4, ulog, expected_s=expected,
+                                         progress=progress))
+    flown = read_ulog(ulog, mission_plan.home)  # by PX4's clock: the ULog's timestamps
+    extra = {"px4_sitl": str(build), **_flight_extra(args, flight, wind), "log": str(ulog),
+             "log_kind": "ulog", "sim_duration_s": round(flight.sim_duration_s, 2)}
+    return write_flown(args, mission, mission_plan, path, flown, autopilot="PX4 SITL (SIH)",
+                       tlog=ulog, extra=extra)
+
+
+def _flight_extra(args: argparse.Namespace, flight: Any, wind: Wind) -> dict[str, Any]:
+    """What the report's `extra` says of a SITL flight: speed-up, upload, wall time, wind."""
+    return {"speedup": args.speedup, "upload": flight.upload.to_dict(),
+            "wall_s": round(flight.wall_s, 1), "wind": dict(vars(wind))}
+
+
+def _fly_with_bar(args: argparse.Namespace, name: str, expected_s: float,
+                  simulator: AbstractContextManager[Any],
+                  fly: Callable[[Any, Callable[[str, float, float], None]], Any]) -> Any:
+    """Start `simulator` and run `fly(sim, progress)` in it under a progress bar on stderr
+    (simulated s flown of the plan's); SIGTERM unwinds it like Ctrl-C, so the simulator
+    is stopped either way."""
+    from tqdm import tqdm
+
+    total_s = round(expected_s)
+    bar = tqdm(total=total_s, desc=name, unit="s",
                disable=args.quiet or None, file=sys.stderr, leave=False,
                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n}/{total} s flown [{elapsed}]")
 
     def progress(phase: str, done: float, total: float) -> None:
-        bar.set_description(f"ArduCopter SITL: {phase}")
+        bar.set_description(f"{name}: {phase}")
         bar.update(max(0, min(round(done), total_s) - bar.n))
 
     def terminated(signum: int, frame: object) -> None:
-        raise SystemExit(128 + signum)  # unwinds: the simulator is stopped, no tlog is left
+        raise SystemExit(128 + signum)  # unwinds: the simulator is stopped, no log is left
 
     previous = signal.signal(signal.SIGTERM, terminated)
     try:
-        with run_sitl(binary, home=mission_plan.home, speedup=args.speedup,
-                      wind=wind) as sitl:
-            flight = fly_in_sitl(mission_plan, sitl, tlog, expected_s=expected,
-                                 progress=progress)
+        with simulator as sim:
+            return fly(sim, progress)
     finally:
         signal.signal(signal.SIGTERM, previous)
         bar.close()
-    flown = read_tlog(tlog, mission_plan.home)
-    extra = {"sitl": str(binary), "speedup": args.speedup,
-             "upload": flight.upload.to_dict(), "wall_s": round(flight.wall_s, 1),
-             "wind": dict(vars(wind))}
-    return write_flown(args, mission, mission_plan, path, flown, autopilot="ArduCopter SITL",
-                       tlog=tlog, extra=extra)
 
 
 def _run_log(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path) -> int:
@@ -605,10 +697,12 @@ def _run_log(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Pa
     if flown.disarmed_s is None:
         raise MissionFileError(f"{log}: the log ends before the mission did (no disarm after "
                                "the flight); truncated?")
+    name = log.name.lower()
+    kind = "tlog" if name.endswith(".tlog") else "ulog" if name.endswith(".ulg") else "dataflash"
     return write_flown(args, mission, mission_plan, path, flown,
-                       autopilot="ArduPilot (flight log)", tlog=log,
-                       extra={"log": str(log), "log_kind": "tlog" if log.name.lower()
-                              .endswith(".tlog") else "dataflash"})
+                       autopilot="PX4 (flight log)" if kind == "ulog" else
+                       "ArduPilot (flight log)", tlog=log,
+                       extra={"log": str(log), "log_kind": kind})
 
 
 def write_flown(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,
