@@ -1,0 +1,218 @@
+"""Missions flown on PX4 SITL (SIH): `validate-mission --sitl` with a px4 plan.
+
+The tests marked `sitl` run when PX4_SITL_DIR names a PX4 SITL build folder
+(PX4-Autopilot/build/px4_sitl_default; docs/sitl.md says how to build one) and are
+skipped otherwise; each flight boots a fresh PX4 at the example's origin, at a speed-up
+of 10 in lockstep, and takes about half a minute of wall time. They check that the
+flight happens and is reported (upload verified, every served user's flown times, read
+from PX4's own ULog by PX4's clock, nothing left running), not that PX4 flies the plan's
+times: the px4 profile is not fitted yet. The quick tests without a PX4 check what needs
+none: the run folder's parameters, the build folder check, and the refusals (exit 2).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from planner.cli.plan import main as plan_main
+from planner.cli.validate import main as validate_main
+from planner.flown.logs import read_ulog
+from planner.flown.px4 import PX4_ENV, _rc_params, build_problem
+from planner.geo import GeoPoint
+from planner.mavlink.plan_file import load_mission
+
+REPO = Path(__file__).resolve().parents[1]
+EXAMPLE = REPO / "missions" / "example.yaml"
+BUILD = os.environ.get(PX4_ENV, "")
+HAVE_PX4 = bool(BUILD) and build_problem(Path(BUILD)) is None
+Flown = tuple[int, dict[str, Any], Path, set[int]]  # exit code, report, ULog, px4 pids before
+
+needs_px4 = pytest.mark.skipif(not HAVE_PX4, reason=f"{PX4_ENV} does not name a PX4 SITL "
+                               "build folder (make px4_sitl_default; docs/sitl.md)")
+
+
+def _px4_pids() -> set[int]:
+    """Processes running this build's bin/px4 (by their executable, not their name)."""
+    exe = (Path(BUILD) / "bin" / "px4").resolve()
+    pids = set()
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if Path(os.readlink(entry / "exe")) == exe:
+                    pids.add(int(entry.name))
+            except OSError:  # gone, or not ours to read
+                continue
+    return pids
+
+
+@pytest.fixture(scope="module")
+def px4_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """missions/example.yaml planned for PX4: its home is the scenario's origin."""
+    plan = tmp_path_factory.mktemp("px4plan") / "mission.plan"
+    assert plan_main([str(EXAMPLE), "-o", str(plan), "--autopilot", "px4", "-q"]) == 0
+    return plan
+
+
+# --- without a PX4 ---------------------------------------------------------------------
+
+
+def test_the_home_goes_into_px4_rc_params_as_px4_reads_it() -> None:
+    # deg x 1e7 as whole integers: "1.49165e+09" would be read as 1 (the first flight
+    # of this code started at 0.0000001 deg east and PX4 refused the mission as too far)
+    text = _rc_params(GeoPoint(-35.363262, 149.165237, 584.0), {"COM_DISARM_LAND": 2,
+                                                                 "MPC_XY_CRUISE": 7.5})
+    assert text.splitlines() == ["param set SIH_LOC_LAT0 -353632620",
+                                 "param set SIH_LOC_LON0 1491652370",
+                                 "param set SIH_LOC_H0 584.0",
+                                 "param set COM_DISARM_LAND 2",
+                                 "param set MPC_XY_CRUISE 7.5"]
+
+
+def test_a_folder_that_is_not_a_px4_build_is_named(tmp_path: Path) -> None:
+    assert "no such folder" in str(build_problem(tmp_path / "nope"))
+    assert "no executable bin/px4" in str(build_problem(tmp_path))
+    (tmp_path / "bin").mkdir()
+    (tmp_path / "bin" / "px4").write_text("#!/bin/sh\n")
+    (tmp_path / "bin" / "px4").chmod(0o755)
+    assert "no etc/init.d-posix/rcS" in str(build_problem(tmp_path))
+
+
+@pytest.mark.parametrize(("extra", "env", "message"), [
+    (["--sitl"], None, f"set {PX4_ENV}"),
+    (["--sitl"], "/nonexistent/build", "/nonexistent/build: no such folder"),
+    (["--sitl", "/nonexistent/build"], None, "/nonexistent/build: no such folder"),
+    (["--sitl", "/nonexistent/build", "--autopilot", "ardupilot"], None,
+     "a px4 mission, not ardupilot"),
+    (["--sitl", "--tlog", "x.tlog"], None, "--ulog"),
+])
+def test_a_px4_flight_that_cannot_start_exits_2_and_writes_nothing(
+        px4_plan: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str], extra: list[str], env: str | None,
+        message: str) -> None:
+    if env is None:
+        monkeypatch.delenv(PX4_ENV, raising=False)
+    else:
+        monkeypatch.setenv(PX4_ENV, env)
+    out = tmp_path / "flown.html"
+    assert validate_main([str(px4_plan), "-o", str(out), "-q", *extra]) == 2
+    assert message in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_px4_sih_refuses_a_wind(px4_plan: Path, tmp_path: Path,
+                                capsys: pytest.CaptureFixture[str]) -> None:
+    """SIH v1.14 has no wind model: a flight in wind would be reported as if in still air."""
+    build = tmp_path / "build"
+    for part in ("bin", "etc/init.d-posix", "rootfs"):
+        (build / part).mkdir(parents=True)
+    (build / "bin" / "px4").write_text("#!/bin/sh\nexit 1\n")
+    (build / "bin" / "px4").chmod(0o755)
+    (build / "etc" / "init.d-posix" / "rcS").write_text("")
+    out = tmp_path / "out" / "flown.html"
+    out.parent.mkdir()
+    assert validate_main([str(px4_plan), "-o", str(out), "-q", "--sitl", str(build),
+                          "--wind", "5@90"]) == 2
+    assert "PX4 SIH (v1.14) simulates no wind" in capsys.readouterr().err
+    assert list(out.parent.iterdir()) == []
+
+
+# --- on PX4 SITL -----------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def px4_flown(px4_plan: Path) -> Flown:
+    """The example flown once on PX4 SIH: (exit code, report JSON, its ULog, px4 pids
+    running before the flight)."""
+    before = _px4_pids()
+    report = px4_plan.with_name("flown.html")
+    rc = validate_main([str(px4_plan), "-o", str(report), "--sitl", BUILD, "-q"])
+    data = json.loads(report.with_suffix(".json").read_text())
+    return rc, data, report.with_suffix(".ulg"), before
+
+
+@pytest.mark.sitl
+@needs_px4
+def test_the_example_is_flown_and_reported(px4_flown: Flown) -> None:
+    rc, data, _, _ = px4_flown
+    assert rc in (0, 1), rc  # flown and reported; pass or fail is the px4 profile's matter
+    assert data["autopilot"] == "PX4 SITL (SIH)"
+    assert len(data["users"]) == data["satisfied_planned"] == 4
+    for u in data["users"]:
+        assert u["flown_done_s"] is not None and u["flown_arrive_s"] is not None, u["id"]
+        assert u["dwell_s"] is not None, u["id"]
+    m = data["mission"]
+    assert m["flown_s"] is not None and m["landed_s"] is not None
+    assert 0.0 < m["flown_s"] - m["landed_s"] < 10.0  # PX4 disarms ~2 s after landing
+    assert not any("never completed" in r or "did not end" in r for r in data["reasons"])
+    for leg in data["legs"]:
+        assert leg["flown_s"] is not None and leg["flown_s"] > 0.0, leg["name"]
+
+
+@pytest.mark.sitl
+@needs_px4
+def test_the_upload_was_ours_and_verified(px4_flown: Flown) -> None:
+    up = px4_flown[1]["extra"]["upload"]
+    assert up["ok"] and up["verified"] is True and up["mismatches"] == []
+    assert up["vehicle_autopilot"] == "MAV_AUTOPILOT_PX4" and up["dialect"] == "px4"
+    assert up["items_sent"] == 7  # take-off, speed, four waypoints, RTL: no home item
+
+
+@pytest.mark.sitl
+@needs_px4
+def test_the_times_are_px4s_own_from_its_ulog(px4_plan: Path,
+                                             px4_flown: Flown) -> None:
+    _, data, ulog, _ = px4_flown
+    assert data["tlog"] == str(ulog) and ulog.is_file()
+    assert data["extra"]["log_kind"] == "ulog"
+    plan = load_mission(px4_plan)
+    flown = read_ulog(ulog)  # its own home_position: where SIH was put
+    assert flown.home is not None
+    assert abs(flown.home.lat_deg - plan.home.lat_deg) < 2e-5  # ~2 m
+    assert abs(flown.home.lon_deg - plan.home.lon_deg) < 2e-5
+    assert abs(flown.home.alt_amsl_m - plan.home.alt_amsl_m) < 3.0
+    # by PX4's clock: the mission starts after the boot, and the ULog's mission (start
+    # to disarm) is the flight the commanding link timed by MAVLink time_boot_ms
+    assert flown.t0_boot_s > 5.0
+    assert flown.disarmed_s is not None
+    assert abs(flown.disarmed_s - data["extra"]["sim_duration_s"]) < 3.0
+    again = read_ulog(ulog, plan.home)
+    for u in data["users"]:
+        assert again.completed[u["seq"]] == pytest.approx(u["flown_done_s"], abs=0.01)
+
+
+@pytest.mark.sitl
+@needs_px4
+def test_no_px4_is_left_running(px4_flown: Flown) -> None:
+    assert _px4_pids() <= px4_flown[3]
+
+
+@pytest.mark.sitl
+@needs_px4
+def test_ctrl_c_in_flight_stops_px4(px4_plan: Path, tmp_path: Path) -> None:
+    """SIGINT to validate-mission while PX4 flies: exit 130, PX4 stopped, nothing written."""
+    before = _px4_pids()
+    out = tmp_path / "flown.html"
+    proc = subprocess.Popen([sys.executable, "-m", "planner.cli.validate", str(px4_plan),
+                             "-o", str(out), "--sitl", BUILD], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not _px4_pids() - before:
+        assert proc.poll() is None and time.monotonic() < deadline, "PX4 did not start"
+        time.sleep(0.2)
+    time.sleep(8.0)  # booted, and on the link: connected, waiting for a fix or flying
+    assert proc.poll() is None, "finished before the signal"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.rstrip().endswith("interrupted") and "Traceback" not in err
+    assert _px4_pids() <= before
+    assert list(tmp_path.iterdir()) == []
