@@ -284,7 +284,8 @@ def send_command(conn: Any, state: LinkState, command: int, *params: float, what
 
 def fly_until_disarm(state: LinkState, *, expected_s: float, wall_s_per_sim_s: float,
                      progress: Progress | None = None) -> float:
-    """Follow the flight from now to the disarm after landing; its simulated length (s).
+    """Follow the flight from now to the disarm after landing; its simulated length (s,
+    to the first message that shows the disarm).
 
     The flight is given twice `expected_s` plus two minutes of simulated time, and that
     times `wall_s_per_sim_s` (plus 30 s) of wall time; SitlError after either, or when
@@ -302,5 +303,6 @@ def fly_until_disarm(state: LinkState, *, expected_s: float, wall_s_per_sim_s: f
         if progress:
             progress("flying", state.boot_s - start_boot, expected_s)
         time.sleep(0.1)
+    flown_s = state.boot_s - start_boot
     time.sleep(0.5)  # the messages that follow the disarm
-    return state.boot_s - start_boot
+    return flown_s
