@@ -660,7 +660,7 @@ def _fly_with_bar(args: argparse.Namespace, name: str, expected_s: float,
                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n}/{total} s flown [{elapsed}]")
 
     def progress(phase: str, done: float, total: float) -> None:
-        bar.set_description(f"{name}: {phase}")
+        bar.set_description_str(f"{name}: {phase}")  # set_description adds ": "
         bar.update(max(0, min(round(done), total_s) - bar.n))
 
     def terminated(signum: int, frame: object) -> None:
