@@ -125,9 +125,11 @@ def test_cli_prints_users_yaml_and_a_profile_block(tmp_path: Path,
     text = capsys.readouterr().out
     assert rc == 0
     doc = yaml.safe_load(out.read_text())
+    # flights in still air cannot tell the top airspeed: it is not printed as fitted
     assert set(doc["uav"]) == {"profile", "max_accel_m_s2", "max_jerk_m_s3",
                                "climb_speed_m_s", "descent_speed_m_s"}
-    assert set(doc["profile"]) == {"name", *(f for f in FITTED if f not in doc["uav"])}
+    assert set(doc["profile"]) == {"name", *(f for f in FITTED if f not in doc["uav"]
+                                             and f != "max_airspeed_m_s")}
     assert "leave-one-out" in text and "held out sitl-C.tlog" in text
 
 

@@ -111,8 +111,9 @@ def _load(args: argparse.Namespace) -> dict[str, Any]:
     return flights
 
 
-def profile_yaml(profile: Any, flights: int, legs: int) -> str:
-    """The fitted profile as YAML: `uav:` overrides for users.yaml, then the rest."""
+def profile_yaml(profile: Any, flights: int, legs: int, in_wind: bool = False) -> str:
+    """The fitted profile as YAML: `uav:` overrides for users.yaml, then the rest; the top
+    airspeed only when legs flown in wind (`in_wind`) fitted it."""
     from planner.flown.calibrate import FITTED, USERS_YAML_FIELDS
 
     lines = [f"# calibrate-profile: fitted on {legs} legs of {flights} flight(s), "
@@ -120,8 +121,8 @@ def profile_yaml(profile: Any, flights: int, legs: int) -> str:
              "# users.yaml (the cruise speed c_U stays uav.speed_m_s: the mission commands it)",
              "uav:", f"  profile: {profile.source.split()[0]}"]
     lines += [f"  {f}: {getattr(profile, f):.3f}" for f in USERS_YAML_FIELDS
-              if getattr(profile, f) is not None]
-    rest = [f for f in FITTED if f not in USERS_YAML_FIELDS]
+              if getattr(profile, f) is not None and (in_wind or f != "max_airspeed_m_s")]
+    rest = [f for f in FITTED if f not in USERS_YAML_FIELDS]  # all fitted in any air
     lines += ["", "# users.yaml cannot take these (VehicleProfile fields: a profile of",
               "# planner/profiles.py, e.g. VehicleProfile(..., **this block)):",
               "profile:", f"  name: {profile.name}"]
@@ -153,7 +154,8 @@ def _run(args: argparse.Namespace) -> int:
     flights = _load(args)
     legs = [lg for ls in flights.values() for lg in ls]
     fit = fit_profile(legs, prior)
-    text = profile_yaml(fit.profile, len(flights), len(legs))
+    text = profile_yaml(fit.profile, len(flights), len(legs),
+                        in_wind=any(lg.wind.speed_m_s > 0.0 for lg in legs))
     print(text, end="")
     if args.output is not None:
         with atomic_write(args.output) as fh:
