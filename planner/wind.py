@@ -43,6 +43,7 @@ __all__ = [
     "MIN_HEADWAY_M_S",
     "WIND_LIMITED_ALLOWANCE",
     "Wind",
+    "airspeed_m_s",
     "compass",
     "effective_airspeed_m_s",
     "from_air_velocity",
@@ -182,6 +183,16 @@ def parse_wind(text: str, turbulence_m_s: float = 0.0,
         raise ValueError(f"{text!r}: {exc}") from None
 
 
+def airspeed_m_s(air_en_m_s: ArrayLike, nose_en: ArrayLike) -> float:
+    """The airspeed the lean limit bounds, of the air meeting the vehicle at `air_en_m_s`
+    (east, north) with its nose along the unit vector `nose_en`: the DRAG_NORM_P norm of
+    the air along and across the nose (module docstring)."""
+    a = np.asarray(air_en_m_s, dtype=np.float64)
+    n = np.asarray(nose_en, dtype=np.float64)
+    along, across = abs(float(a @ n)), abs(float(a[0] * n[1] - a[1] * n[0]))
+    return float((along**DRAG_NORM_P + across**DRAG_NORM_P) ** (1.0 / DRAG_NORM_P))
+
+
 def ground_speed_limit_nose(track_en: tuple[float, float], air_en_m_s: tuple[float, float],
                             nose_en: tuple[float, float], max_airspeed_m_s: float) -> float:
     """As `ground_speed_limit` for one track flown with the nose along `nose_en` instead
@@ -195,10 +206,7 @@ def ground_speed_limit_nose(track_en: tuple[float, float], air_en_m_s: tuple[flo
     n /= np.hypot(*n)
 
     def excess(u: float) -> float:
-        a = u * t - w
-        along, across = a @ n, a[0] * n[1] - a[1] * n[0]
-        return float((abs(along) ** DRAG_NORM_P + abs(across) ** DRAG_NORM_P)
-                     ** (1.0 / DRAG_NORM_P) - max_airspeed_m_s)
+        return airspeed_m_s(u * t - w, n) - max_airspeed_m_s
 
     if excess(0.0) > 0.0:
         return 0.0

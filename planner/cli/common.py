@@ -19,10 +19,24 @@ from planner.files import PathLike, atomic_write, atomic_write_files
 if TYPE_CHECKING:
     from tqdm import tqdm
 
-__all__ = ["EXIT_BAD_INPUT", "EXIT_FAIL", "EXIT_INTERRUPTED", "EXIT_OK", "OutputError",
-           "PathLike", "add_wind_arguments", "atomic_write", "atomic_write_files",
-           "percent_progress", "run_guarded", "scenario_in_wind", "scheduler_address",
-           "stderr_bar", "text_table"]
+__all__ = [
+    "EXIT_BAD_INPUT",
+    "EXIT_FAIL",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
+    "OutputError",
+    "PathLike",
+    "add_wind_arguments",
+    "atomic_write",
+    "atomic_write_files",
+    "percent_progress",
+    "run_guarded",
+    "scenario_in_wind",
+    "scheduler_address",
+    "stderr_bar",
+    "text_table",
+    "wind_with_overrides",
+]
 
 EXIT_OK = 0
 EXIT_FAIL = 1
@@ -138,15 +152,22 @@ def add_wind_arguments(parser: argparse.ArgumentParser | argparse._ArgumentGroup
         "wind.turbulence_m_s; SITL's SIM_WIND_TURB)")
 
 
-def scenario_in_wind(scenario: Any, args: argparse.Namespace) -> Any:
-    """`scenario` with --wind / --gusts applied (each overrides its part of wind:)."""
+def wind_with_overrides(wind: Any, args: argparse.Namespace) -> Any:
+    """`wind` (a planner.wind.Wind) with --wind / --gusts applied, each overriding its part."""
     import dataclasses
 
-    wind = scenario.wind
     if getattr(args, "wind", None) is not None:
         wind = dataclasses.replace(wind, speed_m_s=args.wind[0], from_deg=args.wind[1])
     if getattr(args, "gusts", None) is not None:
         wind = dataclasses.replace(wind, turbulence_m_s=args.gusts)
+    return wind
+
+
+def scenario_in_wind(scenario: Any, args: argparse.Namespace) -> Any:
+    """`scenario` with --wind / --gusts applied to its wind: (`wind_with_overrides`)."""
+    import dataclasses
+
+    wind = wind_with_overrides(scenario.wind, args)
     return scenario if wind == scenario.wind else dataclasses.replace(scenario, wind=wind)
 
 

@@ -23,6 +23,7 @@ from planner.cli.common import (
     scheduler_address,
     stderr_bar,
     text_table,
+    wind_with_overrides,
 )
 from planner.errors import MissionFileError, ScenarioError
 from planner.wind import Wind
@@ -342,7 +343,7 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         mission = mission_from_summary(_load_summary(summary_path), mission_plan,
                                        source=str(summary_path), plan_source=str(path))
         # flown in the wind it was planned in, unless the command line says another
-        wind = flown_wind(mission.wind, args)
+        wind = wind_with_overrides(mission.wind, args)
         if wind != mission.wind:
             notes.append(f"planned in {mission.wind.describe()}, flown in {wind.describe()} "
                          "(--wind / --gusts)")
@@ -560,13 +561,6 @@ def _sitl_binary(args: argparse.Namespace) -> Path:
     if not (binary.is_file() and os.access(binary, os.X_OK)):
         raise MissionFileError(f"--sitl {binary}: not an executable file")
     return binary
-
-
-def flown_wind(planned: Wind, args: argparse.Namespace) -> Wind:
-    """The wind to fly in: the one planned in, with --wind / --gusts applied."""
-    speed, from_deg = (planned.speed_m_s, planned.from_deg) if args.wind is None else args.wind
-    gusts = planned.turbulence_m_s if args.gusts is None else args.gusts
-    return Wind(speed, from_deg, gusts, planned.height_m)
 
 
 def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,

@@ -47,7 +47,7 @@ from planner.motion import Stop, Trajectory, build_trajectory
 from planner.profiles import VehicleProfile, profile_with
 from planner.scenario import Scenario
 from planner.timing import DEADLINE_SLACK_S, vehicle_profile
-from planner.wind import CALM, DRAG_NORM_P, Wind, from_air_velocity
+from planner.wind import CALM, Wind, airspeed_m_s, from_air_velocity
 
 if TYPE_CHECKING:
     from planner.mavlink.plan_file import MissionPlan
@@ -707,7 +707,6 @@ def airspeed_reasons(traj: Trajectory, wind: Wind) -> list[str]:
     va = traj.profile.max_airspeed_m_s
     if va is None or wind.speed_m_s == 0.0:
         return []
-    p = DRAG_NORM_P
     w = np.asarray(wind.air_velocity_en_m_s)
     ground = traj.start_enu_m[2]
     out = []
@@ -721,8 +720,7 @@ def airspeed_reasons(traj: Trajectory, wind: Wind) -> list[str]:
         for t in np.linspace(leg.start_s, leg.end_s, 25):
             pos, vel, _ = traj.state_at(float(t))
             a = vel[:2] - w * float(wind.factor_at(pos[2] - ground))
-            along, across = abs(a @ n), abs(a[0] * n[1] - a[1] * n[0])
-            worst = max(worst, float((along**p + across**p) ** (1.0 / p)))
+            worst = max(worst, airspeed_m_s(a, n))
         if worst > va * 1.01:
             to = "home" if leg.to_id == "start" else repr(leg.to_id)
             out.append(f"leg {leg.from_id!r} -> {to} asks up to {worst:.1f} m/s through the "
