@@ -9,6 +9,8 @@ departs towards, arrives at and finishes each user, and whether the user is sati
 from __future__ import annotations
 
 import dataclasses
+import itertools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,6 +25,8 @@ from planner.wind import min_headway_m_s
 # Completion times are compared with deadlines with this slack, everywhere (solvers too),
 # so that a plan that is feasible in one place is feasible in all.
 DEADLINE_SLACK_S = 1e-9
+# The same for energy against the battery budget.
+ENERGY_SLACK_WH = 1e-9
 
 
 def _frozen(a: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -33,13 +37,23 @@ def _frozen(a: NDArray[np.float64]) -> NDArray[np.float64]:
 
 @dataclass(frozen=True)
 class Problem:
-    """Solver input: travel (U+1, U+1), service (U,), deadlines (U,), all seconds."""
+    """Solver input: travel (U+1, U+1), service (U,), deadlines (U,), all seconds.
+
+    Energy (optional; issue 22): `energy_wh[i, j + 1]` is what flying from node i to user j
+    and hovering there for its service costs, take-off included on row 0;
+    `energy_wh[j + 1, 0]` is what ending the mission from user j costs (the RTL and
+    landing, or landing there with `end: land`), `energy_wh[0, 0]` ending it with no user.
+    An order is feasible when the sum of its legs and its ending is at most
+    `energy_budget_wh` (the battery above its reserve). Without a matrix, energy is free.
+    """
 
     ids: tuple[str, ...]
     travel_s: NDArray[np.float64]
     service_s: NDArray[np.float64]
     deadline_s: NDArray[np.float64]
     timing: str = "ruckig"
+    energy_wh: NDArray[np.float64] | None = None
+    energy_budget_wh: float = math.inf
 
     def __post_init__(self) -> None:
         u = len(self.ids)
@@ -56,10 +70,24 @@ class Problem:
             a = getattr(self, name)
             if not (np.all(np.isfinite(a)) and np.all(a >= 0)):
                 raise ValueError(f"{name} must be finite and non-negative")
+        if self.energy_wh is not None:
+            object.__setattr__(self, "energy_wh", _frozen(self.energy_wh))
+            if self.energy_wh.shape != (u + 1, u + 1):
+                raise ValueError(f"energy_wh must be ({u + 1}, {u + 1}), "
+                                 f"got {self.energy_wh.shape}")
+            if not (np.all(np.isfinite(self.energy_wh)) and np.all(self.energy_wh >= 0)):
+                raise ValueError("energy_wh must be finite and non-negative")
+        if math.isnan(self.energy_budget_wh) or self.energy_budget_wh < 0:
+            raise ValueError("energy_budget_wh must be non-negative (inf: no budget)")
 
     @property
     def n_users(self) -> int:
         return len(self.ids)
+
+    @property
+    def energy_bound(self) -> bool:
+        """Whether energy constrains orders (a matrix and a finite budget)."""
+        return self.energy_wh is not None and math.isfinite(self.energy_budget_wh)
 
 
 @dataclass(frozen=True)
@@ -165,16 +193,42 @@ def timeline(problem: Problem, order: tuple[int, ...] | list[int]) -> tuple[Visi
 
 
 def skip_unsatisfiable(problem: Problem, order: tuple[int, ...] | list[int]) -> tuple[int, ...]:
-    """Keep, in order, only users that can still be finished in time (others not flown to)."""
+    """Keep, in order, only users that can still be finished in time (others not flown to).
+
+    With an energy budget, a user is also skipped when serving it would leave too little
+    energy to end the mission from it: the kept order always fits the budget (as long as
+    ending the mission with no user does).
+    """
     t = 0.0
+    e = 0.0
     pos = 0
     kept = []
+    energy = problem.energy_wh if problem.energy_bound else None
     for i in order:
         done = t + float(problem.travel_s[pos, i + 1]) + float(problem.service_s[i])
-        if done <= problem.deadline_s[i] + DEADLINE_SLACK_S:
-            kept.append(int(i))
-            t, pos = done, i + 1
+        if done > problem.deadline_s[i] + DEADLINE_SLACK_S:
+            continue
+        if energy is not None:
+            spent = e + float(energy[pos, i + 1])
+            if spent + float(energy[i + 1, 0]) > problem.energy_budget_wh + ENERGY_SLACK_WH:
+                continue
+            e = spent
+        kept.append(int(i))
+        t, pos = done, i + 1
     return tuple(kept)
+
+
+def order_energy_wh(problem: Problem, order: tuple[int, ...] | list[int]) -> float:
+    """Energy of flying `order` and ending the mission (0 without an energy matrix)."""
+    if problem.energy_wh is None:
+        return 0.0
+    nodes = [0, *(int(i) + 1 for i in order), 0]
+    return float(sum(problem.energy_wh[a, b] for a, b in itertools.pairwise(nodes)))
+
+
+def within_energy(problem: Problem, order: tuple[int, ...] | list[int]) -> bool:
+    """Whether `order`, ended from its last user, fits the energy budget."""
+    return order_energy_wh(problem, order) <= problem.energy_budget_wh + ENERGY_SLACK_WH
 
 
 def satisfied_count(problem: Problem, order: tuple[int, ...] | list[int]) -> int:
