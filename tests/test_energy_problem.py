@@ -26,11 +26,14 @@ def test_order_energy_is_the_sum_of_legs_and_the_ending() -> None:
 
 
 def test_skipping_keeps_the_order_within_the_budget() -> None:
-    # Budget 7: (0, 1) needs 10 Wh, so user 1 is skipped; (1, 0) needs 7 and fits.
+    # Budget 7: (0, 1) needs 10 Wh, so user 1 is skipped.
     p = _problem(7.0)
     assert skip_unsatisfiable(p, (0, 1)) == (0,)
-    assert skip_unsatisfiable(p, (1, 0)) == (1, 0)
     assert within_energy(p, (1, 0)) and not within_energy(p, (0, 1))
+    # (1, 0) needs 7 Wh in all, but after user 1 the UAV could not end the mission from
+    # there (4 + 5 > 7): every prefix must be able to go home, so user 1 is skipped.
+    assert skip_unsatisfiable(p, (1, 0)) == (0,)
+    assert skip_unsatisfiable(_problem(9.0), (1, 0)) == (1, 0)
     # No budget: nothing is skipped for energy.
     assert skip_unsatisfiable(_problem(math.inf), (0, 1)) == (0, 1)
 
