@@ -133,7 +133,7 @@ def test_ctrl_c_writes_a_partial_report_and_exits_130(tmp_path: Path) -> None:
 def test_bad_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rc = monitor_main(["--connect", "udpout:127.0.0.1:14550", "-o", str(tmp_path / "m.html")])
     assert rc == 2 and "never sends" in capsys.readouterr().err
-    rc = monitor_main(["--connect", "udpin:127.0.0.1:0", "--plan", str(tmp_path / "no.plan"),
+    rc = monitor_main(["--connect", "udpin:127.0.0.1:14550", "--plan", str(tmp_path / "no.plan"),
                        "-o", str(tmp_path / "m.html")])
     assert rc == 2 and "no.plan" in capsys.readouterr().err
 

@@ -114,6 +114,22 @@ def scheduler_address(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def connection_argument(text: str) -> str:
+    """argparse type of every ``--connect``: a connection string `parse_connection` accepts.
+
+    One check for every command, so that no command hands pymavlink a file (which it would
+    replay as a log, or run as a program) or a transport the project does not document.
+    Imported on use (it loads pymavlink), so that --help stays instant.
+    """
+    from planner.mavlink.link import parse_connection
+
+    try:
+        parse_connection(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
 def wind_argument(text: str) -> tuple[float, float]:
     """argparse type of --wind: SPEED[@FROM_DEG] -> (speed m/s, from deg)."""
     from planner.wind import parse_wind

@@ -26,6 +26,7 @@ from planner.cli.common import (
     EXIT_INTERRUPTED,
     EXIT_OK,
     atomic_write,
+    connection_argument,
     run_guarded,
 )
 from planner.errors import MissionFileError, ScenarioError
@@ -64,7 +65,7 @@ LINGER_S = 1.0  # wall seconds to keep reading after the disarm (the messages th
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="monitor-mission", description=DESCRIPTION, epilog=EPILOG,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--connect", required=True, metavar="URL",
+    p.add_argument("--connect", required=True, metavar="URL", type=connection_argument,
                    help="pymavlink connection string (udpin:, tcp:, serial device)")
     p.add_argument("--plan", type=Path, metavar="MISSION",
                    help="the mission.plan being flown (its .summary.json beside it)")

@@ -12,7 +12,7 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from planner.cli.common import EXIT_FAIL, EXIT_OK, run_guarded
+from planner.cli.common import EXIT_FAIL, EXIT_OK, connection_argument, run_guarded
 from planner.errors import MissionFileError, PlannerError
 
 _CONNECT_HELP = (
@@ -66,17 +66,6 @@ def _retries(text: str) -> int:
     return value
 
 
-def _connection(text: str) -> str:
-    # Imported on use (it loads pymavlink), so that --help stays instant.
-    from planner.mavlink.link import parse_connection
-
-    try:
-        parse_connection(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return text
-
-
 def _baud(text: str) -> int:
     try:
         value = int(text)
@@ -88,7 +77,7 @@ def _baud(text: str) -> int:
 
 
 def _link_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--connect", required=True, metavar="URL", type=_connection,
+    parser.add_argument("--connect", required=True, metavar="URL", type=connection_argument,
                         help=_CONNECT_HELP)
     parser.add_argument("--baud", type=_baud, default=57600,
                         help="serial baud rate (default 57600; ignored for UDP/TCP; serial "

@@ -77,7 +77,7 @@ def parse_connection(url: str) -> Connection:
         raise ValueError(f"{url!r}: unknown connection type {scheme + ':'!r}{hint}; use "
                          f"{_CONNECT_FORMS}")
     if url.lower().endswith(_LOG_SUFFIXES):
-        raise ValueError(f"{url!r}: looks like a log file, not a serial device")
+        raise ValueError(f"{url!r}: looks like a log file or a program, not a serial device")
     with contextlib.suppress(OSError):
         if stat.S_ISREG(os.stat(url).st_mode):
             raise ValueError(f"{url!r} is a regular file, not a serial device")
