@@ -270,6 +270,31 @@ def test_damaged_cache_lines_are_named_skipped_and_recomputed(
         assert (tmp_path / "fig3.csv").read_text() == first_csv
 
 
+def test_a_changed_digit_in_the_cache_is_caught_by_its_checksum(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # one digit changed stays valid JSON and a valid record; only the checksum tells
+    # (issue 26: it once gave "random = 20001.4" in fig2.csv with exit 0)
+    args = ["--runs", "2", "--figures", "3", "-o", str(tmp_path), "--jobs", "1", "-q"]
+    assert main(args) == 0
+    cache = tmp_path / CACHE_NAME
+    lines = cache.read_text().splitlines(keepends=True)
+    first_csv = (tmp_path / "fig3.csv").read_text()
+    record = json.loads(lines[0])
+    n = len(record["satisfied"])
+    record["satisfied"][0] += 20000
+    lines[0] = json.dumps(record, separators=(",", ":")) + "\n"
+    del record["sum"]
+    lines.append(json.dumps(record, separators=(",", ":")) + "\n")  # and one with no sum
+    cache.write_text("".join(lines))
+    capsys.readouterr()
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    assert f"warning: {cache}:1: bad record (its checksum does not match its content" in err
+    assert f"warning: {cache}:{len(lines)}: bad record (no checksum)" in err
+    assert json.loads((tmp_path / "summary.json").read_text())["new_runs"] == n
+    assert (tmp_path / "fig3.csv").read_text() == first_csv
+
+
 @pytest.mark.parametrize("record", [
     {"satisfied": [1, 2], "elapsed_s": [0.1]},
     {"satisfied": [1e400], "elapsed_s": [0.1]},

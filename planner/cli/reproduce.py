@@ -175,8 +175,9 @@ def load_cache(path: Path, fingerprint: str) -> tuple[list[ChunkResult], int, li
     and one warning per unreadable line, `path:line: why`.
 
     A damaged line (cut short by an interruption, a flipped byte, not UTF-8, not JSON, a
-    record that does not check) is skipped, so its runs are computed again and appended;
-    it never stops the run. Blank lines are ignored.
+    checksum that does not match the line's content, a record that does not check) is
+    skipped, so its runs are computed again and appended; it never stops the run. Blank
+    lines are ignored.
     """
     from planner.paper.experiments import ChunkResult
 
@@ -191,6 +192,8 @@ def load_cache(path: Path, fingerprint: str) -> tuple[list[ChunkResult], int, li
                 continue
             try:
                 d = json.loads(raw.decode("utf-8"), parse_constant=_no_constant)
+                if isinstance(d, dict):
+                    _check_sum(d)
                 if isinstance(d, dict) and d.get("code") != fingerprint:
                     stale += 1
                     continue
@@ -206,6 +209,21 @@ def load_cache(path: Path, fingerprint: str) -> tuple[list[ChunkResult], int, li
             except (ValueError, TypeError, RecursionError) as exc:
                 bad.append(f"{path}:{number}: bad record ({exc})")
     return chunks, stale, bad
+
+
+def _line_sum(record: dict[str, Any]) -> str:
+    """Checksum of a cache record as written (compact JSON, keys in their order)."""
+    text = json.dumps(record, separators=(",", ":"))
+    return hashlib.blake2b(text.encode(), digest_size=8).hexdigest()
+
+
+def _check_sum(d: dict[str, Any]) -> None:
+    """Remove and check a record's checksum: a changed digit is valid JSON, not a result."""
+    if "sum" not in d:
+        raise ValueError("no checksum")
+    written = d.pop("sum")
+    if written != _line_sum(d):
+        raise ValueError("its checksum does not match its content: a changed byte?")
 
 
 def _no_constant(name: str) -> float:
@@ -229,7 +247,9 @@ def _warn_bad_lines(bad: Sequence[str], path: Path) -> None:
 
 
 def _append(fh: io.TextIOBase, chunk: ChunkResult, fingerprint: str) -> None:
-    fh.write(json.dumps({"code": fingerprint, **chunk.to_dict()}, separators=(",", ":")))
+    record = {"code": fingerprint, **chunk.to_dict()}
+    record["sum"] = _line_sum(record)
+    fh.write(json.dumps(record, separators=(",", ":")))
     fh.write("\n")
     fh.flush()
 
