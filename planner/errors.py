@@ -41,3 +41,7 @@ class OutputError(PlannerError):
 
     The message names the file the user asked for, not the temporary file beside it.
     """
+
+
+class OverwriteError(PlannerError):
+    """An output would replace one of the command's inputs (or another of its outputs)."""

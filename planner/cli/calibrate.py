@@ -11,6 +11,7 @@ from planner.cli.common import (
     EXIT_OK,
     atomic_write,
     percent_progress,
+    refuse_overwriting,
     run_guarded,
     stderr_bar,
     wind_argument,
@@ -77,6 +78,9 @@ def _load(args: argparse.Namespace) -> dict[str, Any]:
     if plans and len(plans) not in (1, len(logs)):
         raise MissionFileError(f"--plan: give one plan for all logs or one per --log "
                                f"({len(logs)}), not {len(plans)}")
+    for opt, paths in (("--log", logs), ("--plan", plans)):
+        for path in paths:
+            refuse_overwriting({"-o": args.output}, {opt: path})
     flights: dict[str, Any] = {}
     for k, log in enumerate(logs):
         plan_path = plans[k if len(plans) > 1 else 0] if plans else None

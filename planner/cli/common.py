@@ -10,10 +10,11 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
-from planner.errors import OutputError, PlannerError
+from planner.errors import OutputError, OverwriteError, PlannerError
 from planner.files import PathLike, atomic_write, atomic_write_files
 
 if TYPE_CHECKING:
@@ -30,6 +31,7 @@ __all__ = [
     "atomic_write",
     "atomic_write_files",
     "percent_progress",
+    "refuse_overwriting",
     "run_guarded",
     "scenario_in_wind",
     "scheduler_address",
@@ -114,6 +116,37 @@ def scheduler_address(text: str) -> str:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether two paths name one file: the same after resolving links, or (both existing)
+    the same inode (a hard link)."""
+    if a.resolve() == b.resolve():
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def refuse_overwriting(outputs: Mapping[str, Path | None],
+                       inputs: Mapping[str, Path | None]) -> None:
+    """Raise OverwriteError when an output would replace an input or another output.
+
+    `outputs` and `inputs` map what the user would recognise (``-o``, ``the plan's summary``)
+    to a path; None entries are ignored. Checked before any work, so nothing is written.
+    """
+    outs = [(k, Path(v)) for k, v in outputs.items() if v is not None]
+    ins = [(k, Path(v)) for k, v in inputs.items() if v is not None]
+    for i, (name, path) in enumerate(outs):
+        for other, src in ins:
+            if _same_file(path, src):
+                raise OverwriteError(f"{name} {path} would overwrite {other} {src}; write the "
+                                     "output elsewhere")
+        for other, dst in outs[:i]:
+            if _same_file(path, dst):
+                raise OverwriteError(f"{name} {path} and {other} {dst} are the same file; "
+                                     "give them different names")
+
+
 def connection_argument(text: str) -> str:
     """argparse type of every ``--connect``: a connection string `parse_connection` accepts.
 
@@ -190,8 +223,9 @@ def scenario_in_wind(scenario: Any, args: argparse.Namespace) -> Any:
 def run_guarded(body: Callable[[], int], *, bad_input: tuple[type[BaseException], ...] = ()) -> int:
     """Run a command body; turn PlannerError into a message on stderr and an exit code.
 
-    Errors of the `bad_input` types exit with 2, any other PlannerError with 1 (an
-    OutputError too: a file that cannot be written is not bad input); Ctrl-C prints
+    Errors of the `bad_input` types exit with 2, and an OverwriteError too; any other
+    PlannerError with 1 (an OutputError too: a file that cannot be written is not bad
+    input); Ctrl-C prints
     "interrupted" and exits with 130.
     """
     try:
@@ -203,7 +237,7 @@ def run_guarded(body: Callable[[], int], *, bad_input: tuple[type[BaseException]
         print(f"error: {exc}", file=sys.stderr)
         for note in getattr(exc, "__notes__", ()):
             print(f"note: {note}", file=sys.stderr)
-        return EXIT_BAD_INPUT if isinstance(exc, bad_input) else EXIT_FAIL
+        return EXIT_BAD_INPUT if isinstance(exc, (*bad_input, OverwriteError)) else EXIT_FAIL
     except OSError as exc:  # a file we were told to read
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)

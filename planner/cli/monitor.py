@@ -27,6 +27,7 @@ from planner.cli.common import (
     EXIT_OK,
     atomic_write,
     connection_argument,
+    refuse_overwriting,
     run_guarded,
 )
 from planner.errors import MissionFileError, ScenarioError
@@ -187,8 +188,13 @@ def _run(args: argparse.Namespace) -> int:
         if args.output.suffix.lower() != ".html":
             raise MissionFileError(f"--output {args.output}: the report is HTML; give a name "
                                    "ending in .html")
-    seqs = user_seqs(plan, mission) if plan is not None else {}
     tlog = args.tlog or args.output.with_suffix(".tlog")
+    refuse_overwriting({"-o": args.output, "the report's JSON": args.output.with_suffix(".json"),
+                        "--tlog": tlog},
+                       {"--plan": args.plan,
+                        "the plan's summary": None if args.plan is None
+                        else args.plan.with_name(args.plan.stem + ".summary.json")})
+    seqs = user_seqs(plan, mission) if plan is not None else {}
     conn = _connect(args.connect)
     part = tlog.with_name(f".{tlog.name}.part")
     tlog.parent.mkdir(parents=True, exist_ok=True)

@@ -15,6 +15,7 @@ from planner.cli.common import (
     EXIT_OK,
     add_wind_arguments,
     atomic_write_files,
+    refuse_overwriting,
     run_guarded,
     scenario_in_wind,
     stderr_bar,
@@ -373,6 +374,10 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     for opt, path in maps:
         if path.suffix.lower() != (ext := "." + opt.removeprefix("--")):
             raise MissionFileError(f"{opt} {path}: unknown extension; use {ext}")
+    refuse_overwriting({"-o": args.output, "the plan's summary": _summary_path(args.output),
+                        "its travel-time sidecar": _travel_path(args.output),
+                        "--kml": args.kml, "--geojson": args.geojson},
+                       {"the scenario": args.scenario})
     _check_summary_is_ours(args.output)
 
     from planner.mavlink.plan_file import mission_text

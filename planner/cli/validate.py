@@ -18,6 +18,7 @@ from planner.cli.common import (
     EXIT_OK,
     add_wind_arguments,
     percent_progress,
+    refuse_overwriting,
     run_guarded,
     scenario_in_wind,
     scheduler_address,
@@ -263,6 +264,15 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         if args.jobs is not None and args.scheduler is not None:
             parser.error("--jobs and --scheduler exclude each other: the cluster's workers "
                          "fly the runs")
+
+    plan_input = args.input.suffix.lower() in (".plan", ".waypoints")
+    flying = args.sitl is not None
+    refuse_overwriting(
+        {"-o": args.output, "the report's JSON": args.output.with_suffix(".json"),
+         "--tlog": (args.tlog or args.output.with_suffix(".tlog")) if flying else None,
+         "--ulog": (args.ulog or args.output.with_suffix(".ulg")) if flying else None},
+        {"the mission": args.input, "--log": args.log,
+         "the plan's summary": _summary_path(args.input) if plan_input else None})
 
     from planner.flight import AIRFRAMES, FlightLimits, Gusts, airframe_envelope
     from planner.flight.report import render_figures, report_data, write_report
