@@ -68,6 +68,9 @@ def check_address(scheduler: str) -> str:
     if not _ADDRESS.match(scheduler.strip()):
         raise ValueError(f"{scheduler!r} is not a scheduler address; use tcp://HOST:PORT "
                          "(dask scheduler prints it, port 8786 by default)")
+    port = int(scheduler.strip().rsplit(":", 1)[1])
+    if not 1 <= port <= 65535:
+        raise ValueError(f"{scheduler!r}: port {port} outside 1..65535")
     return scheduler.strip()
 
 

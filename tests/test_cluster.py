@@ -212,6 +212,7 @@ def test_another_service_is_not_taken_for_a_scheduler(
 @pytest.mark.parametrize(("argv", "message"), [
     (["--scheduler", "localhost"], "'localhost' is not a scheduler address"),
     (["--scheduler", "http://x:80/path"], "is not a scheduler address"),
+    (["--scheduler", "tcp://127.0.0.1:99999"], "port 99999 outside 1..65535"),
     (["--scheduler", "tcp://127.0.0.1:8786", "--jobs", "2"],
      "argument --jobs: not allowed with argument --scheduler"),
 ])

@@ -122,8 +122,9 @@ def test_interrupted_cache_line_is_ignored(tmp_path: Path) -> None:
 @pytest.mark.parametrize(("argv", "message"), [
     (["--figures", "9"], "unknown figure 9"),
     (["--figures", "two"], "not a figure number"),
-    (["--runs", "0"], "must be >= 1"),
-    (["--jobs", "x"], "not an integer"),
+    (["--runs", "0"], "expected a whole number >= 1, got 0"),
+    (["--jobs", "x"], "expected a whole number >= 1, got 'x'"),
+    (["--example-run", "-1"], "expected a whole number >= 0, got -1"),
 ])
 def test_bad_arguments_exit_2_with_a_message(argv: list[str], message: str, tmp_path: Path,
                                              capsys: pytest.CaptureFixture[str]) -> None:

@@ -328,6 +328,18 @@ def test_the_log_matches_its_own_plan_and_no_other(name: str, suffix: str) -> No
             assert match_log_mission(load_mission(DATA / f"{other}.plan"), flown) != ()
 
 
+@pytest.mark.parametrize("flag", [["--wind", "6@90"], ["--gusts", "2"]])
+def test_wind_with_a_log_is_refused_not_ignored(tmp_path: Path, flag: list[str],
+                                                capsys: pytest.CaptureFixture[str]) -> None:
+    # the log flew in the air it met: a wind on the command line had no effect (issue 26)
+    with pytest.raises(SystemExit) as exc:
+        validate_main([str(DATA / "sitl-D.plan"), "-o", str(tmp_path / "f.html"), "--log",
+                       str(DATA / "sitl-D.tlog"), *flag])
+    assert exc.value.code == 2
+    assert f"{flag[0]} with --log" in capsys.readouterr().err
+    assert not (tmp_path / "f.html").exists()
+
+
 @pytest.mark.parametrize("suffix", [".tlog", ".bin.xz"])
 def test_validate_mission_log_writes_the_flown_report(tmp_path: Path, suffix: str,
                                                       capsys: pytest.CaptureFixture[str]) -> None:

@@ -130,6 +130,16 @@ def test_ctrl_c_writes_a_partial_report_and_exits_130(tmp_path: Path) -> None:
     assert out.with_suffix(".tlog").is_file() and out.is_file()
 
 
+@pytest.mark.parametrize("value", ["nan", "inf", "0", "-1", "x"])
+def test_idle_timeout_must_be_a_finite_positive_number(value: str,
+                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    # nan never timed out, 0 and -1 gave up at once (issue 26)
+    with pytest.raises(SystemExit) as exc:
+        monitor_main(["--connect", "udpin:127.0.0.1:14550", "--idle-timeout", value])
+    assert exc.value.code == 2
+    assert "--idle-timeout: expected a" in capsys.readouterr().err
+
+
 def test_bad_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rc = monitor_main(["--connect", "udpout:127.0.0.1:14550", "-o", str(tmp_path / "m.html")])
     assert rc == 2 and "never sends" in capsys.readouterr().err

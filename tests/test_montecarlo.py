@@ -295,8 +295,9 @@ def test_cli_runs_without_turbulence_uses_light(tmp_path: Path, small_yaml: Path
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--runs", "0"], "--runs: expected a whole number >= 1, got 0"),
-        (["--runs", "x"], "--runs: expected a whole number >= 1, got 'x'"),
+        (["--runs", "0"], "--runs: expected a whole number in 1..1000000, got 0"),
+        (["--runs", "x"], "--runs: expected a whole number in 1..1000000, got 'x'"),
+        (["--runs", "10000000"], "--runs: expected a whole number in 1..1000000, got 10000000"),
         (["--runs", "4", "--jobs", "0"], "--jobs: expected a whole number >= 1"),
         (["--runs", "4", "--sitl", "/bin/true"], "--runs and --sitl exclude each other"),
         (["--runs", "4", "--log", "flight.tlog"], "--runs and --log exclude each other"),

@@ -8,6 +8,7 @@ code 2 is for bad input.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 from collections.abc import Callable, Mapping, Sequence
@@ -31,12 +32,14 @@ __all__ = [
     "atomic_write",
     "atomic_write_files",
     "percent_progress",
+    "positive_number",
     "refuse_overwriting",
     "run_guarded",
     "scenario_in_wind",
     "scheduler_address",
     "stderr_bar",
     "text_table",
+    "whole_number",
     "wind_with_overrides",
 ]
 
@@ -104,6 +107,35 @@ def percent_progress(bar: tqdm[NoReturn]) -> Callable[[float], None]:
         bar.update(round(100 * share) - bar.n)
 
     return progress
+
+
+def whole_number(low: int = 1, high: int | None = None,
+                 why: str = "") -> Callable[[str], int]:
+    """argparse type: an integer in low..high (no upper bound when None); `why` explains
+    the bound in the message."""
+    def parse(text: str) -> int:
+        bounds = f">= {low}" if high is None else f"in {low}..{high}"
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected a whole number {bounds}, got {text!r}") from None
+        if n < low or (high is not None and n > high):
+            raise argparse.ArgumentTypeError(f"expected a whole number {bounds}, got {n}{why}")
+        return n
+
+    return parse
+
+
+def positive_number(text: str) -> float:
+    """argparse type: a finite number > 0 (NaN and infinity are refused)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
+    return value
 
 
 def scheduler_address(text: str) -> str:

@@ -27,6 +27,7 @@ from planner.cli.common import (
     EXIT_OK,
     atomic_write,
     connection_argument,
+    positive_number,
     refuse_overwriting,
     run_guarded,
 )
@@ -74,7 +75,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="the report (HTML; the JSON beside it); default monitor.html")
     p.add_argument("--tlog", type=Path, help="where to record the telemetry (default: the "
                    "report's name with .tlog)")
-    p.add_argument("--idle-timeout", type=float, default=60.0, metavar="S",
+    p.add_argument("--idle-timeout", type=positive_number, default=60.0, metavar="S",
                    help="give up when nothing arrives for S wall seconds (default 60)")
     p.add_argument("-q", "--quiet", action="store_true", help="no per-user lines, no tables")
     return p

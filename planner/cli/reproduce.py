@@ -27,6 +27,7 @@ from planner.cli.common import (
     atomic_write,
     run_guarded,
     scheduler_address,
+    whole_number,
 )
 from planner.engine import ClusterError
 
@@ -108,17 +109,6 @@ def _figures_arg(text: str) -> tuple[int, ...]:
     return tuple(sorted(out))
 
 
-def _positive_int(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {n}")
-    return n
-
-
-
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="reproduce-paper", description=DESCRIPTION, epilog=EPILOG,
@@ -128,21 +118,21 @@ def _parser() -> argparse.ArgumentParser:
                    help="output directory (default results/)")
     p.add_argument("--figures", type=_figures_arg, default=ALL_FIGURES,
                    help="figures to make: 2,3 or 2-8 or all (default all)")
-    p.add_argument("--runs", type=_positive_int, default=5000,
+    p.add_argument("--runs", type=whole_number(1), default=5000,
                    help="independent runs per point (default 5000, the paper's)")
-    p.add_argument("--runs-exact", type=_positive_int, default=DEFAULT_RUNS_HEAVY, metavar="N",
+    p.add_argument("--runs-exact", type=whole_number(1), default=DEFAULT_RUNS_HEAVY, metavar="N",
                    help=f"runs per point of the exact optimum, at most --runs (default "
                    f"{DEFAULT_RUNS_HEAVY}: ~50 ms a run, up to 1 s)")
-    p.add_argument("--runs-ours", type=_positive_int, default=DEFAULT_RUNS_HEAVY, metavar="N",
+    p.add_argument("--runs-ours", type=whole_number(1), default=DEFAULT_RUNS_HEAVY, metavar="N",
                    help=f"runs per point of our double Q, at most --runs (default "
                    f"{DEFAULT_RUNS_HEAVY}: ~20 ms a run)")
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--jobs", type=_positive_int, default=None,
+    where.add_argument("--jobs", type=whole_number(1), default=None,
                        help="worker processes (default: all cores); 1 runs in this process")
     where.add_argument("--scheduler", type=scheduler_address, default=None, metavar="ADDRESS",
                        help="run the chunks on the Dask cluster of this scheduler "
                        "(tcp://host:port) instead of local processes")
-    p.add_argument("--example-run", type=int, default=0, metavar="K",
+    p.add_argument("--example-run", type=whole_number(0), default=0, metavar="K",
                    help="run whose scenario fig. 8 shows (default 0)")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress bar, no table")
     return p

@@ -12,7 +12,13 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from planner.cli.common import EXIT_FAIL, EXIT_OK, connection_argument, run_guarded
+from planner.cli.common import (
+    EXIT_FAIL,
+    EXIT_OK,
+    connection_argument,
+    positive_number,
+    run_guarded,
+)
 from planner.errors import MissionFileError, PlannerError
 
 _CONNECT_HELP = (
@@ -46,16 +52,6 @@ exit codes: 0 downloaded, 1 download failed, 2 bad arguments (e.g. output extens
 """
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text}")
-    return value
-
-
 def _retries(text: str) -> int:
     try:
         value = int(text)
@@ -82,11 +78,11 @@ def _link_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--baud", type=_baud, default=57600,
                         help="serial baud rate (default 57600; ignored for UDP/TCP; serial "
                              "links use pyserial)")
-    parser.add_argument("--timeout", type=_positive_float, default=1.5, metavar="S",
+    parser.add_argument("--timeout", type=positive_number, default=1.5, metavar="S",
                         help="seconds to wait for each answer before resending (default 1.5)")
     parser.add_argument("--retries", type=_retries, default=5, metavar="N",
                         help="resends of one message before giving up (default 5)")
-    parser.add_argument("--heartbeat-timeout", type=_positive_float, default=10.0,
+    parser.add_argument("--heartbeat-timeout", type=positive_number, default=10.0,
                         metavar="S",
                         help="seconds to wait for the autopilot's heartbeat (default 10)")
     parser.add_argument("--autopilot", choices=("ardupilot", "px4"), default=None,

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import signal
 import sys
 from collections.abc import Callable
@@ -18,12 +17,14 @@ from planner.cli.common import (
     EXIT_OK,
     add_wind_arguments,
     percent_progress,
+    positive_number,
     refuse_overwriting,
     run_guarded,
     scenario_in_wind,
     scheduler_address,
     stderr_bar,
     text_table,
+    whole_number,
     wind_with_overrides,
 )
 from planner.errors import MissionFileError, ScenarioError
@@ -82,25 +83,8 @@ TURBULENCE_CHOICES = ("light", "moderate", "severe")
 AUTOPILOT_CHOICES = ("ardupilot", "px4")
 
 
-def _count(text: str) -> int:
-    """argparse type of --runs and --jobs: an integer >= 1."""
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {n}")
-    return n
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
-    return value
+# --runs keeps every run's result in memory; a million runs is days of flights here.
+MAX_RUNS = 1_000_000
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -124,30 +108,30 @@ def _parser() -> argparse.ArgumentParser:
                    help="turbulence and gust random seed (default: flight.turbulence_seed, "
                    "else 1)")
     g = p.add_argument_group("limits and envelope")
-    g.add_argument("--max-saturation-s", type=_positive, default=0.5, metavar="S",
+    g.add_argument("--max-saturation-s", type=positive_number, default=0.5, metavar="S",
                    help="longest a motor may stay saturated at a stretch (default 0.5 s)")
-    g.add_argument("--max-tilt-deg", type=_positive, metavar="DEG",
+    g.add_argument("--max-tilt-deg", type=positive_number, metavar="DEG",
                    help="tilt limit (default: the airframe's, 35 deg for quad_x)")
-    g.add_argument("--arrival-radius", type=_positive, metavar="M",
+    g.add_argument("--arrival-radius", type=positive_number, metavar="M",
                    help="arrival test: a leg has arrived when the vehicle is within this "
                    "distance of its end point (3D) and slower than --arrival-speed "
                    "(default 0.3 m)")
-    g.add_argument("--arrival-speed", type=_positive, metavar="M/S",
+    g.add_argument("--arrival-speed", type=positive_number, metavar="M/S",
                    help="arrival test: the speed below which the vehicle is at rest "
                    "(default 0.25 m/s)")
-    g.add_argument("--hover-radius", type=_positive, metavar="M",
+    g.add_argument("--hover-radius", type=positive_number, metavar="M",
                    help="after arriving, the vehicle must stay within this distance of a "
                    "hover point until the hover's planned end (default: the arrival radius)")
     g.add_argument("--within-envelope", action="store_true",
                    help="cap c_U and the accelerations at the airframe's envelope, re-plan "
                    "(a users.yaml) or re-time (a mission.plan), then fly")
-    g.add_argument("--envelope-margin", type=_positive, default=None, metavar="F",
+    g.add_argument("--envelope-margin", type=positive_number, default=None, metavar="F",
                    help="share of the envelope --within-envelope plans with (default 0.9)")
     g = p.add_argument_group("Monte Carlo: the same mission flown under many seeds")
-    g.add_argument("--runs", type=_count, metavar="N",
+    g.add_argument("--runs", type=whole_number(1, MAX_RUNS), metavar="N",
                    help="fly N times, turbulence seeds seed, seed+1, ... (default turbulence "
                    "light), and report per user P(served in time) with a 95 %% interval")
-    g.add_argument("--jobs", type=_count, metavar="J",
+    g.add_argument("--jobs", type=whole_number(1), metavar="J",
                    help="with --runs: local processes to fly in (default: the cores)")
     g.add_argument("--scheduler", metavar="ADDRESS", type=scheduler_address,
                    help="with --runs: fly on the Dask cluster whose scheduler is at ADDRESS "
@@ -164,7 +148,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="with --sitl or --log: the autopilot; a users.yaml is planned in its "
                    "dialect (default ardupilot), a mission.plan flies on the one it was "
                    "written for (plan-mission --autopilot), so there it may only repeat it")
-    g.add_argument("--speedup", type=_positive, default=10.0,
+    g.add_argument("--speedup", type=positive_number, default=10.0,
                    help="SITL speed-up over real time (default 10; PX4 runs in lockstep, "
                    "as fast as the machine allows up to it)")
     g.add_argument("--tlog", type=Path,
@@ -250,6 +234,11 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         parser.error("--envelope-margin must be in (0, 1]")
     if args.log is not None and args.sitl is not None:
         parser.error("--log and --sitl exclude each other: report a flight flown, or fly one")
+    if args.log is not None and args.input.suffix.lower() in (".plan", ".waypoints"):
+        for flag in ("wind", "gusts"):
+            if getattr(args, flag) is not None:
+                parser.error(f"--{flag} with --log: the log flew in the air it met and the "
+                             "plan was made in its own wind; there is nothing to apply it to")
     if args.autopilot is not None and args.sitl is None and args.log is None:
         parser.error("--autopilot needs --sitl or --log (it says which autopilot flies)")
     if args.runs is None:
