@@ -732,6 +732,27 @@ def test_an_exception_mid_upload_cancels_and_restores(monkeypatch: pytest.Monkey
         v.close()
 
 
+def test_ctrl_c_mid_upload_restores_and_says_so() -> None:
+    """Ctrl-C after items went out: the previous mission is put back, and the interrupt
+    carries what the vehicle holds now (the CLI prints it after "interrupted")."""
+    old = to_mavlink_items(previous_plan())
+    v = ScriptedVehicle(preload=old)
+
+    def progress(stage: str, done: int, total: int) -> None:
+        if stage == "upload" and done == 3:
+            raise KeyboardInterrupt
+
+    try:
+        with pytest.raises(KeyboardInterrupt) as err:
+            upload_mission(v.url, big_plan(6, "ardupilot"), timeout_s=0.3, retries=2,
+                           progress=progress)
+        assert any("previous mission was restored (5 items)" in n
+                   for n in getattr(err.value, "__notes__", ()))
+        assert len(v.stored) == len(old)
+    finally:
+        v.close()
+
+
 def test_no_restore_says_the_mission_may_be_partial() -> None:
     v = ScriptedVehicle("reject_mid", preload=to_mavlink_items(previous_plan()))
     try:

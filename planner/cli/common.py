@@ -258,12 +258,15 @@ def run_guarded(body: Callable[[], int], *, bad_input: tuple[type[BaseException]
     Errors of the `bad_input` types exit with 2, and an OverwriteError too; any other
     PlannerError with 1 (an OutputError too: a file that cannot be written is not bad
     input); Ctrl-C prints
-    "interrupted" and exits with 130.
+    "interrupted" (and the notes the interrupted work added, e.g. what a vehicle holds
+    after an interrupted upload) and exits with 130.
     """
     try:
         return body()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         print("interrupted", file=sys.stderr)
+        for note in getattr(exc, "__notes__", ()):
+            print(f"note: {note}", file=sys.stderr)
         return EXIT_INTERRUPTED
     except PlannerError as exc:
         print(f"error: {exc}", file=sys.stderr)

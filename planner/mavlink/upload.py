@@ -654,6 +654,8 @@ def _upload_transaction(link: Link, plan: MissionPlan, parts: list[_Part], opts:
         if not restore and any(p.touched for p in parts):
             text = "--no-restore: the vehicle may hold a partial mission; check it before flying"
         if not isinstance(exc, UploadError):
+            if text:  # Ctrl-C: say what the vehicle holds now, not only "interrupted"
+                exc.add_note(text)
             raise
         raise UploadFailed(f"{exc}\n{text}" if text else str(exc), outcome) from None
     if verify and skip0:
