@@ -405,6 +405,30 @@ def test_ctrl_c_exits_130_without_a_report(small_yaml: Path, tmp_path: Path) -> 
     assert _live_in_group(proc.pid, wait_s=10.0) == []  # workers included
 
 
+@pytest.mark.slow
+def test_sigterm_to_the_main_process_unwinds_as_ctrl_c_does(small_yaml: Path,
+                                                           tmp_path: Path) -> None:
+    """SIGTERM to the main process alone (as a service manager or `kill` sends it): exit
+    143, no traceback from the workers (BrokenPipeError) or the resource tracker (leaked
+    semaphores), nothing written, no worker left running (issues 24, 26)."""
+    out = tmp_path / "mc.html"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "planner.cli.validate", str(small_yaml), "-o", str(out),
+         "--runs", "40", "--jobs", "2", "--turbulence", "light"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(6.0)
+    assert proc.poll() is None, "finished before the signal: fly more runs"
+    started = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert time.monotonic() - started < 10.0
+    assert proc.returncode == 143 and "terminated" in err, err
+    for word in ("Traceback", "BrokenPipe", "leaked"):
+        assert word not in err, err
+    assert list(tmp_path.iterdir()) == []
+    assert _live_in_group(proc.pid, wait_s=10.0) == []  # workers included
+
+
 def _live_in_group(pgid: int, wait_s: float) -> list[str]:
     """The processes of group `pgid` that still run (zombies, already dead and waiting for
     init to reap them, do not count), after waiting up to `wait_s` for them to go."""

@@ -10,7 +10,9 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
@@ -47,6 +49,16 @@ EXIT_OK = 0
 EXIT_FAIL = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for a command killed by Ctrl-C
+EXIT_TERMINATED = 143  # 128 + SIGTERM
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread as Ctrl-C is, so that it unwinds the same way:
+    pools terminated and joined, temporary files removed, caches kept."""
+
+
+def _raise_terminated(signum: int, frame: object) -> None:
+    raise Terminated
 
 
 def text_table(header: Sequence[str], rows: Sequence[Sequence[str]], align: str,
@@ -257,17 +269,20 @@ def run_guarded(body: Callable[[], int], *, bad_input: tuple[type[BaseException]
 
     Errors of the `bad_input` types exit with 2, and an OverwriteError too; any other
     PlannerError with 1 (an OutputError too: a file that cannot be written is not bad
-    input); Ctrl-C prints
-    "interrupted" (and the notes the interrupted work added, e.g. what a vehicle holds
-    after an interrupted upload) and exits with 130.
+    input). Ctrl-C prints "interrupted" (and the notes the interrupted work added, e.g.
+    what a vehicle holds after an interrupted upload) and exits with 130; SIGTERM unwinds
+    the same way (`Terminated`), prints "terminated" and exits with 143.
     """
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if main else None
     try:
         return body()
     except KeyboardInterrupt as exc:
-        print("interrupted", file=sys.stderr)
+        terminated = isinstance(exc, Terminated)
+        print("terminated" if terminated else "interrupted", file=sys.stderr)
         for note in getattr(exc, "__notes__", ()):
             print(f"note: {note}", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return EXIT_TERMINATED if terminated else EXIT_INTERRUPTED
     except PlannerError as exc:
         print(f"error: {exc}", file=sys.stderr)
         for note in getattr(exc, "__notes__", ()):
@@ -277,3 +292,6 @@ def run_guarded(body: Callable[[], int], *, bad_input: tuple[type[BaseException]
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"error: {where}{exc.strerror or exc}", file=sys.stderr)
         return EXIT_FAIL
+    finally:
+        if main:
+            signal.signal(signal.SIGTERM, previous)
