@@ -90,19 +90,47 @@ def _keep_old(target: Path, tmp: str) -> str | None:
     return backup
 
 
-def atomic_write_files(files: Sequence[tuple[PathLike, str | bytes]]) -> None:
+@contextlib.contextmanager
+def _locked(directories: Sequence[Path]) -> Iterator[None]:
+    """Hold an exclusive lock on each directory (flock on the directory itself, so no lock
+    file is left behind), in one order, so that two writers of the same files take turns.
+    Where flock does not exist (Windows), no lock."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not on POSIX
+        yield
+        return
+    fds: list[int] = []
+    try:
+        for d in sorted({str(d.resolve()) for d in directories}):
+            fd = os.open(d, os.O_RDONLY)
+            fds.append(fd)
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        for fd in fds:
+            os.close(fd)  # closing releases the lock
+
+
+def atomic_write_files(files: Sequence[tuple[PathLike, str | bytes]],
+                       remove: Sequence[PathLike] = ()) -> None:
     """Write texts (str, as UTF-8) or bytes to files that belong together: all of them
-    are replaced, or none.
+    are replaced, or none; the files in `remove` (that no longer belong, such as an old
+    sidecar) go in the same step.
 
     Every text goes to a temporary file beside its target first; a failure there leaves
-    all the targets untouched. Then the temporary files are renamed onto the targets one
-    by one, each old file kept under a second name until the end: when a rename fails
-    (or Ctrl-C comes), the targets already replaced get their old files back (a target
-    that did not exist is removed). Raises OutputError naming the target that failed.
+    all the targets untouched. Then, under a lock on their directories (two writers of
+    the same files never mix their sets), the temporary files are renamed onto the
+    targets one by one, each old file kept under a second name until the end: when a
+    rename fails (or Ctrl-C comes), the targets already replaced get their old files back
+    (a target that did not exist is removed, a removed file comes back). Raises
+    OutputError naming the target that failed.
     """
     targets = [Path(p) for p, _ in files]
+    gone = [Path(p) for p in remove if os.path.lexists(p)]
     temps: list[str] = []
     olds: list[tuple[Path, str, str | None]] = []  # (target, its temporary, its old file)
+    removed: list[tuple[Path, str]] = []  # (removed file, its old copy)
     stranded: set[str] = set()  # old files that could not be put back: kept for the user
     try:
         for target, (_, text) in zip(targets, files, strict=True):
@@ -115,13 +143,31 @@ def atomic_write_files(files: Sequence[tuple[PathLike, str | bytes]]) -> None:
                     _seal(fh, tmp)
             except OSError as exc:
                 raise _cannot_write(target, exc) from exc
-        for target, tmp in zip(targets, temps, strict=True):
-            olds.append((target, tmp, _keep_old(target, tmp)))
-            try:
-                os.replace(tmp, target)
-            except OSError as exc:
-                raise _cannot_write(target, exc) from exc
+        with _locked([t.parent for t in targets + gone]):
+            for target, tmp in zip(targets, temps, strict=True):
+                olds.append((target, tmp, _keep_old(target, tmp)))
+                try:
+                    os.replace(tmp, target)
+                except OSError as exc:
+                    raise _cannot_write(target, exc) from exc
+            for path in gone:
+                old = _keep_old(path, str(path.parent / f".{path.name}.removed"))
+                if old is None:
+                    continue
+                removed.append((path, old))
+                try:
+                    path.unlink()
+                except OSError as exc:
+                    raise OutputError(f"{path}: cannot remove it: "
+                                      f"{exc.strerror or exc}") from exc
     except BaseException as exc:
+        for path, old in reversed(removed):
+            if not os.path.lexists(path):
+                try:
+                    os.replace(old, path)
+                except OSError:
+                    stranded.add(old)
+                    exc.add_note(f"{path}: could not put it back; it is in {old}")
         for target, tmp, old in reversed(olds):
             if os.path.lexists(tmp):  # not renamed: the target is as it was
                 continue
@@ -141,4 +187,7 @@ def atomic_write_files(files: Sequence[tuple[PathLike, str | bytes]]) -> None:
             _discard(tmp)
         for _, _, old in olds:
             if old is not None and old not in stranded:
+                _discard(old)
+        for _, old in removed:
+            if old not in stranded:
                 _discard(old)

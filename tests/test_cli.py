@@ -412,6 +412,54 @@ def test_sidecar_joins_the_all_or_nothing_write(tmp_path: Path) -> None:
     assert [_snapshot(tmp_path / n) for n in ("m.plan", "m.summary.json")] == before
 
 
+def test_a_smaller_replan_removes_the_old_sidecar(tmp_path: Path) -> None:
+    """Re-planning 110 users with 12 under the same name: the old .npy does not stay
+    beside a summary that no longer names it (issue 26)."""
+    out = tmp_path / "m.plan"
+    assert main([str(_paper_example(tmp_path, 110, 2)), "-o", str(out), "-q"]) == 0
+    assert (tmp_path / "m.travel_s.npy").exists()
+    assert main([str(_paper_example(tmp_path, 12, 1)), "-o", str(out), "-q"]) == 0
+    assert not (tmp_path / "m.travel_s.npy").exists()
+    assert json.loads((tmp_path / "m.summary.json").read_text())["travel_s_file"] is None
+
+
+def test_a_failed_write_keeps_the_file_it_was_to_remove(tmp_path: Path) -> None:
+    from planner.cli.common import OutputError, atomic_write_files
+
+    a, old, blocked = tmp_path / "a.txt", tmp_path / "old.npy", tmp_path / "b.txt"
+    atomic_write_files([(a, "a1"), (old, "sidecar")])
+    blocked.mkdir()  # the second target cannot be replaced
+    with pytest.raises(OutputError, match=r"b\.txt"):
+        atomic_write_files([(a, "a2"), (blocked, "b2")], remove=[old])
+    assert a.read_text() == "a1" and old.read_text() == "sidecar"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "b.txt", "old.npy"]
+
+
+def test_two_writers_of_one_plan_never_mix_their_files(tmp_path: Path) -> None:
+    """Two threads write the same plan and summary at once, 200 times: the pair on disk is
+    always one writer's (without the lock, about 1 in 40 mixed here)."""
+    import threading
+
+    from planner.cli.common import atomic_write_files
+
+    a, b = tmp_path / "m.plan", tmp_path / "m.summary.json"
+    mixed = 0
+    for r in range(200):
+        start = threading.Barrier(2)
+
+        def write(k: int, r: int = r, start: threading.Barrier = start) -> None:
+            start.wait()
+            atomic_write_files([(a, f"{r}-{k};" * 100), (b, f"{r}-{k};" * 100)])
+
+        threads = [threading.Thread(target=write, args=(k,)) for k in (0, 1)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        mixed += a.read_text() != b.read_text()
+    assert mixed == 0
+
+
 def test_atomic_write_files_writes_bytes_as_they_are(tmp_path: Path) -> None:
     from planner.cli.common import atomic_write_files
 

@@ -446,8 +446,10 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             where = mission_map(result)
             files += [(path, kml_text(where) if opt == "--kml" else geojson_text(where))
                       for opt, path in maps]
-        # the plan, its summary, its sidecar and its maps are one output: all or none
-        atomic_write_files(files)
+        # the plan, its summary, its sidecar and its maps are one output: all or none; a
+        # sidecar of an earlier plan of this name no longer belongs (its summary is gone)
+        atomic_write_files(files, remove=[] if sidecar is not None
+                           else [_travel_path(args.output)])
         progress.finish()
     finally:
         progress.close()
