@@ -39,9 +39,11 @@ def _free_udp_port() -> int:
 class Replay(threading.Thread):
     """Send a tlog's messages to 127.0.0.1:port at `speedup` times the recorder's pace."""
 
-    def __init__(self, tlog: Path, port: int, speedup: float, delay_s: float = 0.5) -> None:
+    def __init__(self, tlog: Path, port: int, speedup: float, delay_s: float = 0.5,
+                 skip_s: float = 0.0) -> None:
         super().__init__(daemon=True)
         self.tlog, self.port, self.speedup, self.delay_s = tlog, port, speedup, delay_s
+        self.skip_s = skip_s  # leave out the recording's first seconds (a late join)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sent = 0
@@ -55,13 +57,22 @@ class Replay(threading.Thread):
         first: float | None = None
         start = time.monotonic()
         while not self.stop.is_set() and (msg := log.recv_msg()) is not None:
-            first = msg._timestamp if first is None else first
+            if first is None:
+                if msg._timestamp < self._t0(msg) + self.skip_s:
+                    continue
+                first = msg._timestamp
             wait = (msg._timestamp - first) / self.speedup - (time.monotonic() - start)
             if wait > 0:
                 time.sleep(wait)
             self.sock.sendto(msg.get_msgbuf(), ("127.0.0.1", self.port))
             self.sent += 1
         log.close()
+
+    _start: float | None = None
+
+    def _t0(self, msg: object) -> float:
+        self._start = msg._timestamp if self._start is None else self._start  # type: ignore[attr-defined]
+        return self._start
 
     def received(self) -> bytes:
         """Whatever came back to the replay's socket (the monitor must send nothing)."""
@@ -98,6 +109,34 @@ def test_monitor_follows_a_replayed_flight_and_sends_nothing(
     assert data["mission"]["flown_s"] == pytest.approx(logged.disarmed_s, abs=0.006)
     recorded = read_flight_log(out.with_suffix(".tlog"))
     assert recorded.completed == pytest.approx(logged.completed, abs=1e-3)
+
+
+def test_a_monitor_that_joins_in_flight_refuses_to_report(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Started after take-off, the monitor never saw t = 0: no report (it once said PASS
+    with a 0.6 s take-off and users 18 s early), exit 1, the telemetry kept (issue 26)."""
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(DATA / f"{FLIGHT}.tlog"))
+    stamps = []
+    while (msg := log.recv_msg()) is not None:
+        stamps.append(msg._timestamp)
+    log.close()
+    port = _free_udp_port()
+    # join half-way through the recording: armed, in the mission, long after its start
+    replay = Replay(DATA / f"{FLIGHT}.tlog", port, speedup=10.0,
+                    skip_s=(stamps[-1] - stamps[0]) / 2)
+    replay.start()
+    out = tmp_path / "flown.html"
+    rc = monitor_main(["--connect", f"udpin:127.0.0.1:{port}", "--plan",
+                       str(DATA / f"{FLIGHT}.plan"), "-o", str(out), "--idle-timeout", "20",
+                       "-q"])
+    replay.stop.set()
+    replay.join(timeout=10)
+    assert rc == 1
+    assert "already armed when monitoring began" in capsys.readouterr().err
+    assert not out.exists() and not out.with_suffix(".json").exists()
+    assert out.with_suffix(".tlog").stat().st_size > 0
 
 
 def test_ctrl_c_writes_a_partial_report_and_exits_130(tmp_path: Path) -> None:

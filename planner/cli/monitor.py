@@ -228,6 +228,12 @@ def _report(args: argparse.Namespace, events: Any, plan: Any, mission: Any, tlog
         print(f"error: no mission start seen on {args.connect}; the telemetry is in {tlog}",
               file=sys.stderr)
         return EXIT_FAIL
+    if events.joined_armed:
+        print(f"error: the vehicle on {args.connect} was already armed when monitoring began, "
+              "so the mission's start was not seen and no time in it can be compared with "
+              f"the plan; start monitor-mission before arming (the telemetry is in {tlog})",
+              file=sys.stderr)
+        return EXIT_FAIL
     if plan is None:
         flown = events.flown(None, str(tlog)) if events.home is not None else None
         data = {"schema": "planner.monitor/1", "connect": args.connect, "tlog": str(tlog),

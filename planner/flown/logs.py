@@ -169,6 +169,10 @@ class FlightEvents:
         self.items: dict[int, LoggedItem] = {}
         self.home: GeoPoint | None = None
         self.messages = 0
+        self._heartbeats = 0
+        # the vehicle was already armed at its first heartbeat: a live monitor joined in
+        # flight, so the mission's start (its t = 0) was not seen
+        self.joined_armed = False
 
     @property
     def t0_boot_s(self) -> float | None:
@@ -241,8 +245,10 @@ class FlightEvents:
             self._in_auto = _is_auto(msg.autopilot, msg.custom_mode)
             if armed and self.armed_at is None:
                 self.armed_at = self.boot_s
+                self.joined_armed = self._heartbeats == 0
             elif not armed:
                 self._disarm()
+            self._heartbeats += 1
         elif kind == "EXTENDED_SYS_STATE":
             if msg.landed_state == _ON_GROUND:
                 self._landed()
