@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import subprocess
 import sys
@@ -410,6 +411,19 @@ def test_sidecar_joins_the_all_or_nothing_write(tmp_path: Path) -> None:
     (tmp_path / "m.travel_s.npy").mkdir()  # in the way
     assert main([str(scenario), "-o", str(out), "-q", "--seed", "5"]) == 1
     assert [_snapshot(tmp_path / n) for n in ("m.plan", "m.summary.json")] == before
+
+
+def test_a_name_the_terminal_cannot_encode_is_escaped_not_a_traceback(tmp_path: Path) -> None:
+    # PYTHONIOENCODING=ascii and an output named mé.plan: the files are written and the
+    # "wrote" line escapes the é (it was a UnicodeEncodeError after writing; issue 26)
+    env = {**os.environ, "PYTHONIOENCODING": "ascii"}
+    done = subprocess.run([sys.executable, "-m", "planner.cli.plan",
+                           str(REPO / "missions" / "example.yaml"), "-o", "mé.plan"],
+                          capture_output=True, cwd=tmp_path, env=env, timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert b"Traceback" not in done.stderr
+    assert b"wrote m\\xe9.plan" in done.stdout
+    assert (tmp_path / "mé.plan").is_file() and (tmp_path / "mé.summary.json").is_file()
 
 
 def test_a_smaller_replan_removes_the_old_sidecar(tmp_path: Path) -> None:

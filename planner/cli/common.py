@@ -273,6 +273,11 @@ def run_guarded(body: Callable[[], int], *, bad_input: tuple[type[BaseException]
     what a vehicle holds after an interrupted upload) and exits with 130; SIGTERM unwinds
     the same way (`Terminated`), prints "terminated" and exits with 143.
     """
+    for stream in (sys.stdout, sys.stderr):
+        # a file name the terminal's encoding cannot show is escaped, not a traceback
+        # after the work is done (PYTHONIOENCODING=ascii, a C locale)
+        if hasattr(stream, "reconfigure"):
+            stream.reconfigure(errors="backslashreplace")
     main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _raise_terminated) if main else None
     try:
