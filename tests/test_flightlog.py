@@ -13,6 +13,7 @@ from __future__ import annotations
 import base64
 import json
 import lzma
+import os
 from pathlib import Path
 from typing import Any
 
@@ -370,6 +371,8 @@ def _truncated(tmp: Path, src: Path, keep: int) -> Path:
 
 @pytest.mark.parametrize("make, message", [
     (lambda t: t / "missing.tlog", "no such log file"),
+    (lambda t: (t / "d.tlog").mkdir() or t / "d.tlog", "a directory, not a log file"),
+    (lambda t: os.mkfifo(t / "f.tlog") or t / "f.tlog", "not a regular file (a FIFO"),
     (lambda t: (t / "x.tlog").write_text("not a log\n") and t / "x.tlog",
      "not a MAVLink telemetry log"),
     (lambda t: (t / "x.bin").write_bytes(b"\x00" * 4096) and t / "x.bin",

@@ -158,8 +158,11 @@ def main(argv: list[str] | None = None) -> int:
 
     def body() -> int:
         tree = args.tree.expanduser().resolve()
-        binary = build(tree, jobs=args.jobs, venv_dir=args.venv or tree / ".build-sitl-venv",
-                       log=args.log or tree / "build-sitl.log", loopback=args.loopback)
+        # relative to where the command runs, not to the tree (the build runs in the tree)
+        venv_dir = args.venv.expanduser().absolute() if args.venv else tree / ".build-sitl-venv"
+        log = args.log.expanduser().absolute() if args.log else tree / "build-sitl.log"
+        binary = build(tree, jobs=args.jobs, venv_dir=venv_dir, log=log,
+                       loopback=args.loopback)
         print(f"built {binary}")
         print(f"use it: export ARDUPILOT_SITL={binary}")
         return EXIT_OK

@@ -575,6 +575,7 @@ def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: P
         raise MissionFileError("--ulog: PX4 writes ULogs; ArduCopter SITL keeps a --tlog")
     binary = _sitl_binary(args)
     tlog = args.tlog or args.output.with_suffix(".tlog")
+    tlog.parent.mkdir(parents=True, exist_ok=True)  # its .part is written beside it
     expected = mission.trajectory.duration_s
     flight = _fly_with_bar(
         args, "ArduCopter SITL", expected,
@@ -620,6 +621,7 @@ def _run_px4(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Pa
                                f"is in {wind.describe()}; fly it in still air (--wind 0) or "
                                "on ArduCopter SITL")
     ulog = args.ulog or args.output.with_suffix(".ulg")
+    ulog.parent.mkdir(parents=True, exist_ok=True)
     expected = mission.trajectory.duration_s
     flight = _fly_with_bar(
         args, "PX4 SIH", expected,

@@ -392,10 +392,16 @@ def flown_from_messages(messages: Iterable[Any], home: GeoPoint | None,
 
 
 def _checked_file(path: str | Path) -> Path:
+    """`path` if it is a regular file; else a MissionFileError that says what it is."""
     p = Path(path)
-    if not p.is_file():
-        raise MissionFileError(f"{p}: no such log file")
-    return p
+    if p.is_file():
+        return p
+    if p.is_dir():
+        raise MissionFileError(f"{p}: a directory, not a log file")
+    if p.exists():
+        raise MissionFileError(f"{p}: not a regular file (a FIFO or a device); give a log "
+                               "file")
+    raise MissionFileError(f"{p}: no such log file")
 
 
 def read_tlog(path: str | Path, home: GeoPoint | None = None,
