@@ -518,3 +518,36 @@ def test_waypoints_out_of_float32_names_the_line(tmp_path: Path) -> None:
     f.write_text("\n".join(lines) + "\n")
     with pytest.raises(MissionFileError, match=rf"{f}: line 5: z \(param7\): 1e\+39 is outside"):
         load_mission(f)
+
+
+@pytest.mark.parametrize("broken", ["abc", "", "1e999"])
+def test_one_bad_waypoints_line_is_one_error(tmp_path: Path, broken: str) -> None:
+    # the lines after a bad one kept their indices; they were reported as out of order
+    # too, one false error each (issue 26)
+    lines = plan_to_waypoints_text(example_plan()).splitlines()
+    fields = lines[3].split("\t")
+    if broken == "abc":
+        fields[3] = "abc"  # the command
+    elif broken == "":
+        fields = fields[:5]  # a line cut short
+    else:
+        fields[8] = broken  # the latitude
+    lines[3] = "\t".join(fields)
+    f = tmp_path / "w.waypoints"
+    f.write_text("\n".join(lines) + "\n")
+    with pytest.raises(MissionFileError) as err:
+        load_mission(f)
+    problems = str(err.value).splitlines()
+    assert len(problems) == 1 and problems[0].startswith(f"{f}: line 4: ")
+
+
+def test_an_integer_too_long_for_python_names_its_field(tmp_path: Path) -> None:
+    # 5000 digits: json.loads refused it with "use sys.set_int_max_str_digits()" and no field
+    doc = _good_doc()
+    doc["mission"]["items"][0]["params"][0] = 12345
+    f = tmp_path / "huge.plan"
+    f.write_text(json.dumps(doc).replace("12345", "1" * 5000, 1))
+    with pytest.raises(MissionFileError) as err:
+        load_mission(f)
+    assert "mission.items[0].params[0]: a 5000-digit number is too large" in str(err.value)
+    assert "set_int_max_str_digits" not in str(err.value)

@@ -612,7 +612,7 @@ def _numbers_beyond_double(d: Any, limit: int = 50) -> list[str]:
         elif isinstance(v, list):
             stack.extend((f"{where}[{i}]", x) for i, x in enumerate(v))
         elif isinstance(v, int) and not isinstance(v, bool) and abs(v) > _DOUBLE_MAX:
-            digits = len(str(abs(v)))
+            digits = v.digits if isinstance(v, _LongInt) else len(str(abs(v)))
             out.append(f"{where or 'document'}: a {digits}-digit number is too large "
                        "(beyond the double range)")
     return sorted(out)
@@ -932,9 +932,11 @@ def plan_from_waypoints_text(
         raise MissionFileError(f"{source}: line 1: expected header {WPL_HEADER!r}, "
                                f"got {first[:40]!r}{hint}")
     rows: list[tuple[int, MissionItem]] = []
+    seen = 0  # item lines so far, bad ones included: one bad line is one error, not a cascade
     for lineno, line in enumerate(lines[1:], start=2):
         if not line.strip():
             continue
+        expected, seen = seen, seen + 1
         fields = line.rstrip("\r\n").split("\t")
         if len(fields) != 12:
             fields = line.split()
@@ -954,7 +956,6 @@ def plan_from_waypoints_text(
         if fields[11].strip() not in ("0", "1"):
             bad(lineno, f"autocontinue must be 0 or 1, got {fields[11].strip()!r}")
             continue
-        expected = len(rows)
         if index != expected:
             bad(lineno, f"index must be {expected} (consecutive from 0), got {index}")
             continue
@@ -1036,6 +1037,23 @@ def save_mission(plan: MissionPlan, path: str | os.PathLike[str]) -> None:
         raise MissionFileError(f"{p}: cannot write: {exc.strerror or exc}") from None
 
 
+class _LongInt(int):
+    """An integer longer than Python parses (4300 digits): a stand-in beyond the double
+    range that remembers its length, so `_numbers_beyond_double` names its field."""
+
+    digits: int
+
+
+def _json_int(text: str) -> int:
+    """json.loads hook: Python refuses integers of more than 4300 digits with a message
+    about sys.set_int_max_str_digits that names no field; those become `_LongInt`s."""
+    if len(text) <= 4000:
+        return int(text)
+    v = _LongInt(-(10**400) if text.startswith("-") else 10**400)
+    v.digits = len(text.lstrip("-"))
+    return v
+
+
 def load_mission(path: str | os.PathLike[str], *,
                  autopilot: Autopilot | None = None) -> MissionPlan:
     """Read a .plan or .waypoints file into a MissionPlan.
@@ -1059,7 +1077,7 @@ def load_mission(path: str | os.PathLike[str], *,
     if ext == ".waypoints":
         return plan_from_waypoints_text(text, str(p), autopilot or "ardupilot")
     try:
-        doc = json.loads(text, parse_constant=_reject_constant)
+        doc = json.loads(text, parse_constant=_reject_constant, parse_int=_json_int)
     except json.JSONDecodeError as exc:
         raise MissionFileError(
             f"{p}: not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})"
