@@ -101,6 +101,22 @@ def test_fit_is_deterministic_and_checks_its_fields() -> None:
         fit_profile([], PROFILES["arducopter"])
 
 
+@pytest.mark.parametrize("scale", [30.0, 0.02])
+def test_a_fit_that_is_no_vehicle_is_named_term_by_term(scale: float) -> None:
+    # legs 30 times slower (or 50 times faster) than any copter flies: the fit ran off to
+    # an acceleration of 0.0008 (or 2e13) m/s^2 and was written with exit 0 (issue 26)
+    from planner.cli.calibrate import fit_problems
+
+    legs = [dataclasses.replace(lg, flown_s=lg.flown_s * scale) for lg in _legs("sitl-B")]
+    problems = fit_problems(fit_profile(legs, PROFILES["arducopter"], max_iter=20).profile,
+                            in_wind=False)
+    assert any(p.startswith("max_accel_m_s2 = ") and "outside 0.01..10000" in p
+               for p in problems)
+    # the fit of the real flight is a vehicle
+    real = fit_profile(_legs("sitl-B"), PROFILES["arducopter"], max_iter=20).profile
+    assert fit_problems(real, in_wind=False) == []
+
+
 @pytest.mark.slow  # a few fits of ~5 s each
 def test_leave_one_out_predicts_each_held_out_flight() -> None:
     """The issue's target on flights of other distances, speeds (5-9 m/s) and altitudes

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -147,6 +148,29 @@ def _table(title: str, legs: Any, before: Any, after: Any) -> list[str]:
     return out
 
 
+# an overhead the autopilot adds to a leg, at most this (a minute is no overhead, it is
+# a log the model does not explain)
+MAX_OVERHEAD_S = 60.0
+
+
+def fit_problems(profile: Any, in_wind: bool) -> list[str]:
+    """The fitted terms outside what users.yaml accepts (the scenario schema's ranges; an
+    overhead within 0..MAX_OVERHEAD_S): `term = value, outside lo..hi` each."""
+    from planner.flown.calibrate import FITTED
+    from planner.scenario import ACCEL_RANGE_M_S2, JERK_RANGE_M_S3, SPEED_RANGE_M_S
+
+    ranges = {"max_accel_m_s2": ACCEL_RANGE_M_S2, "max_jerk_m_s3": JERK_RANGE_M_S3}
+    out = []
+    for term, how in FITTED.items():
+        value = getattr(profile, term)
+        if value is None or (term == "max_airspeed_m_s" and not in_wind):
+            continue
+        lo, hi = (0.0, MAX_OVERHEAD_S) if how == "add" else ranges.get(term, SPEED_RANGE_M_S)
+        if not (math.isfinite(value) and lo <= value <= hi):
+            out.append(f"{term} = {value:g}, outside {lo:g}..{hi:g}")
+    return out
+
+
 def _run(args: argparse.Namespace) -> int:
     from planner.flown.calibrate import fit_profile, leave_one_out, predict_s
     from planner.profiles import get_profile
@@ -158,8 +182,12 @@ def _run(args: argparse.Namespace) -> int:
     flights = _load(args)
     legs = [lg for ls in flights.values() for lg in ls]
     fit = fit_profile(legs, prior)
-    text = profile_yaml(fit.profile, len(flights), len(legs),
-                        in_wind=any(lg.wind.speed_m_s > 0.0 for lg in legs))
+    in_wind = any(lg.wind.speed_m_s > 0.0 for lg in legs)
+    if problems := fit_problems(fit.profile, in_wind):
+        names = ", ".join(str(log) for log in args.log)
+        raise MissionFileError(f"{names}: the fit is not a vehicle ({'; '.join(problems)}): "
+                               "these legs do not determine it; nothing written")
+    text = profile_yaml(fit.profile, len(flights), len(legs), in_wind=in_wind)
     print(text, end="")
     if args.output is not None:
         with atomic_write(args.output) as fh:
