@@ -139,6 +139,30 @@ def test_a_monitor_that_joins_in_flight_refuses_to_report(
     assert out.with_suffix(".tlog").stat().st_size > 0
 
 
+def test_a_full_disk_names_the_telemetry_file(tmp_path: Path) -> None:
+    """The recording fails part way (file sizes capped at 20 kB, EFBIG as on a full disk):
+    exit 1 naming the tlog, no traceback (it named no file; issue 26)."""
+    import resource
+
+    def cap() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
+
+    port = _free_udp_port()
+    replay = Replay(DATA / f"{FLIGHT}.tlog", port, speedup=20.0, delay_s=2.0)
+    replay.start()
+    out = tmp_path / "flown.html"
+    done = subprocess.run(
+        [sys.executable, "-m", "planner.cli.monitor", "--connect", f"udpin:127.0.0.1:{port}",
+         "--plan", str(DATA / f"{FLIGHT}.plan"), "-o", str(out), "--idle-timeout", "20", "-q"],
+        capture_output=True, text=True, preexec_fn=cap, timeout=120, cwd=REPO)
+    replay.stop.set()
+    replay.join(timeout=10)
+    assert done.returncode == 1, done.stderr
+    assert f"{out.with_suffix('.tlog')}: cannot record the telemetry: File too large" in \
+        done.stderr
+    assert "Traceback" not in done.stderr
+
+
 def test_ctrl_c_writes_a_partial_report_and_exits_130(tmp_path: Path) -> None:
     port = _free_udp_port()
     out = tmp_path / "flown.html"

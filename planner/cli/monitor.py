@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import itertools
 import os
 import struct
@@ -31,7 +32,7 @@ from planner.cli.common import (
     refuse_overwriting,
     run_guarded,
 )
-from planner.errors import MissionFileError, ScenarioError
+from planner.errors import MissionFileError, OutputError, ScenarioError
 
 DESCRIPTION = """\
 Follow a vehicle that flies a mission, without ever sending it anything, and say per
@@ -127,6 +128,10 @@ def served_line(uid: str, done_s: float, mission: Any) -> str:
             f"({100 * err / planned:+.1f} %)")
 
 
+# the errors of a write that the disk refuses (full, quota, file size cap, read-only, I/O)
+_WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EIO})
+
+
 def _connect(url: str) -> Any:
     from pymavlink import mavutil
 
@@ -211,6 +216,12 @@ def _run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         interrupted = True
         partial = "partial: interrupted (Ctrl-C) before the mission ended"
+    except OSError as exc:
+        if exc.errno not in _WRITE_ERRNOS:
+            raise
+        # the recording failed (a full disk): name the file; what it has is kept
+        raise OutputError(f"{tlog}: cannot record the telemetry: {exc.strerror or exc} "
+                          "(what was recorded before is kept)") from exc
     finally:
         conn.close()
         with contextlib.suppress(OSError):
