@@ -12,6 +12,15 @@ MISSION_ITEM_REACHED, HEARTBEAT) take the boot time of the last timed message be
 them: with the position streamed at 20 Hz that is within 50 ms; every dataflash message
 has its own TimeUS. `monitor-mission` feeds the same `FlightEvents` from a live link.
 
+The battery (`BatterySeries`, `FlownMission.battery`) is read in the same pass, on the
+same clock: a tlog's BATTERY_STATUS of battery 0 (voltage the sum of the valid cell
+entries, current_battery, current_consumed mAh, energy_consumed hJ), or its SYS_STATUS
+(voltage_battery, current_battery) when it has no BATTERY_STATUS; a dataflash log's BAT
+of instance 0 (Volt, Curr, CurrTot mAh, EnrgTot Wh); a ULog's battery_status of
+instance 0 (voltage_v, current_a, discharged_mah). Where the log counts the charge or the
+energy consumed, that count is used; where it does not, the current (times the voltage)
+is integrated (trapezoids). A log without any of these messages has no battery (None).
+
 ArduPilot announces "Mission: N <cmd>" when item N starts and "Reached command #N" when
 it is done (after its hold); it keeps only one pending MISSION_ITEM_REACHED, so a
 take-off's can be overwritten: an item without a completion is taken as completed when
@@ -44,6 +53,7 @@ from planner.geo import GeoPoint
 
 __all__ = [
     "LOG_SUFFIXES",
+    "BatterySeries",
     "FlightEvents",
     "FlownMission",
     "LoggedItem",
@@ -86,6 +96,73 @@ class LoggedItem:
     alt_m: float
 
 
+def _cumulative(t_s: NDArray[np.float64], rate: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The running trapezoid integral of `rate` over `t_s`, 0 at the first sample."""
+    if len(t_s) < 2:
+        return np.zeros(len(t_s))
+    steps = 0.5 * (rate[1:] + rate[:-1]) * np.diff(t_s)
+    return np.concatenate([[0.0], np.cumsum(steps)])
+
+
+@dataclass(frozen=True, eq=False)
+class BatterySeries:
+    """The battery through a flight: arrays (N,) on the flight's clock.
+
+    `t_s` s from the mission start (as `FlownMission.t_s`), `voltage_v` V, `current_a` A,
+    `consumed_mah` mAh and `consumed_wh` Wh as the log counts them (from its own zero,
+    usually the boot) or integrated from the log's first battery sample. `source` names
+    the message read (BATTERY_STATUS, SYS_STATUS, BAT, battery_status); `counted_mah` /
+    `counted_wh` say whether the log counted the consumption itself (True) or it was
+    integrated here from the current and the voltage (False).
+    """
+
+    t_s: NDArray[np.float64]
+    voltage_v: NDArray[np.float64]
+    current_a: NDArray[np.float64]
+    consumed_mah: NDArray[np.float64]
+    consumed_wh: NDArray[np.float64]
+    source: str
+    counted_mah: bool
+    counted_wh: bool
+
+    @classmethod
+    def from_samples(cls, t_s: NDArray[np.float64], voltage_v: NDArray[np.float64],
+                     current_a: NDArray[np.float64], consumed_mah: NDArray[np.float64],
+                     consumed_wh: NDArray[np.float64], source: str) -> BatterySeries:
+        """A series from raw samples; a counter column with any NaN (the log does not
+        count) is replaced by the integral of the current (mAh) or of V x I (Wh)."""
+        t = np.asarray(t_s, dtype=np.float64)
+        v, i = np.asarray(voltage_v, dtype=np.float64), np.asarray(current_a, dtype=np.float64)
+        mah, wh = (np.asarray(c, dtype=np.float64) for c in (consumed_mah, consumed_wh))
+        counted_mah = bool(len(mah)) and not np.isnan(mah).any()
+        counted_wh = bool(len(wh)) and not np.isnan(wh).any()
+        if not counted_mah:
+            mah = _cumulative(t, np.nan_to_num(i)) / 3.6  # A s -> mAh
+        if not counted_wh:
+            wh = _cumulative(t, np.nan_to_num(v * i)) / 3600.0  # J -> Wh
+        return cls(t, v, i, mah, wh, source, counted_mah, counted_wh)
+
+    @property
+    def power_w(self) -> NDArray[np.float64]:
+        """Electrical power drawn, V x I (W)."""
+        return self.voltage_v * self.current_a
+
+    def consumed_at(self, t_s: float) -> tuple[float, float]:
+        """(Wh, mAh) consumed by `t_s` (interpolated; held beyond the samples)."""
+        return (float(np.interp(t_s, self.t_s, self.consumed_wh)),
+                float(np.interp(t_s, self.t_s, self.consumed_mah)))
+
+    def consumed_between(self, start_s: float, end_s: float) -> tuple[float, float]:
+        """(Wh, mAh) consumed from `start_s` to `end_s`."""
+        wh0, mah0 = self.consumed_at(start_s)
+        wh1, mah1 = self.consumed_at(end_s)
+        return wh1 - wh0, mah1 - mah0
+
+    def covers(self, start_s: float, end_s: float) -> bool:
+        """The samples span [start_s, end_s] (so the consumption there is measured)."""
+        return len(self.t_s) >= 2 and self.t_s[0] <= start_s and self.t_s[-1] >= end_s
+
+
 @dataclass(frozen=True, eq=False)
 class FlownMission:
     """A flown mission; times in s from the start of its first item (`t0_boot_s`).
@@ -95,7 +172,8 @@ class FlownMission:
     `t_s`, `pos_enu_m` (east, north, up from `home`) and `speed_m_s` are the path flown
     (from arming on). `items` is the mission the log holds (empty when it holds none:
     a tlog records the mission only when a ground station downloaded it on that link),
-    `home` the home the positions are relative to, `source` the log's name.
+    `home` the home the positions are relative to, `source` the log's name, `battery`
+    the battery through the flight (None when the log has no battery message).
     """
 
     t0_boot_s: float
@@ -110,6 +188,7 @@ class FlownMission:
     items: tuple[LoggedItem, ...] = ()
     home: GeoPoint | None = None
     source: str = ""
+    battery: BatterySeries | None = None
 
     def position_at(self, t_s: float) -> NDArray[np.float64]:
         """The flown position (ENU m) at `t_s`, interpolated (NaN without a path)."""
@@ -169,6 +248,8 @@ class FlightEvents:
         self.items: dict[int, LoggedItem] = {}
         self.home: GeoPoint | None = None
         self.messages = 0
+        # (boot s, V, A, mAh, Wh), NaN where the message lacks it; by source message
+        self._battery: dict[str, list[tuple[float, float, float, float, float]]] = {}
 
     @property
     def t0_boot_s(self) -> float | None:
@@ -209,6 +290,27 @@ class FlightEvents:
     def _landed(self) -> None:
         if self._airborne and self.landed_at is None:
             self.landed_at = self.boot_s
+
+    def _battery_sample(self, source: str, volt_v: float, curr_a: float,
+                        mah: float = math.nan, wh: float = math.nan) -> None:
+        # up to the first sample at or after the disarm: the flight's own consumption
+        rows = self._battery.setdefault(source, [])
+        if self.disarmed_at is not None and rows and rows[-1][0] >= self.disarmed_at:
+            return
+        rows.append((self.boot_s, volt_v, curr_a, mah, wh))
+
+    def battery(self, t0_boot_s: float) -> BatterySeries | None:
+        """The battery samples so far on the mission's clock (t0 = `t0_boot_s`), or None.
+
+        BATTERY_STATUS is preferred to SYS_STATUS (it counts the consumption).
+        """
+        for source in ("BATTERY_STATUS", "BAT", "battery_status", "SYS_STATUS"):
+            rows = self._battery.get(source)
+            if rows:
+                a = np.array(rows, dtype=np.float64)
+                return BatterySeries.from_samples(a[:, 0] - t0_boot_s, a[:, 1], a[:, 2],
+                                                  a[:, 3], a[:, 4], source)
+        return None
 
     # --- MAVLink (tlog or live link) ------------------------------------------------------
 
@@ -253,11 +355,23 @@ class FlightEvents:
                     float(msg.param2), msg.x / 1e7, msg.y / 1e7, float(msg.z))
         elif kind == "HOME_POSITION":
             self.home = GeoPoint(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
+        elif kind == "BATTERY_STATUS":
+            if msg.id == 0:
+                cells = [c for c in msg.voltages if c != 0xFFFF]  # UINT16_MAX: no cell
+                volt = sum(cells) / 1000.0 if cells else math.nan
+                self._battery_sample(
+                    kind, volt, msg.current_battery / 100.0 if msg.current_battery >= 0
+                    else math.nan,
+                    float(msg.current_consumed) if msg.current_consumed >= 0 else math.nan,
+                    msg.energy_consumed / 36.0 if msg.energy_consumed >= 0 else math.nan)
+        elif kind == "SYS_STATUS" and msg.voltage_battery != 0xFFFF and \
+                msg.current_battery >= 0:  # UINT16_MAX, -1: not measured
+            self._battery_sample(kind, msg.voltage_battery / 1000.0, msg.current_battery / 100.0)
 
     # --- ArduPilot dataflash ----------------------------------------------------------
 
     def add_dataflash(self, msg: Any) -> None:
-        """Take one DFReader message (MSG, EV, POS, XKF1, CMD, ORGN; others ignored)."""
+        """Take one DFReader message (MSG, EV, POS, XKF1, CMD, ORGN, BAT; others ignored)."""
         kind = msg.get_type()
         t = getattr(msg, "TimeUS", None)
         if t is None:
@@ -286,6 +400,10 @@ class FlightEvents:
                 self.home = GeoPoint(float(msg.Lat), float(msg.Lng), float(msg.Alt))
         elif kind == "ORGN" and msg.Type == 1 and self.home is None:
             self.home = GeoPoint(float(msg.Lat), float(msg.Lng), float(msg.Alt))
+        elif kind == "BAT" and getattr(msg, "Inst", 0) == 0:
+            # EnrgTot is newer than CurrTot (ArduPilot 4.0): integrate where it is missing
+            self._battery_sample(kind, float(msg.Volt), float(msg.Curr), float(msg.CurrTot),
+                                 float(getattr(msg, "EnrgTot", math.nan)))
 
     # --- PX4 ULog -------------------------------------------------------------------------
 
@@ -295,7 +413,8 @@ class FlightEvents:
         vehicle_status (arming_state, nav_state), mission_result (seq_current,
         seq_reached), vehicle_global_position (lat, lon, alt AMSL: made relative with
         `home_alt_m`), vehicle_local_position (vx, vy, vz: the speed),
-        vehicle_land_detected (landed); others are ignored.
+        vehicle_land_detected (landed), battery_status (voltage_v, current_a,
+        discharged_mah); others are ignored.
         """
         self.messages += 1
         self.boot_s = float(row["timestamp"]) / 1e6
@@ -323,6 +442,11 @@ class FlightEvents:
                 self.completed_boot.setdefault(reached, self.boot_s)
         elif topic == "vehicle_land_detected" and row["landed"]:
             self._landed()
+        elif topic == "battery_status":
+            curr = float(row["current_a"])  # -1: PX4 does not measure it
+            self._battery_sample(topic, float(row["voltage_v"]),
+                                 curr if curr >= 0 else math.nan,
+                                 float(row["discharged_mah"]) if curr >= 0 else math.nan)
 
     # --- the result -------------------------------------------------------------------
 
@@ -369,6 +493,7 @@ class FlightEvents:
             items=tuple(self.items[k] for k in sorted(self.items)),
             home=where,
             source=source,
+            battery=self.battery(t0),
         )
 
 
@@ -415,7 +540,7 @@ def read_tlog(path: str | Path, home: GeoPoint | None = None,
     return events.flown(home, str(p))
 
 
-_DATAFLASH_TYPES = ["MSG", "EV", "POS", "XKF1", "CMD", "ORGN"]
+_DATAFLASH_TYPES = ["MSG", "EV", "POS", "XKF1", "CMD", "ORGN", "BAT"]
 
 
 @contextlib.contextmanager
@@ -493,7 +618,9 @@ _ULOG_FIELDS: dict[str, tuple[str, ...]] = {
     "vehicle_local_position": ("vx", "vy", "vz"),
     "vehicle_global_position": ("lat", "lon", "alt"),
     "vehicle_land_detected": ("landed",),
+    "battery_status": ("voltage_v", "current_a", "discharged_mah"),
 }
+_ULOG_OPTIONAL = {"battery_status"}  # without its fields: no battery, the rest is read
 _ULOG_TOPICS = tuple(_ULOG_FIELDS)
 
 
@@ -505,8 +632,9 @@ def read_ulog(path: str | Path, home: GeoPoint | None = None,
     numbers the first item 0, there is no home item), arming and the mission mode from
     vehicle_status, landing from vehicle_land_detected, the path from
     vehicle_global_position (its AMSL altitude made relative to home) with the speed of
-    vehicle_local_position, home from home_position (else `home`). A ULog does not hold
-    the mission items: `match_log_mission` then checks the flown hover positions.
+    vehicle_local_position, home from home_position (else `home`), the battery from
+    battery_status. A ULog does not hold the mission items: `match_log_mission` then
+    checks the flown hover positions.
     """
     from pyulog import ULog
 
@@ -536,6 +664,9 @@ def read_ulog(path: str | Path, home: GeoPoint | None = None,
                                f"{', '.join(_ULOG_TOPICS)}; not a PX4 flight log?")
     ts_all, k_all, i_all = (np.concatenate(a) for a in (stamps, which, index))
     order = np.lexsort((k_all, ts_all))
+    for name in _ULOG_OPTIONAL & topics.keys():
+        if not set(_ULOG_FIELDS[name]) <= topics[name].keys():
+            del topics[name]
     try:
         columns = {name: {f: topics[name][f] for f in ("timestamp", *_ULOG_FIELDS[name])}
                    for name in topics}

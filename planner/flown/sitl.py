@@ -234,6 +234,10 @@ def fly_in_sitl(plan: Any, sitl: SitlProcess, tlog: Path, *, expected_s: float,
             send_command(conn, state, m.MAV_CMD_SET_MESSAGE_INTERVAL,
                          m.MAVLINK_MSG_ID_EXTENDED_SYS_STATE, 200_000,
                          what="stream the landed state at 5 Hz")
+            # the battery at 5 Hz: the flown energy per leg (planner.flown.logs.BatterySeries)
+            send_command(conn, state, m.MAV_CMD_SET_MESSAGE_INTERVAL,
+                         m.MAVLINK_MSG_ID_BATTERY_STATUS, 200_000,
+                         what="stream the battery at 5 Hz")
             if progress:
                 progress("waiting for a position fix", 0.0, 1.0)
             wait_for(lambda: state.gps_fix >= 3 and state.ekf_gps and state.prearm_ok, state,

@@ -2,7 +2,7 @@
 
 A tlog is cut down to the vehicle's messages the reader uses (each record keeps its
 recorder timestamp and the message bytes as pymavlink wrote them); a dataflash log to
-the FMT records and the MSG, EV, POS, CMD, ORGN and primary-core XKF1 messages,
+the FMT records and the MSG, EV, POS, CMD, ORGN, BAT and primary-core XKF1 messages,
 re-packed by DFReader itself, then xz-compressed. The times the reader gives are
 unchanged (tests/test_flightlog.py checks both against the whole logs' result.json).
 
@@ -21,8 +21,8 @@ from pathlib import Path
 
 TLOG_TYPES = {"HEARTBEAT", "GLOBAL_POSITION_INT", "STATUSTEXT", "MISSION_CURRENT",
               "MISSION_ITEM_REACHED", "EXTENDED_SYS_STATE", "MISSION_ITEM_INT",
-              "HOME_POSITION"}
-DATAFLASH_TYPES = {"MSG", "EV", "POS", "CMD", "ORGN", "XKF1"}
+              "HOME_POSITION", "BATTERY_STATUS", "SYS_STATUS"}
+DATAFLASH_TYPES = {"MSG", "EV", "POS", "CMD", "ORGN", "XKF1", "BAT"}
 
 
 def filter_tlog(src: Path, dst: Path) -> None:
