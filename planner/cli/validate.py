@@ -205,6 +205,20 @@ def _load_summary(path: Path) -> Any:
         ) from None
 
 
+def _planned_energy(summary: Any, source: str) -> Any:
+    """The PlannedEnergy of a summary's `energy` block (None without one);
+    MissionFileError naming `source` and the field when the block is malformed."""
+    from planner.flown.compare import planned_energy
+
+    block = summary.get("energy") if isinstance(summary, dict) else None
+    if block is None:
+        return None
+    try:
+        return planned_energy(block)
+    except ValueError as exc:
+        raise MissionFileError(f"{source}: {exc}") from None
+
+
 def _print_tables(v: Any) -> None:
     from planner.flight.report import fmt
 
@@ -327,10 +341,15 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         wind = mission.wind
         if args.sitl is not None or args.log is not None:
             from planner.pipeline import mission_plan as build_plan
+            from planner.pipeline import summary_dict
 
+            # the plan's energy as plan-mission's summary would hold it
+            energy = _planned_energy(summary_dict(planned, travel_s_file="travel.npy"),
+                                     str(path))
             if args.sitl is not None:
-                return _run_sitl(args, mission, build_plan(planned, dialect), path, wind)
-            return _run_log(args, mission, build_plan(planned, dialect), path)
+                return _run_sitl(args, mission, build_plan(planned, dialect), path, wind,
+                                 energy)
+            return _run_log(args, mission, build_plan(planned, dialect), path, energy)
     elif suffix in (".plan", ".waypoints"):
         from planner.mavlink.plan_file import load_mission
 
@@ -340,17 +359,19 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
                                    f"{args.autopilot} (--autopilot); plan it again with "
                                    f"plan-mission --autopilot {args.autopilot}")
         summary_path = _summary_path(path)
-        mission = mission_from_summary(_load_summary(summary_path), mission_plan,
+        summary = _load_summary(summary_path)
+        mission = mission_from_summary(summary, mission_plan,
                                        source=str(summary_path), plan_source=str(path))
+        energy = _planned_energy(summary, str(summary_path))
         # flown in the wind it was planned in, unless the command line says another
         wind = wind_with_overrides(mission.wind, args)
         if wind != mission.wind:
             notes.append(f"planned in {mission.wind.describe()}, flown in {wind.describe()} "
                          "(--wind / --gusts)")
         if args.sitl is not None:
-            return _run_sitl(args, mission, mission_plan, path, wind)
+            return _run_sitl(args, mission, mission_plan, path, wind, energy)
         if args.log is not None:
-            return _run_log(args, mission, mission_plan, path)
+            return _run_log(args, mission, mission_plan, path, energy)
         airframe = resolve_airframe(mission.profile, args.airframe)
         if args.within_envelope:
             requested = mission.profile
@@ -564,11 +585,12 @@ def _sitl_binary(args: argparse.Namespace) -> Path:
 
 
 def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,
-              wind: Wind) -> int:
+              wind: Wind, energy: Any = None) -> int:
     """Fly `mission_plan` on its autopilot's SITL and write the planned-against-flown
-    report: ArduCopter in `wind` (SIM_WIND_*), from the tlog; PX4 SIH, from its ULog."""
+    report: ArduCopter in `wind` (SIM_WIND_*), from the tlog; PX4 SIH, from its ULog.
+    `energy` the plan's (a PlannedEnergy), compared with the flown battery."""
     if mission_plan.autopilot == "px4":
-        return _run_px4(args, mission, mission_plan, path, wind)
+        return _run_px4(args, mission, mission_plan, path, wind, energy)
     from planner.flown.logs import read_tlog
     from planner.flown.sitl import fly_in_sitl, run_sitl
 
@@ -585,7 +607,7 @@ def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: P
     flown = read_tlog(tlog, mission_plan.home)
     extra = {"sitl": str(binary), **_flight_extra(args, flight, wind)}
     return write_flown(args, mission, mission_plan, path, flown, autopilot="ArduCopter SITL",
-                       tlog=tlog, extra=extra)
+                       tlog=tlog, extra=extra, energy=energy)
 
 
 def _px4_build(args: argparse.Namespace) -> Path:
@@ -607,7 +629,7 @@ def _px4_build(args: argparse.Namespace) -> Path:
 
 
 def _run_px4(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,
-             wind: Wind) -> int:
+             wind: Wind, energy: Any = None) -> int:
     """Fly `mission_plan` (px4 dialect) on PX4 SIH and write the planned-against-flown
     report from PX4's own ULog, by PX4's clock."""
     from planner.flown.logs import read_ulog
@@ -631,7 +653,7 @@ def _run_px4(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Pa
     extra = {"px4_sitl": str(build), **_flight_extra(args, flight, wind), "log": str(ulog),
              "log_kind": "ulog", "sim_duration_s": round(flight.sim_duration_s, 2)}
     return write_flown(args, mission, mission_plan, path, flown, autopilot="PX4 SITL (SIH)",
-                       tlog=ulog, extra=extra)
+                       tlog=ulog, extra=extra, energy=energy)
 
 
 def _flight_extra(args: argparse.Namespace, flight: Any, wind: Wind) -> dict[str, Any]:
@@ -669,7 +691,8 @@ def _fly_with_bar(args: argparse.Namespace, name: str, expected_s: float,
         bar.close()
 
 
-def _run_log(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path) -> int:
+def _run_log(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,
+             energy: Any = None) -> int:
     """Read the flight log of `mission_plan` and write the planned-against-flown report."""
     from planner.flown.compare import match_log_mission
     from planner.flown.logs import read_flight_log
@@ -696,20 +719,21 @@ def _run_log(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Pa
     return write_flown(args, mission, mission_plan, path, flown,
                        autopilot="PX4 (flight log)" if kind == "ulog" else
                        "ArduPilot (flight log)", tlog=log,
-                       extra={"log": str(log), "log_kind": kind})
+                       extra={"log": str(log), "log_kind": kind}, energy=energy)
 
 
 def write_flown(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,
                 flown: Any, *, autopilot: str, tlog: Path,
-                extra: dict[str, Any]) -> int:
+                extra: dict[str, Any], energy: Any = None) -> int:
     """Compare planned with flown, write the report (HTML + JSON), print the tables.
 
     Shared by --sitl, --log and monitor-mission; exit 0 when it passes, 1 otherwise.
+    `energy` the plan's (PlannedEnergy, the summary's `energy` block) or None.
     """
     from planner.flight.report import flown_report_data, render_flown_figures, write_flown_report
     from planner.flown.compare import compare_flown
 
-    cmp = compare_flown(mission, mission_plan, flown)
+    cmp = compare_flown(mission, mission_plan, flown, energy)
     if extra.get("partial"):
         cmp = dataclasses.replace(cmp, reasons=(str(extra["partial"]), *cmp.reasons))
     data = flown_report_data(cmp, mission, flown, input_path=str(path), autopilot=autopilot,
@@ -748,11 +772,55 @@ def write_flown(args: argparse.Namespace, mission: Any, mission_plan: Any, path:
               "(to disarm)")
         print(f"satisfied when flown {cmp.satisfied_flown} of {len(cmp.users)} served "
               f"(planned {cmp.satisfied_planned})")
+        print()
+        for line in energy_lines(cmp.energy, flown):
+            print(line)
         print(f"verdict: {'PASS' if cmp.passed else 'FAIL'}")
         for r in cmp.reasons:
             print(f"  - {r}")
         print(f"wrote {html_path} and {json_path} (telemetry: {tlog})")
     return EXIT_OK if cmp.passed else EXIT_FAIL
+
+
+def energy_lines(energy: Any, flown: Any) -> list[str]:
+    """The flown energy per segment (and the plan's) as terminal lines; what is missing
+    said plainly."""
+    if energy is None:
+        why = ("the log holds no battery messages (tlog BATTERY_STATUS / SYS_STATUS, "
+               "dataflash BAT, ULog battery_status)" if flown.battery is None else
+               "the battery samples do not span the flight")
+        return [f"energy: {why}; no flown energy", ""]
+
+    def t(x: float | None, spec: str = ".2f") -> str:
+        return "-" if x is None else format(x, spec)
+
+    planned = energy.planned is not None
+    how = "counted by the autopilot" if energy.counted else "integrated from V x I"
+    lines = [f"energy (flown from {energy.source}, {how}"
+             + ("; planned from the summary's energy block" if planned else "") + "):"]
+    header: tuple[str, ...] = ("leg", "part", "flown s", "flown\nWh", "flown\nmAh", "mean W")
+    rows = []
+    for sg in energy.segments:
+        row: tuple[str, ...] = (sg.leg, sg.kind, t(sg.duration_s), t(sg.wh), t(sg.mah, ".0f"),
+                                t(sg.mean_power_w, ".0f"))
+        if planned:
+            err = None if sg.planned_wh is None or sg.planned_wh <= 0 else \
+                100 * (sg.error_wh or 0.0) / sg.planned_wh
+            row += (t(sg.planned_wh), t(err, "+.1f") + (" %" if err is not None else ""))
+        rows.append(row)
+    if planned:
+        header += ("planned\nWh", "error")
+    lines += text_table(header, rows, "llrrrrrr"[:len(header)])
+    span = "mission start to disarm" if energy.total_to_disarm else \
+        "mission start to the last segment the log completes"
+    total = f"flown {energy.total_wh:.2f} Wh, {energy.total_mah:.0f} mAh ({span})"
+    if planned:
+        p = energy.planned
+        err = 100 * (energy.total_wh / p.mission_wh - 1) if p.mission_wh > 0 else None
+        total += (f"; planned {p.mission_wh:.2f} Wh, {p.mission_mah:.0f} mAh"
+                  + (f" ({err:+.1f} %)" if err is not None else ""))
+    lines += [f"energy: {total}", ""]
+    return lines
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -72,6 +72,9 @@ DECIMALS: dict[str, int] = {
     "angle": 1,  # deg
     "percent": 1,  # %
     "probability": 3,  # 0..1
+    "energy": 2,  # Wh
+    "charge": 0,  # mAh
+    "power": 0,  # W
 }
 """Decimals per kind of number: the JSON is rounded to them and the HTML shows them."""
 
@@ -940,6 +943,50 @@ def _rel(err: float | None, ref: float) -> float | None:
     return None if err is None or ref <= 0 else 100.0 * err / ref
 
 
+def flown_energy_data(cmp: FlownComparison, flown: FlownMission) -> dict[str, Any]:
+    """The report's `energy` block: flown per segment and per leg, and the plan's where
+    the summary has them; `available` false (and `why`) without a battery."""
+    e = cmp.energy
+    if e is None:
+        return {"available": False,
+                "why": "the log holds no battery messages (tlog BATTERY_STATUS / SYS_STATUS, "
+                       "dataflash BAT, ULog battery_status)" if flown.battery is None
+                       else "the battery samples do not span the flight"}
+    p = e.planned
+
+    def err(flown_wh: float, planned_wh: float | None) -> float | None:
+        return None if planned_wh is None or planned_wh <= 0 else \
+            _r(100 * (flown_wh / planned_wh - 1), "percent")
+
+    return {
+        "available": True,
+        "source": e.source,
+        "counted": e.counted,
+        "clock": "s from the mission start (autopilot clock)",
+        "flown_wh": _r(e.total_wh, "energy"),
+        "flown_mah": _r(e.total_mah, "charge"),
+        "flown_to_disarm": e.total_to_disarm,
+        "planned_wh": None if p is None else _r(p.mission_wh, "energy"),
+        "planned_mah": None if p is None else _r(p.mission_mah, "charge"),
+        "error_percent": None if p is None else err(e.total_wh, p.mission_wh),
+        "planned_battery_left_pct": None if p is None else p.battery_left_pct,
+        "planned_reserve_pct": None if p is None else p.reserve_pct,
+        "segments": [
+            {"leg": sg.leg, "kind": sg.kind, "start_s": _r(sg.start_s, "time"),
+             "end_s": _r(sg.end_s, "time"), "flown_wh": _r(sg.wh, "energy"),
+             "flown_mah": _r(sg.mah, "charge"),
+             "mean_power_w": _r(sg.mean_power_w, "power"),
+             "planned_wh": _r(sg.planned_wh, "energy"),
+             "planned_mah": _r(sg.planned_mah, "charge"),
+             "error_percent": err(sg.wh, sg.planned_wh)}
+            for sg in e.segments
+        ],
+        "legs": [{"name": name, "flown_wh": _r(wh, "energy"), "flown_mah": _r(mah, "charge"),
+                  "planned_wh": _r(pwh, "energy"), "error_percent": err(wh, pwh)}
+                 for name, wh, mah, pwh in e.legs()],
+    }
+
+
 def flown_report_data(cmp: FlownComparison, mission: FlyableMission, flown: FlownMission,
                       *, input_path: str, autopilot: str, tlog: str,
                       figures: Sequence[FigurePng] = (),
@@ -998,6 +1045,7 @@ def flown_report_data(cmp: FlownComparison, mission: FlyableMission, flown: Flow
         },
         "users": users,
         "legs": legs,
+        "energy": flown_energy_data(cmp, flown),
         "extra": dict(extra or {}),
         "origin": _origin_dict(mission),
         "figures": [
@@ -1141,9 +1189,48 @@ def render_flown_html(data: Mapping[str, Any]) -> str:
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>{_e(verdict.upper())} - flown - {_e(data['input'])}</title>"
             f"<style>{_CSS}</style></head><body><main>" + head + reasons + cards + users
-            + legs + figs + f"<footer>validate-mission --sitl &middot; {_e(data['schema'])}"
+            + legs + _html_flown_energy(data.get("energy")) + figs
+            + f"<footer>validate-mission --sitl &middot; {_e(data['schema'])}"
             " &middot; the JSON beside this file holds the same numbers</footer></main>"
             "</body></html>\n")
+
+
+def _html_flown_energy(en: Mapping[str, Any] | None) -> str:
+    """The Energy section of the flight report: per segment flown (and planned)."""
+    if en is None:
+        return ""
+    if not en["available"]:
+        return f"<section><h2>Energy</h2><p>No flown energy: {_e(en['why'])}.</p></section>"
+    planned = en["planned_wh"] is not None
+    head = ("<tr><th>leg</th><th>part</th><th class=\"num\">start s</th>"
+            "<th class=\"num\">end s</th><th class=\"num\">flown Wh</th>"
+            "<th class=\"num\">flown mAh</th><th class=\"num\">mean W</th>"
+            + ("<th class=\"num\">planned Wh</th><th class=\"num\">error %</th>"
+               if planned else "") + "</tr>")
+    rows = []
+    for i, sg in enumerate(en["segments"]):
+        key = f"energy.segments.{i}"
+        rows.append("<tr>" + f"<td>{_e(sg['leg'])}</td><td>{_e(sg['kind'])}</td>"
+                    + _num(f"{key}.start_s", sg["start_s"], "time")
+                    + _num(f"{key}.end_s", sg["end_s"], "time")
+                    + _num(f"{key}.flown_wh", sg["flown_wh"], "energy")
+                    + _num(f"{key}.flown_mah", sg["flown_mah"], "charge")
+                    + _num(f"{key}.mean_power_w", sg["mean_power_w"], "power")
+                    + ((_num(f"{key}.planned_wh", sg["planned_wh"], "energy")
+                        + _num(f"{key}.error_percent", sg["error_percent"], "percent"))
+                       if planned else "") + "</tr>")
+    how = "counted by the autopilot" if en["counted"] else "integrated from voltage x current"
+    span = "mission start to disarm" if en["flown_to_disarm"] else \
+        "mission start to the last segment the log completes"
+    total = (f"Flown {_span('energy.flown_wh', en['flown_wh'], 'energy')} Wh, "
+             f"{_span('energy.flown_mah', en['flown_mah'], 'charge')} mAh ({span})")
+    if planned:
+        total += (f"; planned {_span('energy.planned_wh', en['planned_wh'], 'energy')} Wh "
+                  f"({_e(fmt(en['error_percent'], 'percent'))} %)")
+    return (f"<section><h2>Energy</h2><p class=\"sub\">From the log's {_e(en['source'])} "
+            f"({_e(how)}), on the autopilot's clock; each leg split into its flight and "
+            f"its hold (the last hold_s before the waypoint's completion). {total}.</p>"
+            f"<table>{head}{''.join(rows)}</table></section>")
 
 
 def write_flown_report(path: str | Path, data: Mapping[str, Any]) -> tuple[Path, Path]:

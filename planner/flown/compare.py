@@ -11,12 +11,22 @@ reached the waypoint). Independently of the autopilot's word, the telemetry give
 dwell: how long the vehicle stayed within WPNAV_RADIUS (2 m) of the hover point and
 below 0.5 m/s; the service is covered when that dwell is at least the time the data
 needs, less the telemetry's resolution.
+
+Where the log has the battery (`FlownMission.battery`), `FlownComparison.energy` holds
+the flown energy per segment: the take-off, each leg split into its flight and its hold
+(the hold the last `hold_s` before the waypoint's completion, as the arrival above), and
+the end (RTL or LAND, to the disarm); in all from the mission start to the disarm. With
+the plan's energy (the summary's `energy` block, `planned_energy`), each planned entry
+is added to the segment whose planned span holds its midpoint, so planned and flown
+meet in the segments and legs the timing comparison uses, whatever the plan's own cut.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -29,11 +39,18 @@ from planner.timing import DEADLINE_SLACK_S
 
 __all__ = [
     "DWELL_RESOLUTION_S",
+    "ENERGY_KINDS",
     "FlownComparison",
+    "FlownEnergy",
     "FlownLeg",
     "FlownUser",
+    "PlannedEnergy",
+    "PlannedSegment",
+    "SegmentEnergy",
     "compare_flown",
+    "flown_energy",
     "match_log_mission",
+    "planned_energy",
 ]
 
 DWELL_RESOLUTION_S = 0.1  # two samples of the 20 Hz position stream
@@ -86,15 +103,177 @@ class FlownLeg:
         return None if self.flown_s is None else self.flown_s - self.planned_s
 
 
+ENERGY_KINDS = ("takeoff", "leg", "hover", "rtl", "land")  # the summary's per_leg kinds
+
+
+@dataclass(frozen=True)
+class PlannedSegment:
+    """One entry of the summary's `energy.per_leg`: planned s from the mission start."""
+
+    label: str
+    kind: str
+    start_s: float
+    end_s: float
+    wh: float
+    mah: float
+
+
+@dataclass(frozen=True)
+class PlannedEnergy:
+    """The plan's energy (the summary's `energy` block): the mission and its segments."""
+
+    mission_wh: float
+    mission_mah: float
+    per_leg: tuple[PlannedSegment, ...]
+    battery_left_pct: float | None = None
+    reserve_pct: float | None = None
+
+
+def _number(block: Mapping[str, Any], key: str, where: str) -> float:
+    value = block.get(key)
+    if isinstance(value, bool) or not isinstance(value, int | float) or \
+            not math.isfinite(value):
+        raise ValueError(f"{where}.{key}: expected a number, got {value!r}")
+    return float(value)
+
+
+def planned_energy(block: Any) -> PlannedEnergy:
+    """The summary's `energy` block as a PlannedEnergy; ValueError naming the field."""
+    if not isinstance(block, Mapping):
+        raise ValueError(f"energy: expected a mapping, got {type(block).__name__}")
+    legs = block.get("per_leg", [])
+    if not isinstance(legs, list):
+        raise ValueError("energy.per_leg: expected a list")
+    out = []
+    for k, e in enumerate(legs):
+        where = f"energy.per_leg[{k}]"
+        if not isinstance(e, Mapping):
+            raise ValueError(f"{where}: expected a mapping")
+        kind = e.get("kind")
+        if kind not in ENERGY_KINDS:
+            raise ValueError(f"{where}.kind: {kind!r}, expected one of "
+                             f"{', '.join(ENERGY_KINDS)}")
+        out.append(PlannedSegment(str(e.get("label", "")), str(kind),
+                                  _number(e, "start_s", where), _number(e, "end_s", where),
+                                  _number(e, "wh", where), _number(e, "mah", where)))
+    optional = {key: _number(block, key, "energy") if block.get(key) is not None else None
+                for key in ("battery_left_pct", "reserve_pct")}
+    return PlannedEnergy(_number(block, "mission_wh", "energy"),
+                         _number(block, "mission_mah", "energy"), tuple(out), **optional)
+
+
+@dataclass(frozen=True)
+class SegmentEnergy:
+    """The flown energy of one segment, and the plan's where it has one.
+
+    `leg` names the timing leg (`FlownComparison.legs`) the segment belongs to; `kind`
+    one of ENERGY_KINDS; `start_s` / `end_s` flown, s from the mission start; `wh`,
+    `mah` consumed in it; `planned_*` the sum of the plan's entries that fall in it
+    (None: none do, or the plan has no energy).
+    """
+
+    leg: str
+    kind: str
+    start_s: float
+    end_s: float
+    wh: float
+    mah: float
+    planned_wh: float | None = None
+    planned_mah: float | None = None
+
+    @property
+    def duration_s(self) -> float:
+        return self.end_s - self.start_s
+
+    @property
+    def mean_power_w(self) -> float | None:
+        """Mean electrical power over the segment (W), None for an empty one."""
+        return None if self.duration_s <= 0 else 3600.0 * self.wh / self.duration_s
+
+    @property
+    def error_wh(self) -> float | None:
+        """Flown minus planned (Wh)."""
+        return None if self.planned_wh is None else self.wh - self.planned_wh
+
+
+@dataclass(frozen=True)
+class FlownEnergy:
+    """The flown energy per segment and in all (mission start to disarm, or to the end
+    of the last segment the log completes), with the plan's where it has them.
+
+    `source` the battery message read, `counted` whether the log counted the Wh itself.
+    """
+
+    segments: tuple[SegmentEnergy, ...]
+    total_wh: float
+    total_mah: float
+    total_to_disarm: bool
+    source: str
+    counted: bool
+    planned: PlannedEnergy | None = None
+
+    def legs(self) -> list[tuple[str, float, float, float | None]]:
+        """Per timing leg: (name, flown Wh, flown mAh, planned Wh or None), in order."""
+        out: list[tuple[str, float, float, float | None]] = []
+        for sg in self.segments:
+            name, wh, mah, planned = out.pop() if out and out[-1][0] == sg.leg else \
+                (sg.leg, 0.0, 0.0, None)
+            if sg.planned_wh is not None:
+                planned = (planned or 0.0) + sg.planned_wh
+            out.append((name, wh + sg.wh, mah + sg.mah, planned))
+        return out
+
+
+# one segment to cut: (timing leg, kind, planned start, planned end, flown start, flown end)
+_Cut = tuple[str, str, float, float, float, float]
+
+
+def flown_energy(flown: FlownMission, cuts: Sequence[_Cut],
+                 planned: PlannedEnergy | None = None) -> FlownEnergy | None:
+    """The flown energy of `cuts` from the flight's battery; None without a battery.
+
+    A segment the battery samples do not span is left out; the plan's entries go to the
+    segment whose planned span holds their midpoint. Pure.
+    """
+    bat = flown.battery
+    if bat is None or len(bat.t_s) < 2:
+        return None
+    cuts = [c for c in cuts if bat.covers(c[4], c[5])]
+    if not cuts:
+        return None
+    planned_sum: dict[int, list[float]] = {}
+    if planned is not None:
+        starts = np.array([c[2] for c in cuts])
+        for e in planned.per_leg:
+            k = int(np.clip(np.searchsorted(starts, 0.5 * (e.start_s + e.end_s), "right") - 1,
+                            0, len(cuts) - 1))
+            acc = planned_sum.setdefault(k, [0.0, 0.0])
+            acc[0] += e.wh
+            acc[1] += e.mah
+    segments = []
+    for k, (leg, kind, _, _, a, b) in enumerate(cuts):
+        wh, mah = bat.consumed_between(a, b)
+        p = planned_sum.get(k)
+        segments.append(SegmentEnergy(leg, kind, a, b, wh, mah, None if p is None else p[0],
+                                      None if p is None else p[1]))
+    end = flown.disarmed_s if flown.disarmed_s is not None and \
+        bat.covers(0.0, flown.disarmed_s) else cuts[-1][5]
+    total_wh, total_mah = bat.consumed_between(0.0, end)
+    return FlownEnergy(tuple(segments), total_wh, total_mah, end == flown.disarmed_s,
+                       bat.source, bat.counted_wh, planned)
+
+
 @dataclass(frozen=True)
 class FlownComparison:
-    """The whole comparison, with a verdict and every reason for a failure."""
+    """The whole comparison, with a verdict and every reason for a failure; `energy`
+    the flown energy (None when the log has no battery)."""
 
     users: tuple[FlownUser, ...]
     legs: tuple[FlownLeg, ...]
     planned_total_s: float
     flown_total_s: float | None
     reasons: tuple[str, ...]
+    energy: FlownEnergy | None = None
 
     @property
     def passed(self) -> bool:
@@ -109,9 +288,13 @@ class FlownComparison:
         return sum(u.satisfied_flown for u in self.users)
 
 
-def compare_flown(mission: FlyableMission, plan: MissionPlan,
-                  flown: FlownMission) -> FlownComparison:
-    """Planned against flown; reasons for every promised user flown late or cut short."""
+def compare_flown(mission: FlyableMission, plan: MissionPlan, flown: FlownMission,
+                  energy: PlannedEnergy | None = None) -> FlownComparison:
+    """Planned against flown; reasons for every promised user flown late or cut short.
+
+    `energy` the plan's energy (the summary's `energy` block), compared per segment with
+    the flown where the log has the battery.
+    """
     wire = to_mavlink_items(plan)
     if plan.autopilot == "ardupilot":
         wire = wire[1:]  # sequence 0 is the home position, not an item to fly
@@ -123,12 +306,18 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan,
     users: list[FlownUser] = []
     legs: list[FlownLeg] = []
     reasons: list[str] = []
+    cuts: list[_Cut] = []
+    cut_ok = True  # every segment so far has its flown ends
     prev_planned, prev_flown = 0.0, 0.0
     if takeoff is not None and traj.legs:
         climb_end = traj.legs[0].end_s
         got = flown.completed.get(takeoff)
         legs.append(FlownLeg("take-off climb", climb_end, got))
         prev_planned, prev_flown = climb_end, got if got is not None else 0.0
+        if got is None:
+            cut_ok = False
+        else:
+            cuts.append(("take-off climb", "takeoff", 0.0, climb_end, 0.0, got))
     home = plan.home
     here = START_ID
     for seq, uid in zip(wps, mission.order, strict=True):
@@ -150,8 +339,14 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan,
                        flown_arrive, got, dwell, planned_ok, flown_ok)
         users.append(fu)
         # the leg as the report names it (planner.legs), with the hold at its end
-        legs.append(FlownLeg(f"leg {here} -> {uid}", done - prev_planned,
+        name = f"leg {here} -> {uid}"
+        legs.append(FlownLeg(name, done - prev_planned,
                              None if got is None else got - prev_flown))
+        cut_ok = cut_ok and got is not None
+        if cut_ok and got is not None:
+            hold_from = max(prev_flown, got - u.hold_s)
+            cuts.append((name, "leg", prev_planned, arrive, prev_flown, hold_from))
+            cuts.append((name, "hover", arrive, done, hold_from, got))
         if got is None:
             reasons.append(f"{uid}: its waypoint (seq {seq}) was never completed in the log")
         elif planned_ok and not flown_ok:
@@ -167,10 +362,12 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan,
     end_name = "return home and landing" if mission.end == "rtl" else "landing"
     legs.append(FlownLeg(end_name, traj.duration_s - prev_planned,
                          None if flown_total is None else flown_total - prev_flown))
+    if cut_ok and flown_total is not None:
+        cuts.append((end_name, mission.end, prev_planned, traj.duration_s, prev_flown, flown_total))
     if flown_total is None:
         reasons.append("the log holds no disarm after the flight: the mission did not end")
     return FlownComparison(tuple(users), tuple(legs), traj.duration_s, flown_total,
-                           tuple(reasons))
+                           tuple(reasons), flown_energy(flown, cuts, energy))
 
 
 def _mission_wire(plan: MissionPlan) -> list[WireItem]:
