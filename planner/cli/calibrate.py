@@ -32,6 +32,12 @@ log (a dataflash log's CMD, a tlog's MISSION_ITEM_INT when a ground station down
 the mission on that link; a ULog holds none), or from the --plan given with it (--plan
 repeats, one per --log in order, or one for all). The cruise speed of each leg is the one
 the mission commanded (DO_CHANGE_SPEED); RTL flies at the fitted RTL speed (WPNAV_SPEED).
+
+Where the logs hold the battery (tlog BATTERY_STATUS or SYS_STATUS, dataflash BAT, ULog
+battery_status), it also fits the power terms from the steady parts of each flight:
+hover_w from the holds, P(V) = hover_w + forward_w_s3_m3 V^3 from the cruise at airspeed
+V, and W per m/s of climb (take-off) and of descent (landing); printed with each part's
+error, and with two flights or more judged by leave-one-out as the timing terms are.
 """
 
 EPILOG = """\
@@ -64,9 +70,10 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _load(args: argparse.Namespace) -> dict[str, Any]:
-    """name -> legs of every log (reading each with progress on stderr)."""
-    from planner.flown.calibrate import flight_legs, items_from_plan
+def _load(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
+    """name -> legs of every log (reading each with progress on stderr), and name ->
+    its power samples, or the reason it has none (a str)."""
+    from planner.flown.calibrate import flight_legs, items_from_plan, power_samples
     from planner.flown.compare import match_log_mission
     from planner.flown.logs import read_flight_log
     from planner.mavlink.plan_file import load_mission
@@ -78,6 +85,7 @@ def _load(args: argparse.Namespace) -> dict[str, Any]:
         raise MissionFileError(f"--plan: give one plan for all logs or one per --log "
                                f"({len(logs)}), not {len(plans)}")
     flights: dict[str, Any] = {}
+    power: dict[str, Any] = {}
     for k, log in enumerate(logs):
         plan_path = plans[k if len(plans) > 1 else 0] if plans else None
         plan = load_mission(plan_path) if plan_path is not None else None
@@ -108,7 +116,11 @@ def _load(args: argparse.Namespace) -> dict[str, Any]:
             flights[name] = flight_legs(flown, items, name, wind)
         except ValueError as exc:
             raise MissionFileError(f"{log}: {exc}") from None
-    return flights
+        try:
+            power[name] = power_samples(flown, items, name, wind)
+        except ValueError as exc:  # no battery: the timing is still fitted
+            power[name] = str(exc)
+    return flights, power
 
 
 def profile_yaml(profile: Any, flights: int, legs: int, in_wind: bool = False) -> str:
@@ -151,11 +163,14 @@ def _run(args: argparse.Namespace) -> int:
         prior = get_profile(args.profile)
     except ValueError as exc:
         raise MissionFileError(f"--profile: {exc}") from None
-    flights = _load(args)
+    flights, power = _load(args)
     legs = [lg for ls in flights.values() for lg in ls]
     fit = fit_profile(legs, prior)
     text = profile_yaml(fit.profile, len(flights), len(legs),
                         in_wind=any(lg.wind.speed_m_s > 0.0 for lg in legs))
+    power_fit, power_lines = power_report(power)
+    if power_fit is not None:
+        text += power_yaml(power_fit)
     print(text, end="")
     if args.output is not None:
         with atomic_write(args.output) as fh:
@@ -183,7 +198,80 @@ def _run(args: argparse.Namespace) -> int:
     total = sum(lg.flown_s for lg in legs)
     pred = sum(predict_s(lg, fit.profile) for lg in legs)
     print(f"\nall legs: flown {total:.2f} s, predicted {pred:.2f} s after the fit")
+    print()
+    print("\n".join(power_lines))
     return EXIT_OK
+
+
+def power_yaml(fit: Any) -> str:
+    """The fitted power terms as YAML comments: plain numbers for the profile's power
+    model (users.yaml does not take them yet)."""
+    def num(x: float | None) -> str:
+        return "null" if x is None else f"{x:.4g}"
+
+    return ("\n# power terms fitted on the battery (calibrate-profile; for the vehicle's "
+            "power model):\n"
+            f"#   hover_w: {num(fit.hover_w)}            # W, in a hold\n"
+            f"#   forward_w_s3_m3: {num(fit.forward_w_s3_m3)}  # P(V) = hover_w + this V^3, "
+            "V airspeed m/s\n"
+            f"#   climb_w_s_m: {num(fit.climb_w_s_m)}       # W per m/s of climb\n"
+            f"#   descent_w_s_m: {num(fit.descent_w_s_m)}     # W per m/s of descent\n")
+
+
+def _power_table(title: str, samples: Any, fit: Any) -> list[str]:
+    from planner.flown.calibrate import predict_power_w
+
+    out = [title, f"{'flight':<24} {'part':<18} {'kind':<8} {'s':>6} {'air m/s':>7} "
+           f"{'vz m/s':>6} {'flown W':>8} {'model W':>8} {'err':>7}"]
+    for sm in samples:
+        w = predict_power_w(sm, fit)
+        out.append(f"{sm.flight:<24} {sm.name:<18} {sm.kind:<8} {sm.duration_s:6.1f} "
+                   f"{sm.airspeed_m_s:7.2f} {sm.vertical_m_s:6.2f} {sm.power_w:8.1f} "
+                   f"{w:8.1f} {100 * (w / sm.power_w - 1):+6.2f}%")
+    return out
+
+
+def power_report(power: dict[str, Any]) -> tuple[Any, list[str]]:
+    """The power fit on every flight with a battery (None when none can fit it) and the
+    lines that show it, its errors and the leave-one-out."""
+    from planner.flown.calibrate import fit_power, power_leave_one_out
+
+    lines = [f"power: {why}; not used for the power terms"
+             for name, why in power.items() if isinstance(why, str)]
+    with_battery = {name: s for name, s in power.items() if not isinstance(s, str) and s}
+    samples = [sm for ss in with_battery.values() for sm in ss]
+    try:
+        fit = fit_power(samples)
+    except ValueError as exc:
+        return None, [*lines, f"power: not fitted ({exc})" if with_battery else
+                      "power: no log holds the battery; the power terms are not fitted"]
+
+    def term(x: float | None, unit: str) -> str:
+        return "not fitted (no such part flown)" if x is None else f"{x:.4g} {unit}"
+
+    lines += [f"power terms fitted on {len(samples)} steady parts of {len(with_battery)} "
+              "flight(s), electrical power V x I from the battery:",
+              f"  hover_w          {fit.hover_w:.1f} W",
+              f"  forward_w_s3_m3  {term(fit.forward_w_s3_m3, 'W/(m/s)^3')}  "
+              "(P(V) = hover_w + forward_w_s3_m3 V^3, V airspeed)",
+              f"  climb_w_s_m      {term(fit.climb_w_s_m, 'W/(m/s)')}",
+              f"  descent_w_s_m    {term(fit.descent_w_s_m, 'W/(m/s)')}", ""]
+    lines += _power_table("each part by the terms fitted on all (its own data)", samples, fit)
+    if len(with_battery) >= 2:
+        lines += ["", "power leave-one-out: each flight's parts by the terms fitted on the "
+                  "others"]
+        try:
+            held = power_leave_one_out(with_battery)
+        except ValueError as exc:
+            return fit, [*lines, f"  not judged: {exc}"]
+        for ho in held:
+            lines += ["", *_power_table(f"held out {ho.flight}", ho.samples, ho.fit)]
+            worst = max((abs(e) for e in ho.errors()), default=0.0)
+            lines.append(f"{ho.flight}: worst part {100 * worst:.2f} %, energy of its parts "
+                         f"{100 * ho.energy_error():+.2f} %")
+    else:
+        lines += ["", "one flight with a battery: no power leave-one-out"]
+    return fit, lines
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -13,17 +13,37 @@ same pieces `build_trajectory` chains, so a prediction equals the planned leg), 
 the squared relative leg errors, with a weak pull towards the prior so that a field
 the legs cannot tell (one flight has one RTL) keeps the prior's value.
 `leave_one_out` fits on all flights but one and predicts that one. Pure: no I/O.
+
+The power terms come from the flight's battery (`FlownMission.battery`) the same way:
+`power_samples` takes the steady parts of one flight (each hold, the cruise of each
+leg and of the return, the take-off's climb and the landing's descent), each with its
+mean electrical power V x I, airspeed and vertical speed; `fit_power` fits
+
+    hover:    P = hover_w
+    forward:  P(V) = hover_w + forward_w_s3_m3 * V**3          (V airspeed, m/s)
+    climb:    P = hover_w + climb_w_s_m * v_climb              (m/s up)
+    descent:  P = hover_w + descent_w_s_m * v_descent          (m/s down)
+
+by least squares weighted by duration (hover_w the duration-weighted mean power of the
+holds, then each coefficient alone on its kind's excess over hover), and
+`power_leave_one_out` judges it on flights it has not seen. The forward law has one
+term, the cube of the parasite power, because missions flown at one or two speeds
+cannot tell the bowl of the full rotor model (Zeng, Xu, Zhang 2019: induced power
+falling with V, blade profile power rising as V^2, parasite as V^3); on ArduCopter
+SITL the excess over hover grows 2.3 times from 8 to 10 m/s, nearer V^3 (1.95) than
+V^2 (1.56), and no dip shows. These are plain numbers for the profile's power model.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+from numpy.typing import NDArray
 
 from planner.flown.logs import FlownMission, LoggedItem
 from planner.geo import GeoPoint, geodetic_to_enu
@@ -34,14 +54,22 @@ from planner.wind import CALM, Wind
 
 __all__ = [
     "FITTED",
+    "POWER_KINDS",
     "USERS_YAML_FIELDS",
     "CalibrationLeg",
     "Fit",
     "HeldOut",
+    "HeldOutPower",
+    "PowerFit",
+    "PowerSample",
+    "fit_power",
     "fit_profile",
     "flight_legs",
     "items_from_plan",
     "leave_one_out",
+    "power_leave_one_out",
+    "power_samples",
+    "predict_power_w",
     "predict_s",
 ]
 
@@ -292,3 +320,196 @@ def leave_one_out(flights: Mapping[str, Sequence[CalibrationLeg]],
         rest = [lg for other, ls in flights.items() if other != name for lg in ls]
         out.append(HeldOut(name, fit_profile(rest, prior), tuple(legs)))
     return tuple(out)
+
+
+# --- the power terms, from the battery ---------------------------------------------------
+
+PowerKind = Literal["hover", "cruise", "climb", "descent"]
+POWER_KINDS: tuple[PowerKind, ...] = ("hover", "cruise", "climb", "descent")
+MIN_SAMPLE_S = 2.0  # a steady part shorter than this is not a sample
+HOLD_SETTLE_S = 1.0  # the first second of a hold: the vehicle still settles on the point
+STEADY_SHARE = 0.9  # cruise: at least this share of the leg's top horizontal speed
+LEVEL_M_S = 0.5  # cruise: slower vertically than this
+VERTICAL_SHARE = 0.5  # climb / descent: at least this share of the top vertical speed
+
+
+@dataclass(frozen=True)
+class PowerSample:
+    """The steady part of one flown segment: its mean electrical power (W, V x I).
+
+    `duration_s` of the samples kept; `airspeed_m_s` the mean horizontal airspeed
+    (ground velocity less the wind at the height flown); `vertical_m_s` the mean speed
+    up (climb) or down (descent), both > 0, else 0.
+    """
+
+    flight: str
+    name: str
+    kind: PowerKind
+    duration_s: float
+    power_w: float
+    airspeed_m_s: float
+    vertical_m_s: float
+
+
+def _steady(flight: str, name: str, kind: PowerKind, t: NDArray[np.float64],
+            keep: NDArray[np.bool_], power: NDArray[np.float64], air: NDArray[np.float64],
+            vz: NDArray[np.float64]) -> PowerSample | None:
+    """A sample of the kept position samples, None when they last < MIN_SAMPLE_S."""
+    if keep.sum() < 2:
+        return None
+    duration = float(keep.sum() * np.median(np.diff(t)))
+    if duration < MIN_SAMPLE_S:
+        return None
+    vertical = float(np.mean(np.abs(vz[keep]))) if kind in ("climb", "descent") else 0.0
+    return PowerSample(flight, name, kind, duration, float(np.mean(power[keep])),
+                       float(np.mean(air[keep])), vertical)
+
+
+def power_samples(flown: FlownMission, items: Sequence[LoggedItem], name: str = "",
+                  wind: Wind = CALM) -> tuple[PowerSample, ...]:
+    """The power samples of one flight flown in `wind` (see the module docstring).
+
+    Holds of 3 s or more (less their first second), each leg's cruise (position
+    samples at STEADY_SHARE of its top horizontal speed and level), the take-off's
+    climb and the end's descent (at VERTICAL_SHARE of the top vertical speed), the
+    return's cruise. ValueError when the flight has no battery or no path.
+    """
+    bat = flown.battery
+    if bat is None or len(bat.t_s) < 2:
+        raise ValueError(f"{name}: the log holds no battery messages (BATTERY_STATUS, "
+                         "SYS_STATUS, BAT, battery_status)")
+    t = flown.t_s
+    if len(t) < 3:
+        raise ValueError(f"{name}: the log holds no flown path")
+    vel = np.gradient(flown.pos_enu_m, t, axis=0)
+    air_en = np.asarray(wind.air_velocity_en_m_s)[None, :] * \
+        wind.factor_at(flown.pos_enu_m[:, 2])[:, None]
+    air = np.linalg.norm(vel[:, :2] - air_en, axis=1)
+    ground = np.linalg.norm(vel[:, :2], axis=1)
+    vz = vel[:, 2]
+    power = np.interp(t, bat.t_s, bat.power_w)
+    inside = (t >= bat.t_s[0]) & (t <= bat.t_s[-1])
+    out: list[PowerSample] = []
+
+    def span(a: float, b: float) -> NDArray[np.bool_]:
+        return inside & (t >= a) & (t <= b)
+
+    def cruise(label: str, sel: NDArray[np.bool_]) -> None:
+        if sel.any():
+            keep = sel & (ground >= STEADY_SHARE * ground[sel].max()) & (np.abs(vz) < LEVEL_M_S)
+            if (got := _steady(name, label, "cruise", t, keep, power, air, vz)) is not None:
+                out.append(got)
+
+    def vertical(label: str, kind: PowerKind, sel: NDArray[np.bool_]) -> None:
+        v = vz if kind == "climb" else -vz
+        if sel.any() and v[sel].max() > LEVEL_M_S:
+            keep = sel & (v >= VERTICAL_SHARE * v[sel].max()) & (flown.pos_enu_m[:, 2] > 1.0)
+            if (got := _steady(name, label, kind, t, keep, power, air, vz)) is not None:
+                out.append(got)
+
+    prev = 0.0
+    for it in sorted(items, key=lambda i: i.seq):
+        if (it.seq == 0 and it.frame == 0) or it.command == mav.MAV_CMD_DO_CHANGE_SPEED:
+            continue
+        done = flown.completed.get(it.seq)
+        if done is None:
+            break
+        if it.command == mav.MAV_CMD_NAV_TAKEOFF:
+            vertical("take-off climb", "climb", span(prev, done))
+        elif it.command == mav.MAV_CMD_NAV_WAYPOINT:
+            hold = float(it.param1)
+            cruise(f"to item {it.seq}", span(prev, done - hold))
+            if hold >= 3.0:
+                got = _steady(name, f"hold at item {it.seq}", "hover", t,
+                              span(done - hold + HOLD_SETTLE_S, done), power, air, vz)
+                if got is not None:
+                    out.append(got)
+        elif it.command in (mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, mav.MAV_CMD_NAV_LAND):
+            end = flown.disarmed_s if flown.disarmed_s is not None else float(t[-1])
+            if it.command == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+                cruise("return", span(prev, end))
+            vertical("landing descent", "descent", span(prev, end))
+            break
+        prev = done
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class PowerFit:
+    """The fitted power terms (see the module docstring); None: no sample of that kind.
+
+    `hover_w` W; `forward_w_s3_m3` W per (m/s)^3 of airspeed; `climb_w_s_m` and
+    `descent_w_s_m` W per m/s of vertical speed; `samples` how many were fitted.
+    """
+
+    hover_w: float
+    forward_w_s3_m3: float | None
+    climb_w_s_m: float | None
+    descent_w_s_m: float | None
+    samples: int
+
+
+def _slope(excess: Sequence[tuple[float, float, float]]) -> float | None:
+    """Weighted least squares through 0 of (x, y, weight): y = k x; None without x."""
+    sxx = sum(w * x * x for x, _, w in excess)
+    return None if sxx <= 0.0 else sum(w * x * y for x, y, w in excess) / sxx
+
+
+def fit_power(samples: Sequence[PowerSample]) -> PowerFit:
+    """Fit the power terms to samples (duration-weighted); ValueError without a hold."""
+    hover = [s for s in samples if s.kind == "hover"]
+    if not hover:
+        raise ValueError("no hold of 3 s or more to fit the hover power from")
+    hover_w = sum(s.power_w * s.duration_s for s in hover) / sum(s.duration_s for s in hover)
+
+    def excess(kind: PowerKind, x: Callable[[PowerSample], float]) -> float | None:
+        return _slope([(x(s), s.power_w - hover_w, s.duration_s)
+                       for s in samples if s.kind == kind])
+
+    return PowerFit(hover_w, excess("cruise", lambda s: s.airspeed_m_s ** 3),
+                    excess("climb", lambda s: s.vertical_m_s),
+                    excess("descent", lambda s: s.vertical_m_s), len(samples))
+
+
+def predict_power_w(sample: PowerSample, fit: PowerFit) -> float:
+    """The sample's mean power (W) by the fitted terms (a term not fitted counts 0)."""
+    if sample.kind == "cruise":
+        return fit.hover_w + (fit.forward_w_s3_m3 or 0.0) * sample.airspeed_m_s ** 3
+    if sample.kind == "climb":
+        return fit.hover_w + (fit.climb_w_s_m or 0.0) * sample.vertical_m_s
+    if sample.kind == "descent":
+        return fit.hover_w + (fit.descent_w_s_m or 0.0) * sample.vertical_m_s
+    return fit.hover_w
+
+
+@dataclass(frozen=True)
+class HeldOutPower:
+    """One flight's power samples predicted by the terms fitted on the others."""
+
+    flight: str
+    fit: PowerFit
+    samples: tuple[PowerSample, ...]
+
+    def errors(self, fit: PowerFit | None = None) -> list[float]:
+        """Relative error of each sample's power (predicted / flown - 1)."""
+        f = fit or self.fit
+        return [predict_power_w(s, f) / s.power_w - 1.0 for s in self.samples]
+
+    def energy_error(self, fit: PowerFit | None = None) -> float:
+        """Relative error of the energy of all its samples (sum of power x duration)."""
+        f = fit or self.fit
+        flown = sum(s.power_w * s.duration_s for s in self.samples)
+        return sum(predict_power_w(s, f) * s.duration_s for s in self.samples) / flown - 1.0
+
+
+def power_leave_one_out(flights: Mapping[str, Sequence[PowerSample]]
+                        ) -> tuple[HeldOutPower, ...]:
+    """For each flight: fit the power terms on all the others, predict its samples.
+
+    Needs two flights or more; ValueError when the others hold no hold to fit from.
+    """
+    if len(flights) < 2:
+        raise ValueError("leave-one-out needs two flights or more")
+    return tuple(HeldOutPower(name, fit_power([s for other, ss in flights.items()
+                                               if other != name for s in ss]), tuple(samples))
+                 for name, samples in flights.items())
