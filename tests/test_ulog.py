@@ -5,9 +5,9 @@ tests/ulog_writer.py (from the ULog spec, not with pyulog) from real ArduCopter 
 flights: each dataflash event becomes the uORB message PX4 publishes for it
 (mission_result when an item becomes current or is reached, vehicle_status at arming and
 disarm, vehicle_land_detected, vehicle_global_position and vehicle_local_position from
-POS and XKF1, home_position from ORGN). The reader must then give the dataflash reader's
-times and path: what it checks is the PX4 topics, fields, clock and the mission-mode
-rule, not PX4's own flying.
+POS and XKF1, home_position from ORGN, battery_status from BAT). The reader must then
+give the dataflash reader's times, path and battery: what it checks is the PX4 topics,
+fields, clock and the mission-mode rule, not PX4's own flying.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ _MISSION, _LOITER = 3, 4  # VehicleStatus.msg nav_state
 
 
 def _dataflash_to_ulog(src: Path, dst: Path, *, mission_mode: bool = True,
-                       home: bool = True) -> Path:
+                       home: bool = True, battery: bool = True) -> Path:
     """A ULog of the flight in the ArduPilot dataflash log `src` (see the module docstring)."""
     from pymavlink import DFReader
 
@@ -46,7 +46,8 @@ def _dataflash_to_ulog(src: Path, dst: Path, *, mission_mode: bool = True,
     armed, nav, current, reached = _DISARMED, _LOITER, 0, -1
     with contextlib.redirect_stdout(io.StringIO()):
         log = DFReader.DFReader_binary(str(plain), zero_time_base=True)
-        while (m := log.recv_match(type=["MSG", "EV", "POS", "XKF1", "ORGN"])) is not None:
+        while (m := log.recv_match(type=["MSG", "EV", "POS", "XKF1", "ORGN", "BAT"])) \
+                is not None:
             t = int(m.TimeUS)
             kind = m.get_type()
             text = str(m.Message) if kind == "MSG" else ""
@@ -75,6 +76,9 @@ def _dataflash_to_ulog(src: Path, dst: Path, *, mission_mode: bool = True,
                 w.add("vehicle_local_position", t, vx=m.VN, vy=m.VE, vz=m.VD)
             elif kind == "ORGN" and m.Type == 1 and home:
                 w.add("home_position", t, lat=m.Lat, lon=m.Lng, alt=m.Alt, valid_hpos=True)
+            elif kind == "BAT" and m.Inst == 0 and battery:
+                w.add("battery_status", t, voltage_v=m.Volt, current_a=m.Curr,
+                      discharged_mah=m.CurrTot)
         log.close()
     plain.unlink()
     w.write(dst)
@@ -174,3 +178,25 @@ def test_bad_ulogs_exit_2_naming_the_file(tmp_path: Path, content: bytes, messag
     assert rc == 2, err
     assert str(log) in err and message in err and "Traceback" not in err
     assert not out.exists()
+
+
+def test_the_ulog_battery_is_the_dataflash_battery(ulog_a: Path) -> None:
+    """battery_status counts mAh (discharged_mah) but not Wh: Wh is integrated from
+    voltage_v x current_a, and must meet the autopilot's own EnrgTot count."""
+    ulog = read_ulog(ulog_a)
+    df = read_dataflash(DATA / "arducopter-sitl-A.bin.xz")
+    assert ulog.battery is not None and df.battery is not None
+    assert ulog.battery.source == "battery_status" and df.battery.source == "BAT"
+    assert ulog.battery.counted_mah and not ulog.battery.counted_wh
+    assert df.battery.counted_mah and df.battery.counted_wh
+    end = df.disarmed_s
+    wh_u, mah_u = ulog.battery.consumed_between(0.0, end)
+    wh_d, mah_d = df.battery.consumed_between(0.0, end)
+    assert mah_u == pytest.approx(mah_d, abs=0.01)  # float32 of discharged_mah
+    assert wh_u == pytest.approx(wh_d, rel=2e-3)
+
+
+def test_a_ulog_without_battery_status_has_no_battery(tmp_path: Path) -> None:
+    ulg = _dataflash_to_ulog(DATA / "arducopter-sitl-A.bin.xz", tmp_path / "nobat.ulg",
+                             battery=False)  # the flight had BAT; its ULog does not
+    assert read_ulog(ulg).battery is None

@@ -31,6 +31,8 @@ PX4_TOPICS: dict[str, tuple[tuple[str, str], ...]] = {
                                ("float", "vx"), ("float", "vy"), ("float", "vz")),
     "vehicle_global_position": (("double", "lat"), ("double", "lon"), ("float", "alt")),
     "vehicle_land_detected": (("bool", "landed"),),
+    "battery_status": (("float", "voltage_v"), ("float", "current_a"),
+                       ("float", "discharged_mah")),
 }
 
 
