@@ -167,6 +167,33 @@ def test_hover_holds_commanded_altitude():
     assert check.hovers[0].max_drift_m < 0.5
 
 
+def test_the_model_reports_its_motor_power_in_a_hover(quad):
+    """JSBSim's own motor power (V x I of its brushless DC motors) against the hand
+    value from the XML's constants: each rotor lifts m g / 4 at J = 0, so
+    n = sqrt(T / (CT rho D^4)), Q = CP rho n^2 D^5 / (2 pi), I = Q / Kt + I0,
+    V = I R + rpm / Kv, P = 4 V I (quad_x: 236 W)."""
+    from planner.flight.simulate import motor_energy_wh
+
+    profile = get_profile("arducopter")
+    traj = build_trajectory((0, 0, 0), [Stop("h", (0.0, 0.0, 20.0), 20.0)], 20.0, profile, "land")
+    log = fly(traj)
+    assert log.motor_power_w is not None and len(log.motor_power_w) == len(log.t_s)
+    m, p = quad.motor, quad.propeller
+    thrust = quad.mass_kg * 9.80665 / 4
+    n = math.sqrt(thrust / (p.ct_at(0.0) * 1.225 * p.diameter_m ** 4))
+    current = p.cp_at(0.0) * 1.225 * n ** 2 * p.diameter_m ** 5 / (2 * math.pi) \
+        / m.torque_constant_nm_a + m.no_load_current_a
+    volts = current * m.resistance_ohm + 60 * n / m.kv_rpm_v
+    hand_w = 4 * volts * current
+    hover = traj.hovers[0]
+    settled = (log.t_s >= hover.start_s + 3.0) & (log.t_s <= hover.end_s)
+    assert float(np.mean(log.motor_power_w[settled])) == pytest.approx(hand_w, rel=0.03)
+    assert log.motor_power_w[-1] == 0.0  # on the ground, motors stopped
+    # the energy of the hold is its mean power times its length
+    wh = motor_energy_wh(log, hover.start_s + 3.0, hover.end_s)
+    assert wh == pytest.approx(hand_w * (hover.end_s - hover.start_s - 3.0) / 3600, rel=0.03)
+
+
 def test_200m_leg_flies_its_planned_duration(leg_200m):
     traj, log = leg_200m
     check = check_flight(traj, log)

@@ -197,7 +197,7 @@ def test_report_json_contents(report: tuple[Path, str, dict[str, Any]]) -> None:
     assert set(data) == {
         "schema", "input", "scenario", "verdict", "reasons", "envelope_reasons", "hint",
         "notes", "airframe", "algorithm", "end", "origin", "profile", "within_envelope",
-        "conditions", "limits", "envelope", "key", "legs", "users", "figures",
+        "conditions", "limits", "envelope", "key", "legs", "motor_energy", "users", "figures",
     }
     assert data["schema"] == REPORT_SCHEMA
     assert data["origin"] == {"lat_deg": -35.363262, "lon_deg": 149.165237, "alt_amsl_m": 584.0}

@@ -254,6 +254,21 @@ def _print_tables(v: Any) -> None:
           f"(longest stretch {fmt(c.longest_saturation_s, 'time')} s)")
     print(f"highest speed {fmt(c.max_speed_m_s, 'speed')} m/s (c_U "
           f"{fmt(v.mission.speed_m_s, 'speed')} m/s)")
+    from planner.flight.report import motor_energy_data
+
+    en = motor_energy_data(v)
+    if not en["available"]:
+        print(f"motor energy: {en['why']}")
+        return
+    holds = [sg for sg in en["segments"] if sg["kind"] == "hover" and sg["mean_power_w"]]
+    moving = [sg for sg in en["segments"] if sg["kind"] != "hover" and sg["mean_power_w"]]
+
+    def mean_w(segs: list[Any]) -> str:
+        span = sum(sg["end_s"] - sg["start_s"] for sg in segs)
+        return "-" if span <= 0 else f"{3600 * sum(sg['wh'] for sg in segs) / span:.0f}"
+
+    print(f"motor energy (JSBSim's own motor model, V x I): {en['flown_wh']:.2f} Wh in all, "
+          f"mean {mean_w(holds)} W in holds, {mean_w(moving)} W on legs")
 
 
 def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:

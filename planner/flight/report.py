@@ -437,6 +437,41 @@ def _origin_dict(m: FlyableMission) -> dict[str, float] | None:
                                    "alt_amsl_m": round(o.alt_amsl_m, 2)}
 
 
+def motor_energy_data(v: Validation) -> dict[str, Any]:
+    """The JSBSim check's own motor energy: per planned leg and hold (the vehicle
+    follows the plan's clock) and in all, from the model's motor power (`FlightLog.
+    motor_power_w`); `available` false (and `why`) when the model gives none."""
+    from planner.flight.simulate import motor_energy_wh
+
+    log = v.log
+    if log.motor_power_w is None or len(log.t_s) < 2:
+        return {"available": False,
+                "why": f"the {v.airframe} model gives no motor current and throttle "
+                       "position (JSBSim brushless DC motor properties)"}
+    spans: list[tuple[str, str, float, float]] = []
+    legs = v.check.legs
+    for k, lg in enumerate(legs):
+        spans.append((lg.label, lg.kind, lg.planned_start_s, lg.planned_end_s))
+        nxt = legs[k + 1].planned_start_s if k + 1 < len(legs) else None
+        if nxt is not None and nxt - lg.planned_end_s > 1e-6:
+            spans.append((f"hold at {lg.to_id}", "hover", lg.planned_end_s, nxt))
+    segments = []
+    for label, kind, a, b in spans:
+        wh = motor_energy_wh(log, a, b) or 0.0
+        segments.append({"label": label, "kind": kind, "start_s": _r(a, "time"),
+                         "end_s": _r(b, "time"), "wh": _r(wh, "energy"),
+                         "mean_power_w": _r(3600.0 * wh / (b - a), "power") if b > a
+                         else None})
+    end = min(float(log.t_s[-1]), v.mission.trajectory.duration_s)  # not the hold after
+    total = motor_energy_wh(log, float(log.t_s[0]), end) or 0.0
+    return {"available": True,
+            "source": "JSBSim brushless DC motors: sum of maxvolts x throttle position x "
+                      "current (no battery modelled)",
+            "flown_wh": _r(total, "energy"), "to_s": _r(end, "time"),  # from the start
+            "mean_power_w": _r(3600.0 * total / end, "power") if end > 0 else None,
+            "segments": segments}
+
+
 def report_data(
     validation: Validation,
     figures: Sequence[FigurePng] = (),
@@ -546,6 +581,7 @@ def report_data(
             }
             for lg in v.legs
         ],
+        "motor_energy": motor_energy_data(v),
         "users": [
             {
                 "id": u.id,
@@ -915,11 +951,34 @@ def render_html(data: Mapping[str, Any]) -> str:
         + _html_cards(data)
         + _html_users(data)
         + _html_legs(data)
+        + _html_motor_energy(data.get("motor_energy"))
         + _html_figures(data)
         + _html_details(data)
         + f"<footer>validate-mission &middot; {_e(data['schema'])} &middot; the JSON beside "
         "this file holds the same numbers</footer></main></body></html>\n"
     )
+
+
+def _html_motor_energy(en: Mapping[str, Any] | None) -> str:
+    """The JSBSim check's motor energy: per planned leg and hold, and in all."""
+    if en is None:
+        return ""
+    if not en["available"]:
+        return f"<section><h2>Motor energy</h2><p>{_e(en['why'])}.</p></section>"
+    rows = "".join(
+        f"<tr><td>{_e(sg['label'])}</td><td>{_e(sg['kind'])}</td>"
+        + _num(f"motor_energy.segments.{i}.start_s", sg["start_s"], "time")
+        + _num(f"motor_energy.segments.{i}.end_s", sg["end_s"], "time")
+        + _num(f"motor_energy.segments.{i}.wh", sg["wh"], "energy")
+        + _num(f"motor_energy.segments.{i}.mean_power_w", sg["mean_power_w"], "power")
+        + "</tr>" for i, sg in enumerate(en["segments"]))
+    return ("<section><h2>Motor energy</h2><p class=\"sub\">The flight model's own: "
+            f"{_e(en['source'])}; per planned leg and hold. In all "
+            f"{_span('motor_energy.flown_wh', en['flown_wh'], 'energy')} Wh, mean "
+            f"{_span('motor_energy.mean_power_w', en['mean_power_w'], 'power')} W.</p>"
+            "<table><tr><th>segment</th><th>kind</th><th class=\"num\">start s</th>"
+            "<th class=\"num\">end s</th><th class=\"num\">Wh</th>"
+            f"<th class=\"num\">mean W</th></tr>{rows}</table></section>")
 
 
 def write_report(path: str | Path, data: Mapping[str, Any]) -> tuple[Path, Path]:

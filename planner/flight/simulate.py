@@ -46,6 +46,7 @@ __all__ = [
     "check_flight",
     "check_plan",
     "fly",
+    "motor_energy_wh",
     "steady_speed_at_tilt",
 ]
 
@@ -145,6 +146,10 @@ class FlightLog:
     `saturated_s` and `longest_saturation_s` are counted at every control step.
     `wind_estimate_m_s` is what the controller's disturbance observer had learnt of the
     wind (east, north; m/s) at each sample; it is never told the wind itself.
+    `motor_power_w` is the electrical power of the four motors as JSBSim's brushless DC
+    motor model gives it (W, the sum of V x I with V = maxvolts x throttle position and
+    I its current-amperes; no battery is modelled), None when the model has no such
+    property.
     """
 
     airframe: str
@@ -165,6 +170,7 @@ class FlightLog:
     wind_estimate_m_s: np.ndarray | None = None
     gusts: Gusts | None = None
     wind_height_m: float = 0.0  # > 0: the steady wind weakens below it (fly)
+    motor_power_w: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         for f in (
@@ -179,8 +185,9 @@ class FlightLog:
             "saturated",
         ):
             getattr(self, f).setflags(write=False)
-        if self.wind_estimate_m_s is not None:
-            self.wind_estimate_m_s.setflags(write=False)
+        for g in (self.wind_estimate_m_s, self.motor_power_w):
+            if g is not None:
+                g.setflags(write=False)
 
     @property
     def duration_s(self) -> float:
@@ -635,6 +642,12 @@ def _run_loop(
     p_n, q_n, r_n = (node(f"velocities/{a}-rad_sec") for a in ("p", "q", "r"))
     motor_nodes = [node(p) for p in af.spec.motor_properties]
     wind_n = [node(f"atmosphere/wind-{a}-fps") for a in ("east", "north", "down")]
+    # the motors' own current and throttle position (FGBrushLessDCMotor, JSBSim 1.2+)
+    power_nodes = [(pm.get_node(f"fcs/throttle-pos-norm[{i}]"),
+                    pm.get_node(f"propulsion/engine[{i}]/current-amperes"))
+                   for i in range(len(motor_nodes))]
+    has_power = all(a is not None and b is not None for a, b in power_nodes)
+    volts = af.motor.max_volts
 
     lat0, lon0, h0 = lat_n.get_double_value(), lon_n.get_double_value(), h_n.get_double_value()
     s0 = math.sin(lat0)
@@ -663,6 +676,7 @@ def _run_loop(
     cmd_log = np.empty((n_log, 4))
     sat_log = np.zeros(n_log, dtype=bool)
     wind_log = np.zeros((n_log, 2))
+    power_log = np.zeros(n_log)
 
     ft = _FT
     sat_s = 0.0
@@ -744,6 +758,9 @@ def _run_loop(
             cmd_log[j] = throttle
             sat_log[j] = sat_since_log
             wind_log[j] = ctrl.wind_m_s
+            if has_power:
+                power_log[j] = sum(volts * tp.get_double_value() * cur.get_double_value()
+                                   for tp, cur in power_nodes)
             sat_since_log = False
             j += 1
         if progress is not None and k % progress_every == 0:
@@ -778,7 +795,19 @@ def _run_loop(
         wind_estimate_m_s=wind_log[:j],
         gusts=gusts,
         wind_height_m=wind_height_m,
+        motor_power_w=power_log[:j] if has_power else None,
     )
+
+
+def motor_energy_wh(log: FlightLog, start_s: float, end_s: float) -> float | None:
+    """The motors' electrical energy (Wh) from `start_s` to `end_s` of a flight log
+    (trapezoids over its samples, the ends interpolated); None without motor power."""
+    if log.motor_power_w is None or len(log.t_s) < 2 or end_s <= start_s:
+        return None if log.motor_power_w is None else 0.0
+    inner = (log.t_s > start_s) & (log.t_s < end_s)
+    t = np.concatenate([[start_s], log.t_s[inner], [end_s]])
+    p = np.interp(t, log.t_s, log.motor_power_w)
+    return float(np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(t))) / 3600.0
 
 
 # --- judging a flight ---------------------------------------------------------------
