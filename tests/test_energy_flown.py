@@ -31,7 +31,7 @@ from planner.flown.calibrate import (
     power_samples,
     predict_power_w,
 )
-from planner.flown.compare import planned_energy
+from planner.flown.compare import flown_energy, planned_energy
 from planner.flown.logs import BatterySeries, read_flight_log
 from planner.mavlink.plan_file import load_mission
 
@@ -381,3 +381,18 @@ def test_calibrate_without_a_battery_fits_the_timing_and_says_so(
                          str(DATA / "sitl-B.plan"), "-q"])
     out = capsys.readouterr().out
     assert rc == 0 and "hover_w" not in out
+
+
+def test_a_dataflash_log_from_arming_covers_the_take_off() -> None:
+    """BAT starts at arming, 22 ms after the mission's t = 0 in flight A: the take-off
+    is still measured, and the total runs to the disarm."""
+    flown = read_flight_log(DATA / "arducopter-sitl-A.bin.xz")
+    assert flown.battery is not None and 0.0 < flown.battery.t_s[0] < 0.1
+    took_off, end = flown.completed[1], flown.disarmed_s
+    assert end is not None
+    energy = flown_energy(flown, [("take-off climb", "takeoff", 0.0, 20.0, 0.0, took_off),
+                                  ("the rest", "rtl", 20.0, 270.0, took_off, end)])
+    assert energy is not None and energy.total_to_disarm
+    assert [sg.kind for sg in energy.segments] == ["takeoff", "rtl"]
+    assert sum(sg.mah for sg in energy.segments) == pytest.approx(energy.total_mah)
+    assert energy.total_mah == pytest.approx(2171.6, abs=0.5)

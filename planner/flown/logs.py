@@ -158,9 +158,12 @@ class BatterySeries:
         wh1, mah1 = self.consumed_at(end_s)
         return wh1 - wh0, mah1 - mah0
 
-    def covers(self, start_s: float, end_s: float) -> bool:
-        """The samples span [start_s, end_s] (so the consumption there is measured)."""
-        return len(self.t_s) >= 2 and self.t_s[0] <= start_s and self.t_s[-1] >= end_s
+    def covers(self, start_s: float, end_s: float, slack_s: float = 1.0) -> bool:
+        """The samples span [start_s, end_s] to within `slack_s` at each end, so the
+        consumption there is measured (a dataflash log starts BAT at arming, some 20 ms
+        after the mission's t = 0; the tlog's last sample may precede the disarm)."""
+        return len(self.t_s) >= 2 and self.t_s[0] <= start_s + slack_s and \
+            self.t_s[-1] >= end_s - slack_s
 
 
 @dataclass(frozen=True, eq=False)
