@@ -25,7 +25,7 @@ from ulog_writer import ULogWriter
 
 from planner.cli.validate import main as validate_main
 from planner.errors import MissionFileError
-from planner.flown.compare import match_log_mission
+from planner.flown.compare import energy_unavailable, flown_energy, match_log_mission
 from planner.flown.logs import read_dataflash, read_flight_log, read_ulog
 from planner.mavlink.plan_file import load_mission
 
@@ -35,7 +35,8 @@ _MISSION, _LOITER = 3, 4  # VehicleStatus.msg nav_state
 
 
 def _dataflash_to_ulog(src: Path, dst: Path, *, mission_mode: bool = True,
-                       home: bool = True, battery: bool = True) -> Path:
+                       home: bool = True, battery: bool = True,
+                       sih_battery: bool = False) -> Path:
     """A ULog of the flight in the ArduPilot dataflash log `src` (see the module docstring)."""
     from pymavlink import DFReader
 
@@ -77,8 +78,10 @@ def _dataflash_to_ulog(src: Path, dst: Path, *, mission_mode: bool = True,
             elif kind == "ORGN" and m.Type == 1 and home:
                 w.add("home_position", t, lat=m.Lat, lon=m.Lng, alt=m.Alt, valid_hpos=True)
             elif kind == "BAT" and m.Inst == 0 and battery:
-                w.add("battery_status", t, voltage_v=m.Volt, current_a=m.Curr,
-                      discharged_mah=m.CurrTot)
+                # PX4 SIH (v1.14) simulates the voltage only: current_a -1, nothing counted
+                w.add("battery_status", t, voltage_v=m.Volt,
+                      current_a=-1.0 if sih_battery else m.Curr,
+                      discharged_mah=0.0 if sih_battery else m.CurrTot)
         log.close()
     plain.unlink()
     w.write(dst)
@@ -200,3 +203,14 @@ def test_a_ulog_without_battery_status_has_no_battery(tmp_path: Path) -> None:
     ulg = _dataflash_to_ulog(DATA / "arducopter-sitl-A.bin.xz", tmp_path / "nobat.ulg",
                              battery=False)  # the flight had BAT; its ULog does not
     assert read_ulog(ulg).battery is None
+
+
+def test_a_battery_without_current_gives_no_energy(tmp_path: Path) -> None:
+    """PX4 SIH's battery_status (seen on a v1.14 SIH flight): current_a -1 and
+    discharged_mah 0 throughout; that is no measurement, not 0 Wh."""
+    ulg = _dataflash_to_ulog(DATA / "arducopter-sitl-A.bin.xz", tmp_path / "sih.ulg",
+                             sih_battery=True)
+    flown = read_ulog(ulg)
+    assert flown.battery is not None and not flown.battery.measured
+    assert flown_energy(flown, [("all", "rtl", 0.0, 1.0, 0.0, 10.0)]) is None
+    assert "measures no current" in energy_unavailable(flown)

@@ -801,10 +801,9 @@ def energy_lines(energy: Any, flown: Any) -> list[str]:
     """The flown energy per segment (and the plan's) as terminal lines; what is missing
     said plainly."""
     if energy is None:
-        why = ("the log holds no battery messages (tlog BATTERY_STATUS / SYS_STATUS, "
-               "dataflash BAT, ULog battery_status)" if flown.battery is None else
-               "the battery samples do not span the flight")
-        return [f"energy: {why}; no flown energy", ""]
+        from planner.flown.compare import energy_unavailable
+
+        return [f"energy: {energy_unavailable(flown)}; no flown energy", ""]
 
     def t(x: float | None, spec: str = ".2f") -> str:
         return "-" if x is None else format(x, spec)

@@ -1005,12 +1005,11 @@ def _rel(err: float | None, ref: float) -> float | None:
 def flown_energy_data(cmp: FlownComparison, flown: FlownMission) -> dict[str, Any]:
     """The report's `energy` block: flown per segment and per leg, and the plan's where
     the summary has them; `available` false (and `why`) without a battery."""
+    from planner.flown.compare import energy_unavailable
+
     e = cmp.energy
     if e is None:
-        return {"available": False,
-                "why": "the log holds no battery messages (tlog BATTERY_STATUS / SYS_STATUS, "
-                       "dataflash BAT, ULog battery_status)" if flown.battery is None
-                       else "the battery samples do not span the flight"}
+        return {"available": False, "why": energy_unavailable(flown)}
     p = e.planned
 
     def err(flown_wh: float, planned_wh: float | None) -> float | None:

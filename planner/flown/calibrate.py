@@ -378,6 +378,8 @@ def power_samples(flown: FlownMission, items: Sequence[LoggedItem], name: str = 
     if bat is None or len(bat.t_s) < 2:
         raise ValueError(f"{name}: the log holds no battery messages (BATTERY_STATUS, "
                          "SYS_STATUS, BAT, battery_status)")
+    if not bat.measured:
+        raise ValueError(f"{name}: the log's {bat.source} measures no current (-1)")
     t = flown.t_s
     if len(t) < 3:
         raise ValueError(f"{name}: the log holds no flown path")

@@ -48,6 +48,7 @@ __all__ = [
     "PlannedSegment",
     "SegmentEnergy",
     "compare_flown",
+    "energy_unavailable",
     "flown_energy",
     "match_log_mission",
     "planned_energy",
@@ -236,7 +237,7 @@ def flown_energy(flown: FlownMission, cuts: Sequence[_Cut],
     segment whose planned span holds their midpoint. Pure.
     """
     bat = flown.battery
-    if bat is None or len(bat.t_s) < 2:
+    if bat is None or len(bat.t_s) < 2 or not bat.measured:
         return None
     cuts = [c for c in cuts if bat.covers(c[4], c[5])]
     if not cuts:
@@ -261,6 +262,18 @@ def flown_energy(flown: FlownMission, cuts: Sequence[_Cut],
     total_wh, total_mah = bat.consumed_between(0.0, end)
     return FlownEnergy(tuple(segments), total_wh, total_mah, end == flown.disarmed_s,
                        bat.source, bat.counted_wh, planned)
+
+
+def energy_unavailable(flown: FlownMission) -> str:
+    """Why a flight has no flown energy, as the report says it."""
+    bat = flown.battery
+    if bat is None:
+        return ("the log holds no battery messages (tlog BATTERY_STATUS / SYS_STATUS, "
+                "dataflash BAT, ULog battery_status)")
+    if not bat.measured:
+        return (f"the log's {bat.source} measures no current and counts no charge (current "
+                "-1, as PX4 SIH's simulated battery reports)")
+    return "the battery samples do not span the flight"
 
 
 @dataclass(frozen=True)

@@ -143,6 +143,12 @@ class BatterySeries:
         return cls(t, v, i, mah, wh, source, counted_mah, counted_wh)
 
     @property
+    def measured(self) -> bool:
+        """The log measures the consumption: it counts it, or gives a current (PX4 SIH's
+        simulated battery gives current_a -1 throughout: not measured)."""
+        return self.counted_mah or self.counted_wh or bool(np.isfinite(self.current_a).any())
+
+    @property
     def power_w(self) -> NDArray[np.float64]:
         """Electrical power drawn, V x I (W)."""
         return self.voltage_v * self.current_a
