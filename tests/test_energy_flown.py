@@ -312,6 +312,18 @@ def test_fit_power_recovers_known_terms() -> None:
         fit_power([_sample("cruise", 350.0, air=8.0)])
 
 
+def test_a_hold_in_wind_is_level_flight_through_the_air() -> None:
+    # the same law; the holds flown in 4 m/s of wind draw its forward term too
+    samples = [_sample("hover", 300.0 + 0.02 * 4.0 ** 3, air=4.0),
+               _sample("cruise", 300.0 + 0.02 * 8.0 ** 3, air=8.0),
+               _sample("cruise", 300.0 + 0.02 * 11.0 ** 3, air=11.0),
+               _sample("climb", 300.0 + 0.02 * 3.0 ** 3 + 10.0 * 2.0, air=3.0, vz=2.0)]
+    fit = fit_power(samples)
+    assert fit.hover_w == pytest.approx(300.0)
+    assert fit.forward_w_s3_m3 == pytest.approx(0.02)
+    assert fit.climb_w_s_m == pytest.approx(10.0)
+
+
 def test_power_leave_one_out_predicts_a_flight_from_the_others() -> None:
     law = {"hover": lambda a, v: 300.0, "cruise": lambda a, v: 300.0 + 0.02 * a ** 3}
     flights = {name: [_sample(k, law[k](a, 0.0), air=a, flight=name)

@@ -54,6 +54,13 @@ def test_example_flies_as_planned(example_flown: tuple[int, dict[str, Any]]) -> 
     # EXTENDED_SYS_STATE is streamed: the landing is timed, before the disarm (ArduCopter
     # disarms about 1-2 s after it detects the landing)
     assert m["landed_s"] is not None and 0.0 < m["flown_s"] - m["landed_s"] < 5.0
+    # BATTERY_STATUS is streamed: the flown energy per segment, counted by ArduPilot;
+    # SITL's quad holds at 354 W (docs/flightlogs.md)
+    en = data["energy"]
+    assert en["available"] and en["source"] == "BATTERY_STATUS" and en["counted"]
+    assert en["flown_to_disarm"] and en["flown_wh"] > 0
+    holds = [s["mean_power_w"] for s in en["segments"] if s["kind"] == "hover"]
+    assert holds and all(300 < w < 420 for w in holds)
 
 
 def test_fractional_service_times_are_covered_by_whole_second_holds(

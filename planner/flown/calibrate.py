@@ -19,13 +19,13 @@ The power terms come from the flight's battery (`FlownMission.battery`) the same
 leg and of the return, the take-off's climb and the landing's descent), each with its
 mean electrical power V x I, airspeed and vertical speed; `fit_power` fits
 
-    hover:    P = hover_w
-    forward:  P(V) = hover_w + forward_w_s3_m3 * V**3          (V airspeed, m/s)
-    climb:    P = hover_w + climb_w_s_m * v_climb              (m/s up)
-    descent:  P = hover_w + descent_w_s_m * v_descent          (m/s down)
+    level:    P(V) = hover_w + forward_w_s3_m3 * V**3          (V airspeed, m/s)
+    climb:    P = P(V) + climb_w_s_m * v_climb                 (m/s up)
+    descent:  P = P(V) + descent_w_s_m * v_descent             (m/s down)
 
-by least squares weighted by duration (hover_w the duration-weighted mean power of the
-holds, then each coefficient alone on its kind's excess over hover), and
+by least squares weighted by duration (hover_w the holds' mean power less the forward
+term at their airspeed, forward_w_s3_m3 from the cruise, then climb and descent each on
+its excess over level flight), and
 `power_leave_one_out` judges it on flights it has not seen. The forward law has one
 term, the cube of the parasite power, because missions flown at one or two speeds
 cannot tell the bowl of the full rotor model (Zeng, Xu, Zhang 2019: induced power
@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -457,31 +457,50 @@ def _slope(excess: Sequence[tuple[float, float, float]]) -> float | None:
     return None if sxx <= 0.0 else sum(w * x * y for x, y, w in excess) / sxx
 
 
+def _level_w(s: PowerSample, hover_w: float, forward: float | None) -> float:
+    """Level flight at the sample's airspeed: hover_w + forward_w_s3_m3 V^3."""
+    return hover_w + (forward or 0.0) * s.airspeed_m_s ** 3
+
+
 def fit_power(samples: Sequence[PowerSample]) -> PowerFit:
-    """Fit the power terms to samples (duration-weighted); ValueError without a hold."""
+    """Fit the power terms to samples (duration-weighted); ValueError without a hold.
+
+    hover_w and forward_w_s3_m3 together: hover_w the holds' mean less the forward term
+    at their airspeed (a hold in wind flies through the air), forward_w_s3_m3 the
+    cruise's excess over hover_w against V^3; then climb and descent on their excess
+    over level flight at their airspeed.
+    """
     hover = [s for s in samples if s.kind == "hover"]
     if not hover:
         raise ValueError("no hold of 3 s or more to fit the hover power from")
-    hover_w = sum(s.power_w * s.duration_s for s in hover) / sum(s.duration_s for s in hover)
+    cruise = [s for s in samples if s.kind == "cruise"]
+    wh = sum(s.duration_s for s in hover)
+    p_h = sum(s.power_w * s.duration_s for s in hover) / wh
+    x_h = sum(s.airspeed_m_s ** 3 * s.duration_s for s in hover) / wh
+    # h + k x_h = p_h;  h sum(w x) + k sum(w x^2) = sum(w x p), over the cruise
+    sx = sum(s.duration_s * s.airspeed_m_s ** 3 for s in cruise)
+    sxx = sum(s.duration_s * s.airspeed_m_s ** 6 for s in cruise)
+    sxp = sum(s.duration_s * s.airspeed_m_s ** 3 * s.power_w for s in cruise)
+    det = sxx - x_h * sx
+    forward = (sxp - p_h * sx) / det if cruise and det > 1e-9 * max(sxx, 1.0) else None
+    hover_w = p_h - (forward or 0.0) * x_h
 
-    def excess(kind: PowerKind, x: Callable[[PowerSample], float]) -> float | None:
-        return _slope([(x(s), s.power_w - hover_w, s.duration_s)
-                       for s in samples if s.kind == kind])
+    def excess(kind: PowerKind) -> float | None:
+        return _slope([(s.vertical_m_s, s.power_w - _level_w(s, hover_w, forward),
+                        s.duration_s) for s in samples if s.kind == kind])
 
-    return PowerFit(hover_w, excess("cruise", lambda s: s.airspeed_m_s ** 3),
-                    excess("climb", lambda s: s.vertical_m_s),
-                    excess("descent", lambda s: s.vertical_m_s), len(samples))
+    return PowerFit(hover_w, forward, excess("climb"), excess("descent"), len(samples))
 
 
 def predict_power_w(sample: PowerSample, fit: PowerFit) -> float:
-    """The sample's mean power (W) by the fitted terms (a term not fitted counts 0)."""
-    if sample.kind == "cruise":
-        return fit.hover_w + (fit.forward_w_s3_m3 or 0.0) * sample.airspeed_m_s ** 3
+    """The sample's mean power (W) by the fitted terms (a term not fitted counts 0):
+    level flight at its airspeed (a hold in wind too), plus climb or descent."""
+    level = _level_w(sample, fit.hover_w, fit.forward_w_s3_m3)
     if sample.kind == "climb":
-        return fit.hover_w + (fit.climb_w_s_m or 0.0) * sample.vertical_m_s
+        return level + (fit.climb_w_s_m or 0.0) * sample.vertical_m_s
     if sample.kind == "descent":
-        return fit.hover_w + (fit.descent_w_s_m or 0.0) * sample.vertical_m_s
-    return fit.hover_w
+        return level + (fit.descent_w_s_m or 0.0) * sample.vertical_m_s
+    return level
 
 
 @dataclass(frozen=True)
