@@ -200,7 +200,7 @@ def test_flown_energy_per_segment_adds_up_to_the_mission(
     assert bat is not None
     inside = (bat.t_s >= hover["start_s"]) & (bat.t_s <= hover["end_s"])
     assert hover["mean_power_w"] == pytest.approx(float(np.mean(bat.power_w[inside])), rel=0.02)
-    assert "energy (flown from BATTERY_STATUS" in text and "hover" in text
+    assert "energy (BATTERY_STATUS, counted by the autopilot)" in text and "hover" in text
     assert 'data-key="energy.flown_wh"' in (tmp_path / "flown.html").read_text()
 
 
@@ -245,6 +245,9 @@ def test_planned_energy_meets_the_flown_in_the_timing_segments(
     assert seg["error_percent"] == pytest.approx(100 * (seg["flown_wh"] / 2.0 - 1), abs=0.3)
     assert en["error_percent"] == pytest.approx(100 * (en["flown_wh"] / 10.0 - 1), abs=0.06)
     assert "planned 10.00 Wh, 800 mAh" in text
+    # the energy table fits a terminal, with the planned columns too
+    wide = [x for x in text.splitlines() if len(x) > 80 and not x.startswith("wrote ")]
+    assert not wide, wide
 
 
 @pytest.mark.parametrize("block, message", [

@@ -8,6 +8,7 @@ import json
 import math
 import signal
 import sys
+import textwrap
 from collections.abc import Callable
 from contextlib import AbstractContextManager
 from pathlib import Path
@@ -258,7 +259,7 @@ def _print_tables(v: Any) -> None:
 
     en = motor_energy_data(v)
     if not en["available"]:
-        print(f"motor energy: {en['why']}")
+        print(textwrap.fill(f"motor energy: {en['why']}", 80))
         return
     holds = [sg for sg in en["segments"] if sg["kind"] == "hover" and sg["mean_power_w"]]
     moving = [sg for sg in en["segments"] if sg["kind"] != "hover" and sg["mean_power_w"]]
@@ -267,8 +268,8 @@ def _print_tables(v: Any) -> None:
         span = sum(sg["end_s"] - sg["start_s"] for sg in segs)
         return "-" if span <= 0 else f"{3600 * sum(sg['wh'] for sg in segs) / span:.0f}"
 
-    print(f"motor energy (JSBSim's own motor model, V x I): {en['flown_wh']:.2f} Wh in all, "
-          f"mean {mean_w(holds)} W in holds, {mean_w(moving)} W on legs")
+    print(f"motor energy (JSBSim model): {en['flown_wh']:.2f} Wh in all, {mean_w(holds)} W "
+          f"in holds, {mean_w(moving)} W on legs")
 
 
 def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
@@ -803,16 +804,17 @@ def energy_lines(energy: Any, flown: Any) -> list[str]:
     if energy is None:
         from planner.flown.compare import energy_unavailable
 
-        return [f"energy: {energy_unavailable(flown)}; no flown energy", ""]
+        return [*textwrap.wrap(f"energy: {energy_unavailable(flown)}; no flown energy", 80),
+                ""]
 
     def t(x: float | None, spec: str = ".2f") -> str:
         return "-" if x is None else format(x, spec)
 
     planned = energy.planned is not None
     how = "counted by the autopilot" if energy.counted else "integrated from V x I"
-    lines = [f"energy (flown from {energy.source}, {how}"
-             + ("; planned from the summary's energy block" if planned else "") + "):"]
-    header: tuple[str, ...] = ("leg", "part", "flown s", "flown\nWh", "flown\nmAh", "mean W")
+    lines = [f"energy ({energy.source}, {how}"
+             + ("; planned: the summary's" if planned else "") + "):"]
+    header: tuple[str, ...] = ("leg", "part", "s", "flown\nWh", "flown\nmAh", "mean\nW")
     rows = []
     for sg in energy.segments:
         row: tuple[str, ...] = (sg.leg, sg.kind, t(sg.duration_s), t(sg.wh), t(sg.mah, ".0f"),
@@ -827,14 +829,13 @@ def energy_lines(energy: Any, flown: Any) -> list[str]:
     lines += text_table(header, rows, "llrrrrrr"[:len(header)])
     span = "mission start to disarm" if energy.total_to_disarm else \
         "mission start to the last segment the log completes"
-    total = f"flown {energy.total_wh:.2f} Wh, {energy.total_mah:.0f} mAh ({span})"
+    lines.append(f"energy: flown {energy.total_wh:.2f} Wh, {energy.total_mah:.0f} mAh ({span})")
     if planned:
         p = energy.planned
         err = 100 * (energy.total_wh / p.mission_wh - 1) if p.mission_wh > 0 else None
-        total += (f"; planned {p.mission_wh:.2f} Wh, {p.mission_mah:.0f} mAh"
-                  + (f" ({err:+.1f} %)" if err is not None else ""))
-    lines += [f"energy: {total}", ""]
-    return lines
+        lines.append(f"        planned {p.mission_wh:.2f} Wh, {p.mission_mah:.0f} mAh"
+                     + (f" ({err:+.1f} %)" if err is not None else ""))
+    return [*lines, ""]
 
 
 def main(argv: list[str] | None = None) -> int:
