@@ -7,6 +7,7 @@ import dataclasses
 import json
 import signal
 import sys
+import textwrap
 from collections.abc import Callable
 from contextlib import AbstractContextManager
 from pathlib import Path
@@ -190,6 +191,20 @@ def _load_summary(path: Path) -> Any:
         ) from None
 
 
+def _planned_energy(summary: Any, source: str) -> Any:
+    """The PlannedEnergy of a summary's `energy` block (None without one);
+    MissionFileError naming `source` and the field when the block is malformed."""
+    from planner.flown.compare import planned_energy
+
+    block = summary.get("energy") if isinstance(summary, dict) else None
+    if block is None:
+        return None
+    try:
+        return planned_energy(block)
+    except ValueError as exc:
+        raise MissionFileError(f"{source}: {exc}") from None
+
+
 def _print_tables(v: Any) -> None:
     from planner.flight.report import fmt
 
@@ -225,6 +240,21 @@ def _print_tables(v: Any) -> None:
           f"(longest stretch {fmt(c.longest_saturation_s, 'time')} s)")
     print(f"highest speed {fmt(c.max_speed_m_s, 'speed')} m/s (c_U "
           f"{fmt(v.mission.speed_m_s, 'speed')} m/s)")
+    from planner.flight.report import motor_energy_data
+
+    en = motor_energy_data(v)
+    if not en["available"]:
+        print(textwrap.fill(f"motor energy: {en['why']}", 80))
+        return
+    holds = [sg for sg in en["segments"] if sg["kind"] == "hover" and sg["mean_power_w"]]
+    moving = [sg for sg in en["segments"] if sg["kind"] != "hover" and sg["mean_power_w"]]
+
+    def mean_w(segs: list[Any]) -> str:
+        span = sum(sg["end_s"] - sg["start_s"] for sg in segs)
+        return "-" if span <= 0 else f"{3600 * sum(sg['wh'] for sg in segs) / span:.0f}"
+
+    print(f"motor energy (JSBSim model): {en['flown_wh']:.2f} Wh in all, {mean_w(holds)} W "
+          f"in holds, {mean_w(moving)} W on legs")
 
 
 def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
@@ -326,10 +356,15 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         wind = mission.wind
         if args.sitl is not None or args.log is not None:
             from planner.pipeline import mission_plan as build_plan
+            from planner.pipeline import summary_dict
 
+            # the plan's energy as plan-mission's summary would hold it
+            energy = _planned_energy(summary_dict(planned, travel_s_file="travel.npy"),
+                                     str(path))
             if args.sitl is not None:
-                return _run_sitl(args, mission, build_plan(planned, dialect), path, wind)
-            return _run_log(args, mission, build_plan(planned, dialect), path)
+                return _run_sitl(args, mission, build_plan(planned, dialect), path, wind,
+                                 energy)
+            return _run_log(args, mission, build_plan(planned, dialect), path, energy)
     elif suffix in (".plan", ".waypoints"):
         from planner.mavlink.plan_file import load_mission
 
@@ -339,17 +374,19 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
                                    f"{args.autopilot} (--autopilot); plan it again with "
                                    f"plan-mission --autopilot {args.autopilot}")
         summary_path = _summary_path(path)
-        mission = mission_from_summary(_load_summary(summary_path), mission_plan,
+        summary = _load_summary(summary_path)
+        mission = mission_from_summary(summary, mission_plan,
                                        source=str(summary_path), plan_source=str(path))
+        energy = _planned_energy(summary, str(summary_path))
         # flown in the wind it was planned in, unless the command line says another
         wind = wind_with_overrides(mission.wind, args)
         if wind != mission.wind:
             notes.append(f"planned in {mission.wind.describe()}, flown in {wind.describe()} "
                          "(--wind / --gusts)")
         if args.sitl is not None:
-            return _run_sitl(args, mission, mission_plan, path, wind)
+            return _run_sitl(args, mission, mission_plan, path, wind, energy)
         if args.log is not None:
-            return _run_log(args, mission, mission_plan, path)
+            return _run_log(args, mission, mission_plan, path, energy)
         airframe = resolve_airframe(mission.profile, args.airframe)
         if args.within_envelope:
             requested = mission.profile
@@ -563,11 +600,12 @@ def _sitl_binary(args: argparse.Namespace) -> Path:
 
 
 def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,
-              wind: Wind) -> int:
+              wind: Wind, energy: Any = None) -> int:
     """Fly `mission_plan` on its autopilot's SITL and write the planned-against-flown
-    report: ArduCopter in `wind` (SIM_WIND_*), from the tlog; PX4 SIH, from its ULog."""
+    report: ArduCopter in `wind` (SIM_WIND_*), from the tlog; PX4 SIH, from its ULog.
+    `energy` the plan's (a PlannedEnergy), compared with the flown battery."""
     if mission_plan.autopilot == "px4":
-        return _run_px4(args, mission, mission_plan, path, wind)
+        return _run_px4(args, mission, mission_plan, path, wind, energy)
     from planner.flown.logs import read_tlog
     from planner.flown.sitl import fly_in_sitl, run_sitl
 
@@ -585,7 +623,7 @@ def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: P
     flown = read_tlog(tlog, mission_plan.home)
     extra = {"sitl": str(binary), **_flight_extra(args, flight, wind)}
     return write_flown(args, mission, mission_plan, path, flown, autopilot="ArduCopter SITL",
-                       tlog=tlog, extra=extra)
+                       tlog=tlog, extra=extra, energy=energy)
 
 
 def _px4_build(args: argparse.Namespace) -> Path:
@@ -607,7 +645,7 @@ def _px4_build(args: argparse.Namespace) -> Path:
 
 
 def _run_px4(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,
-             wind: Wind) -> int:
+             wind: Wind, energy: Any = None) -> int:
     """Fly `mission_plan` (px4 dialect) on PX4 SIH and write the planned-against-flown
     report from PX4's own ULog, by PX4's clock."""
     from planner.flown.logs import read_ulog
@@ -632,7 +670,7 @@ def _run_px4(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Pa
     extra = {"px4_sitl": str(build), **_flight_extra(args, flight, wind), "log": str(ulog),
              "log_kind": "ulog", "sim_duration_s": round(flight.sim_duration_s, 2)}
     return write_flown(args, mission, mission_plan, path, flown, autopilot="PX4 SITL (SIH)",
-                       tlog=ulog, extra=extra)
+                       tlog=ulog, extra=extra, energy=energy)
 
 
 def _flight_extra(args: argparse.Namespace, flight: Any, wind: Wind) -> dict[str, Any]:
@@ -670,7 +708,8 @@ def _fly_with_bar(args: argparse.Namespace, name: str, expected_s: float,
         bar.close()
 
 
-def _run_log(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path) -> int:
+def _run_log(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,
+             energy: Any = None) -> int:
     """Read the flight log of `mission_plan` and write the planned-against-flown report."""
     from planner.flown.compare import match_log_mission
     from planner.flown.logs import read_flight_log
@@ -697,20 +736,21 @@ def _run_log(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Pa
     return write_flown(args, mission, mission_plan, path, flown,
                        autopilot="PX4 (flight log)" if kind == "ulog" else
                        "ArduPilot (flight log)", tlog=log,
-                       extra={"log": str(log), "log_kind": kind})
+                       extra={"log": str(log), "log_kind": kind}, energy=energy)
 
 
 def write_flown(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,
                 flown: Any, *, autopilot: str, tlog: Path,
-                extra: dict[str, Any]) -> int:
+                extra: dict[str, Any], energy: Any = None) -> int:
     """Compare planned with flown, write the report (HTML + JSON), print the tables.
 
     Shared by --sitl, --log and monitor-mission; exit 0 when it passes, 1 otherwise.
+    `energy` the plan's (PlannedEnergy, the summary's `energy` block) or None.
     """
     from planner.flight.report import flown_report_data, render_flown_figures, write_flown_report
     from planner.flown.compare import compare_flown
 
-    cmp = compare_flown(mission, mission_plan, flown)
+    cmp = compare_flown(mission, mission_plan, flown, energy)
     if extra.get("partial"):
         cmp = dataclasses.replace(cmp, reasons=(str(extra["partial"]), *cmp.reasons))
     data = flown_report_data(cmp, mission, flown, input_path=str(path), autopilot=autopilot,
@@ -749,11 +789,54 @@ def write_flown(args: argparse.Namespace, mission: Any, mission_plan: Any, path:
               "(to disarm)")
         print(f"satisfied when flown {cmp.satisfied_flown} of {len(cmp.users)} served "
               f"(planned {cmp.satisfied_planned})")
+        print()
+        for line in energy_lines(cmp.energy, flown):
+            print(line)
         print(f"verdict: {'PASS' if cmp.passed else 'FAIL'}")
         for r in cmp.reasons:
             print(f"  - {r}")
         print(f"wrote {html_path} and {json_path} (telemetry: {tlog})")
     return EXIT_OK if cmp.passed else EXIT_FAIL
+
+
+def energy_lines(energy: Any, flown: Any) -> list[str]:
+    """The flown energy per segment (and the plan's) as terminal lines; what is missing
+    said plainly."""
+    if energy is None:
+        from planner.flown.compare import energy_unavailable
+
+        return [*textwrap.wrap(f"energy: {energy_unavailable(flown)}; no flown energy", 80),
+                ""]
+
+    def t(x: float | None, spec: str = ".2f") -> str:
+        return "-" if x is None else format(x, spec)
+
+    planned = energy.planned is not None
+    how = "counted by the autopilot" if energy.counted else "integrated from V x I"
+    lines = [f"energy ({energy.source}, {how}"
+             + ("; planned: the summary's" if planned else "") + "):"]
+    header: tuple[str, ...] = ("leg", "part", "s", "flown\nWh", "flown\nmAh", "mean\nW")
+    rows = []
+    for sg in energy.segments:
+        row: tuple[str, ...] = (sg.leg, sg.kind, t(sg.duration_s), t(sg.wh), t(sg.mah, ".0f"),
+                                t(sg.mean_power_w, ".0f"))
+        if planned:
+            err = None if sg.planned_wh is None or sg.planned_wh <= 0 else \
+                100 * (sg.error_wh or 0.0) / sg.planned_wh
+            row += (t(sg.planned_wh), t(err, "+.1f") + (" %" if err is not None else ""))
+        rows.append(row)
+    if planned:
+        header += ("planned\nWh", "error")
+    lines += text_table(header, rows, "llrrrrrr"[:len(header)])
+    span = "mission start to disarm" if energy.total_to_disarm else \
+        "mission start to the last segment the log completes"
+    lines.append(f"energy: flown {energy.total_wh:.2f} Wh, {energy.total_mah:.0f} mAh ({span})")
+    if planned:
+        p = energy.planned
+        err = 100 * (energy.total_wh / p.mission_wh - 1) if p.mission_wh > 0 else None
+        lines.append(f"        planned {p.mission_wh:.2f} Wh, {p.mission_mah:.0f} mAh"
+                     + (f" ({err:+.1f} %)" if err is not None else ""))
+    return [*lines, ""]
 
 
 def main(argv: list[str] | None = None) -> int:
