@@ -1,13 +1,16 @@
 """From a scenario to a planned mission: the pure part of `plan-mission` (no disk I/O).
 
-Scenario -> Problem (rates, service and travel times) -> Solution (service order)
--> timeline -> MissionPlan, plus the exact optimum for comparison where it is tractable.
+Scenario -> Problem (rates, service and travel times; with a battery, the energy matrix
+and budget of issue 22) -> Solution (service order) -> timeline -> MissionPlan, plus the
+exact optimum for comparison where it is tractable, and the energy of every stretch of
+the mission from the take-off to the disarm (`planner.energy`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import io
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -17,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from planner.energy import EnergyItem, energy_matrix, trajectory_energy
 from planner.errors import InfeasibleTrajectory, PlannerError, ScenarioError
 from planner.geo import GeoPoint, enu_to_geodetic
 from planner.mavlink.plan_file import Autopilot, MissionPlan, Waypoint, build_mission
@@ -35,9 +39,12 @@ from planner.scenario import Scenario
 from planner.solvers import Solution, solve
 from planner.solvers.solve import LARGE_USERS
 from planner.timing import (
+    DEADLINE_SLACK_S,
+    ENERGY_SLACK_WH,
     Problem,
     Visit,
     build_problem,
+    skip_unsatisfiable,
     timeline,
     vehicle_profile,
     with_commanded_holds,
@@ -76,10 +83,20 @@ class PlannedMission:
     # time under the wind's gusts (the normal model of `served_probabilities`)
     confidence: float | None = None
     p_served: tuple[float, ...] | None = None
+    # the predicted energy of every stretch from the take-off to the disarm (ruckig
+    # timing and a profile with a power model); users the deadlines alone would admit
+    # but the battery does not (`left_out_for_energy`)
+    energy: tuple[EnergyItem, ...] | None = None
+    left_out_for_energy: tuple[str, ...] = ()
 
     @property
     def satisfied(self) -> int:
         return sum(v.satisfied for v in self.visits)
+
+    @property
+    def mission_wh(self) -> float | None:
+        """The predicted energy of the whole mission (Wh), take-off to disarm."""
+        return None if self.energy is None else sum(item.wh for item in self.energy)
 
 
 def plan(
@@ -123,6 +140,13 @@ def plan(
         raise ScenarioError(scenario.source, [f"wind: {exc}"]) from None
     except ValueError as exc:
         raise PlannerError(f"{scenario.source}: {exc}") from None
+    warnings: tuple[str, ...] = ()
+    if scenario.battery is not None and timing == "ruckig":
+        note("energy of every leg")
+        problem = with_energy(scenario, problem, profile, pts)
+    elif scenario.battery is not None:
+        warnings += ("the battery is not checked with paper timing (d / c_U has no "
+                     "trajectory to integrate the power over); plan with ruckig timing",)
     if algorithm == "heuristic":
         note("planning the service order (heuristic)")
     elif algorithm == "double-q" and problem.n_users > LARGE_USERS:
@@ -155,11 +179,14 @@ def plan(
         z = NormalDist().inv_cdf(confidence)
         planned = dataclasses.replace(planned, travel_s=planned.travel_s + z * sd)
     solution = run(planned, algorithm)
+    # every solver's order within the deadlines and the battery, whether it knows the
+    # energy constraint or not (planner.timing.skip_unsatisfiable)
+    solution = dataclasses.replace(solution, order=skip_unsatisfiable(planned, solution.order))
     optimum = None
     if problem.n_users <= cfg.exact_max_users:
         note("exact optimum (branch and bound)")
         optimum = len(solution.order) if algorithm == "exact" else len(
-            run(planned, "exact").order)
+            skip_unsatisfiable(planned, run(planned, "exact").order))
     trajectory = None
     paper_check = None
     if timing == "ruckig":
@@ -177,16 +204,106 @@ def plan(
         paper_order = run(paper_problem, algorithm).order
         paper_check = (paper_order, sum(v.satisfied for v in timeline(problem, paper_order)))
     visits = timeline(problem, solution.order)
-    warnings = envelope_warnings(scenario, profile)
+    warnings += envelope_warnings(scenario, profile)
     if timing == "ruckig" and scenario.wind.speed_m_s > 0.0:
         calm = with_commanded_holds(
             build_problem(dataclasses.replace(scenario, wind=CALM), timing), autopilot)
         warnings += wind_warnings(scenario, visits, timeline(calm, solution.order))
+    energy = None
+    if trajectory is not None and profile.power is not None:
+        energy = trajectory_energy(trajectory, profile.power)
+    left_out = tuple(planned.ids[i] for i in left_out_for_energy(planned, solution.order))
     return PlannedMission(scenario, problem, solution, visits,
                           optimum, rates, pts, profile, trajectory, paper_check,
                           data_s=exact_problem.service_s, autopilot=autopilot,
                           warnings=warnings, confidence=confidence,
-                          p_served=None if sd is None else served_probabilities(visits, sd))
+                          p_served=None if sd is None else served_probabilities(visits, sd),
+                          energy=energy, left_out_for_energy=left_out)
+
+
+def with_energy(scenario: Scenario, problem: Problem, profile: VehicleProfile,
+                hover_enu_m: NDArray[np.float64]) -> Problem:
+    """`problem` with the energy matrix of its commanded holds (`energy.energy_matrix`) and
+    the battery's budget above its reserve. ScenarioError when the profile has no power
+    model or the battery cannot even take off and end the mission with no user."""
+    battery = scenario.battery
+    assert battery is not None
+    if profile.power is None:
+        raise ScenarioError(scenario.source, [
+            f"battery: the {profile.name} profile has no power model; give uav.power "
+            "(docs/energy.md) or use the arducopter or px4 profile"])
+    try:
+        energy = energy_matrix(scenario.uav.start_enu_m, hover_enu_m, scenario.uav.altitude_m,
+                               problem.service_s, profile, profile.power, scenario.planner.end,
+                               scenario.wind)
+    except InfeasibleTrajectory as exc:
+        raise ScenarioError(scenario.source, [f"wind: {exc}"]) from None
+    budget = battery.budget_wh
+    alone = float(energy[0, 0])
+    if alone > budget + ENERGY_SLACK_WH:
+        raise ScenarioError(scenario.source, [
+            f"battery: the take-off and the end of the mission alone need {alone:.2f} Wh "
+            f"({battery.mah(alone):.0f} mAh), more than the {budget:.2f} Wh above the "
+            f"{battery.reserve_pct:g} % reserve of a {battery.capacity_wh:.2f} Wh battery; "
+            "no user can be served (a bigger battery, a smaller reserve or a lower altitude)"])
+    return dataclasses.replace(problem, energy_wh=energy, energy_budget_wh=budget)
+
+
+def left_out_for_energy(problem: Problem, order: tuple[int, ...]) -> tuple[int, ...]:
+    """Users not in `order` that the deadlines alone would admit (inserting them somewhere
+    keeps every user of the order, and them, in time: eqs. (11)-(12)) but the battery does
+    not (no such insertion fits the energy budget with every prefix able to end the
+    mission, as `timing.skip_unsatisfiable` requires). Empty without an energy budget."""
+    if not problem.energy_bound or problem.energy_wh is None:
+        return ()
+    e = problem.energy_wh
+    budget = problem.energy_budget_wh + ENERGY_SLACK_WH
+    nodes = [0, *(i + 1 for i in order)]
+    n = len(order)
+    visits = timeline(problem, order)
+    done = [0.0, *(v.done_s for v in visits)]  # done[k]: leaving node k of `nodes`
+    slack = [v.deadline_s + DEADLINE_SLACK_S - v.done_s for v in visits]
+    # before[k]: the energy spent when leaving node k; end[k]: that plus ending from it
+    before = [0.0]
+    for a, b in itertools.pairwise(nodes):
+        before.append(before[-1] + float(e[a, b]))
+    ending = [before[k] + float(e[nodes[k], 0]) for k in range(n + 1)]
+    # the least time slack and the most energy need from position k on (for the users after)
+    suffix_slack = [math.inf] * (n + 1)
+    suffix_end = [-math.inf] * (n + 2)
+    for k in range(n - 1, -1, -1):
+        suffix_slack[k] = min(slack[k], suffix_slack[k + 1])
+    for k in range(n, -1, -1):
+        suffix_end[k] = max(ending[k], suffix_end[k + 1])
+    out = []
+    kept = set(order)
+    for u in range(problem.n_users):
+        if u in kept:
+            continue
+        in_time = fits = False
+        for k in range(n + 1):  # insert u after node k
+            a = nodes[k]
+            done_u = done[k] + float(problem.travel_s[a, u + 1]) + float(problem.service_s[u])
+            if done_u > problem.deadline_s[u] + DEADLINE_SLACK_S:
+                continue
+            if k < n:
+                b = nodes[k + 1]
+                delay = done_u + float(problem.travel_s[u + 1, b]) - (
+                    done[k] + float(problem.travel_s[a, b]))
+                if delay > suffix_slack[k]:
+                    continue
+                extra = float(e[a, u + 1] + e[u + 1, b] - e[a, b])
+            else:
+                extra = float(e[a, u + 1])
+            in_time = True
+            here = before[k] + float(e[a, u + 1]) + float(e[u + 1, 0])
+            later = suffix_end[k + 1] + extra if k < n else -math.inf
+            if here <= budget and later <= budget:
+                fits = True
+                break
+        if in_time and not fits:
+            out.append(u)
+    return tuple(out)
 
 
 def served_probabilities(visits: tuple[Visit, ...], sd_s: NDArray[np.float64]) -> tuple[
@@ -409,4 +526,38 @@ def summary_dict(result: PlannedMission, travel_s_file: str | None = None) -> di
         "solve_s": sol.elapsed_s,
         "solver": sol.method,  # what ran: e.g. the heuristic, then double-q on candidates
         "stopped_by_time_limit": sol.stopped_by_time_limit,
+        "energy": energy_summary(result),
+    }
+
+
+def energy_summary(result: PlannedMission) -> dict[str, Any] | None:
+    """The summary's `energy`: the predicted mission energy from the take-off to the
+    disarm, per stretch (`energy.trajectory_energy`, on the plan's timeline), and with a
+    battery its mAh, the charge left at landing and the users left out for energy.
+    None without a power model or with paper timing."""
+    if result.energy is None:
+        return None
+    battery = result.scenario.battery
+    total = sum(item.wh for item in result.energy)
+
+    def mah(wh: float) -> float | None:
+        return None if battery is None else battery.mah(wh)
+
+    return {
+        "mission_wh": total,
+        "mission_mah": mah(total),
+        "battery_wh": None if battery is None else battery.capacity_wh,
+        "battery_mah": None if battery is None else battery.capacity_mah,
+        "voltage_v": None if battery is None else battery.voltage_v,
+        "battery_left_pct": None if battery is None else battery.left_pct(total),
+        "reserve_pct": None if battery is None else battery.reserve_pct,
+        "budget_wh": None if battery is None else battery.budget_wh,
+        "per_leg": [
+            {"label": item.label, "kind": item.kind, "start_s": item.start_s,
+             "end_s": item.end_s, "wh": item.wh, "mah": mah(item.wh)}
+            for item in result.energy
+        ],
+        "left_out_for_energy": list(result.left_out_for_energy),
+        "power_model": None if result.profile.power is None
+        else dataclasses.asdict(result.profile.power),
     }

@@ -13,7 +13,9 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["PROFILES", "VehicleProfile", "get_profile", "profile_with"]
+from planner.power import PowerModel
+
+__all__ = ["PROFILES", "SITL_QUAD_POWER", "VehicleProfile", "get_profile", "profile_with"]
 
 _POSITIVE_FIELDS = (
     "max_speed_m_s",
@@ -60,6 +62,9 @@ class VehicleProfile:
     limit against its drag): in wind, a leg's ground speed is what the wind triangle
     allows under both it and the commanded speed (`planner.wind`). None: no limit known,
     the commanded ground speed is flown in any wind.
+
+    `power` is the vehicle's electrical power model (`planner.power.PowerModel`, issue
+    22): what its battery delivers hovering, flying, climbing. None: energy unknown.
     """
 
     name: str
@@ -81,6 +86,7 @@ class VehicleProfile:
     max_airspeed_m_s: float | None = None
     airframe: str | None = None
     source: str = ""
+    power: PowerModel | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -106,6 +112,13 @@ class VehicleProfile:
             raise ValueError(f"airframe must be None or a non-empty string, got {self.airframe!r}")
         if not isinstance(self.source, str):
             raise ValueError(f"source must be a string, got {self.source!r}")
+        if isinstance(self.power, dict):  # a summary's profile, read back (asdict)
+            try:
+                object.__setattr__(self, "power", PowerModel(**self.power))
+            except TypeError as exc:
+                raise ValueError(f"power: {exc}") from None
+        if self.power is not None and not isinstance(self.power, PowerModel):
+            raise ValueError(f"power must be None or a PowerModel, got {self.power!r}")
 
 
 def _is_real(value: Any) -> bool:
@@ -129,6 +142,28 @@ def profile_with(profile: VehicleProfile, **overrides: Any) -> VehicleProfile:
 # The part of ArduCopter's landing (ground contact to disarm, and the slow-down at
 # LAND_ALT_LOW that a rest-to-rest model leaves out) measured on arducopter-sitl-A.
 LAND_DETECT_MEASURED_S = 0.37
+
+# The power drawn by ArduPilot SITL's quad (`--model quad`, SIM_Frame.cpp's default model:
+# 3 kg, hover 29.3 A x 12.09 V) as its BATTERY_STATUS reports it, fitted on two SITL flights
+# of missions/example.yaml (calm and 6 m/s from 60 deg), 3804 samples at 10 Hz, rms 6.4 W
+# (docs/energy.md). SITL's motors draw power in proportion to thrust, so Zeng's blade and
+# induced terms are not told apart by it: U_tip is fixed at Zeng et al.'s 120 m/s and the
+# rest fitted by least squares (v0 on a 0.25 m/s grid).
+SITL_QUAD_POWER = PowerModel(
+    blade_profile_w=322.0,
+    induced_w=32.3,
+    tip_speed_m_s=120.0,
+    induced_velocity_m_s=8.25,
+    parasite_w_s3_m3=0.0307,
+    climb_w_s_m=12.8,
+    descent_w_s_m=10.0,
+    # the mean over the 3.63 s take-off overhead (2 s armed at rest draws nothing, then
+    # spool-up and the throttle ramp) and over the 1.87 s from touchdown to the disarm
+    takeoff_ground_w=77.0,
+    landing_ground_w=5.0,
+    thrust_scaled=True,
+    source="ArduPilot SITL quad, BATTERY_STATUS of two SITL flights (docs/energy.md)",
+)
 
 # Built-in profiles. Sources are in docs/motion.md; the short form is in `source`.
 PROFILES: dict[str, VehicleProfile] = {
@@ -181,6 +216,7 @@ PROFILES: dict[str, VehicleProfile] = {
         max_airspeed_m_s=10.3,
         airframe="quad_x",
         source="ArduCopter 4.7 defaults (AC_WPNav, AC_PosControl), checked on a SITL log",
+        power=SITL_QUAD_POWER,
     ),
     "px4": VehicleProfile(
         name="px4",
@@ -196,6 +232,8 @@ PROFILES: dict[str, VehicleProfile] = {
         takeoff_overhead_s=1.0,  # COM_SPOOLUP_TIME; a lower bound, not validated
         airframe="quad_x",
         source="PX4 multicopter defaults (mc_pos_control, commander params); not validated",
+        # the ArduPilot SITL quad's power: PX4 SIH's quad is not fitted (docs/energy.md)
+        power=SITL_QUAD_POWER,
     ),
 }
 

@@ -38,6 +38,7 @@ from pydantic import (
 
 from planner.errors import ScenarioError
 from planner.geo import GeoPoint, geodetic_to_enu
+from planner.power import Battery
 from planner.profiles import PROFILES
 from planner.wind import (
     CALM,
@@ -163,6 +164,48 @@ class GeoPositionModel(_Strict):
     alt_m: Up = Field(0.0, description="metres above the origin's ground level")
 
 
+CAPACITY_MAX_MAH = 1_000_000.0  # a 1000 Ah pack: far beyond any multirotor's
+CAPACITY_MAX_WH = 100_000.0
+VOLTAGE_MAX_V = 1_000.0
+POWER_MAX_W = 1e6
+Power = Annotated[float, _real(0.0, POWER_MAX_W), _NUMBER]
+
+
+class PowerOverrideModel(_Strict):
+    """Overrides of the vehicle profile's power model (planner.power.PowerModel): the
+    rotary-wing terms of Zeng et al. 2019 eq. (12), climb and descent; docs/energy.md."""
+
+    blade_profile_w: Power | None = Field(None, description="blade profile power P0, W")
+    induced_w: Power | None = Field(None, description="induced power in hover Pi, W")
+    tip_speed_m_s: Speed | None = Field(None, description="rotor blade tip speed U_tip, m/s")
+    induced_velocity_m_s: Speed | None = Field(
+        None, description="mean rotor induced velocity in hover v0, m/s")
+    parasite_w_s3_m3: Power | None = Field(
+        None, description="parasite coefficient d0 rho s A / 2, W per (m/s)^3")
+    climb_w_s_m: Power | None = Field(None, description="power added per m/s of climb, W s/m")
+    descent_w_s_m: Power | None = Field(
+        None, description="power saved per m/s of descent, W s/m")
+    takeoff_ground_w: Power | None = Field(
+        None, description="mean power on the ground during the take-off overhead, W")
+    landing_ground_w: Power | None = Field(
+        None, description="mean power on the ground from touchdown to the disarm, W")
+
+
+class BatteryModel(_Strict):
+    """The battery (issue 22): give exactly one of capacity_mah and capacity_wh. Without
+    a battery: no energy constraint (the summary still reports the predicted energy)."""
+
+    capacity_mah: Annotated[float, _real(0.0, CAPACITY_MAX_MAH, lo_open=True),
+                            _NUMBER] | None = Field(None, description="capacity, mAh")
+    capacity_wh: Annotated[float, _real(0.0, CAPACITY_MAX_WH, lo_open=True),
+                           _NUMBER] | None = Field(None, description="capacity, Wh")
+    voltage_v: Annotated[float, _real(0.0, VOLTAGE_MAX_V, lo_open=True), _NUMBER] = Field(
+        description="nominal pack voltage, V (mAh = Wh / V)")
+    reserve_pct: Annotated[float, Field(ge=0.0, lt=100.0, allow_inf_nan=False),
+                           _NUMBER] = Field(
+        20.0, description="charge that must be left at landing, % of the capacity")
+
+
 class UavModel(_Strict):
     """The UAV base station (Table I: H = 100 m, c_U = 50 m/s)."""
 
@@ -187,6 +230,8 @@ class UavModel(_Strict):
     max_airspeed_m_s: Speed | None = Field(
         None, description="override of the profile: the fastest the vehicle flies through "
         "the air (its lean-angle limit against its drag), m/s; sets its ground speed in wind")
+    power: PowerOverrideModel | None = Field(
+        None, description="overrides of the profile's power model (docs/energy.md)")
 
     @field_validator("profile")
     @classmethod
@@ -336,13 +381,15 @@ class ScenarioModel(_Strict):
     service: ServiceModel = ServiceModel()
     planner: PlannerModel = PlannerModel()
     wind: WindModel = WindModel()
+    battery: BatteryModel | None = None
     flight: FlightModel = FlightModel()
     users: list[UserModel] = Field(min_length=1)
 
 
 SECTIONS: dict[str, type[BaseModel]] = {
     "origin": OriginModel, "uav": UavModel, "radio": RadioModel, "service": ServiceModel,
-    "planner": PlannerModel, "wind": WindModel, "flight": FlightModel, "users": UserModel,
+    "planner": PlannerModel, "wind": WindModel, "battery": BatteryModel,
+    "flight": FlightModel, "users": UserModel,
 }
 
 
@@ -367,6 +414,8 @@ class Uav:
     speed_m_s: float = 50.0
     profile: str = "arducopter"
     overrides: dict[str, float] = field(default_factory=dict)
+    # uav.power: overrides of the profile's power model (planner.power.PowerModel fields)
+    power_overrides: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -425,6 +474,7 @@ class Scenario:
     source: str = "<memory>"
     flight: Flight = Flight()
     wind: Wind = CALM
+    battery: Battery | None = None
 
     def positions_enu_m(self) -> np.ndarray:
         """(U, 3) array of user positions."""
@@ -649,6 +699,12 @@ def _rule_problems(data: dict[str, Any]) -> list[_Problem]:
     if _valid(start, altitude) and start[2] > altitude:
         out.append((("uav", "start_enu_m"), f"the start (up {start[2]:g} m) is above the "
                     f"service altitude uav.altitude_m = {altitude:g} m"))
+    battery = data.get("battery")
+    if isinstance(battery, dict):
+        given = [k for k in ("capacity_mah", "capacity_wh") if battery.get(k) is not None]
+        if len(given) != 1:
+            out.append((("battery",), "give exactly one of capacity_mah and capacity_wh"
+                        + (" (got both)" if given else "")))
     users = data.get("users")
     if not isinstance(users, list):
         return out
@@ -735,6 +791,14 @@ def _build(model: ScenarioModel, source: str) -> Scenario:
         if (v := getattr(model.uav, k)) is not None
     }
     speed = model.uav.max_speed_m_s or model.uav.speed_m_s
+    power = {} if model.uav.power is None else {
+        k: float(v) for k, v in model.uav.power.model_dump().items() if v is not None}
+    battery = None
+    if (b := model.battery) is not None:
+        battery = (Battery(b.capacity_wh, b.voltage_v, b.reserve_pct)
+                   if b.capacity_wh is not None
+                   else Battery.from_mah(float(b.capacity_mah or 0.0), b.voltage_v,
+                                         b.reserve_pct))
     return Scenario(
         users=tuple(users),
         uav=Uav(
@@ -743,6 +807,7 @@ def _build(model: ScenarioModel, source: str) -> Scenario:
             speed_m_s=speed,
             profile=model.uav.profile,
             overrides=overrides,
+            power_overrides=power,
         ),
         radio=Radio(**model.radio.model_dump()),
         service=Service(**model.service.model_dump()),
@@ -756,6 +821,7 @@ def _build(model: ScenarioModel, source: str) -> Scenario:
         ),
         wind=Wind(model.wind.speed_m_s, model.wind.from_deg, model.wind.turbulence_m_s,
                   model.wind.height_m),
+        battery=battery,
     )
 
 
@@ -838,12 +904,17 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
     }
     uav["profile"] = sc.uav.profile
     uav.update(sc.uav.overrides)
+    if sc.uav.power_overrides:
+        uav["power"] = dict(sc.uav.power_overrides)
     d["uav"] = uav
     d["radio"] = dict(vars(sc.radio))
     d["service"] = dict(vars(sc.service))
     d["planner"] = {k: v for k, v in vars(sc.planner).items() if v is not None}
     if sc.wind != CALM:
         d["wind"] = dict(vars(sc.wind))
+    if sc.battery is not None:
+        d["battery"] = {"capacity_wh": sc.battery.capacity_wh, "voltage_v": sc.battery.voltage_v,
+                        "reserve_pct": sc.battery.reserve_pct}
     if sc.flight != Flight():
         d["flight"] = dict(vars(sc.flight))
     d["users"] = [

@@ -12,11 +12,13 @@ import dataclasses
 import itertools
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from planner.motion import paper_travel_time_matrix, travel_time_matrix
+from planner.power import PowerModel
 from planner.profiles import VehicleProfile, get_profile, profile_with
 from planner.radio import hover_points, transmission_delay_s, user_rates_bps
 from planner.scenario import Scenario
@@ -139,9 +141,23 @@ def with_commanded_holds(problem: Problem, autopilot: str) -> Problem:
 
 
 def vehicle_profile(scenario: Scenario) -> VehicleProfile:
-    """The scenario's vehicle profile, flying at c_U, with its explicit overrides."""
-    return profile_with(get_profile(scenario.uav.profile), max_speed_m_s=scenario.uav.speed_m_s,
-                        **scenario.uav.overrides)
+    """The scenario's vehicle profile, flying at c_U, with its explicit overrides (those
+    of its power model too, `uav.power`). ValueError for overrides it cannot take."""
+    base = get_profile(scenario.uav.profile)
+    extra: dict[str, object] = {}
+    if scenario.uav.power_overrides:
+        terms: dict[str, Any] = dict(scenario.uav.power_overrides)
+        try:
+            power = (PowerModel(**terms) if base.power is None
+                     else dataclasses.replace(base.power, **terms))
+        except TypeError:
+            raise ValueError(
+                f"uav.power: the {base.name} profile has no power model to override; give "
+                "all of blade_profile_w, induced_w, tip_speed_m_s, induced_velocity_m_s and "
+                "parasite_w_s3_m3") from None
+        extra["power"] = power
+    return profile_with(base, max_speed_m_s=scenario.uav.speed_m_s,
+                        **scenario.uav.overrides, **extra)
 
 
 def build_problem(scenario: Scenario, timing: str | None = None) -> Problem:

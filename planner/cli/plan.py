@@ -177,6 +177,32 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _print_energy(result: object) -> None:
+    """The predicted energy per stretch, the battery left at landing, who it left out."""
+    from planner.pipeline import PlannedMission
+
+    assert isinstance(result, PlannedMission)
+    if result.energy is None:
+        return
+    battery = result.scenario.battery
+    print(f"{'energy':<32} {'from s':>8} {'to s':>8} {'Wh':>7}"
+          + (f" {'mAh':>7}" if battery is not None else ""))
+    for item in result.energy:
+        mah = f" {battery.mah(item.wh):>7.0f}" if battery is not None else ""
+        print(f"{item.label[:32]:<32} {item.start_s:>8.1f} {item.end_s:>8.1f} "
+              f"{item.wh:>7.2f}{mah}")
+    total = result.mission_wh or 0.0
+    if battery is None:
+        print(f"mission energy {total:.2f} Wh (no battery: not checked)")
+    else:
+        print(f"mission energy {total:.2f} Wh = {battery.mah(total):.0f} mAh of "
+              f"{battery.capacity_mah:.0f} mAh; {battery.left_pct(total):.1f} % left at "
+              f"landing (reserve {battery.reserve_pct:g} %)")
+    if result.left_out_for_energy:
+        print("left out for energy (the deadlines would admit them, the battery does not): "
+              + ", ".join(result.left_out_for_energy))
+
+
 def _print_table(result: object) -> None:
     from planner.pipeline import PlannedMission
 
@@ -207,6 +233,7 @@ def _print_table(result: object) -> None:
         print(f"mission {result.trajectory.duration_s:.1f} s with the {prof.name} profile "
               f"({prof.max_speed_m_s:g} m/s, {prof.max_accel_m_s2:g} m/s^2, "
               f"{prof.max_jerk_m_s3:g} m/s^3){wind}")
+    _print_energy(result)
     if result.confidence is not None:
         print(f"planned for P >= {result.confidence:g} per promised user under gusts of "
               f"{sc.wind.turbulence_m_s:g} m/s (P: each user's probability)")
