@@ -101,6 +101,15 @@ BROKEN = {
                             "got 'a\\nb'",
     # item 3: every problem in one run (four lines: see the test below)
     "four_problems.yaml": "users[3](id=d1).enu_m: aerial user at 10 m, below",
+    # issue 22: the battery and the power model
+    "battery_two_capacities.yaml": "battery: give exactly one of capacity_mah and capacity_wh "
+                                   "(got both)",
+    "battery_no_capacity.yaml": "battery: give exactly one of capacity_mah and capacity_wh",
+    "battery_no_voltage.yaml": "battery.voltage_v: required field is missing",
+    "battery_full_reserve.yaml": "battery.reserve_pct: Input should be less than 100, got 100",
+    "battery_negative_capacity.yaml": "battery.capacity_mah: Input should be greater than 0, "
+                                      "got -5000",
+    "power_unknown_term.yaml": "uav.power.hover_w: unknown key",
     # item 4: the exact solver's true limit
     "exact_max_users_too_big.yaml": "planner.exact_max_users: Input should be less than or "
                                     "equal to 24, got 25",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import textwrap
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -193,14 +194,14 @@ def _print_energy(result: object) -> None:
               f"{item.wh:>7.2f}{mah}")
     total = result.mission_wh or 0.0
     if battery is None:
-        print(f"mission energy {total:.2f} Wh (no battery: not checked)")
+        print(f"mission energy {total:.2f} Wh (no battery given: not checked)")
     else:
-        print(f"mission energy {total:.2f} Wh = {battery.mah(total):.0f} mAh of "
+        print(f"mission {total:.2f} Wh = {battery.mah(total):.0f} of "
               f"{battery.capacity_mah:.0f} mAh; {battery.left_pct(total):.1f} % left at "
               f"landing (reserve {battery.reserve_pct:g} %)")
     if result.left_out_for_energy:
-        print("left out for energy (the deadlines would admit them, the battery does not): "
-              + ", ".join(result.left_out_for_energy))
+        print(textwrap.fill("left out for energy (the deadlines admit them, the battery "
+                            "does not): " + ", ".join(result.left_out_for_energy), 80))
 
 
 def _print_table(result: object) -> None:
@@ -339,8 +340,9 @@ def _progress_for(scenario: Scenario, args: argparse.Namespace) -> _Progress:
     """The progress display of this run, its stages counted as `pipeline.plan` goes."""
     timing = args.timing or scenario.planner.timing
     exact = len(scenario.users) <= scenario.planner.exact_max_users
-    # stages: radio, learning, [exact optimum], [paper-timing comparison], writing
-    count = 3 + exact + (timing == "ruckig")
+    # stages: radio, [energy], learning, [exact optimum], [paper-timing comparison], writing
+    ruckig = timing == "ruckig"
+    count = 3 + exact + ruckig + (ruckig and scenario.battery is not None)
     mode: Literal["bar", "lines", "off"] = (
         "off" if args.quiet else "bar" if sys.stderr.isatty() else "lines")
     return _Progress(count, mode)

@@ -1,0 +1,3 @@
+uav: {power: {hover_w: 300}}
+users:
+  - {id: u1, kind: ground, enu_m: [50, 0, 0], data_mbit: 10, endurance_s: 100}
