@@ -49,7 +49,9 @@ __all__ = [
     "EnergyItem",
     "PowerModel",
     "ending_energy_wh",
+    "energy_curve",
     "energy_matrix",
+    "legs_energy_wh",
     "takeoff_energy_wh",
     "trajectory_energy",
 ]
@@ -151,6 +153,17 @@ def trajectory_energy(traj: Trajectory, power: PowerModel,
         pieces.append((hv.start_s, hv.end_s, f"hover at {hv.id}", "hover", wh))
     pieces.sort(key=lambda p: (p[0], p[1]))
     return _merge(pieces)
+
+
+def energy_curve(traj: Trajectory, power: PowerModel,
+                 items: tuple[EnergyItem, ...] | None = None,
+                 ) -> tuple[FloatArray, FloatArray]:
+    """Times (s) and the energy used by then (Wh), at every stretch's boundary of
+    `trajectory_energy` (linear within a stretch): the battery over the mission."""
+    items = trajectory_energy(traj, power) if items is None else items
+    t = np.array([0.0, *(it.end_s for it in items)])
+    used = np.concatenate([[0.0], np.cumsum([it.wh for it in items])])
+    return t, used
 
 
 def _merge(pieces: list[tuple[float, float, str, EnergyKind, float]]) -> tuple[

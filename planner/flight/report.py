@@ -398,15 +398,56 @@ def _fig_timeline(v: Validation) -> FigurePng:
                      _png(fig))
 
 
+def _fig_battery(mission: FlyableMission) -> FigurePng | None:
+    """The planned battery over the mission (issue 22): the charge left (% of the
+    battery, with its reserve) or, without a battery, the energy used (Wh); each user's
+    hold shaded. None when the profile has no power model."""
+    from planner.energy import energy_curve, trajectory_energy
+
+    power = mission.profile.power
+    if power is None:
+        return None
+    items = trajectory_energy(mission.trajectory, power)
+    t, used = energy_curve(mission.trajectory, power, items)
+    fig = _new_figure(3.2)
+    ax = fig.add_subplot()
+    for it in items:
+        if it.kind == "hover":
+            ax.axvspan(it.start_s, it.end_s, color=_PLANNED, alpha=0.12, lw=0)
+    b = mission.battery
+    if b is None:
+        ax.plot(t, used, "-", color=_PLANNED, lw=2.0)
+        ax.set_ylabel("energy used (Wh)")
+        caption = (f"Energy the power model predicts ({used[-1]:.2f} Wh to the disarm; no "
+                   "battery given); shaded: the holds.")
+    else:
+        left = 100.0 * (1.0 - used / b.capacity_wh)
+        ax.plot(t, left, "-", color=_PLANNED, lw=2.0, label="planned charge left")
+        ax.axhline(b.reserve_pct, color=_BAD, ls="--", lw=1.3, label="reserve")
+        ax.set_ylim(0.0, 100.0)
+        ax.set_ylabel("battery left (%)")
+        handles, _ = ax.get_legend_handles_labels()
+        _legend_above(fig, handles, 2)
+        caption = (f"Battery over the mission as planned: {b.mah(used[-1]):.0f} of "
+                   f"{b.capacity_mah:.0f} mAh used, {left[-1]:.1f} % left at the disarm "
+                   f"(reserve {b.reserve_pct:g} %); shaded: the holds.")
+    ax.set_xlim(0.0, float(t[-1]))
+    ax.set_xlabel("time from mission start (s)")
+    ax.grid(alpha=0.3)
+    return FigurePng("battery", "Battery", caption, _png(fig))
+
+
 def render_figures(validation: Validation) -> list[FigurePng]:
     """All figures of the report as PNG (matplotlib's Agg canvas; no pyplot, no display)."""
-    return [
+    figures = [
         _fig_top_view(validation),
         _fig_altitude(validation),
         _fig_speed(validation),
         _fig_tilt_motors(validation),
         _fig_timeline(validation),
     ]
+    battery = _fig_battery(validation.mission)
+    return figures if battery is None else [*figures, battery]
 
 
 # --- the data -------------------------------------------------------------------------
@@ -1066,7 +1107,8 @@ def render_flown_figures(cmp: FlownComparison, mission: FlyableMission,
     timeline = FigurePng("timeline", "Service timeline", "Each served user's hold, planned "
                          "(blue) and flown (orange, from the autopilot's clock), against its "
                          "deadline (red).", _png(fig))
-    return [top, timeline]
+    battery = _fig_battery(mission)
+    return [top, timeline] if battery is None else [top, timeline, battery]
 
 
 def render_flown_html(data: Mapping[str, Any]) -> str:

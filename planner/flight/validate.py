@@ -44,6 +44,7 @@ from planner.flight import (
 )
 from planner.geo import GeoPoint, geodetic_to_enu
 from planner.motion import Stop, Trajectory, build_trajectory
+from planner.power import Battery
 from planner.profiles import VehicleProfile, profile_with
 from planner.scenario import Scenario
 from planner.timing import DEADLINE_SLACK_S, vehicle_profile
@@ -153,6 +154,7 @@ class FlyableMission:
     notes: tuple[str, ...] = ()
     wind: Wind = CALM  # the wind it was planned in (its trajectory's)
     origin: GeoPoint | None = None  # where ENU (0, 0, 0) is on WGS-84, when known
+    battery: Battery | None = None  # the scenario's battery (issue 22), when given
 
     @property
     def speed_m_s(self) -> float:
@@ -213,6 +215,7 @@ def mission_from_planned(result: PlannedMission) -> FlyableMission:
         algorithm=result.solution.algorithm,
         wind=sc.wind,
         origin=sc.origin,
+        battery=sc.battery,
     )
 
 
@@ -422,7 +425,20 @@ def mission_from_summary(
         notes=tuple(notes),
         wind=wind,
         origin=origin,
+        battery=_summary_battery(summary),
     )
+
+
+def _summary_battery(summary: Mapping[str, Any]) -> Battery | None:
+    """The battery of a summary's `energy` block (None for summaries without one)."""
+    energy = summary.get("energy")
+    if not isinstance(energy, Mapping) or energy.get("battery_wh") is None:
+        return None
+    try:
+        return Battery(float(energy["battery_wh"]), float(energy["voltage_v"]),
+                       float(energy["reserve_pct"]))
+    except (KeyError, TypeError, ValueError):
+        return None
 
 
 def _summary_wind(summary: Mapping[str, Any], rd: _Reader) -> Wind:
