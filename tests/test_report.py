@@ -46,7 +46,7 @@ users:
 """
 FAST = SMALL.replace("speed_m_s: 8, profile: arducopter", "speed_m_s: 50, profile: paper")
 IMG = '<img src="data:image/png;base64,'
-FIGURES = ["top-view", "altitude", "speed", "tilt-motors", "timeline"]
+FIGURES = ["top-view", "altitude", "speed", "tilt-motors", "timeline", "battery"]
 
 
 @pytest.fixture(scope="module")
@@ -294,7 +294,8 @@ def test_failed_report_and_write(tmp_path: Path) -> None:
     v = fly_mission(mission_from_planned(plan(load_scenario(scenario))))
     assert not v.passed
     figures = render_figures(v)
-    assert [f.name for f in figures] == FIGURES
+    # the paper profile has no power model: no battery figure
+    assert [f.name for f in figures] == [f for f in FIGURES if f != "battery"]
     data = report_data(v, figures, input_path="fast.yaml")
     page = render_html(data)
     assert '<div class="verdict fail" data-key="verdict">FAIL</div>' in page

@@ -416,7 +416,7 @@ def _fig_battery(mission: FlyableMission) -> FigurePng | None:
             ax.axvspan(it.start_s, it.end_s, color=_PLANNED, alpha=0.12, lw=0)
     b = mission.battery
     if b is None:
-        ax.plot(t, used, "-", color=_PLANNED, lw=2.0)
+        ax.plot(t, used, "-", color=_PLANNED, lw=2.0, label="planned energy used")
         ax.set_ylabel("energy used (Wh)")
         caption = (f"Energy the power model predicts ({used[-1]:.2f} Wh to the disarm; no "
                    "battery given); shaded: the holds.")
@@ -426,11 +426,11 @@ def _fig_battery(mission: FlyableMission) -> FigurePng | None:
         ax.axhline(b.reserve_pct, color=_BAD, ls="--", lw=1.3, label="reserve")
         ax.set_ylim(0.0, 100.0)
         ax.set_ylabel("battery left (%)")
-        handles, _ = ax.get_legend_handles_labels()
-        _legend_above(fig, handles, 2)
         caption = (f"Battery over the mission as planned: {b.mah(used[-1]):.0f} of "
                    f"{b.capacity_mah:.0f} mAh used, {left[-1]:.1f} % left at the disarm "
                    f"(reserve {b.reserve_pct:g} %); shaded: the holds.")
+    handles, _ = ax.get_legend_handles_labels()
+    _legend_above(fig, [*handles, _hold_patch()], 3)
     ax.set_xlim(0.0, float(t[-1]))
     ax.set_xlabel("time from mission start (s)")
     ax.grid(alpha=0.3)
