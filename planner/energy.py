@@ -45,6 +45,7 @@ from planner.profiles import VehicleProfile
 from planner.wind import CALM, Wind
 
 __all__ = [
+    "ENERGY_ALLOWANCE",
     "Battery",
     "EnergyItem",
     "PowerModel",
@@ -57,6 +58,10 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+# What the solvers add to every predicted energy, as a share of it, before they promise
+# an order within the battery (the summary's energy stays the mean prediction): on SITL,
+# missions flew from 1.3 % above to 0.7 % below the prediction (docs/results/energy-sitl.md).
+ENERGY_ALLOWANCE = 0.03
 EnergyKind = Literal["takeoff", "leg", "hover", "rtl", "land"]
 WH_PER_J = 1.0 / 3600.0
 

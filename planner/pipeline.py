@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.energy import EnergyItem, energy_matrix, trajectory_energy
+from planner.energy import ENERGY_ALLOWANCE, EnergyItem, energy_matrix, trajectory_energy
 from planner.errors import InfeasibleTrajectory, PlannerError, ScenarioError
 from planner.geo import GeoPoint, enu_to_geodetic
 from planner.mavlink.plan_file import Autopilot, MissionPlan, Waypoint, build_mission
@@ -167,6 +167,9 @@ def plan(
     # what the solvers see: legs the wind slows to the lean limit with their allowance
     # (WIND_LIMITED_ALLOWANCE), and with --confidence the legs' P-quantiles in the gusts
     planned = problem
+    if problem.energy_wh is not None:  # and the predicted energies with their allowance
+        planned = dataclasses.replace(planned,
+                                      energy_wh=problem.energy_wh * (1.0 + ENERGY_ALLOWANCE))
     if timing == "ruckig" and scenario.wind.speed_m_s > 0.0:
         limited, _ = wind_limited_legs(scenario.uav.start_enu_m, pts, scenario.uav.altitude_m,
                                        profile, scenario.wind)
@@ -225,7 +228,8 @@ def with_energy(scenario: Scenario, problem: Problem, profile: VehicleProfile,
                 hover_enu_m: NDArray[np.float64]) -> Problem:
     """`problem` with the energy matrix of its commanded holds (`energy.energy_matrix`) and
     the battery's budget above its reserve. ScenarioError when the profile has no power
-    model or the battery cannot even take off and end the mission with no user."""
+    model or the battery cannot even take off and end the mission with no user (with
+    ENERGY_ALLOWANCE, as the solvers see it)."""
     battery = scenario.battery
     assert battery is not None
     if profile.power is None:
@@ -239,11 +243,12 @@ def with_energy(scenario: Scenario, problem: Problem, profile: VehicleProfile,
     except InfeasibleTrajectory as exc:
         raise ScenarioError(scenario.source, [f"wind: {exc}"]) from None
     budget = battery.budget_wh
-    alone = float(energy[0, 0])
+    alone = float(energy[0, 0]) * (1.0 + ENERGY_ALLOWANCE)
     if alone > budget + ENERGY_SLACK_WH:
         raise ScenarioError(scenario.source, [
             f"battery: the take-off and the end of the mission alone need {alone:.2f} Wh "
-            f"({battery.mah(alone):.0f} mAh), more than the {budget:.2f} Wh above the "
+            f"({battery.mah(alone):.0f} mAh, with the {100 * ENERGY_ALLOWANCE:g} % "
+            f"allowance), more than the {budget:.2f} Wh above the "
             f"{battery.reserve_pct:g} % reserve of a {battery.capacity_wh:.2f} Wh battery; "
             "no user can be served (a bigger battery, a smaller reserve or a lower altitude)"])
     return dataclasses.replace(problem, energy_wh=energy, energy_budget_wh=budget)

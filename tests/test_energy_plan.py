@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -11,6 +12,7 @@ import pytest
 import yaml
 
 from planner.cli.plan import main
+from planner.energy import ENERGY_ALLOWANCE
 from planner.errors import ScenarioError
 from planner.pipeline import PlannedMission, plan, summary_dict
 from planner.scenario import scenario_from_dict
@@ -79,7 +81,11 @@ def _insertions(order: tuple[int, ...], u: int) -> list[tuple[int, ...]]:
 
 def test_a_binding_battery_leaves_users_out_and_names_them(
         roomy: PlannedMission, tight: PlannedMission) -> None:
-    pb, order = tight.problem, tight.solution.order
+    # what the solvers saw: the predicted energies with their allowance (calm: no margins
+    # on the travel times)
+    pb = dataclasses.replace(tight.problem,
+                             energy_wh=tight.problem.energy_wh * (1 + ENERGY_ALLOWANCE))
+    order = tight.solution.order
     assert pb.energy_bound and len(order) < len(roomy.solution.order)
     assert order_energy_wh(pb, order) <= pb.energy_budget_wh
     assert skip_unsatisfiable(pb, order) == order
@@ -95,7 +101,10 @@ def test_a_binding_battery_leaves_users_out_and_names_them(
         assert (pb.ids[u] in left) == (bool(in_time) and not fits), pb.ids[u]
     assert summary_dict(tight)["energy"]["left_out_for_energy"] == list(
         tight.left_out_for_energy)
-    assert summary_dict(tight)["energy"]["battery_left_pct"] >= 20.0
+    # the mean prediction lands above the reserve by at least the allowance
+    energy = summary_dict(tight)["energy"]
+    assert energy["battery_left_pct"] >= 20.0 + ENERGY_ALLOWANCE * 100 * (
+        energy["mission_wh"] / energy["battery_wh"]) - 1e-9
 
 
 def test_a_battery_too_small_to_take_off_and_land_is_refused(tmp_path: Path) -> None:
