@@ -137,7 +137,13 @@ def run(seed: int, wind: bool, binary: str, folder: Path, speedup: float) -> dic
     report_path = mission.with_suffix(".html")
     argv = [str(mission), "-o", str(report_path), "--sitl", binary, "-q",
             "--speedup", f"{speedup:g}"]
-    row["fly_rc"] = validate_main(argv)
+    for _attempt in range(2):  # SITL now and then fails to start or arm on a loaded machine
+        row["fly_rc"] = validate_main(argv)
+        if report_path.with_suffix(".json").exists():
+            break
+    else:
+        row["fly_error"] = "no report: the SITL flight failed twice"
+        return row
     report = json.loads(report_path.with_suffix(".json").read_text())
     rel, mah, end_s, consumed = flown_battery(Path(report["tlog"]))
     energy = summary["energy"]
@@ -169,9 +175,9 @@ def table(rows: list[dict[str, Any]]) -> str:
     for r in rows:
         w = r["wind"]
         wind = "calm" if not w else f"{w['speed_m_s']:g}@{w['from_deg']:g}"
-        if r["plan_rc"] != 0:
-            lines.append(f"| {r['seed']} | {wind} | {r['capacity_mah']} | refused "
-                         f"(exit {r['plan_rc']}) | | | | | | | |")
+        if r["plan_rc"] != 0 or "fly_error" in r:
+            why = r.get("fly_error") or f"refused (exit {r['plan_rc']})"
+            lines.append(f"| {r['seed']} | {wind} | {r['capacity_mah']} | {why} | | | | | | | |")
             continue
         legs = [x for x in r["per_leg"] if x["error_pct"] is not None]
         for x in legs:

@@ -156,3 +156,15 @@ def test_cli_prints_the_energy(tmp_path: Path, capsys: pytest.CaptureFixture[str
     summary = json.loads((tmp_path / "m.summary.json").read_text())
     assert set(summary["energy"]) >= {"mission_wh", "mission_mah", "battery_left_pct",
                                       "reserve_pct", "per_leg", "left_out_for_energy"}
+
+
+def test_a_summary_gives_back_its_profile_and_battery(roomy: PlannedMission) -> None:
+    # validate-mission rebuilds the flyable mission from the summary alone: the power
+    # model comes back from its JSON, and the battery from the energy block
+    from planner.flight.validate import _summary_battery
+    from planner.profiles import VehicleProfile
+
+    summary = json.loads(json.dumps(summary_dict(roomy)))
+    assert VehicleProfile(**summary["profile"]) == roomy.profile
+    assert _summary_battery(summary) == roomy.scenario.battery
+    assert _summary_battery({"energy": None}) is None
