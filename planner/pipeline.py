@@ -175,7 +175,7 @@ def plan(
                                        profile, scenario.wind)
         margin = np.where(limited & (problem.travel_s < UNFLYABLE_S),
                           WIND_LIMITED_ALLOWANCE * problem.travel_s, 0.0)
-        planned = dataclasses.replace(problem, travel_s=problem.travel_s + margin)
+        planned = dataclasses.replace(planned, travel_s=problem.travel_s + margin)
     if confidence is not None:
         sd = travel_time_sd_matrix(scenario.uav.start_enu_m, pts, scenario.uav.altitude_m,
                                    profile, scenario.wind)

@@ -15,7 +15,7 @@ from planner.cli.plan import main
 from planner.energy import ENERGY_ALLOWANCE
 from planner.errors import ScenarioError
 from planner.pipeline import PlannedMission, plan, summary_dict
-from planner.scenario import scenario_from_dict
+from planner.scenario import load_scenario, scenario_from_dict
 from planner.timing import order_energy_wh, skip_unsatisfiable, timeline
 
 REPO = Path(__file__).resolve().parents[1]
@@ -168,3 +168,14 @@ def test_a_summary_gives_back_its_profile_and_battery(roomy: PlannedMission) -> 
     assert VehicleProfile(**summary["profile"]) == roomy.profile
     assert _summary_battery(summary) == roomy.scenario.battery
     assert _summary_battery({"energy": None}) is None
+
+
+def test_in_wind_the_promise_keeps_the_energy_allowance() -> None:
+    # the wind's travel-time margins and the energy allowance together: the order the
+    # solvers promise fits the battery with 3 % to spare (without the allowance this
+    # plan promised 5 users and SITL landed it at 19.4 % against a 20 % reserve)
+    result = plan(load_scenario(REPO / "tests" / "data" / "energy_tight_wind.yaml"))
+    pb = result.problem
+    assert pb.energy_bound and result.left_out_for_energy
+    used = order_energy_wh(pb, result.solution.order)
+    assert used * (1 + ENERGY_ALLOWANCE) <= pb.energy_budget_wh + 1e-9
