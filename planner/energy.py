@@ -34,14 +34,13 @@ from numpy.typing import ArrayLike, NDArray
 
 from planner.motion import (
     START_ID,
-    Stop,
     Trajectory,
     build_trajectory,
     path_limits,
     wind_speeds,
 )
 from planner.power import Battery, PowerModel
-from planner.profiles import VehicleProfile
+from planner.profiles import VehicleProfile, profile_with
 from planner.wind import CALM, Wind
 
 __all__ = [
@@ -249,8 +248,6 @@ def legs_energy_wh(delta_enu_m: ArrayLike, profile: VehicleProfile, power: Power
     legs' mean `height_m`, the nose along `nose_en` for one leg), without overheads."""
     prof = profile
     if max_speed_m_s is not None:
-        from planner.profiles import profile_with
-
         prof = profile_with(profile, max_speed_m_s=max_speed_m_s)
     delta = np.asarray(delta_enu_m, dtype=np.float64)
     h = np.hypot(delta[..., 0], delta[..., 1])
@@ -303,13 +300,55 @@ def ending_energy_wh(start_enu_m: ArrayLike, point_enu_m: ArrayLike, altitude_m:
                      profile: VehicleProfile, power: PowerModel,
                      end: Literal["rtl", "land"] = "rtl", wind: Wind = CALM) -> float:
     """Ending the mission at `point_enu_m` (RTL and landing, or landing there), as
-    `motion.build_trajectory` flies it after the last hover, to the disarm."""
-    sx, sy, sz = (float(c) for c in np.asarray(start_enu_m, dtype=np.float64))
-    px, py, pz = (float(c) for c in np.asarray(point_enu_m, dtype=np.float64))
-    start, pt = (sx, sy, sz), (px, py, pz)
-    traj = build_trajectory(start, [Stop("_end", pt, 0.0)], altitude_m, profile, end, wind)
-    t_from = traj.hovers[0].end_s
-    return sum(item.wh for item in trajectory_energy(traj, power) if item.start_s >= t_from)
+    `motion.build_trajectory` flies it after the last hover, to the disarm: for "rtl" a
+    climb to the RTL altitude if below it, the leg home at the RTL speed (nose along the
+    wind), its overhead and the loiter above the start; then the land controller."""
+    points = np.asarray(point_enu_m, dtype=np.float64).reshape(1, 3)
+    return float(_endings_wh(np.asarray(start_enu_m, dtype=np.float64), points, altitude_m,
+                             profile, power, end, wind)[0])
+
+
+def _endings_wh(start: FloatArray, points: FloatArray, altitude_m: float,
+                profile: VehicleProfile, power: PowerModel, end: Literal["rtl", "land"],
+                wind: Wind) -> FloatArray:
+    """`ending_energy_wh` of every point (N, 3), vectorised but for the return's nose."""
+    sx, sy, sz = (float(c) for c in start)
+    pz = points[:, 2]
+    zeros = np.zeros(pz.shape)
+    wh = np.zeros(pz.shape)
+    if end == "rtl":
+        rtl_z = max(altitude_m, sz + profile.rtl_alt_m)
+        up = np.maximum(rtl_z - pz, 0.0)
+        wh += legs_energy_wh(np.stack([zeros, zeros, up], axis=-1), profile, power, wind,
+                             height_m=pz + 0.5 * up - sz)
+        here_z = np.maximum(pz, rtl_z)  # an aerial user above the RTL altitude: sloped
+        home = np.stack([sx - points[:, 0], sy - points[:, 1], rtl_z - here_z], axis=-1)
+        height = 0.5 * (here_z + rtl_z) - sz
+        if wind.speed_m_s == 0.0:
+            wh += legs_energy_wh(home, profile, power, wind, height_m=height,
+                                 max_speed_m_s=profile.rtl_speed_m_s)
+        else:  # the nose along the wind (as build_trajectory): one leg at a time
+            nose = wind.air_velocity_en_m_s
+            wh += np.array([float(legs_energy_wh(d, profile, power, wind, height_m=float(h),
+                                                 nose_en=nose,
+                                                 max_speed_m_s=profile.rtl_speed_m_s))
+                            for d, h in zip(home, height, strict=True)])
+        moved = np.linalg.norm(home, axis=-1) > 0.0
+        wh += np.where(moved, _hover_wh(power, wind, rtl_z - sz, profile.waypoint_overhead_s),
+                       0.0)
+        wh += _hover_wh(power, wind, rtl_z - sz, profile.rtl_loiter_s)
+        pz = np.full(pz.shape, rtl_z)
+    # the land controller: the descent speed to LAND_ALT_LOW, the land speed below it,
+    # then the ground to the disarm
+    low_z = np.minimum(pz, sz + profile.land_alt_low_m)
+    wh += legs_energy_wh(np.stack([zeros, zeros, low_z - pz], axis=-1), profile, power, wind,
+                         height_m=0.5 * (pz + low_z) - sz)
+    slow = profile
+    if profile.land_speed_m_s is not None:
+        slow = profile_with(profile, descent_speed_m_s=profile.land_speed_m_s)
+    wh += legs_energy_wh(np.stack([zeros, zeros, np.minimum(sz - low_z, 0.0)], axis=-1), slow,
+                         power, wind, height_m=0.5 * np.maximum(low_z - sz, 0.0))
+    return wh + power.landing_ground_w * profile.land_detect_s * WH_PER_J
 
 
 def energy_matrix(start_enu_m: ArrayLike, hover_points_enu_m: ArrayLike, altitude_m: float,
@@ -342,8 +381,7 @@ def energy_matrix(start_enu_m: ArrayLike, hover_points_enu_m: ArrayLike, altitud
     overhead = np.where(length[:, 1:] > 0.0, profile.waypoint_overhead_s, 0.0)
     out[:, 1:] += hover_w[None, :] * (overhead + holds[None, :]) * WH_PER_J
     out[0, 1:] += takeoff_energy_wh(profile, power, altitude_m - float(start[2]), wind)
-    for k in range(u):
-        out[k + 1, 0] = ending_energy_wh(start, hover[k], altitude_m, profile, power, end, wind)
+    out[1:, 0] = _endings_wh(start, hover, altitude_m, profile, power, end, wind)
     none = build_trajectory(tuple(float(c) for c in start), [], altitude_m, profile, end, wind)
     out[0, 0] = sum(item.wh for item in trajectory_energy(none, power))
     np.fill_diagonal(out[1:, 1:], 0.0)

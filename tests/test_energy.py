@@ -137,15 +137,19 @@ def test_closed_form_leg_energy_matches_the_sampled_trajectory(
     assert closed + overhead == pytest.approx(leg.wh, rel=2e-4, abs=1e-6)
 
 
+@pytest.mark.parametrize("end", ["rtl", "land"])
 @pytest.mark.parametrize("wind", [Wind(), Wind(6.0, 60.0)])
-def test_energy_matrix_sums_to_the_mission_energy(wind: Wind) -> None:
+def test_energy_matrix_sums_to_the_mission_energy(wind: Wind, end: Literal["rtl", "land"],
+                                                  ) -> None:
+    # the matrix (closed form, the endings computed leg by leg) against the sampled
+    # trajectory of whole missions; an aerial user above H returns on a sloped leg
     prof = get_profile("arducopter")
     pts = np.array([[120.0, 40.0, 60.0], [-80.0, 150.0, 60.0], [60.0, -120.0, 80.0]])
     holds = np.array([3.0, 5.0, 2.0])
-    e = energy_matrix((0.0, 0.0, 0.0), pts, 60.0, holds, prof, prof.power, "rtl", wind)
+    e = energy_matrix((0.0, 0.0, 0.0), pts, 60.0, holds, prof, prof.power, end, wind)
     for order in ([0, 1, 2], [2, 0], [1], []):
         stops = [Stop(f"u{i}", tuple(pts[i]), float(holds[i])) for i in order]
-        traj = build_trajectory((0.0, 0.0, 0.0), stops, 60.0, prof, "rtl", wind)
+        traj = build_trajectory((0.0, 0.0, 0.0), stops, 60.0, prof, end, wind)
         items = trajectory_energy(traj, prof.power)
         nodes = [0, *(i + 1 for i in order), 0]
         total = sum(e[p, q] for p, q in itertools.pairwise(nodes))
@@ -153,8 +157,9 @@ def test_energy_matrix_sums_to_the_mission_energy(wind: Wind) -> None:
         # the stretches tile the mission in time, take-off to disarm
         assert items[0].start_s == 0.0 and items[-1].end_s == pytest.approx(traj.duration_s)
         assert all(p.end_s == pytest.approx(q.start_s) for p, q in itertools.pairwise(items))
+        ending = ["rtl", "land"] if end == "rtl" else ["land"]
         assert [it.kind for it in items] == (["takeoff"] + ["leg", "hover"] * len(order)
-                                             + ["rtl", "land"])
+                                             + ending)
 
 
 def test_wind_costs_energy_hovering() -> None:
