@@ -58,8 +58,9 @@ __all__ = [
 
 FloatArray = NDArray[np.float64]
 # What the solvers add to every predicted energy, as a share of it, before they promise
-# an order within the battery (the summary's energy stays the mean prediction): on SITL,
-# missions flew from 1.3 % above to 0.7 % below the prediction (docs/results/energy-sitl.md).
+# an order within the battery (the summary's energy stays the mean prediction): on SITL
+# (20 flights) missions drew from 1.3 % more to 0.8 % less than predicted, and one promise
+# without the allowance landed below its reserve (docs/results/energy-sitl.md).
 ENERGY_ALLOWANCE = 0.03
 EnergyKind = Literal["takeoff", "leg", "hover", "rtl", "land"]
 WH_PER_J = 1.0 / 3600.0
