@@ -9,11 +9,12 @@ communication with rotary-wing UAV", eq. (12), in level flight at airspeed V:
          + k V^3,          k = d0 rho s A / 2                          parasite
 
 with linear climb and descent terms on top (+ c_up v_z climbing, - c_down |v_z|
-descending) and a constant `ground_w` while armed on the ground (spool-up, landing
-detection). P is the electrical power drawn from the battery (what ArduPilot SITL's
-current x voltage measures), not shaft power: the defaults of the built-in profiles are
-fitted to SITL (docs/energy.md). Hovering is P(0) = P0 + Pi; in wind the vehicle hovers
-at the wind's airspeed, P(w).
+descending), the extra thrust of accelerating (times |a + g| / g) and constant powers
+while armed on the ground (the take-off's spool-up, the landing detection): the model is
+`planner.power.PowerModel`, the battery `planner.power.Battery`. P is the electrical
+power drawn from the battery (what ArduPilot SITL's current x voltage measures), not
+shaft power: the defaults of the built-in profiles are fitted to SITL (docs/energy.md).
+Hovering is P(0) = P0 + Pi; in wind the vehicle hovers at the wind's airspeed, P(w).
 
 A leg's energy integrates P over its jerk-limited rest-to-rest motion (`planner.motion`),
 at the airspeed that the ground velocity and the wind at the leg's mean height give (the
