@@ -36,6 +36,7 @@ from planner.flown.logs import BatterySeries, read_flight_log
 from planner.mavlink.plan_file import load_mission
 
 DATA = Path(__file__).parent / "data" / "flightlogs"
+REPO = Path(__file__).resolve().parents[1]
 
 
 # --- the series ----------------------------------------------------------------------------
@@ -274,6 +275,23 @@ def test_planned_energy_parses_the_described_shape() -> None:
     p = planned_energy(ENERGY)
     assert p.mission_wh == 10.0 and p.battery_left_pct == 80.0 and len(p.per_leg) == 5
     assert p.per_leg[3].kind == "rtl" and p.per_leg[3].wh == 3.5
+
+
+def test_a_plan_without_battery_has_wh_but_no_mah(tmp_path: Path) -> None:
+    """plan-mission without `battery:` writes the energy in Wh and null mAh (no voltage):
+    validate-mission read that as a bad summary and exited 2 (found when the two halves
+    of issue 22 met)."""
+    from planner.cli.plan import main as plan_main
+    from planner.cli.validate import main as validate_main
+
+    out = tmp_path / "m.plan"
+    assert plan_main([str(REPO / "missions" / "example.yaml"), "-o", str(out), "-q"]) == 0
+    block = json.loads((tmp_path / "m.summary.json").read_text())["energy"]
+    assert block["mission_mah"] is None and block["mission_wh"] > 0
+    p = planned_energy(block)
+    assert p.mission_mah is None and all(e.mah is None for e in p.per_leg)
+    assert sum(e.wh for e in p.per_leg) == pytest.approx(p.mission_wh, rel=1e-6)
+    assert validate_main([str(out), "-o", str(tmp_path / "r.html"), "-q"]) == 0
 
 
 def test_a_log_without_battery_says_so(tmp_path: Path,

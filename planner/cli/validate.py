@@ -834,7 +834,8 @@ def energy_lines(energy: Any, flown: Any) -> list[str]:
     if planned:
         p = energy.planned
         err = 100 * (energy.total_wh / p.mission_wh - 1) if p.mission_wh > 0 else None
-        lines.append(f"        planned {p.mission_wh:.2f} Wh, {p.mission_mah:.0f} mAh"
+        mah = "" if p.mission_mah is None else f", {p.mission_mah:.0f} mAh"
+        lines.append(f"        planned {p.mission_wh:.2f} Wh{mah}"
                      + (f" ({err:+.1f} %)" if err is not None else ""))
     return [*lines, ""]
 

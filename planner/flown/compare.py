@@ -116,15 +116,16 @@ class PlannedSegment:
     start_s: float
     end_s: float
     wh: float
-    mah: float
+    mah: float | None  # None: the plan has no battery (no voltage to turn Wh into mAh)
 
 
 @dataclass(frozen=True)
 class PlannedEnergy:
-    """The plan's energy (the summary's `energy` block): the mission and its segments."""
+    """The plan's energy (the summary's `energy` block): the mission and its segments;
+    the mAh are None when the plan has no battery."""
 
     mission_wh: float
-    mission_mah: float
+    mission_mah: float | None
     per_leg: tuple[PlannedSegment, ...]
     battery_left_pct: float | None = None
     reserve_pct: float | None = None
@@ -136,6 +137,10 @@ def _number(block: Mapping[str, Any], key: str, where: str) -> float:
             not math.isfinite(value):
         raise ValueError(f"{where}.{key}: expected a number, got {value!r}")
     return float(value)
+
+
+def _optional(block: Mapping[str, Any], key: str, where: str) -> float | None:
+    return None if block.get(key) is None else _number(block, key, where)
 
 
 def planned_energy(block: Any) -> PlannedEnergy:
@@ -156,11 +161,11 @@ def planned_energy(block: Any) -> PlannedEnergy:
                              f"{', '.join(ENERGY_KINDS)}")
         out.append(PlannedSegment(str(e.get("label", "")), str(kind),
                                   _number(e, "start_s", where), _number(e, "end_s", where),
-                                  _number(e, "wh", where), _number(e, "mah", where)))
+                                  _number(e, "wh", where), _optional(e, "mah", where)))
     optional = {key: _number(block, key, "energy") if block.get(key) is not None else None
                 for key in ("battery_left_pct", "reserve_pct")}
     return PlannedEnergy(_number(block, "mission_wh", "energy"),
-                         _number(block, "mission_mah", "energy"), tuple(out), **optional)
+                         _optional(block, "mission_mah", "energy"), tuple(out), **optional)
 
 
 @dataclass(frozen=True)
@@ -242,21 +247,21 @@ def flown_energy(flown: FlownMission, cuts: Sequence[_Cut],
     cuts = [c for c in cuts if bat.covers(c[4], c[5])]
     if not cuts:
         return None
-    planned_sum: dict[int, list[float]] = {}
+    planned_wh: dict[int, float] = {}
+    planned_mah: dict[int, float | None] = {}  # None: the plan has no mAh (no battery)
     if planned is not None:
         starts = np.array([c[2] for c in cuts])
         for e in planned.per_leg:
             k = int(np.clip(np.searchsorted(starts, 0.5 * (e.start_s + e.end_s), "right") - 1,
                             0, len(cuts) - 1))
-            acc = planned_sum.setdefault(k, [0.0, 0.0])
-            acc[0] += e.wh
-            acc[1] += e.mah
+            planned_wh[k] = planned_wh.get(k, 0.0) + e.wh
+            before = planned_mah.get(k, 0.0)
+            planned_mah[k] = None if before is None or e.mah is None else before + e.mah
     segments = []
     for k, (leg, kind, _, _, a, b) in enumerate(cuts):
         wh, mah = bat.consumed_between(a, b)
-        p = planned_sum.get(k)
-        segments.append(SegmentEnergy(leg, kind, a, b, wh, mah, None if p is None else p[0],
-                                      None if p is None else p[1]))
+        segments.append(SegmentEnergy(leg, kind, a, b, wh, mah, planned_wh.get(k),
+                                      planned_mah.get(k)))
     end = flown.disarmed_s if flown.disarmed_s is not None and \
         bat.covers(0.0, flown.disarmed_s) else cuts[-1][5]
     total_wh, total_mah = bat.consumed_between(0.0, end)
