@@ -38,6 +38,7 @@ from planner.timing import (
     Problem,
     Visit,
     build_problem,
+    commanded_holds,
     timeline,
     vehicle_profile,
     with_commanded_holds,
@@ -302,6 +303,7 @@ def mission_plan(result: PlannedMission, autopilot: Autopilot = "ardupilot") -> 
                     origin.lon_deg if start[0] == start[1] == 0.0 else home.lon_deg,
                     origin.alt_amsl_m + float(start[2]))
     waypoints = []
+    prof = result.profile
     for v in result.visits:
         p = enu_to_geodetic(result.hover_enu_m[v.index], origin)
         waypoints.append(
@@ -309,7 +311,8 @@ def mission_plan(result: PlannedMission, autopilot: Autopilot = "ardupilot") -> 
                 p.lat_deg,
                 p.lon_deg,
                 float(result.hover_enu_m[v.index, 2] - start[2]),
-                float(result.problem.service_s[v.index]),  # the commanded hold
+                commanded_hold_s(float(result.problem.service_s[v.index]), prof, autopilot),
+                prof.acceptance_radius_m or 0.0,
             )
         )
     return build_mission(
@@ -320,6 +323,15 @@ def mission_plan(result: PlannedMission, autopilot: Autopilot = "ardupilot") -> 
         end=sc.planner.end,
         autopilot=autopilot,
     )
+
+
+def commanded_hold_s(hold_s: float, profile: VehicleProfile, autopilot: str) -> float:
+    """A waypoint's param1: the hold the timeline counts from rest plus the profile's
+    `hold_lead_s` (PX4's timer runs while it brakes inside the acceptance radius); a
+    lead is rounded up to whole seconds for ArduPilot, which stores no fraction."""
+    if profile.hold_lead_s == 0.0:
+        return hold_s
+    return float(commanded_holds(np.array([hold_s + profile.hold_lead_s]), autopilot)[0])
 
 
 def travel_sidecar(result: PlannedMission) -> bytes | None:

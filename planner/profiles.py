@@ -31,6 +31,7 @@ _NON_NEGATIVE_FIELDS = (
     "rtl_loiter_s",
     "land_alt_low_m",
     "land_detect_s",
+    "hold_lead_s",
 )
 
 
@@ -56,6 +57,14 @@ class VehicleProfile:
     at `land_speed_m_s` (None: the descent speed) to the ground, then `land_detect_s`
     until the motors are disarmed. Zeros keep a plain descent at the descent speed.
 
+    How the autopilot holds at a waypoint: `acceptance_radius_m` is written as each
+    served waypoint's acceptance radius (NAV_WAYPOINT param2; None writes 0, the
+    autopilot's own radius), and `hold_lead_s` is how long before the vehicle comes to
+    rest the autopilot's hold timer already runs: PX4 starts it when the vehicle enters
+    the acceptance radius, still braking (MissionBlock::is_mission_item_reached_or_completed),
+    so the commanded hold is the service time plus `hold_lead_s`. The timeline counts
+    the service from rest either way. 0 for ArduCopter, which holds at the stop.
+
     `max_airspeed_m_s` is the fastest the vehicle flies through the air (its lean-angle
     limit against its drag): in wind, a leg's ground speed is what the wind triangle
     allows under both it and the commanded speed (`planner.wind`). None: no limit known,
@@ -79,6 +88,8 @@ class VehicleProfile:
     land_speed_m_s: float | None = None
     land_detect_s: float = 0.0
     max_airspeed_m_s: float | None = None
+    acceptance_radius_m: float | None = None
+    hold_lead_s: float = 0.0
     airframe: str | None = None
     source: str = ""
 
@@ -93,7 +104,8 @@ class VehicleProfile:
             value = getattr(self, field)
             if not _is_real(value) or not math.isfinite(value) or value < 0.0:
                 raise ValueError(f"{field} must be a finite number >= 0, got {value!r}")
-        for name in ("land_speed_m_s", "rtl_speed_m_s", "max_airspeed_m_s"):
+        for name in ("land_speed_m_s", "rtl_speed_m_s", "max_airspeed_m_s",
+                     "acceptance_radius_m"):
             value = getattr(self, name)
             if value is not None and not (
                 _is_real(value) and math.isfinite(value) and value > 0.0
@@ -184,7 +196,9 @@ PROFILES: dict[str, VehicleProfile] = {
     ),
     "px4": VehicleProfile(
         name="px4",
-        max_speed_m_s=5.0,  # MPC_XY_CRUISE
+        # PX4 v1.14 multicopter defaults as flown on PX4 SIH (docs/motion.md has the
+        # source lines and the flights the fitted numbers come from).
+        max_speed_m_s=5.0,  # MPC_XY_CRUISE; DO_CHANGE_SPEED sets the mission's
         max_accel_m_s2=3.0,  # MPC_ACC_HOR
         max_jerk_m_s3=4.0,  # MPC_JERK_AUTO
         climb_speed_m_s=3.0,  # MPC_Z_V_AUTO_UP
@@ -192,10 +206,26 @@ PROFILES: dict[str, VehicleProfile] = {
         # min(MPC_ACC_UP_MAX 4, MPC_ACC_DOWN_MAX 3): one vertical limit for both ways.
         vertical_accel_m_s2=3.0,
         vertical_jerk_m_s3=4.0,  # MPC_JERK_AUTO applies to all axes in AUTO
-        waypoint_overhead_s=0.0,  # no PX4 flight log yet: not validated
-        takeoff_overhead_s=1.0,  # COM_SPOOLUP_TIME; a lower bound, not validated
+        waypoint_overhead_s=0.0,
+        # COM_SPOOLUP_TIME 1 s + MPC_TKO_RAMP_T 3 s + the climb below MPC_LAND_ALT1 (10 m)
+        # at MPC_TKO_SPEED 1.5 m/s instead of 3 (10/1.5 - 10/3 = 3.33 s)
+        takeoff_overhead_s=7.33,
+        # RTL: RTL_RETURN_ALT 30 m (rc.mc_defaults), back at MPC_XY_CRUISE whatever
+        # DO_CHANGE_SPEED said (RTL::on_activation resets the cruising speed), down to
+        # RTL_DESCEND_ALT 10 m, RTL_LAND_DELAY 0 s, then LAND at MPC_LAND_SPEED 0.7 m/s
+        # below MPC_LAND_ALT1 10 m; COM_DISARM_LAND 2 s after the land detector.
+        rtl_alt_m=30.0,
+        rtl_speed_m_s=5.0,
+        rtl_loiter_s=0.0,
+        land_alt_low_m=10.0,
+        land_speed_m_s=0.7,
+        land_detect_s=2.0,
+        # NAV_ACC_RAD 2 m (rc.mc_defaults) written into every served waypoint; the hold
+        # timer starts on entering it: the measured braking inside it on PX4 SIH
+        acceptance_radius_m=2.0,
+        hold_lead_s=2.5,
         airframe="quad_x",
-        source="PX4 multicopter defaults (mc_pos_control, commander params); not validated",
+        source="PX4 v1.14 multicopter defaults, fitted to PX4 SIH mission flights",
     ),
 }
 

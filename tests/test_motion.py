@@ -276,6 +276,9 @@ def test_travel_time_matrix_rejects_bad_input(start: tuple, hover: list, altitud
         ("vertical_jerk_m_s3", True),
         ("waypoint_overhead_s", -0.1),
         ("takeoff_overhead_s", math.inf),
+        ("hold_lead_s", -0.5),
+        ("acceptance_radius_m", 0.0),
+        ("acceptance_radius_m", math.nan),
         ("airframe", ""),
     ],
 )

@@ -164,7 +164,9 @@ def predict_s(leg: CalibrationLeg, p: VehicleProfile) -> float:
     if leg.kind == "cruise":
         cruise = p if leg.speed_m_s is None else profile_with(p, max_speed_m_s=leg.speed_m_s)
         move = float(leg_duration_s(b - a, cruise, leg.wind, height_m=0.5 * (a[2] + b[2])))
-        return move + (p.waypoint_overhead_s if np.any(b != a) else 0.0) + leg.hold_s
+        # a hold commanded with the profile's lead (PX4) is counted from rest without it
+        hold = max(leg.hold_s - p.hold_lead_s, 0.0) if leg.hold_s > 0.0 else 0.0
+        return move + (p.waypoint_overhead_s if np.any(b != a) else 0.0) + hold
     if leg.kind == "land":
         return _land_s(float(a[2]), p)
     t = 0.0

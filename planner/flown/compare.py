@@ -159,7 +159,7 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan,
                            f"deadline {u.endurance_s:.2f} s (planned {done:.2f} s)")
         if got is not None and not fu.covered:
             reasons.append(f"{uid}: the vehicle stayed {dwell:.2f} s at the hover point, the "
-                           f"data needs {data_s:.2f} s (hold commanded {u.hold_s:g} s)")
+                           f"data needs {data_s:.2f} s (hold commanded {item.param1:g} s)")
         prev_planned = done
         prev_flown = got if got is not None else prev_flown
         here = uid

@@ -239,12 +239,14 @@ class MissionPlan:
 
 @dataclass(frozen=True)
 class Waypoint:
-    """A waypoint to visit: degrees, metres above home, and a hold (service) time."""
+    """A waypoint to visit: degrees, metres above home, a hold time (s) and an
+    acceptance radius (m; 0: the autopilot's own, NAV_ACC_RAD or WPNAV_RADIUS)."""
 
     lat_deg: float
     lon_deg: float
     rel_alt_m: float
     hold_s: float = 0.0
+    acceptance_m: float = 0.0
 
     def __post_init__(self) -> None:
         if not (_finite(self.lat_deg) and -90 <= self.lat_deg <= 90):
@@ -255,6 +257,8 @@ class Waypoint:
             raise ValueError(f"rel_alt_m must be finite, got {self.rel_alt_m}")
         if not (_finite(self.hold_s) and self.hold_s >= 0):
             raise ValueError(f"hold_s must be >= 0, got {self.hold_s}")
+        if not (_finite(self.acceptance_m) and self.acceptance_m >= 0):
+            raise ValueError(f"acceptance_m must be >= 0, got {self.acceptance_m}")
 
 
 @dataclass(frozen=True)
@@ -319,7 +323,7 @@ def build_mission(
     for wp in waypoints:
         items.append(
             MissionItem(
-                mav.MAV_CMD_NAV_WAYPOINT, rel, (float(wp.hold_s), 0.0, 0.0, yaw),
+                mav.MAV_CMD_NAV_WAYPOINT, rel, (float(wp.hold_s), float(wp.acceptance_m), 0.0, yaw),
                 wp.lat_deg, wp.lon_deg, float(wp.rel_alt_m),
             )
         )
