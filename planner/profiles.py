@@ -196,34 +196,40 @@ PROFILES: dict[str, VehicleProfile] = {
     ),
     "px4": VehicleProfile(
         name="px4",
-        # PX4 v1.14 multicopter defaults as flown on PX4 SIH (docs/motion.md has the
-        # source lines and the flights the fitted numbers come from).
-        max_speed_m_s=5.0,  # MPC_XY_CRUISE; DO_CHANGE_SPEED sets the mission's
-        max_accel_m_s2=3.0,  # MPC_ACC_HOR
-        max_jerk_m_s3=4.0,  # MPC_JERK_AUTO
-        climb_speed_m_s=3.0,  # MPC_Z_V_AUTO_UP
-        descent_speed_m_s=1.5,  # MPC_Z_V_AUTO_DN
+        # PX4 v1.14 multicopter defaults and a fit to PX4 SIH mission flights
+        # (calibrate-profile on the ULogs of three bench scenarios, seeds 101-103; the
+        # source lines and the fit are in docs/motion.md).
+        max_speed_m_s=5.0,  # MPC_XY_CRUISE; the mission's DO_CHANGE_SPEED sets c_U
+        # fitted (MPC_ACC_HOR 3, MPC_JERK_AUTO 4 are PX4's limits, but its arrival is
+        # the position-error approach of MPC_XY_TRAJ_P: as slow as a 0.58 m/s^3 S-curve)
+        max_accel_m_s2=1.87,
+        max_jerk_m_s3=0.58,
+        climb_speed_m_s=3.0,  # MPC_Z_V_AUTO_UP (kept, not fitted)
+        descent_speed_m_s=1.32,  # fitted (MPC_Z_V_AUTO_DN 1.5)
         # min(MPC_ACC_UP_MAX 4, MPC_ACC_DOWN_MAX 3): one vertical limit for both ways.
         vertical_accel_m_s2=3.0,
         vertical_jerk_m_s3=4.0,  # MPC_JERK_AUTO applies to all axes in AUTO
-        waypoint_overhead_s=0.0,
-        # COM_SPOOLUP_TIME 1 s + MPC_TKO_RAMP_T 3 s + the climb below MPC_LAND_ALT1 (10 m)
-        # at MPC_TKO_SPEED 1.5 m/s instead of 3 (10/1.5 - 10/3 = 3.33 s)
-        takeoff_overhead_s=7.33,
+        waypoint_overhead_s=0.68,  # fitted
+        # fitted: COM_SPOOLUP_TIME 1 s + MPC_TKO_RAMP_T 3 s + the climb below
+        # MPC_LAND_ALT1 (10 m) at MPC_TKO_SPEED 1.5 m/s (3.3 s) + the slow capture of the
+        # take-off altitude within NAV_MC_ALT_RAD
+        takeoff_overhead_s=10.91,
         # RTL: RTL_RETURN_ALT 30 m (rc.mc_defaults), back at MPC_XY_CRUISE whatever
         # DO_CHANGE_SPEED said (RTL::on_activation resets the cruising speed), down to
-        # RTL_DESCEND_ALT 10 m, RTL_LAND_DELAY 0 s, then LAND at MPC_LAND_SPEED 0.7 m/s
-        # below MPC_LAND_ALT1 10 m; COM_DISARM_LAND 2 s after the land detector.
+        # RTL_DESCEND_ALT 10 m, RTL_LAND_DELAY 0 s, LAND slowing from MPC_LAND_ALT1 10 m
+        # to MPC_LAND_SPEED 0.7 m/s at MPC_LAND_ALT2 5 m; COM_DISARM_LAND 2 s after the
+        # land detector.
         rtl_alt_m=30.0,
         rtl_speed_m_s=5.0,
         rtl_loiter_s=0.0,
-        land_alt_low_m=10.0,
+        land_alt_low_m=5.0,
         land_speed_m_s=0.7,
         land_detect_s=2.0,
-        # NAV_ACC_RAD 2 m (rc.mc_defaults) written into every served waypoint; the hold
-        # timer starts on entering it: the measured braking inside it on PX4 SIH
+        # NAV_ACC_RAD 2 m (rc.mc_defaults) written into every served waypoint; PX4's hold
+        # timer starts on entering it: the braking inside it took up to 3.14 s of the
+        # hold on the fitting flights (mean 2.4 s), so 3.5 s
         acceptance_radius_m=2.0,
-        hold_lead_s=2.5,
+        hold_lead_s=3.5,
         airframe="quad_x",
         source="PX4 v1.14 multicopter defaults, fitted to PX4 SIH mission flights",
     ),

@@ -164,3 +164,19 @@ def test_legs_flown_in_wind_fit_the_top_airspeed() -> None:
     assert fit_profile(calm, PROFILES["arducopter"]).profile.max_airspeed_m_s == 10.3
     # the first leg, straight into the wind, is slower than in calm air by the truth
     assert predict_s(legs[0], truth) > predict_s(calm[0], truth) + 10.0
+
+
+def test_a_px4_hold_is_predicted_without_its_braking_lead() -> None:
+    # PX4's hold runs from the acceptance radius: param1 = service + hold_lead_s, and the
+    # leg (previous completion to this one) is the flight to rest plus the service alone
+    px4 = PROFILES["px4"]
+    move = predict_s(CalibrationLeg("f", "m", "cruise", (0.0, 0.0, 50.0), (80.0, 0.0, 50.0),
+                                    8.0, 0.0, 1.0), px4)
+    held = CalibrationLeg("f", "h", "cruise", (0.0, 0.0, 50.0), (80.0, 0.0, 50.0), 8.0,
+                          4.0 + px4.hold_lead_s, 1.0)
+    assert predict_s(held, px4) == pytest.approx(move + 4.0, abs=1e-9)
+    # ArduCopter holds from rest: its param1 is all service
+    ardu = PROFILES["arducopter"]
+    assert ardu.hold_lead_s == 0.0
+    assert predict_s(dataclasses.replace(held, hold_s=4.0), ardu) == pytest.approx(
+        predict_s(dataclasses.replace(held, hold_s=0.0), ardu) + 4.0, abs=1e-9)

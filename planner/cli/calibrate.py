@@ -59,6 +59,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--wind", type=wind_argument, metavar="SPEED[@FROM_DEG]",
                    help="the wind the logs were flown in (at 60 m, as users.yaml's wind:); "
                    "legs flown in wind fit max_airspeed_m_s, the top airspeed")
+    p.add_argument("--keep", action="append", default=[], metavar="FIELD",
+                   help="a profile field not to fit, kept at --profile's value (e.g. "
+                   "climb_speed_m_s, a parameter default the legs cannot separate from "
+                   "the take-off overhead); repeat for several")
     p.add_argument("-o", "--output", type=Path, help="also write the YAML to this file")
     p.add_argument("-q", "--quiet", action="store_true", help="the YAML only, no tables")
     return p
@@ -151,9 +155,16 @@ def _run(args: argparse.Namespace) -> int:
         prior = get_profile(args.profile)
     except ValueError as exc:
         raise MissionFileError(f"--profile: {exc}") from None
+    from planner.flown.calibrate import FITTED
+
+    unknown = sorted(set(args.keep) - set(FITTED))
+    if unknown:
+        raise MissionFileError(f"--keep: {', '.join(unknown)} is not fitted; fitted fields: "
+                               f"{', '.join(FITTED)}")
+    fields = tuple(f for f in FITTED if f not in args.keep)
     flights = _load(args)
     legs = [lg for ls in flights.values() for lg in ls]
-    fit = fit_profile(legs, prior)
+    fit = fit_profile(legs, prior, fields)
     text = profile_yaml(fit.profile, len(flights), len(legs),
                         in_wind=any(lg.wind.speed_m_s > 0.0 for lg in legs))
     print(text, end="")
@@ -169,7 +180,7 @@ def _run(args: argparse.Namespace) -> int:
     if len(flights) >= 2:
         print()
         print("leave-one-out: each flight predicted by the profile fitted on the others")
-        for ho in leave_one_out(flights, prior):
+        for ho in leave_one_out(flights, prior, fields):
             print()
             print("\n".join(_table(f"held out {ho.flight}", ho.legs, prior, ho.fit.profile)))
             worst = max(abs(e) for e in ho.errors())

@@ -285,12 +285,14 @@ class HeldOut:
 
 
 def leave_one_out(flights: Mapping[str, Sequence[CalibrationLeg]],
-                  prior: VehicleProfile) -> tuple[HeldOut, ...]:
-    """For each flight: fit on all the others, predict it. Needs two flights or more."""
+                  prior: VehicleProfile,
+                  fields: Sequence[str] = tuple(FITTED)) -> tuple[HeldOut, ...]:
+    """For each flight: fit `fields` on all the others, predict it. Needs two flights or
+    more."""
     if len(flights) < 2:
         raise ValueError("leave-one-out needs two flights or more")
     out = []
     for name, legs in flights.items():
         rest = [lg for other, ls in flights.items() if other != name for lg in ls]
-        out.append(HeldOut(name, fit_profile(rest, prior), tuple(legs)))
+        out.append(HeldOut(name, fit_profile(rest, prior, fields), tuple(legs)))
     return tuple(out)
