@@ -103,7 +103,11 @@ def test_ulog_reader_gives_the_dataflash_times_and_path(ulog_a: Path) -> None:
     assert len(ulog.t_s) == len(df.t_s)
     np.testing.assert_allclose(ulog.pos_enu_m[:, :2], df.pos_enu_m[:, :2], atol=0.01)
     np.testing.assert_allclose(ulog.pos_enu_m[:, 2], df.pos_enu_m[:, 2], atol=0.05)
-    np.testing.assert_allclose(ulog.speed_m_s, df.speed_m_s, atol=1e-4)
+    # the speed is the path's own rate of change (PX4's EKF velocity can disagree with its
+    # position at hover): on ArduCopter's flight, where they agree, it is the EKF's speed
+    # within a few cm/s (the 1 s difference rounds the jerk ramps, 0.35 m/s at most)
+    diff = np.abs(ulog.speed_m_s - df.speed_m_s)
+    assert np.median(diff) < 0.03 and np.percentile(diff, 95) < 0.1 and diff.max() < 0.5
     assert ulog.items == ()  # a ULog does not hold the mission
     assert any("Arming motors" in text for _, text in ulog.texts)
 

@@ -22,6 +22,7 @@ the next item starts. PX4 publishes the same two events in its `mission_result` 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 import itertools
 import lzma
@@ -516,7 +517,7 @@ def read_ulog(path: str | Path, home: GeoPoint | None = None,
     except Exception as exc:  # pyulog raises what it meets: wrap at the boundary
         raise MissionFileError(f"{p}: not a readable PX4 ULog ({exc})") from None
     topics = {d.name: d.data for d in log.data_list if d.multi_id == 0}
-    log_home = _ulog_home(topics.get("home_position"))
+    log_home = _ulog_home(topics.get("home_position"), topics.get("mission_result"))
     where = home if home is not None else log_home
     if where is None:
         raise MissionFileError(f"{p}: the log holds no valid home_position; give the plan")
@@ -550,18 +551,53 @@ def read_ulog(path: str | Path, home: GeoPoint | None = None,
             progress(n / len(order))
     events.texts.extend((m.timestamp / 1e6, str(m.message)) for m in log.logged_messages)
     events.texts.sort()
-    return events.flown(home, str(p))
+    flown = events.flown(home, str(p))
+    return dataclasses.replace(flown, speed_m_s=_track_speed(flown.t_s, flown.pos_enu_m))
 
 
-def _ulog_home(data: Mapping[str, Any] | None) -> GeoPoint | None:
-    """The first valid home_position of a ULog (lat, lon in deg, alt AMSL m), or None."""
+# half the window the ULog path's speed is differenced over (s): a 1 s central difference
+ULOG_SPEED_HALF_WINDOW_S = 0.5
+
+
+def _track_speed(t_s: NDArray[np.float64], pos_enu_m: NDArray[np.float64]) -> NDArray[
+        np.float64]:
+    """The speed (m/s) of a path: its position's central difference over
+    2 x ULOG_SPEED_HALF_WINDOW_S. PX4's EKF velocity (vehicle_local_position vx, vy) reads
+    0.5 m/s at hover on SIH while its own position and SIH's ground truth stand still
+    (docs/flightlogs.md): how long the vehicle stayed is judged by where it was."""
+    if len(t_s) < 2:
+        return np.zeros(len(t_s))
+    w = ULOG_SPEED_HALF_WINDOW_S
+    lo, hi = np.maximum(t_s - w, t_s[0]), np.minimum(t_s + w, t_s[-1])
+    ahead = np.column_stack([np.interp(hi, t_s, pos_enu_m[:, k]) for k in range(3)])
+    behind = np.column_stack([np.interp(lo, t_s, pos_enu_m[:, k]) for k in range(3)])
+    span = np.maximum(hi - lo, 1e-9)
+    return np.asarray(np.linalg.norm(ahead - behind, axis=1) / span, dtype=np.float64)
+
+
+def _ulog_home(data: Mapping[str, Any] | None,
+               mission: Mapping[str, Any] | None = None) -> GeoPoint | None:
+    """The home a ULog's mission flew from (lat, lon in deg, alt AMSL m), or None.
+
+    PX4 publishes home_position over and over while its GPS altitude settles (on SIH
+    it moved by up to 2 m in the first seconds) and sets it again at arming and take-off
+    (HomePosition::update); the navigator places each waypoint at the home of the moment
+    (MissionBlock::mission_item_to_position_setpoint). So: the last valid home published
+    before the first item was reached (mission_result seq_reached, the take-off), else
+    the last valid one.
+    """
     if data is None:
         return None
     valid = np.asarray(data.get("valid_hpos", np.ones(len(data["timestamp"]))), dtype=bool)
+    if mission is not None and len(mission["timestamp"]):
+        reached = np.flatnonzero(np.asarray(mission["seq_reached"]) >= 0)
+        if len(reached):
+            until = int(mission["timestamp"][reached[0]])
+            valid &= np.asarray(data["timestamp"], dtype=np.int64) <= until
     idx = np.flatnonzero(valid)
     if len(idx) == 0:
         return None
-    k = int(idx[0])
+    k = int(idx[-1])
     return GeoPoint(float(data["lat"][k]), float(data["lon"][k]), float(data["alt"][k]))
 
 
