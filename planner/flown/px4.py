@@ -64,6 +64,10 @@ API_PORT = 14580  # + N: the API / offboard link (onboard mode)
 # every local UDP port instance N binds (+ N): GCS, API, payload, gimbal, SIH display
 _PORTS = (GCS_PORT, API_PORT, 14280, 13030, 19450)
 _LOCK = "/tmp/px4_lock-{}"  # PX4's own lock of a running instance (posix main.cpp)
+# PX4's mission protocol times out by its own clock (MAVLINK_MISSION_PROTOCOL_TIMEOUT_DEFAULT
+# 5 s, mavlink_mission.h), which lockstep runs `speedup` times faster than ours: 0.5 s of
+# wall time at 10, which a loaded host can miss ("IGN MISSION_ITEM: No transfer")
+UPLOAD_ATTEMPTS = 3
 _STOP_GRACE_S = 20.0  # SIGINT: PX4 stops its modules and closes the log, ~1 s
 
 
@@ -143,8 +147,14 @@ def _rc_params(home: GeoPoint, params: Mapping[str, float] | None) -> str:
 @contextlib.contextmanager
 def run_px4_sitl(build: str | os.PathLike[str], *, home: GeoPoint, speedup: float = 1.0,
                  instance: int | None = None, params: Mapping[str, float] | None = None,
-                 model: str = MODEL, start_timeout_s: float = 60.0) -> Iterator[Px4Process]:
+                 model: str = MODEL, start_timeout_s: float = 60.0,
+                 logger_topics: Mapping[str, int] | None = None) -> Iterator[Px4Process]:
     """Start PX4 SIH headless at `home` (speed-up, extra `params`), stop it on exit.
+
+    `logger_topics` (uORB topic -> interval in ms, 0 every message) makes the ULog log
+    those topics only: the run folder's etc/logging/logger_topics.txt, which PX4's logger
+    reads instead of SDLOG_PROFILE (LoggedTopics::initialize_logged_topics). None: PX4's
+    default topics (~47 MB for a 4-minute mission).
 
     Waits until its GCS link's UDP port is bound. Raises SitlError when `build` is not a
     PX4 SITL build or PX4 does not come up within `start_timeout_s` (wall clock). The
@@ -162,6 +172,10 @@ def run_px4_sitl(build: str | os.PathLike[str], *, home: GeoPoint, speedup: floa
         shutil.copytree(root / "etc", workdir / "etc")  # links followed, as cp -rL
         with open(workdir / "etc" / "init.d-posix" / "px4-rc.params", "a") as f:
             f.write(_rc_params(home, params))
+        if logger_topics:
+            (workdir / "etc" / "logging").mkdir(exist_ok=True)
+            (workdir / "etc" / "logging" / "logger_topics.txt").write_text(
+                "".join(f"{name} {int(ms)}\n" for name, ms in logger_topics.items()))
     except BaseException:
         shutil.rmtree(workdir, ignore_errors=True)
         raise
@@ -199,6 +213,26 @@ class Px4Flight:
     texts: tuple[str, ...]
 
 
+def _upload(px4: Px4Process, plan: Any, progress: Progress | None) -> Any:
+    """Upload and verify `plan`, again from the start (up to UPLOAD_ATTEMPTS times) when
+    the transfer fails; the last UploadError is raised. A MissionMismatch (the vehicle
+    stored something else) is never retried."""
+    from planner.errors import UploadError
+    from planner.mavlink.upload import MissionMismatch, upload_mission
+
+    for attempt in range(1, UPLOAD_ATTEMPTS + 1):
+        try:
+            return upload_mission(px4.url("api"), plan)
+        except MissionMismatch:
+            raise
+        except UploadError:
+            if attempt == UPLOAD_ATTEMPTS:
+                raise
+            if progress:
+                progress(f"uploading again ({attempt + 1} of {UPLOAD_ATTEMPTS})", 0.0, 1.0)
+    raise AssertionError("unreachable")
+
+
 def fly_in_px4(plan: Any, px4: Px4Process, ulog: Path, *, expected_s: float,
                progress: Progress | None = None) -> Px4Flight:
     """Upload `plan` (a MissionPlan of the px4 dialect) to a running PX4, fly it in
@@ -206,12 +240,11 @@ def fly_in_px4(plan: Any, px4: Px4Process, ulog: Path, *, expected_s: float,
 
     `expected_s` is the planned mission time; the flight is given twice that plus two
     minutes of simulated time (and as much wall time: lockstep may run slower than
-    asked). Raises SitlError (no fix, refused start, timeout, no ULog) and the upload's
-    own errors (UploadError, MissionMismatch).
+    asked). A failed upload is tried again from the start (UPLOAD_ATTEMPTS in all).
+    Raises SitlError (no fix, refused start, timeout, no ULog) and the upload's own
+    errors (UploadError, MissionMismatch).
     """
     from pymavlink import mavutil
-
-    from planner.mavlink.upload import upload_mission
 
     t_wall = time.monotonic()
     with vehicle_link(px4.url("gcs"), what="PX4", log_path=px4.log_path,
@@ -222,7 +255,7 @@ def fly_in_px4(plan: Any, px4: Px4Process, ulog: Path, *, expected_s: float,
                  "a GPS fix, a home position and the pre-arm checks passing", 180.0)
         if progress:
             progress("uploading", 0.0, 1.0)
-        report = upload_mission(px4.url("api"), plan)
+        report = _upload(px4, plan, progress)
         # from the first item (param1 0); accepted means armed and in AUTO.MISSION
         send_command(conn, state, mavutil.mavlink.MAV_CMD_MISSION_START, 0, 0,
                      what="arm and start the mission")
