@@ -201,15 +201,15 @@ PROFILES: dict[str, VehicleProfile] = {
         # source lines and the fit are in docs/motion.md).
         max_speed_m_s=5.0,  # MPC_XY_CRUISE; the mission's DO_CHANGE_SPEED sets c_U
         # fitted (MPC_ACC_HOR 3, MPC_JERK_AUTO 4 are PX4's limits, but its arrival is
-        # the position-error approach of MPC_XY_TRAJ_P: as slow as a 0.58 m/s^3 S-curve)
-        max_accel_m_s2=1.87,
-        max_jerk_m_s3=0.58,
+        # the position-error approach of MPC_XY_TRAJ_P: as slow as a 0.59 m/s^3 S-curve)
+        max_accel_m_s2=1.89,
+        max_jerk_m_s3=0.59,
         climb_speed_m_s=3.0,  # MPC_Z_V_AUTO_UP (kept, not fitted)
-        descent_speed_m_s=1.32,  # fitted (MPC_Z_V_AUTO_DN 1.5)
+        descent_speed_m_s=1.31,  # fitted (MPC_Z_V_AUTO_DN 1.5)
         # min(MPC_ACC_UP_MAX 4, MPC_ACC_DOWN_MAX 3): one vertical limit for both ways.
         vertical_accel_m_s2=3.0,
         vertical_jerk_m_s3=4.0,  # MPC_JERK_AUTO applies to all axes in AUTO
-        waypoint_overhead_s=0.68,  # fitted
+        waypoint_overhead_s=0.36,  # fitted
         # fitted: COM_SPOOLUP_TIME 1 s + MPC_TKO_RAMP_T 3 s + the climb below
         # MPC_LAND_ALT1 (10 m) at MPC_TKO_SPEED 1.5 m/s (3.3 s) + the slow capture of the
         # take-off altitude within NAV_MC_ALT_RAD
@@ -226,10 +226,10 @@ PROFILES: dict[str, VehicleProfile] = {
         land_speed_m_s=0.7,
         land_detect_s=2.0,
         # NAV_ACC_RAD 2 m (rc.mc_defaults) written into every served waypoint; PX4's hold
-        # timer starts on entering it: the braking inside it took up to 3.14 s of the
-        # hold on the fitting flights (mean 2.4 s), so 3.5 s
+        # timer starts on entering it: the braking inside it took 2.0-2.5 s of the hold
+        # on PX4 SIH (bench seed 1, positions by the ULog's home), so 3 s
         acceptance_radius_m=2.0,
-        hold_lead_s=3.5,
+        hold_lead_s=3.0,
         airframe="quad_x",
         source="PX4 v1.14 multicopter defaults, fitted to PX4 SIH mission flights",
     ),

@@ -64,7 +64,7 @@ def test_ardupilot_holds_are_whole_seconds_and_the_plan_uses_them() -> None:
 def test_px4_holds_carry_the_braking_lead_and_the_acceptance_radius() -> None:
     # PX4 starts a hold on entering the acceptance radius, still braking: with the px4
     # profile each waypoint is written with NAV_ACC_RAD (2 m) as param2 and its service
-    # time plus the profile's 3.5 s lead as param1; the timeline counts the service alone
+    # time plus the profile's 3.0 s lead as param1; the timeline counts the service alone
     sc = load_scenario(EXAMPLE)
     sc = dataclasses.replace(sc, uav=dataclasses.replace(sc.uav, profile="px4"))
     px4 = plan(sc, autopilot="px4")
@@ -72,14 +72,14 @@ def test_px4_holds_carry_the_braking_lead_and_the_acceptance_radius() -> None:
     assert len(wps) == len(px4.visits) >= 4
     for it, v in zip(wps, px4.visits, strict=True):
         data = float(px4.data_s[v.index])
-        assert it.params[0] == pytest.approx(data + 3.5, abs=1e-12)
+        assert it.params[0] == pytest.approx(data + 3.0, abs=1e-12)
         assert it.params[1] == 2.0
         assert v.done_s == pytest.approx(v.arrive_s + data)
-    # the same lead on ArduPilot's whole-second holds: ceil(hold + 3.5)
+    # the same lead on ArduPilot's whole-second holds: ceil(hold + 3.0)
     ardu_px4 = plan(sc)
     wps = [it for it in mission_plan(ardu_px4, "ardupilot").items if it.command == 16]
     assert [it.params[0] for it in wps] == [
-        math.ceil(float(ardu_px4.problem.service_s[v.index]) + 3.5) for v in ardu_px4.visits]
+        math.ceil(float(ardu_px4.problem.service_s[v.index]) + 3.0) for v in ardu_px4.visits]
     # the arducopter profile leaves the radius to the vehicle (0) and adds no lead
     ardu = [it for it in mission_plan(plan(load_scenario(EXAMPLE), autopilot="px4"),
                                       "px4").items if it.command == 16]
