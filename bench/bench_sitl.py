@@ -1,4 +1,4 @@
-"""Benchmark: predicted against flown on ArduCopter SITL, over random arducopter scenarios.
+"""Benchmark: predicted against flown on ArduCopter SITL or PX4 SIH, over random scenarios.
 
 Each scenario (seeded): 7 users (half aerial) in a 150 m disc, data 5-40 Mbit, endurance
 40-200 s, c_U 6-10 m/s, H 40-60 m, the arducopter profile. It is planned with
@@ -9,6 +9,13 @@ whether upload + verify exited 0. The baseline, computed in the same run from th
 plans: the users the previous planner (exact, fractional holds, which ArduPilot cuts to
 whole seconds) would have promised and then cut short.
 
+With --autopilot px4 the same scenarios get the px4 profile and are planned in the px4
+dialect at PX4 SIH's default home (Montreal, sih_params.c), then flown on PX4 SIH
+(PX4_SITL_DIR, the build folder; speed-up 10) and reported from PX4's ULog, in the same
+table. Its baseline column: the promised users the part-1 plan (the hold exactly the
+data time, no hold lead) would have cut short, from each flight's dwell (dwell - lead <
+data); the ArduCopter column's whole-second baseline means nothing there.
+
 With --winds the same scenarios are planned and flown in each steady wind (m/s) from
 each of --directions (degrees, where it blows from), SITL's SIM_WIND_* set to it, with
 --gusts (SIM_WIND_TURB, m/s) on top. A plan that plan-mission refuses (a wind beyond
@@ -17,6 +24,8 @@ the calm plan of each scenario flown in that wind (what the planner promised bef
 knew about wind).
 
     ARDUPILOT_SITL=.../arducopter python bench/bench_sitl.py [--scenarios 10] [--out FILE]
+    PX4_SITL_DIR=.../build/px4_sitl_default python bench/bench_sitl.py --autopilot px4 \
+        [--scenarios 10] [--keep DIR] [--out FILE]
     ARDUPILOT_SITL=... python bench/bench_sitl.py --scenarios 4 --winds 0,4,6,8 \
         --directions 0,90,180,270 [--gusts 2 --confidence 0.95] [--speedup 20] [--keep DIR]
     python bench/bench_sitl.py --compare-jsbsim DIR    # the JSBSim check against SITL
@@ -39,12 +48,19 @@ import yaml
 
 from planner.cli.plan import main as plan_main
 from planner.cli.validate import main as validate_main
+from planner.flown.compare import DWELL_RESOLUTION_S
 from planner.pipeline import plan
+from planner.profiles import get_profile
 from planner.scenario import load_scenario
 
+# PX4 SIH's default home (sih_params.c: SIH_LOC_LAT0 454671160, LON0 -737578370, H0 32.34)
+PX4_ORIGIN = {"lat_deg": 45.467116, "lon_deg": -73.757837, "alt_amsl_m": 32.34}
+ARDUPILOT_ORIGIN = {"lat_deg": -35.363262, "lon_deg": 149.165237, "alt_amsl_m": 584.0}
 
-def scenario(seed: int) -> dict[str, Any]:
-    """A random scenario of the benchmark's setting (seeded)."""
+
+def scenario(seed: int, autopilot: str = "ardupilot") -> dict[str, Any]:
+    """A random scenario of the benchmark's setting (seeded); `autopilot` picks the
+    profile and the home (the users are the same for both)."""
     rnd = random.Random(seed)
     users = []
     for k in range(7):
@@ -57,21 +73,24 @@ def scenario(seed: int) -> dict[str, Any]:
             "data_mbit": round(rnd.uniform(5, 40), 2),
             "endurance_s": round(rnd.uniform(40, 200), 1),
         })
+    px4 = autopilot == "px4"
     return {
-        "origin": {"lat_deg": -35.363262, "lon_deg": 149.165237, "alt_amsl_m": 584.0},
+        "origin": PX4_ORIGIN if px4 else ARDUPILOT_ORIGIN,
         "uav": {"altitude_m": rnd.choice([40, 50, 60]), "speed_m_s": rnd.choice([6, 8, 10]),
-                "profile": "arducopter"},
+                "profile": "px4" if px4 else "arducopter"},
         "planner": {"seed": seed},
         "users": users,
     }
 
 
 def fly(mission: Path, binary: str, speedup: float, wind: str | None = None,
-        gusts: float | None = None) -> tuple[int, dict[str, Any], float]:
-    """validate-mission --sitl on a plan (in another wind than planned if given):
-    its exit code, report and wall time."""
+        gusts: float | None = None, ulog: Path | None = None) -> tuple[int, dict[str, Any], float]:
+    """validate-mission --sitl on a plan (in another wind than planned if given; PX4's
+    ULog kept as `ulog`): its exit code, report and wall time."""
     report = mission.with_suffix(".html")
     argv = [str(mission), "-o", str(report), "--sitl", binary, "-q", "--speedup", f"{speedup:g}"]
+    if ulog is not None:
+        argv += ["--ulog", str(ulog)]
     if wind is not None:
         argv += ["--wind", wind]
     if gusts is not None:
@@ -161,29 +180,42 @@ def wind_table(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n" + summary + "\n"
 
 
-def run(seed: int, binary: str, folder: Path) -> dict[str, Any]:
+def run(seed: int, binary: str, folder: Path, autopilot: str = "ardupilot",
+        speedup: float = 10.0) -> dict[str, Any]:
     """Plan and fly one scenario; the numbers of its row."""
     src = folder / f"s{seed}.yaml"
-    src.write_text(yaml.safe_dump(scenario(seed), sort_keys=False))
+    sc = scenario(seed, autopilot)
+    src.write_text(yaml.safe_dump(sc, sort_keys=False))
     mission = folder / f"s{seed}.plan"
-    assert plan_main([str(src), "-o", str(mission), "-q"]) == 0
-    rc, data, wall = fly(mission, binary, 10.0)
+    assert plan_main([str(src), "-o", str(mission), "-q", "--autopilot", autopilot]) == 0
+    px4 = autopilot == "px4"
+    try:
+        rc, data, wall = fly(mission, binary, speedup,
+                             ulog=mission.with_suffix(".ulg") if px4 else None)
+    except FileNotFoundError:  # no report: the flight did not happen (upload, start)
+        return {"seed": seed, "c_u": sc["uav"]["speed_m_s"], "failed": True}
     errs = [abs(u["flown_done_s"] - u["planned_done_s"]) for u in data["users"]]
     rel = [e / u["planned_done_s"] for e, u in zip(errs, data["users"], strict=True)]
     within = all(e <= max(0.02 * u["planned_done_s"], 1.0)
                  for e, u in zip(errs, data["users"], strict=True))
-    # baseline: the old planner's exact holds, cut by ArduPilot to whole seconds
-    old = plan(load_scenario(src), autopilot="px4")
-    cut = sum(1 for v in old.visits if v.satisfied and
-              math.floor(old.data_s[v.index]) < old.data_s[v.index] - 1e-9)
+    if px4:  # baseline: part 1's hold of the data time alone, started while braking
+        lead = get_profile("px4").hold_lead_s
+        old_promised = data["satisfied_planned"]
+        cut = sum(1 for u in data["users"] if u["satisfied_planned"] and (
+            u["dwell_s"] is None or u["dwell_s"] - lead + DWELL_RESOLUTION_S < u["data_s"]))
+    else:  # baseline: the old planner's exact holds, cut by ArduPilot to whole seconds
+        old = plan(load_scenario(src), autopilot="px4")
+        old_promised = old.satisfied
+        cut = sum(1 for v in old.visits if v.satisfied and
+                  math.floor(old.data_s[v.index]) < old.data_s[v.index] - 1e-9)
     m = data["mission"]
     return {
-        "seed": seed, "c_u": scenario(seed)["uav"]["speed_m_s"], "served": len(data["users"]),
+        "seed": seed, "c_u": sc["uav"]["speed_m_s"], "served": len(data["users"]),
         "promised": data["satisfied_planned"], "flown": data["satisfied_flown"],
         "max_err_s": max(errs, default=0.0), "max_err_pct": 100 * max(rel, default=0.0),
         "within": within, "total_err_pct": m["error_percent"],
         "upload_ok": bool(data["extra"]["upload"]["ok"] and data["extra"]["upload"]["verified"]),
-        "rc": rc, "old_promised": old.satisfied, "old_cut_short": cut, "wall_s": wall,
+        "rc": rc, "old_promised": old_promised, "old_cut_short": cut, "wall_s": wall,
     }
 
 
@@ -198,6 +230,8 @@ def main() -> int:
     parser.add_argument("--gusts", type=float, default=0.0, help="SIM_WIND_TURB, m/s")
     parser.add_argument("--confidence", type=float, help="plan-mission --confidence")
     parser.add_argument("--speedup", type=float, default=10.0, help="SITL speed-up")
+    parser.add_argument("--autopilot", choices=("ardupilot", "px4"), default="ardupilot",
+                        help="ArduCopter SITL ($ARDUPILOT_SITL) or PX4 SIH ($PX4_SITL_DIR)")
     parser.add_argument("--compare-jsbsim", type=Path, metavar="DIR",
                         help="no flights: compare the JSBSim check with the SITL reports "
                         "of the plans a sweep left in DIR (--keep)")
@@ -210,42 +244,68 @@ def main() -> int:
         if args.out:
             args.out.write_text(text)
         return 0
-    binary = os.environ.get("ARDUPILOT_SITL")
+    px4 = args.autopilot == "px4"
+    binary = os.environ.get("PX4_SITL_DIR" if px4 else "ARDUPILOT_SITL")
     if not binary:
-        print("set ARDUPILOT_SITL to an arducopter SITL binary (build-sitl builds one)",
+        print("set PX4_SITL_DIR to PX4's build/px4_sitl_default" if px4 else
+              "set ARDUPILOT_SITL to an arducopter SITL binary (build-sitl builds one)",
               file=sys.stderr)
         return 2
     if args.winds:
+        if px4:
+            print("--winds: PX4 SIH flies no wind here (docs/sitl.md)", file=sys.stderr)
+            return 2
         return sweep(args, binary)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
+        folder = args.keep or Path(tmp)
+        folder.mkdir(parents=True, exist_ok=True)
         for seed in range(args.first_seed, args.first_seed + args.scenarios):
-            row = run(seed, binary, Path(tmp))
+            row = run(seed, binary, folder, args.autopilot, args.speedup)
             rows.append(row)
-            print(f"seed {seed}: {row}", file=sys.stderr)
-    head = ("| seed | c_U m/s | served | promised | satisfied flown | max completion error "
-            "| within max(2 %, 1 s) | mission total error | upload + verify | exit | old "
-            "planner: promised / cut short |\n|---|---|---|---|---|---|---|---|---|---|---|")
-    lines = [head] + [
-        f"| {r['seed']} | {r['c_u']} | {r['served']} | {r['promised']} | {r['flown']} | "
-        f"{r['max_err_s']:.2f} s ({r['max_err_pct']:.2f} %) | {'yes' if r['within'] else 'NO'} "
-        f"| {r['total_err_pct']:+.2f} % | {'exit 0' if r['upload_ok'] else 'FAILED'} | "
-        f"{r['rc']} | {r['old_promised']} / {r['old_cut_short']} |" for r in rows]
-    n = len(rows)
-    summary = (
-        f"\n{n} scenarios: completions within max(2 %, 1 s) in "
-        f"{sum(r['within'] for r in rows)}/{n}; promised == satisfied when flown in "
-        f"{sum(r['promised'] == r['flown'] for r in rows)}/{n}; mission total within 2 % in "
-        f"{sum(abs(r['total_err_pct']) <= 2 for r in rows)}/{n}; upload + verify exit 0 in "
-        f"{sum(r['upload_ok'] for r in rows)}/{n}. Baseline (same plans, fractional holds as "
-        f"before): {sum(r['old_cut_short'] for r in rows)} of "
-        f"{sum(r['old_promised'] for r in rows)} promised users cut short by ArduPilot's whole "
-        f"seconds. Mean wall time per flight {sum(r['wall_s'] for r in rows) / max(n, 1):.1f} s.")
-    text = "\n".join(lines) + "\n" + summary + "\n"
+            print(f"seed {seed}: {row}", file=sys.stderr, flush=True)
+    text = table(rows, px4)
     print(text)
     if args.out:
         args.out.write_text(text)
     return 0
+
+
+def table(rows: list[dict[str, Any]], px4: bool) -> str:
+    """The flights as markdown with the targets' counts; a flight without a report (its
+    upload or start failed) is a row of its own and fails every target."""
+    base = ("part-1 plan (no hold lead): promised / cut short" if px4 else
+            "old planner: promised / cut short")
+    head = ("| seed | c_U m/s | served | promised | satisfied flown | max completion error "
+            f"| within max(2 %, 1 s) | mission total error | upload + verify | exit | {base} |"
+            "\n|---|---|---|---|---|---|---|---|---|---|---|")
+    lines = [head]
+    for r in rows:
+        if r.get("failed"):
+            lines.append(f"| {r['seed']} | {r['c_u']} | not flown: no report | | | | NO | | "
+                         "FAILED | | |")
+            continue
+        lines.append(
+            f"| {r['seed']} | {r['c_u']} | {r['served']} | {r['promised']} | {r['flown']} | "
+            f"{r['max_err_s']:.2f} s ({r['max_err_pct']:.2f} %) | "
+            f"{'yes' if r['within'] else 'NO'} | {r['total_err_pct']:+.2f} % | "
+            f"{'exit 0' if r['upload_ok'] else 'FAILED'} | {r['rc']} | "
+            f"{r['old_promised']} / {r['old_cut_short']} |")
+    n = len(rows)
+    ok = [r for r in rows if not r.get("failed")]
+    summary = (
+        f"\n{n} scenarios: completions within max(2 %, 1 s) in "
+        f"{sum(r['within'] for r in ok)}/{n}; promised == satisfied when flown in "
+        f"{sum(r['promised'] == r['flown'] for r in ok)}/{n}; mission total within 2 % in "
+        f"{sum(abs(r['total_err_pct']) <= 2 for r in ok)}/{n}; upload + verify exit 0 in "
+        f"{sum(r['upload_ok'] for r in ok)}/{n}. Baseline ("
+        + ("part 1's holds of the data time alone, started inside NAV_ACC_RAD while braking"
+           if px4 else "same plans, fractional holds as before")
+        + f"): {sum(r['old_cut_short'] for r in ok)} of "
+        f"{sum(r['old_promised'] for r in ok)} promised users cut short"
+        + ("" if px4 else " by ArduPilot's whole seconds")
+        + f". Mean wall time per flight {sum(r['wall_s'] for r in ok) / max(len(ok), 1):.1f} s.")
+    return "\n".join(lines) + "\n" + summary + "\n"
 
 
 def compare_jsbsim(folder: Path) -> str:
