@@ -1,6 +1,6 @@
 """PX4 ULog (.ulg) flight logs: `read_ulog` through pyulog.
 
-No PX4 mission flight is at hand (no PX4 SITL here), so the ULogs are written by
+Besides the real PX4 flights of tests/test_px4_ulog.py, ULogs are written here by
 tests/ulog_writer.py (from the ULog spec, not with pyulog) from real ArduCopter SITL
 flights: each dataflash event becomes the uORB message PX4 publishes for it
 (mission_result when an item becomes current or is reached, vehicle_status at arming and
