@@ -52,7 +52,7 @@ class FlownUser:
     id: str
     seq: int
     data_s: float
-    hold_s: float
+    hold_s: float  # commanded (param1): the service time plus the profile's hold lead
     deadline_s: float
     planned_arrive_s: float
     planned_done_s: float
@@ -146,7 +146,8 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan,
                                   flown.started.get(seq, prev_flown), got)
         planned_ok = done <= u.endurance_s + DEADLINE_SLACK_S
         flown_ok = got is not None and got <= u.endurance_s + DEADLINE_SLACK_S
-        fu = FlownUser(uid, seq, data_s, u.hold_s, u.endurance_s, arrive, done,
+        # the hold the autopilot was commanded (param1): the service plus any hold lead
+        fu = FlownUser(uid, seq, data_s, float(item.param1), u.endurance_s, arrive, done,
                        flown_arrive, got, dwell, planned_ok, flown_ok)
         users.append(fu)
         # the leg as the report names it (planner.legs), with the hold at its end
