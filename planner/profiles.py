@@ -197,23 +197,24 @@ PROFILES: dict[str, VehicleProfile] = {
     "px4": VehicleProfile(
         name="px4",
         # PX4 v1.14 multicopter defaults and a fit to PX4 SIH mission flights
-        # (calibrate-profile on the ULogs of three bench scenarios, seeds 101-103; the
-        # source lines and the fit are in docs/motion.md).
+        # (calibrate-profile on the ULogs of 13 bench_sitl --autopilot px4 flights, seeds
+        # 1-10 and 101-103; judged on seeds 11-20; docs/motion.md has the source lines).
         max_speed_m_s=5.0,  # MPC_XY_CRUISE; the mission's DO_CHANGE_SPEED sets c_U
         # fitted (MPC_ACC_HOR 3, MPC_JERK_AUTO 4 are PX4's limits, but its arrival is
-        # the position-error approach of MPC_XY_TRAJ_P: as slow as a 0.59 m/s^3 S-curve)
-        max_accel_m_s2=1.89,
-        max_jerk_m_s3=0.59,
-        climb_speed_m_s=3.0,  # MPC_Z_V_AUTO_UP (kept, not fitted)
-        descent_speed_m_s=1.31,  # fitted (MPC_Z_V_AUTO_DN 1.5)
+        # the position-error approach of MPC_XY_TRAJ_P; with legs that reach cruise the
+        # jerk and the waypoint overhead trade off: 14.9 m/s^3 with 2.34 s)
+        max_accel_m_s2=1.49,
+        max_jerk_m_s3=14.9,
+        climb_speed_m_s=2.37,  # fitted (MPC_Z_V_AUTO_UP 3; the capture of the height is slow)
+        descent_speed_m_s=1.23,  # fitted (MPC_Z_V_AUTO_DN 1.5)
         # min(MPC_ACC_UP_MAX 4, MPC_ACC_DOWN_MAX 3): one vertical limit for both ways.
         vertical_accel_m_s2=3.0,
         vertical_jerk_m_s3=4.0,  # MPC_JERK_AUTO applies to all axes in AUTO
-        waypoint_overhead_s=0.36,  # fitted
+        waypoint_overhead_s=2.34,  # fitted
         # fitted: COM_SPOOLUP_TIME 1 s + MPC_TKO_RAMP_T 3 s + the climb below
-        # MPC_LAND_ALT1 (10 m) at MPC_TKO_SPEED 1.5 m/s (3.3 s) + the slow capture of the
-        # take-off altitude within NAV_MC_ALT_RAD
-        takeoff_overhead_s=10.91,
+        # MPC_LAND_ALT1 (10 m) at MPC_TKO_SPEED 1.5 m/s (3.3 s), less what the slower
+        # fitted climb speed already counts
+        takeoff_overhead_s=6.27,
         # RTL: RTL_RETURN_ALT 30 m (rc.mc_defaults), back at MPC_XY_CRUISE whatever
         # DO_CHANGE_SPEED said (RTL::on_activation resets the cruising speed), down to
         # RTL_DESCEND_ALT 10 m, RTL_LAND_DELAY 0 s, LAND slowing from MPC_LAND_ALT1 10 m
