@@ -5,8 +5,9 @@ The tests marked `sitl` run when PX4_SITL_DIR names a PX4 SITL build folder
 skipped otherwise; each flight boots a fresh PX4 at the example's origin, at a speed-up
 of 10 in lockstep, and takes about half a minute of wall time. They check that the
 flight happens and is reported (upload verified, every served user's flown times, read
-from PX4's own ULog by PX4's clock, nothing left running), not that PX4 flies the plan's
-times: the px4 profile is not fitted yet. The quick tests without a PX4 check what needs
+from PX4's own ULog by PX4's clock, nothing left running); the example planned with the
+fitted px4 profile is also checked against the plan's times, within what the benchmark
+measured (docs/results/px4-sitl.md). The quick tests without a PX4 check what needs
 none: the run folder's parameters, the build folder check, and the refusals (exit 2).
 """
 
@@ -216,3 +217,37 @@ def test_ctrl_c_in_flight_stops_px4(px4_plan: Path, tmp_path: Path) -> None:
     assert err.rstrip().endswith("interrupted") and "Traceback" not in err
     assert _px4_pids() <= before
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.sitl
+@needs_px4
+def test_the_px4_profile_plan_is_flown_as_planned(tmp_path: Path) -> None:
+    """The example with the fitted px4 profile (at PX4's own cruise speed, with the hold
+    lead) on PX4 SIH: every waypoint carries NAV_ACC_RAD and the lead, every promised user
+    is done in time, and the flight is within what the benchmark measured (completions
+    within max(5 %, 3 s), the total within 5 %; docs/results/px4-sitl.md); most users'
+    dwell covers their data (the benchmark: 48 of 52)."""
+    import yaml
+
+    doc = yaml.safe_load(EXAMPLE.read_text())
+    doc["uav"] |= {"profile": "px4", "speed_m_s": 8}
+    src = tmp_path / "px4.yaml"
+    src.write_text(yaml.safe_dump(doc))
+    plan = tmp_path / "px4.plan"
+    assert plan_main([str(src), "-o", str(plan), "--autopilot", "px4", "-q"]) == 0
+    summary = json.loads(plan.with_suffix(".summary.json").read_text())
+    wps = [it for it in load_mission(plan).items if it.command == 16]
+    data = {u["id"]: u["data_s"] for u in summary["users"]}
+    for it, uid in zip(wps, summary["order"], strict=True):
+        assert it.params[1] == 2.0 and it.params[0] == pytest.approx(data[uid] + 3.0)
+    report = tmp_path / "flown.html"
+    rc = validate_main([str(plan), "-o", str(report), "--sitl", BUILD, "-q", "--speedup", "5"])
+    flown = json.loads(report.with_suffix(".json").read_text())
+    assert rc in (0, 1), rc
+    assert flown["satisfied_flown"] == flown["satisfied_planned"] == len(wps)
+    for u in flown["users"]:
+        assert abs(u["flown_done_s"] - u["planned_done_s"]) <= max(
+            0.05 * u["planned_done_s"], 3.0), u["id"]
+    assert abs(flown["mission"]["error_percent"]) <= 5.0
+    covered = [u for u in flown["users"] if u["dwell_s"] + 0.1 >= u["data_s"]]
+    assert len(covered) >= len(wps) - 1
