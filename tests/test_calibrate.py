@@ -180,3 +180,21 @@ def test_a_px4_hold_is_predicted_without_its_braking_lead() -> None:
     assert ardu.hold_lead_s == 0.0
     assert predict_s(dataclasses.replace(held, hold_s=4.0), ardu) == pytest.approx(
         predict_s(dataclasses.replace(held, hold_s=0.0), ardu) + 4.0, abs=1e-9)
+
+
+def test_cli_keeps_a_field_at_the_profiles_value_on_px4_ulogs(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # calibrate-profile on real PX4 SIH mission flights (ULogs, their plans beside them):
+    # a --keep field is printed at the px4 profile's value, the others are fitted
+    out = tmp_path / "fitted.yaml"
+    logs = [a for n in ("px4-sih-A", "px4-sih-B")
+            for a in ("--log", str(DATA / f"{n}.ulg"), "--plan", str(DATA / f"{n}.plan"))]
+    assert calibrate_main([*logs, "--profile", "px4", "--keep", "climb_speed_m_s",
+                           "--keep", "land_detect_s", "-o", str(out), "-q"]) == 0
+    doc = yaml.safe_load(out.read_text())
+    px4 = PROFILES["px4"]
+    assert doc["uav"]["climb_speed_m_s"] == pytest.approx(px4.climb_speed_m_s, abs=1e-3)
+    assert doc["profile"]["land_detect_s"] == pytest.approx(px4.land_detect_s, abs=1e-3)
+    assert doc["uav"]["max_accel_m_s2"] != pytest.approx(px4.max_accel_m_s2, abs=1e-3)
+    assert calibrate_main([*logs, "--keep", "airframe", "-q"]) == 2
+    assert "--keep: airframe is not fitted" in capsys.readouterr().err
