@@ -1,6 +1,6 @@
 """PX4 ULog (.ulg) flight logs: `read_ulog` through pyulog.
 
-No PX4 mission flight is at hand (no PX4 SITL here), so the ULogs are written by
+Besides the real PX4 flights of tests/test_px4_ulog.py, ULogs are written here by
 tests/ulog_writer.py (from the ULog spec, not with pyulog) from real ArduCopter SITL
 flights: each dataflash event becomes the uORB message PX4 publishes for it
 (mission_result when an item becomes current or is reached, vehicle_status at arming and
@@ -110,7 +110,11 @@ def test_ulog_reader_gives_the_dataflash_times_and_path(ulog_a: Path) -> None:
     assert len(ulog.t_s) == len(df.t_s)
     np.testing.assert_allclose(ulog.pos_enu_m[:, :2], df.pos_enu_m[:, :2], atol=0.01)
     np.testing.assert_allclose(ulog.pos_enu_m[:, 2], df.pos_enu_m[:, 2], atol=0.05)
-    np.testing.assert_allclose(ulog.speed_m_s, df.speed_m_s, atol=1e-4)
+    # the speed is the path's own rate of change (PX4's EKF velocity can disagree with its
+    # position at hover): on ArduCopter's flight, where they agree, it is the EKF's speed
+    # within a few cm/s (the 1 s difference rounds the jerk ramps, 0.35 m/s at most)
+    diff = np.abs(ulog.speed_m_s - df.speed_m_s)
+    assert np.median(diff) < 0.03 and np.percentile(diff, 95) < 0.1 and diff.max() < 0.5
     assert ulog.items == ()  # a ULog does not hold the mission
     assert any("Arming motors" in text for _, text in ulog.texts)
 

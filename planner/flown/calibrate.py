@@ -192,7 +192,9 @@ def predict_s(leg: CalibrationLeg, p: VehicleProfile) -> float:
     if leg.kind == "cruise":
         cruise = p if leg.speed_m_s is None else profile_with(p, max_speed_m_s=leg.speed_m_s)
         move = float(leg_duration_s(b - a, cruise, leg.wind, height_m=0.5 * (a[2] + b[2])))
-        return move + (p.waypoint_overhead_s if np.any(b != a) else 0.0) + leg.hold_s
+        # a hold commanded with the profile's lead (PX4) is counted from rest without it
+        hold = max(leg.hold_s - p.hold_lead_s, 0.0) if leg.hold_s > 0.0 else 0.0
+        return move + (p.waypoint_overhead_s if np.any(b != a) else 0.0) + hold
     if leg.kind == "land":
         return _land_s(float(a[2]), p)
     t = 0.0
@@ -311,14 +313,16 @@ class HeldOut:
 
 
 def leave_one_out(flights: Mapping[str, Sequence[CalibrationLeg]],
-                  prior: VehicleProfile) -> tuple[HeldOut, ...]:
-    """For each flight: fit on all the others, predict it. Needs two flights or more."""
+                  prior: VehicleProfile,
+                  fields: Sequence[str] = tuple(FITTED)) -> tuple[HeldOut, ...]:
+    """For each flight: fit `fields` on all the others, predict it. Needs two flights or
+    more."""
     if len(flights) < 2:
         raise ValueError("leave-one-out needs two flights or more")
     out = []
     for name, legs in flights.items():
         rest = [lg for other, ls in flights.items() if other != name for lg in ls]
-        out.append(HeldOut(name, fit_profile(rest, prior), tuple(legs)))
+        out.append(HeldOut(name, fit_profile(rest, prior, fields), tuple(legs)))
     return tuple(out)
 
 

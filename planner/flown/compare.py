@@ -70,7 +70,7 @@ class FlownUser:
     id: str
     seq: int
     data_s: float
-    hold_s: float
+    hold_s: float  # commanded (param1): the service time plus the profile's hold lead
     deadline_s: float
     planned_arrive_s: float
     planned_done_s: float
@@ -353,7 +353,8 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan, flown: FlownMissio
                                   flown.started.get(seq, prev_flown), got)
         planned_ok = done <= u.endurance_s + DEADLINE_SLACK_S
         flown_ok = got is not None and got <= u.endurance_s + DEADLINE_SLACK_S
-        fu = FlownUser(uid, seq, data_s, u.hold_s, u.endurance_s, arrive, done,
+        # the hold the autopilot was commanded (param1): the service plus any hold lead
+        fu = FlownUser(uid, seq, data_s, float(item.param1), u.endurance_s, arrive, done,
                        flown_arrive, got, dwell, planned_ok, flown_ok)
         users.append(fu)
         # the leg as the report names it (planner.legs), with the hold at its end
@@ -372,7 +373,7 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan, flown: FlownMissio
                            f"deadline {u.endurance_s:.2f} s (planned {done:.2f} s)")
         if got is not None and not fu.covered:
             reasons.append(f"{uid}: the vehicle stayed {dwell:.2f} s at the hover point, the "
-                           f"data needs {data_s:.2f} s (hold commanded {u.hold_s:g} s)")
+                           f"data needs {data_s:.2f} s (hold commanded {item.param1:g} s)")
         prev_planned = done
         prev_flown = got if got is not None else prev_flown
         here = uid
