@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit
 
 DEADLINE_SLACK_S = 1e-9  # same value as planner.timing.DEADLINE_SLACK_S
+ENERGY_SLACK_WH = 1e-9  # same value as planner.timing.ENERGY_SLACK_WH
 
 
 @njit(cache=True)

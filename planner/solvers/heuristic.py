@@ -36,10 +36,12 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from planner.solvers.env import DEADLINE_SLACK_S
+from planner.solvers.env import DEADLINE_SLACK_S, ENERGY_SLACK_WH
 
 NEIGHBOURS = 20  # K: candidate positions per user (2K + 2 insertion points)
 _MARGIN_S = 1e-10  # a shift must fit the slack by this much (float noise)
+_MARGIN_WH = 1e-10  # the same for energy
+_NO_ENERGY = np.zeros((1, 1))  # what `search` gets without a budget (never read)
 _NOISE = 0.2  # insertion noise, in units of the median nearest-neighbour cost, and
 _NOISE_WIDE = 1.0  # every other iteration this (diversifies: small U reach the optimum)
 _THRESHOLD = 0.5  # start of the acceptance threshold, in mean seconds per served user
@@ -82,12 +84,16 @@ def default_iterations(n_users: int) -> int:
 
 @njit(cache=True)
 def _schedule(route: np.ndarray, leg: np.ndarray, n: int, service: np.ndarray,
-              due: np.ndarray, done: np.ndarray, suf: np.ndarray, start: int) -> None:
+              due: np.ndarray, done: np.ndarray, suf: np.ndarray, start: int,
+              es: tuple, ebud: float) -> None:
     """Finish times of the route's users from position `start` on (those before it are
     unchanged) and the suffix minima of their slack.
 
     `leg[m]` is the travel time to route[m] from the stop before it, so this never reads
     the matrix (a cache miss a read at large U); the sums are those of `timing.timeline`.
+    With a budget (`ebud` < inf), the same for energy (`es`, see `search`): the energy
+    spent after each user, read from the matrix, and the suffix minima of the energy
+    left after ending the mission there.
     """
     t = done[start - 1] if start > 0 else 0.0
     for m in range(start, n):
@@ -100,39 +106,69 @@ def _schedule(route: np.ndarray, leg: np.ndarray, n: int, service: np.ndarray,
         if slack < s:
             s = slack
         suf[m] = s
+    if ebud < np.inf:
+        energy, ecum, esuf, eend = es[0], es[1], es[2], es[3]
+        e = ecum[start - 1] if start > 0 else 0.0
+        for m in range(start, n):
+            e += energy[route[m - 1] + 1 if m > 0 else 0, route[m] + 1]
+            ecum[m] = e
+        s = np.inf
+        esuf[n] = s
+        for m in range(n - 1, -1, -1):
+            slack = ebud - ecum[m] - eend[route[m]]
+            if slack < s:
+                s = slack
+            esuf[m] = s
 
 
 @njit(cache=True)
 def _shift(j: int, p: int, t_in: float, t_out: float, leg: np.ndarray, n: int,
            done: np.ndarray, suf: np.ndarray, service: np.ndarray,
-           due: np.ndarray) -> float:
+           due: np.ndarray, es: tuple, ebud: float) -> float:
     """Time added by serving user j before route position p, given the legs into it
-    (t_in) and out of it (t_out, unused at the end); inf when infeasible."""
+    (t_in) and out of it (t_out, unused at the end); inf when infeasible.
+
+    With a budget (`ebud` < inf), also inf when j, or a user after it, could then not
+    end the mission within the budget (energy legs read from the matrix: the prefix
+    rule, O(1) with the suffix minima of `_schedule`)."""
     t_prev = done[p - 1] if p > 0 else 0.0
     dj = t_prev + t_in + service[j]
     if dj > due[j]:
         return np.inf
     if p == n:
-        return dj - t_prev
-    delta = dj + t_out - (t_prev + leg[p])
-    if delta > suf[p] - _MARGIN_S:
-        return np.inf
+        delta = dj - t_prev
+    else:
+        delta = dj + t_out - (t_prev + leg[p])
+        if delta > suf[p] - _MARGIN_S:
+            return np.inf
+    if ebud < np.inf:
+        energy, ecum, esuf, eend, route = es
+        a = route[p - 1] + 1 if p > 0 else 0
+        e_prev = ecum[p - 1] if p > 0 else 0.0
+        e_in = energy[a, j + 1]
+        if e_prev + e_in + eend[j] > ebud:
+            return np.inf
+        if p < n:
+            d_e = e_in + energy[j + 1, route[p] + 1] - (ecum[p] - e_prev)
+            if d_e > esuf[p] - _MARGIN_WH:
+                return np.inf
     return delta
 
 
 @njit(cache=True)
 def _insert_cost(j: int, p: int, route: np.ndarray, leg: np.ndarray, n: int,
                  done: np.ndarray, suf: np.ndarray, travel: np.ndarray,
-                 service: np.ndarray, due: np.ndarray) -> float:
+                 service: np.ndarray, due: np.ndarray, es: tuple, ebud: float) -> float:
     """Time added by serving user j before route position p; inf when infeasible."""
     a = route[p - 1] + 1 if p > 0 else 0
     t_out = travel[j + 1, route[p] + 1] if p < n else 0.0
-    return _shift(j, p, travel[a, j + 1], t_out, leg, n, done, suf, service, due)
+    return _shift(j, p, travel[a, j + 1], t_out, leg, n, done, suf, service, due, es, ebud)
 
 
 @njit(cache=True)
 def _best_position(j: int, route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
-                   done: np.ndarray, suf: np.ndarray, pb: tuple) -> tuple[float, int]:
+                   done: np.ndarray, suf: np.ndarray, pb: tuple, es: tuple,
+                   ebud: float) -> tuple[float, int]:
     """User j's cheapest candidate insertion (cost, position); position -1 when none.
 
     Only positions in a window are tried: before p_hi the UAV can still reach j and
@@ -155,7 +191,7 @@ def _best_position(j: int, route: np.ndarray, leg: np.ndarray, n: int, posof: np
         return np.inf, -1
     best, where = np.inf, -1
     for p in (p_lo, p_hi):
-        c = _insert_cost(j, p, route, leg, n, done, suf, travel, service, due)
+        c = _insert_cost(j, p, route, leg, n, done, suf, travel, service, due, es, ebud)
         if c < best:
             best, where = c, p
     for k in range(nbr.shape[1]):
@@ -166,14 +202,16 @@ def _best_position(j: int, route: np.ndarray, leg: np.ndarray, n: int, posof: np
         if p_lo <= p <= p_hi and (s + min_in[j] + nbr_out[j, k] - leg[p]
                                   <= suf[p] - _MARGIN_S):
             t_in = travel[route[p - 1] + 1 if p > 0 else 0, j + 1]
-            c = _shift(j, p, t_in, nbr_out[j, k], leg, n, done, suf, service, due)
+            c = _shift(j, p, t_in, nbr_out[j, k], leg, n, done, suf, service, due, es,
+                       ebud)
             if c < best:
                 best, where = c, p
         p = px + 1  # just after x: the leg in is known
         if p_lo <= p <= p_hi and (p == n or s + nbr_in[j, k] + min_out[j] - leg[p]
                                   <= suf[p] - _MARGIN_S):
             t_out = travel[j + 1, route[p] + 1] if p < n else 0.0
-            c = _shift(j, p, nbr_in[j, k], t_out, leg, n, done, suf, service, due)
+            c = _shift(j, p, nbr_in[j, k], t_out, leg, n, done, suf, service, due, es,
+                       ebud)
             if c < best:
                 best, where = c, p
     return best, where
@@ -260,7 +298,8 @@ def _pop(heap: tuple) -> tuple[int, int]:
 @njit(cache=True)
 def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
               done: np.ndarray, suf: np.ndarray, pb: tuple, alive: np.ndarray,
-              noise: float, rev: tuple, cache: tuple, heap: tuple) -> int:
+              noise: float, rev: tuple, cache: tuple, heap: tuple, es: tuple,
+              ebud: float) -> int:
     """Insert users, cheapest (plus a noise drawn once per user) first, until none fits;
     the new length.
 
@@ -287,7 +326,7 @@ def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
         if dead[j]:
             continue
         jitter[j] = noise * np.random.random() if noise > 0.0 else 0.0
-        c, p = _best_position(j, route, leg, n, posof, done, suf, pb)
+        c, p = _best_position(j, route, leg, n, posof, done, suf, pb, es, ebud)
         if p < 0:
             dead[j] = True
             continue
@@ -299,7 +338,7 @@ def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
             j, v = _pop(heap)
             if dead[j] or v != ver[j]:
                 continue
-            c, p = _best_position(j, route, leg, n, posof, done, suf, pb)
+            c, p = _best_position(j, route, leg, n, posof, done, suf, pb, es, ebud)
             if p < 0:
                 dead[j] = True
                 continue
@@ -324,7 +363,7 @@ def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
             leg[bp + 1] = travel[bj + 1, b + 1]
         dead[bj] = True
         n += 1
-        _schedule(route, leg, n, service, due, done, suf, bp)
+        _schedule(route, leg, n, service, due, done, suf, bp, es, ebud)
         for x in (bj, a, b):
             if x < 0:
                 continue
@@ -333,7 +372,8 @@ def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
                 if dead[j]:
                     continue
                 for q in (bp, bp + 1):  # the two new positions, either side of bj
-                    c = _insert_cost(j, q, route, leg, n, done, suf, travel, service, due)
+                    c = _insert_cost(j, q, route, leg, n, done, suf, travel, service, due,
+                                     es, ebud)
                     if c < cost[j]:
                         cost[j] = c
                         ver[j] += 1
@@ -380,15 +420,21 @@ def _ruin(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray, nbr: np
 
 @njit(cache=True)
 def _drop_late(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
-               travel: np.ndarray, service: np.ndarray, due: np.ndarray) -> int:
-    """Drop, in route order, the users that finish late; the new length.
+               travel: np.ndarray, service: np.ndarray, due: np.ndarray, es: tuple,
+               ebud: float) -> int:
+    """Drop, in route order, the users that finish late (or break the budget's prefix
+    rule); the new length.
 
     A ruin replaces a removed stretch by one direct leg. Under the triangle inequality
     that leg is never longer, so nothing is dropped; with wind or overheads a detour can
     beat the direct leg, the users after the stretch finish later, and without this the
-    route would count users it does not serve in time.
+    route would count users it does not serve in time. Energy legs need not obey the
+    inequality either (hover energy is folded into the arrival).
     """
+    has = ebud < np.inf
+    energy, eend = es[0], es[3]
     t = 0.0
+    e = 0.0
     kept = 0
     for m in range(n):
         j = route[m]
@@ -398,6 +444,11 @@ def _drop_late(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
         if d > due[j]:
             posof[j] = -1
             continue
+        if has:
+            if e + energy[prev, j + 1] + eend[j] > ebud:
+                posof[j] = -1
+                continue
+            e += energy[prev, j + 1]
         route[kept] = j
         leg[kept] = lg
         posof[j] = kept
@@ -421,13 +472,19 @@ def _restore(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
 
 @njit(cache=True, nogil=True)
 def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
-           nbr: np.ndarray, iterations: int, seed: int, control: np.ndarray) -> np.ndarray:
+           nbr: np.ndarray, iterations: int, seed: int, control: np.ndarray,
+           energy: np.ndarray, ebud: float) -> np.ndarray:
     """The best route found (user indices in service order).
 
     `control` (int64, 2): the iterations done go to control[1]; a non-zero control[0]
     ends the search after the current iteration, with the best route so far.
+    With a budget (`ebud` < inf: the budget plus slack, Wh; `energy` the (U+1, U+1)
+    matrix, else a dummy never read), every insertion keeps the prefix rule, checked in
+    O(1) like the deadlines (`_shift`), and of two routes serving as many users the one
+    spending less energy is preferred (the acceptance's time is then energy).
     """
     u = service.shape[0]
+    has = ebud < np.inf
     k = nbr.shape[1]
     np.random.seed(seed)
     due = deadline + DEADLINE_SLACK_S
@@ -452,7 +509,15 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     alive = np.empty(u, np.bool_)
     for j in range(u):
         alive[j] = travel[0, j + 1] + service[j] <= due[j]
+        if has:
+            alive[j] = alive[j] and energy[0, j + 1] + energy[j + 1, 0] <= ebud
     route = np.empty(u + 1, np.int64)
+    # energy state: the matrix, energy spent after each route position, the suffix minima
+    # of what is left after ending there, each user's ending, the route (`_schedule`)
+    if has:
+        es = (energy, np.empty(u + 1), np.empty(u + 2), energy[1:, 0].copy(), route)
+    else:
+        es = (energy, np.empty(1), np.empty(1), np.empty(1), route)
     leg = np.empty(u + 1)
     posof = -np.ones(u, np.int64)
     done = np.empty(u + 1)
@@ -470,9 +535,11 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         for j in range(u):
             near[j] = nbr_in[j, 0] + service[j]
         scale = np.median(near)
-    _schedule(route, leg, 0, service, due, done, suf, 0)
-    n = _recreate(route, leg, 0, posof, done, suf, pb, alive, 0.0, rev, cache, heap)
-    best_n, best_end = n, done[n - 1] if n > 0 else 0.0
+    _schedule(route, leg, 0, service, due, done, suf, 0, es, ebud)
+    n = _recreate(route, leg, 0, posof, done, suf, pb, alive, 0.0, rev, cache, heap, es,
+                  ebud)
+    ecum = es[1]
+    best_n, best_end = n, (ecum if has else done)[n - 1] if n > 0 else 0.0
     cur_n, cur_end = best_n, best_end
     cur = np.empty(u + 1, np.int64)
     cur_leg = np.empty(u + 1)
@@ -484,11 +551,12 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         if control[0] != 0 or cur_n == 0:
             break
         n = _ruin(route, leg, n, posof, nbr, travel, 10, gone)
-        n = _drop_late(route, leg, n, posof, travel, service, due)
-        _schedule(route, leg, n, service, due, done, suf, 0)
+        n = _drop_late(route, leg, n, posof, travel, service, due, es, ebud)
+        _schedule(route, leg, n, service, due, done, suf, 0, es, ebud)
         noise = (_NOISE if it % 2 == 0 else _NOISE_WIDE) * scale
-        n = _recreate(route, leg, n, posof, done, suf, pb, alive, noise, rev, cache, heap)
-        end = done[n - 1] if n > 0 else 0.0
+        n = _recreate(route, leg, n, posof, done, suf, pb, alive, noise, rev, cache, heap,
+                      es, ebud)
+        end = (ecum if has else done)[n - 1] if n > 0 else 0.0
         threshold = _THRESHOLD * (1.0 - it / iterations) * cur_end / max(cur_n, 1)
         if n > cur_n or (n == cur_n and end <= cur_end + threshold):
             cur[:n] = route[:n]
@@ -499,16 +567,22 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
                 best_n, best_end = n, end
         else:
             n = _restore(route, leg, n, posof, cur, cur_leg, cur_n)
-            _schedule(route, leg, n, service, due, done, suf, 0)
+            _schedule(route, leg, n, service, due, done, suf, 0, es, ebud)
         control[1] = it + 1
     return best[:best_n].copy()
 
 
 def candidate_users(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
-                    order: tuple[int, ...], nbr: np.ndarray, limit: int) -> np.ndarray:
+                    order: tuple[int, ...], nbr: np.ndarray, limit: int,
+                    energy: np.ndarray | None = None,
+                    budget_wh: float = np.inf) -> np.ndarray:
     """The users of `order`, then their nearest neighbours (nearest first, round robin)
-    that can be served at all, up to `limit` users in all (sorted indices)."""
+    that can be served at all (in time and, with `energy` and a finite `budget_wh`,
+    within the budget straight from the start), up to `limit` users in all (sorted
+    indices)."""
     can = travel[0, 1:] + service <= deadline + DEADLINE_SLACK_S
+    if energy is not None and np.isfinite(budget_wh):
+        can &= energy[0, 1:] + energy[1:, 0] <= budget_wh + ENERGY_SLACK_WH
     chosen = list(dict.fromkeys(order))[:limit]
     seen = set(chosen)
     for k in range(nbr.shape[1]):
@@ -525,10 +599,13 @@ def candidate_users(travel: np.ndarray, service: np.ndarray, deadline: np.ndarra
 def heuristic_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
                     seed: int, iterations: int | None = None,
                     control: np.ndarray | None = None,
-                    nbr: np.ndarray | None = None) -> tuple[int, ...]:
+                    nbr: np.ndarray | None = None, *, energy: np.ndarray | None = None,
+                    budget_wh: float = np.inf) -> tuple[int, ...]:
     """Service order by insertion and ruin and recreate; see the module docstring.
 
-    `nbr` is `nearest_users(travel)` when the caller has it already.
+    `nbr` is `nearest_users(travel)` when the caller has it already. With `energy`
+    ((U+1, U+1) Wh, `timing.Problem.energy_wh`) and a finite `budget_wh`, the order keeps
+    the budget's prefix rule (`timing.skip_unsatisfiable` keeps all of it).
     """
     u = service.shape[0]
     if u == 0:
@@ -538,5 +615,11 @@ def heuristic_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarra
     if nbr is None:
         nbr = nearest_users(travel)
     its = default_iterations(u) if iterations is None else iterations
-    order = search(travel, service, deadline, nbr, its, int(seed) % (2**31 - 1), control)
+    ebud = np.inf
+    if energy is None or not np.isfinite(budget_wh):
+        energy = _NO_ENERGY
+    else:
+        ebud = float(budget_wh) + ENERGY_SLACK_WH
+    order = search(travel, service, deadline, nbr, its, int(seed) % (2**31 - 1), control,
+                   energy, ebud)
     return tuple(int(i) for i in order)
