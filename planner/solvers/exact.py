@@ -29,11 +29,13 @@ import threading
 import numpy as np
 from numba import njit
 
-from planner.solvers.env import DEADLINE_SLACK_S
+from planner.solvers.env import DEADLINE_SLACK_S, ENERGY_SLACK_WH
 from planner.solvers.heuristic import heuristic_order
 
 MAX_USERS = 24  # (set, last) keys are packed into one integer: 2^24 sets * 32
 _SAME_TIME = 1e-12
+_SAME_ENERGY = 1e-12  # Wh
+_NO_ENERGY = np.zeros((1, 1))  # what the kernels get without a budget (never read)
 _HASH_MULT = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing
 _KEY_SPAN = float(1 << 29)  # (set, last) keys: 24 bits of set, 5 of last user
 _MAX_GEN = 1 << 23  # generation * 2^29 + key stays exact in a float64 (2^53)
@@ -47,13 +49,21 @@ INCUMBENT_ITERATIONS = 50
 
 @njit(cache=True)
 def _greedy_from(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
-                 first: int) -> np.ndarray:
-    """Serve `first`, then again and again the feasible user that finishes soonest."""
+                 first: int, energy: np.ndarray, ebud: float) -> np.ndarray:
+    """Serve `first`, then again and again the feasible user that finishes soonest.
+
+    With a budget (`ebud` < inf: budget plus slack, Wh), a user is feasible only when the
+    UAV can still end the mission from it (the prefix rule of `timing.skip_unsatisfiable`).
+    """
     u = service.shape[0]
+    has = ebud < np.inf
     handled = np.zeros(u, np.bool_)
     order = np.empty(u, np.int64)
     done = travel[0, first + 1] + service[first]
     if done > deadline[first] + DEADLINE_SLACK_S:
+        return order[:0]
+    e = energy[0, first + 1] if has else 0.0
+    if has and e + energy[first + 1, 0] > ebud:
         return order[:0]
     handled[first] = True
     order[0] = first
@@ -63,21 +73,26 @@ def _greedy_from(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         for j in range(u):
             d = t + travel[pos, j + 1] + service[j]
             if not handled[j] and d <= deadline[j] + DEADLINE_SLACK_S and d < best:
+                if has and e + energy[pos, j + 1] + energy[j + 1, 0] > ebud:
+                    continue
                 best, pick = d, j
         if pick < 0:
             return order[:k]
         handled[pick] = True
         order[k] = pick
         k += 1
+        if has:
+            e += energy[pos, pick + 1]
         t, pos = best, pick + 1
 
 
 @njit(cache=True)
-def _greedy(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray) -> np.ndarray:
+def _greedy(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
+            energy: np.ndarray, ebud: float) -> np.ndarray:
     """The best of the greedy orders, one per first user: a quick lower bound."""
     best = np.empty(0, np.int64)
     for first in range(service.shape[0]):
-        order = _greedy_from(travel, service, deadline, first)
+        order = _greedy_from(travel, service, deadline, first, energy, ebud)
         if order.shape[0] > best.shape[0]:
             best = order
     return best
@@ -146,6 +161,19 @@ def successors(travel: np.ndarray) -> np.ndarray:
 def remaining_bound(mask: int, t: float, pos: int, legs: np.ndarray, service: np.ndarray,
                     deadline: np.ndarray, preds: np.ndarray, succs: np.ndarray,
                     feas: np.ndarray, scratch: np.ndarray, need: int = 0) -> int:
+    """`remaining_bound_energy` without an energy budget."""
+    none = np.zeros((1, 1))
+    return remaining_bound_energy(mask, t, pos, legs, service, deadline, preds, succs, feas,
+                                  scratch, need, 0.0, none, none[0], none.astype(np.int64),
+                                  np.inf)
+
+
+@njit(cache=True)
+def remaining_bound_energy(mask: int, t: float, pos: int, legs: np.ndarray,
+                           service: np.ndarray, deadline: np.ndarray, preds: np.ndarray,
+                           succs: np.ndarray, feas: np.ndarray, scratch: np.ndarray,
+                           need: int, e: float, elegs: np.ndarray, eend: np.ndarray,
+                           epreds: np.ndarray, ebud: float) -> int:
     """Admissible bound on how many more users can be satisfied after (mask, pos, t).
 
     `legs` must obey the triangle inequality (pass `shortest_legs(travel)`, and `preds`
@@ -164,23 +192,68 @@ def remaining_bound(mask: int, t: float, pos: int, legs: np.ndarray, service: np
     Legs are directed: legs[i, j + 1] is the leg from position i into user j, so inbound
     costs read columns and outbound costs rows.
 
+    Energy (`ebud` < inf: the budget plus slack, Wh; `e` spent so far): `elegs` is the
+    shortest-path closure of the energy matrix (`shortest_legs(energy)`, `epreds` ranked
+    on it), `eend[j]` the real energy of ending the mission from user j. Energy spent only
+    grows, so user j can still be served only if e + elegs[pos, j + 1] + eend[j] fits the
+    budget: F keeps only those (the time bounds above hold on any F that contains every
+    user a path can still serve). And a path through m users of F spends at least, per
+    user, its cheapest inbound leg (from here or F, `epreds`), the first leg its real
+    closure length, plus the cheapest ending in F: the bound is also at most the largest
+    m that fits the energy left.
+
     The caller prunes below `need`: when the inbound bound is already below it, the
     degree bound is not computed. `feas` (bool, U) and `scratch` (float, 4 x U) are
     scratch arrays.
     """
     u = service.shape[0]
+    has = ebud < np.inf
     latest = -np.inf
     f = 0
     out_here = np.inf
     for j in range(u):
         leg = legs[pos, j + 1]
         feas[j] = not (mask >> j) & 1 and t + leg + service[j] <= deadline[j] + DEADLINE_SLACK_S
+        if has and feas[j]:
+            feas[j] = e + elegs[pos, j + 1] + eend[j] <= ebud
         if feas[j]:
             latest = max(latest, deadline[j])
             out_here = min(out_here, leg)
             f += 1
     if f <= 1:
         return f  # no user, or at most the one
+    cap = f  # the energy bound (f without a budget)
+    if has:
+        ecost = scratch[0]  # each user's cheapest inbound energy, ascending
+        end_min, first_e, a = np.inf, np.inf, 0
+        for j in range(u):
+            if not feas[j]:
+                continue
+            end_min = min(end_min, eend[j])
+            m = elegs[pos, j + 1]
+            for i in epreds[j]:  # the nearest position that can still precede j
+                if i == pos:
+                    break
+                if i > 0 and feas[i - 1]:
+                    m = elegs[i, j + 1]
+                    break
+            first_e = min(first_e, elegs[pos, j + 1] - m)
+            k = a
+            while k > 0 and ecost[k - 1] > m:
+                ecost[k] = ecost[k - 1]
+                k -= 1
+            ecost[k] = m
+            a += 1
+        left = ebud - e
+        acc = end_min + first_e
+        for a in range(f):
+            if acc + ecost[a] > left:
+                cap = a
+                break
+            acc += ecost[a]
+        cap = max(1, cap)
+        if cap < need or cap == 1:
+            return cap
     budget = latest - t + DEADLINE_SLACK_S
     cost = scratch[0]  # inbound: service + cheapest inbound leg, ascending
     in_min = scratch[1]  # per user: its cheapest inbound leg
@@ -213,7 +286,7 @@ def remaining_bound(mask: int, t: float, pos: int, legs: np.ndarray, service: np
             break
         acc += cost[a]
     if n_in < need or n_in <= 1:
-        return max(1, n_in)
+        return min(cap, max(1, n_in))
     c_mid = scratch[0]  # degree: service + half the cheapest pair, ascending
     c_last = scratch[2]  # the same users' cost as the last one (same order)
     a = 0
@@ -256,20 +329,24 @@ def remaining_bound(mask: int, t: float, pos: int, legs: np.ndarray, service: np
     acc = 0.5 * out_here  # here's half of the first leg, then the m - 1 cheapest c_mid
     for m in range(1, n_in + 1):
         if min(acc + tail[m - 1], acc + c_mid[m - 1] + head) > budget:
-            return max(1, m - 1)
+            return min(cap, max(1, m - 1))
         head = min(head, c_last[m - 1] - c_mid[m - 1])
         acc += c_mid[m - 1]
-    return n_in
+    return min(cap, n_in)
 
 
 @njit(cache=True)
 def _children(mask: int, t: float, pos: int, travel: np.ndarray, service: np.ndarray,
-              deadline: np.ndarray, users: np.ndarray, done: np.ndarray) -> int:
+              deadline: np.ndarray, users: np.ndarray, done: np.ndarray, e: float,
+              energy: np.ndarray, ebud: float, spent: np.ndarray) -> int:
     """The users that can be served next and when they would finish, soonest first.
 
     Only the next step is filtered: a user too late now is tried again below (after a
-    detour it may not be, when legs break the triangle inequality).
+    detour it may not be, when legs break the triangle inequality). With a budget
+    (`ebud` < inf), a user is also left out when the UAV could not end the mission from
+    it; `spent` gets the energy spent after each (`e`: before).
     """
+    has = ebud < np.inf
     n = 0
     for j in range(service.shape[0]):
         if (mask >> j) & 1:
@@ -277,26 +354,41 @@ def _children(mask: int, t: float, pos: int, travel: np.ndarray, service: np.nda
         d = t + travel[pos, j + 1] + service[j]
         if d > deadline[j] + DEADLINE_SLACK_S:
             continue
+        s = 0.0
+        if has:
+            s = e + energy[pos, j + 1]
+            if s + energy[j + 1, 0] > ebud:
+                continue
         k = n
         while k > 0 and done[k - 1] > d:
             done[k] = done[k - 1]
             users[k] = users[k - 1]
+            if has:
+                spent[k] = spent[k - 1]
             k -= 1
         done[k] = d
         users[k] = j
+        if has:
+            spent[k] = s
         n += 1
     return n
 
 
 @njit(cache=True)
 def _satisfied(order: np.ndarray, travel: np.ndarray, service: np.ndarray,
-               deadline: np.ndarray) -> np.ndarray:
-    """The users of `order` that finish in time when the others are skipped."""
+               deadline: np.ndarray, energy: np.ndarray, ebud: float) -> np.ndarray:
+    """The users of `order` that finish in time (and within the budget, the prefix rule)
+    when the others are skipped: `timing.skip_unsatisfiable`."""
+    has = ebud < np.inf
     kept = np.empty(order.shape[0], np.int64)
-    n, t, pos = 0, 0.0, 0
+    n, t, pos, e = 0, 0.0, 0, 0.0
     for j in order:
         d = t + travel[pos, j + 1] + service[j]
         if d <= deadline[j] + DEADLINE_SLACK_S:
+            if has:
+                if e + energy[pos, j + 1] + energy[j + 1, 0] > ebud:
+                    continue
+                e += energy[pos, j + 1]
             kept[n] = j
             n += 1
             t, pos = d, j + 1
@@ -308,10 +400,11 @@ _PROVEN, _PAUSED, _STOPPED = 0, 1, 2  # what `_search` returns
 
 @njit(cache=True, nogil=True)
 def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
+            energy: np.ndarray, ebud: float,
             incumbent: np.ndarray, pause_at: int, table: np.ndarray, gen: int, bits: int,
             control: np.ndarray, ints: np.ndarray, best: np.ndarray, users: np.ndarray,
             done: np.ndarray, n_child: np.ndarray, next_child: np.ndarray,
-            node_mask: np.ndarray, path: np.ndarray) -> int:
+            node_mask: np.ndarray, path: np.ndarray, spent: np.ndarray) -> int:
     """Branch and bound from the better of `incumbent` and the greedy order.
 
     Returns _PROVEN when best[:ints[3]] is optimal, _PAUSED after `pause_at` nodes
@@ -329,27 +422,46 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     of it is exact in a float64. Slots of earlier generations (calls) read as empty, so
     the table is reused without clearing. When it is 70 % full, new nodes are no longer
     recorded: the search stays exact, only slower.
+
+    With an energy budget (`ebud` < inf: budget plus slack, Wh; `energy` the (U+1, U+1)
+    matrix, else a dummy), a node is also its energy spent (`spent`, per child), a child
+    must leave enough to end the mission, and the table keeps (earliest finish, energy
+    then) per (set, last) in a third column: a node is dominated only when a node reached
+    before is no later *and* spent no more. Keeping the last node that was not dominated
+    (not every Pareto-optimal one) only prunes less. The bound adds the energy terms of
+    `remaining_bound_energy`.
     """
     u = service.shape[0]
+    has = ebud < np.inf
     # the bound reads the shortest legs (admissible without the triangle inequality), the
-    # search itself the real ones
+    # search itself the real ones; the same for energy
     legs = shortest_legs(travel)
     preds = predecessors(legs)
     succs = np.empty((0, 0), np.int64)
     feas = np.empty(u, np.bool_)
     scratch = np.empty((4, u))
+    if has:
+        elegs = shortest_legs(energy)
+        epreds = predecessors(elegs)
+        eend = energy[1:, 0].copy()
+    else:
+        elegs = np.zeros((1, 1))
+        epreds = np.zeros((1, 1), np.int64)
+        eend = np.zeros(1)
     if ints[0] == -2:  # a new search
-        greedy = _greedy(travel, service, deadline)
+        greedy = _greedy(travel, service, deadline, energy, ebud)
         ints[3] = greedy.shape[0]
         best[:ints[3]] = greedy
         # the inbound bound alone first (need > U): often enough to prove the greedy
-        ints[4] = remaining_bound(0, 0.0, 0, legs, service, deadline, preds, succs, feas,
-                                  scratch, u + 1)
+        ints[4] = remaining_bound_energy(0, 0.0, 0, legs, service, deadline, preds, succs,
+                                         feas, scratch, u + 1, 0.0, elegs, eend, epreds, ebud)
         if ints[4] > ints[3]:
             succs = successors(legs)
-            ints[4] = remaining_bound(0, 0.0, 0, legs, service, deadline, preds, succs,
-                                      feas, scratch)
-        n_child[0] = _children(0, 0.0, 0, travel, service, deadline, users[0], done[0])
+            ints[4] = remaining_bound_energy(0, 0.0, 0, legs, service, deadline, preds,
+                                             succs, feas, scratch, 0, 0.0, elegs, eend,
+                                             epreds, ebud)
+        n_child[0] = _children(0, 0.0, 0, travel, service, deadline, users[0], done[0],
+                               0.0, energy, ebud, spent[0])
         next_child[0] = 0
         node_mask[0] = 0
         ints[0] = 0
@@ -383,6 +495,7 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         next_child[d] += 1
         j = users[d, k]
         t = done[d, k]
+        e = spent[d, k] if has else 0.0
         mask = node_mask[d] | (1 << j)
         key = (mask << 5) | j
         tagged = base + key
@@ -390,12 +503,18 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         while table[slot, 0] >= base and table[slot, 0] != tagged:
             slot = (slot + 1) & (cap - 1)
         if table[slot, 0] == tagged:
-            if table[slot, 1] <= t + _SAME_TIME:
+            if has:
+                if table[slot, 1] <= t + _SAME_TIME and table[slot, 2] <= e + _SAME_ENERGY:
+                    continue  # dominated: reached before, no later, with no more spent
+                table[slot, 2] = e
+            elif table[slot, 1] <= t + _SAME_TIME:
                 continue  # dominated: reached before, no later
             table[slot, 1] = t
         elif stored < limit:
             table[slot, 0] = tagged
             table[slot, 1] = t
+            if has:
+                table[slot, 2] = e
             stored += 1
         path[d] = j
         count = d + 1
@@ -406,14 +525,16 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
                 break
         if count == u:
             continue
-        more = remaining_bound(mask, t, j + 1, legs, service, deadline, preds, succs, feas,
-                               scratch, best_n + 1 - count)
+        more = remaining_bound_energy(mask, t, j + 1, legs, service, deadline, preds, succs,
+                                      feas, scratch, best_n + 1 - count, e, elegs, eend,
+                                      epreds, ebud)
         if count + more < best_n + 1:
             continue  # cannot beat the best order found
         d += 1
         node_mask[d] = mask
         next_child[d] = 0
-        n_child[d] = _children(mask, t, j + 1, travel, service, deadline, users[d], done[d])
+        n_child[d] = _children(mask, t, j + 1, travel, service, deadline, users[d], done[d],
+                               e, energy, ebud, spent[d])
     ints[0], ints[1], ints[2], ints[3] = d, nodes, stored, best_n
     control[1] = nodes
     return status
@@ -429,22 +550,25 @@ class _Table:
         self.table = np.zeros((0, 2))
         self.state: tuple[np.ndarray, ...] = ()
 
-    def arrays(self, u: int) -> tuple[np.ndarray, int, int]:
-        """The table, a generation of its own and the table's size in bits."""
+    def arrays(self, u: int, columns: int = 2) -> tuple[np.ndarray, int, int]:
+        """The table (`columns`: 2, or 3 with energy), a generation of its own and the
+        table's size in bits."""
         bits = min(22, max(10, u + 3))
-        if bits != self.bits or self.gen >= _MAX_GEN:
+        if bits != self.bits or self.gen >= _MAX_GEN or self.table.shape[1] != columns:
             self.bits, self.gen = bits, 0
-            self.table = np.zeros((1 << bits, 2))
+            self.table = np.zeros((1 << bits, columns))
         self.gen += 1
         return self.table, self.gen, self.bits
 
     def new_state(self, u: int) -> tuple[np.ndarray, ...]:
-        """A `_search` state for U users: counters, best order, depth-first stack."""
+        """A `_search` state for U users: counters, best order, depth-first stack
+        (users, finish times, counts, next child, sets, path, energy spent)."""
         if not self.state or self.state[1].shape[0] != u:
             self.state = (np.zeros(5, np.int64), np.empty(u, np.int64),
                           np.empty((u + 1, u), np.int64), np.empty((u + 1, u)),
                           np.zeros(u + 1, np.int64), np.zeros(u + 1, np.int64),
-                          np.zeros(u + 1, np.int64), np.empty(u, np.int64))
+                          np.zeros(u + 1, np.int64), np.empty(u, np.int64),
+                          np.empty((u + 1, u)))
         self.state[0][:] = 0  # depth, nodes, stored, best count, ceiling
         self.state[0][0] = -2  # not started
         return self.state
@@ -462,9 +586,13 @@ def _table() -> _Table:
 
 
 def exact_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
-                control: np.ndarray | None = None) -> tuple[int, ...]:
+                control: np.ndarray | None = None, energy: np.ndarray | None = None,
+                budget_wh: float = np.inf) -> tuple[int, ...]:
     """Optimal service order (user indices); every user in it is satisfied.
 
+    With `energy` ((U+1, U+1) Wh, `timing.Problem.energy_wh`) and a finite `budget_wh`,
+    the order also keeps the budget's prefix rule (after each user, the energy spent plus
+    that of ending the mission from it fits), and is the largest such order.
     Raises ValueError above MAX_USERS users. Time grows quickly with U and with how far
     the bound is from the optimum (fine to about U = 20 at the paper's settings, see
     bench/bench_solvers.py). `control` is `_search`'s (None: not watched); a stopped
@@ -477,17 +605,28 @@ def exact_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         raise ValueError(f"the exact solver is limited to {MAX_USERS} users")
     if control is None:
         control = np.zeros(2, np.int64)
+    ebud = np.inf
+    if energy is None or not np.isfinite(budget_wh):
+        energy = _NO_ENERGY
+    else:
+        ebud = float(budget_wh) + ENERGY_SLACK_WH
     tables = _table()
-    table, gen, bits = tables.arrays(u)
+    table, gen, bits = tables.arrays(u, 3 if ebud < np.inf else 2)
     state = tables.new_state(u)
     none = np.empty(0, np.int64)
-    status = _search(travel, service, deadline, none, EASY_NODES, table, gen, bits, control,
-                     *state)
+    status = _search(travel, service, deadline, energy, ebud, none, EASY_NODES, table, gen,
+                     bits, control, *state)
     if status == _PAUSED:  # a hard one: go on from the heuristic's order if it is better
-        found = heuristic_order(travel, service, deadline, 0, INCUMBENT_ITERATIONS, control)
-        found_order = _satisfied(np.array(found, np.int64), travel, service, deadline)
+        if ebud < np.inf:
+            found = heuristic_order(travel, service, deadline, 0, INCUMBENT_ITERATIONS,
+                                    control, energy=energy, budget_wh=budget_wh)
+        else:
+            found = heuristic_order(travel, service, deadline, 0, INCUMBENT_ITERATIONS,
+                                    control)
+        found_order = _satisfied(np.array(found, np.int64), travel, service, deadline,
+                                 energy, ebud)
         if control[0] == 0:  # not asked to stop during the heuristic
-            _search(travel, service, deadline, found_order, -1, table, gen, bits, control,
-                    *state)
+            _search(travel, service, deadline, energy, ebud, found_order, -1, table, gen,
+                    bits, control, *state)
     ints, best = state[0], state[1]
     return tuple(int(i) for i in best[:ints[3]])
