@@ -8,7 +8,9 @@ import numpy as np
 
 from planner.solvers.literal import learn_literal_controlled
 from planner.solvers.tabular import learn
-from planner.timing import Problem
+from planner.timing import ENERGY_SLACK_WH, Problem
+
+_NO_ENERGY = np.zeros((1, 1))
 
 
 @dataclass(frozen=True)
@@ -68,11 +70,15 @@ def run_learner(problem: Problem, config: LearnerConfig, seed: int,
     seed = int(seed) % (2**31 - 1)
     args = (problem.travel_s, problem.service_s, problem.deadline_s, config.episodes,
             config.two_tables, config.alpha, config.gamma, config.epsilon)
+    energy, ebud = _NO_ENERGY, np.inf  # without a budget: the kernels never read energy
+    if problem.energy_bound:
+        assert problem.energy_wh is not None
+        energy, ebud = problem.energy_wh, problem.energy_budget_wh + ENERGY_SLACK_WH
     if config.literal:  # every episode visits at most U new states after the first
         out = learn_literal_controlled(*args, seed, config.episodes * problem.n_users + 1,
-                                       control)
+                                       control, energy, ebud)
     else:  # epsilon decays linearly to 0 over the first 30 % of the episodes
         out = learn(*args, 0.0, max(1, int(0.3 * config.episodes)), seed,
-                    _capacity(problem, config.episodes), control)
+                    _capacity(problem, config.episodes), control, energy, ebud)
     order, _, qa, qb, ret = out
     return LearnerResult(tuple(int(i) for i in order), qa, qb, ret)

@@ -42,19 +42,26 @@ def learn_literal(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     `max_states` bounds the states given a row (episodes * U + 1 always suffices).
     """
     return learn_literal_controlled(travel, service, deadline, episodes, two_tables, alpha,
-                                    gamma, epsilon, seed, max_states, np.zeros(2, np.int64))
+                                    gamma, epsilon, seed, max_states, np.zeros(2, np.int64),
+                                    np.zeros((1, 1)), np.inf)
 
 
 @njit(cache=True, nogil=True)
 def learn_literal_controlled(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
                              episodes: int, two_tables: bool, alpha: float, gamma: float,
-                             epsilon: float, seed: int, max_states: int, control: np.ndarray):
+                             epsilon: float, seed: int, max_states: int, control: np.ndarray,
+                             energy: np.ndarray, ebud: float):
     """`learn_literal` that another thread can watch and stop through `control` (int64, 2).
 
     Before each episode it writes the episodes done to control[1], and returns at once,
     with an empty order and best count -1, when control[0] is non-zero.
+    With a budget (`ebud` < inf: the budget plus slack, Wh; `energy` the (U+1, U+1)
+    matrix, else a dummy never read), a user is also skipped when serving it would leave
+    too little energy to end the mission from it: the paper's "cannot finish in time"
+    skip, with energy as a second resource (states, actions and rewards unchanged).
     """
     u = service.shape[0]
+    has = ebud < np.inf
     user_z = random_keys(u, seed * 3 + 1)
     np.random.seed(seed)
 
@@ -87,6 +94,7 @@ def learn_literal_controlled(travel: np.ndarray, service: np.ndarray, deadline: 
         for j in range(u):
             cand[j] = j
         n, t, pos, skey, base, count, n_act = u, 0.0, 0, 0, root, 0, 0
+        spent = 0.0  # energy (Wh; stays 0 without a budget)
         while n > 0:
             update_a = (not two_tables) or np.random.random() < 0.5
             if not rollout and np.random.random() < epsilon:
@@ -108,10 +116,16 @@ def learn_literal_controlled(travel: np.ndarray, service: np.ndarray, deadline: 
                         if np.random.random() * ties < 1.0:
                             pick = k
             a = cand[pick]
-            # transition: serve a if it finishes in time, else skip it
+            # transition: serve a if it finishes in time (and within the budget), else
+            # skip it
             done = arrival_done(t, pos, a, travel, service)
             nkey = skey ^ user_z[a]
-            if done <= deadline[a] + DEADLINE_SLACK_S:
+            fits = done <= deadline[a] + DEADLINE_SLACK_S
+            if has and fits:
+                fits = spent + energy[pos, a + 1] + energy[a + 1, 0] <= ebud
+            if fits:
+                if has:
+                    spent += energy[pos, a + 1]
                 t, pos = done, a + 1
                 count += 1
                 episode_actions[n_act] = a

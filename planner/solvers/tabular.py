@@ -32,6 +32,7 @@ from planner.solvers.env import DEADLINE_SLACK_S, random_keys
 
 _TIE = 1e-12
 _SAME_TIME = 1e-9
+_SAME_ENERGY = 1e-9  # Wh
 
 
 @njit(cache=True)
@@ -83,7 +84,7 @@ def _rehashed(sused: np.ndarray, skey: np.ndarray, sint: np.ndarray, sflt: np.nd
     used2 = np.zeros(size, np.bool_)
     key2 = np.empty(size, np.int64)
     int2 = np.empty((size, 3), np.int64)
-    flt2 = np.empty((size, 2))
+    flt2 = np.empty((size, 4))
     m = size - 1
     for i in range(skey.shape[0]):
         if sused[i]:
@@ -111,7 +112,8 @@ def _grown(pint: np.ndarray, pflt: np.ndarray, size: int) -> tuple[np.ndarray, n
 @njit(cache=True, nogil=True)
 def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episodes: int,
           two_tables: bool, alpha: float, gamma: float, eps_start: float, eps_end: float,
-          eps_decay_episodes: int, seed: int, capacity: int, control: np.ndarray
+          eps_decay_episodes: int, seed: int, capacity: int, control: np.ndarray,
+          energy: np.ndarray, ebud: float
           ) -> tuple[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray]:
     """Train; return (order, best_episode_count, qa_trace, qb_trace, return_trace).
 
@@ -121,8 +123,17 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
     `control` (int64, 2) lets another thread watch and stop the run: before each episode
     the kernel writes the episodes done to control[1] and returns at once, with an empty
     order and best count -1, when control[0] is non-zero.
+
+    With a budget (`ebud` < inf: the budget plus slack, Wh; `energy` the (U+1, U+1)
+    matrix, else a dummy never read), an action is feasible only when the UAV can still
+    end the mission from the user (the prefix rule), the episode carries its energy
+    spent, a row's feasibility is for a (clock, energy) pair, and a visit is dominated
+    only when it is later than the state's tag *and* has spent no less than the tag's
+    visit. Without one, every step is what it was before energy existed.
     """
     u = service.shape[0]
+    has = ebud < np.inf
+    eend = energy[1:, 0].copy() if has else np.zeros(1)
     if u >= 1 << 15:
         raise ValueError("too many users for the row pool (int16)")
     user_z = random_keys(u, seed * 3 + 1)
@@ -141,7 +152,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
     sused = np.zeros(size, np.bool_)  # the rest is read only where sused
     skey = np.empty(size, np.int64)
     sint = np.empty((size, 3), np.int64)
-    sflt = np.empty((size, 2))
+    sflt = np.empty((size, 4))  # + the tag's energy, the energy the row's feasibility is for
     n_states = 0
     # `capacity` bounds the (state, action) pairs updated, about as many as the rows hold
     # (grown if not); pages never written cost nothing
@@ -163,6 +174,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
     qb_hist = np.zeros(episodes)
     ret_hist = np.zeros(episodes)
     t = 0.0
+    spent = 0.0
     n_act = 0
 
     for ep in range(episodes + 1):
@@ -188,6 +200,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
         for j in range(u):
             handled[j] = False
         t, pos, key, count, n_act = 0.0, 0, s0, 0, 0
+        spent = 0.0  # energy spent (Wh; stays 0 without a budget)
         prev = -1  # pool entry of the action that led here, its update pending
         update_a = True
         while True:
@@ -207,6 +220,8 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                 off = end = pool_n
                 for j in range(u):
                     if not handled[j] and t + travel[pos, j + 1] + service[j] <= due[j]:
+                        if has and spent + energy[pos, j + 1] + eend[j] > ebud:
+                            continue
                         while e < e_end and pint[e, _USER] < j:
                             e += 1
                         pint[end, _USER] = j
@@ -222,12 +237,16 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                     sused[i] = True
                     skey[i] = key
                     sflt[i, 0] = t
+                    sflt[i, 2] = spent
                     sint[i, 0] = -1
                     n_states += 1
                 elif t < sflt[i, 0] - _SAME_TIME:  # reached earlier: start it afresh
                     sflt[i, 0] = t
+                    sflt[i, 2] = spent
                     sint[i, 0] = -1
                 dominated = t > sflt[i, 0] + _SAME_TIME
+                if has and dominated:  # later, but with more energy left: not dominated
+                    dominated = spent >= sflt[i, 2] - _SAME_ENERGY
                 if not dominated:
                     if sint[i, 0] < 0:
                         # a new tag: the users feasible at the earliest clock a visit with
@@ -245,7 +264,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                     off = sint[i, 0]
                     end = off + sint[i, 1]
                     n = sint[i, 2]
-                    fresh = sflt[i, 1] != t
+                    fresh = sflt[i, 1] != t or (has and sflt[i, 3] != spent)
             if fresh:
                 # the users feasible at this clock and the optimistic initial values of the
                 # unwritten ones: 1 + gamma * (discounted return of B more users), B an
@@ -268,6 +287,8 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                     a = pint[e, _USER]
                     done = t + travel[pos, a + 1] + service[a]
                     active = done <= due[a]
+                    if has and active:
+                        active = spent + energy[pos, a + 1] + eend[a] <= ebud
                     pint[e, _ACTIVE] = active
                     n += active
                     if not active or pint[e, _WRITTEN] == 1:
@@ -302,6 +323,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                     pflt[e, _QB] = v
                 if not rollout:
                     sflt[i, 1] = t
+                    sflt[i, 3] = spent
                     sint[i, 2] = n
             if prev >= 0 and not rollout:
                 # the pending update: the updated table selects a*, the other evaluates it
@@ -346,6 +368,8 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
             key ^= user_z[a]
             if done <= due[a]:  # always: the candidates are feasible
                 key ^= pos_z[pos] ^ pos_z[a + 1]
+                if has:
+                    spent += energy[pos, a + 1]
                 t, pos = done, a + 1
                 count += 1
                 episode_actions[n_act] = a
