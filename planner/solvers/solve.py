@@ -15,6 +15,7 @@ heuristic, which reads it once per iteration, returns its best order so far.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import queue
 import threading
 import time
@@ -240,8 +241,11 @@ def solve(
     t0 = time.perf_counter()
     if algorithm == "exact":
         order, _ = _watched(lambda c: exact_order(problem.travel_s, problem.service_s,
-                                                  problem.deadline_s, c),
+                                                  problem.deadline_s, c,
+                                                  **_energy_args(problem)),
                             algorithm, 0, "nodes")
+        if problem.energy_bound:
+            order = skip_unsatisfiable(problem, order)  # keeps all of it: a check
         return Solution(order, algorithm, seed, None, time.perf_counter() - t0,
                         method="exact")
     if algorithm == "heuristic" or (algorithm == "double-q"
@@ -282,6 +286,24 @@ def solve(
     )
 
 
+def _energy_args(problem: Problem) -> dict[str, Any]:
+    """The energy keywords of the exact and heuristic solvers: none without a budget
+    (their paths without energy then run exactly as before it existed)."""
+    if not problem.energy_bound:
+        return {}
+    return {"energy": problem.energy_wh, "budget_wh": problem.energy_budget_wh}
+
+
+def sub_problem(problem: Problem, users: np.ndarray) -> Problem:
+    """`problem` restricted to `users` (sorted indices), with their energy terms."""
+    keep = np.concatenate(([0], users + 1))
+    energy = None if problem.energy_wh is None else problem.energy_wh[np.ix_(keep, keep)]
+    return dataclasses.replace(problem, ids=tuple(problem.ids[i] for i in users),
+                               travel_s=problem.travel_s[np.ix_(keep, keep)],
+                               service_s=problem.service_s[users],
+                               deadline_s=problem.deadline_s[users], energy_wh=energy)
+
+
 def _solve_large(problem: Problem, algorithm: str, seed: int, episodes: int | None,
                  alpha: float, gamma: float, epsilon: float | None,
                  time_limit_s: float | None, t0: float) -> Solution:
@@ -293,9 +315,10 @@ def _solve_large(problem: Problem, algorithm: str, seed: int, episodes: int | No
     its = episodes if algorithm == "heuristic" and episodes else default_iterations(
         problem.n_users)
     nbr = nearest_users(problem.travel_s, None)
+    energy = _energy_args(problem)
     order, timed_out = _watched(
         lambda c: heuristic_order(problem.travel_s, problem.service_s, problem.deadline_s,
-                                  seed, its, c, nbr),
+                                  seed, its, c, nbr, **energy),
         "heuristic", its, "iterations", time_limit_s)
     order = skip_unsatisfiable(problem, order)
     method = f"heuristic ({its} iterations{', stopped by the time limit' if timed_out else ''})"
@@ -303,12 +326,8 @@ def _solve_large(problem: Problem, algorithm: str, seed: int, episodes: int | No
         return Solution(order, algorithm, seed, its, time.perf_counter() - t0,
                         method=method, stopped_by_time_limit=timed_out)
     sub = candidate_users(problem.travel_s, problem.service_s, problem.deadline_s, order,
-                          nbr, SUBPROBLEM_USERS)
-    keep = np.concatenate(([0], sub + 1))
-    sub_problem = Problem(tuple(problem.ids[i] for i in sub),
-                          problem.travel_s[np.ix_(keep, keep)], problem.service_s[sub],
-                          problem.deadline_s[sub], problem.timing)
-    learned = solve(sub_problem, algorithm, seed=seed, episodes=episodes, alpha=alpha,
+                          nbr, SUBPROBLEM_USERS, **energy)
+    learned = solve(sub_problem(problem, sub), algorithm, seed=seed, episodes=episodes, alpha=alpha,
                     gamma=gamma, epsilon=epsilon)
     learned_order = skip_unsatisfiable(problem, tuple(int(sub[i]) for i in learned.order))
     method += (f", then double-q on {len(sub)} candidate users ({learned.episodes} "
