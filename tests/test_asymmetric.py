@@ -213,10 +213,13 @@ def test_heuristic_route_stays_in_time_when_a_ruin_lengthens_a_leg() -> None:
     leg = np.array([100.0, 0.0, 0.0])
     posof = np.array([0, -1])
     due = np.full(2, 5.0)
-    assert _drop_late(route, leg, 1, posof, travel, np.ones(2), due) == 0
+    none = (np.zeros((1, 1)), np.empty(1), np.empty(1), np.empty(1), route)  # no energy
+    assert _drop_late(route, leg, 1, posof, travel, np.ones(2), due, none, np.inf) == 0
     assert posof.tolist() == [-1, -1]
     route, leg, posof = np.array([1, 0, -1]), np.array([1.0, 1.0, 0.0]), np.array([1, 0])
-    assert _drop_late(route, leg, 2, posof, travel, np.ones(2), due) == 2  # (b, a): 2, 4 s
+    none = (*none[:4], route)
+    assert _drop_late(route, leg, 2, posof, travel, np.ones(2), due, none,
+                      np.inf) == 2  # (b, a): 2, 4 s
     assert route[:2].tolist() == [1, 0] and posof.tolist() == [1, 0]
 
 
