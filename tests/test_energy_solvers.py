@@ -25,6 +25,7 @@ from hypothesis import strategies as st
 from planner.examples import paper_scenario
 from planner.solvers import ALGORITHMS, solve
 from planner.solvers.exact import (
+    energy_terms,
     exact_order,
     predecessors,
     remaining_bound_energy,
@@ -221,12 +222,11 @@ def test_remaining_bound_with_energy_is_admissible(seed: int, n: int, kind: dict
         t += p.travel_s[pos, i + 1] + p.service_s[i]
         e += p.energy_wh[pos, i + 1]
         pos = i + 1
-    legs, elegs = shortest_legs(p.travel_s), shortest_legs(p.energy_wh)
+    legs = shortest_legs(p.travel_s)
     bound = remaining_bound_energy(
         sum(1 << i for i in served), t, pos, legs, p.service_s, p.deadline_s,
         predecessors(legs), successors(legs), np.empty(n, np.bool_), np.empty((4, n)), 0,
-        e, elegs, p.energy_wh[1:, 0].copy(), predecessors(elegs),
-        p.energy_budget_wh + ENERGY_SLACK_WH)
+        e, energy_terms(p.energy_wh), p.energy_budget_wh + ENERGY_SLACK_WH)
     assert bound >= brute_best(p, served)
 
 

@@ -35,7 +35,6 @@ from planner.solvers.heuristic import heuristic_order
 MAX_USERS = 24  # (set, last) keys are packed into one integer: 2^24 sets * 32
 _SAME_TIME = 1e-12
 _SAME_ENERGY = 1e-12  # Wh
-_NO_ENERGY = np.zeros((1, 1))  # what the kernels get without a budget (never read)
 _HASH_MULT = np.uint64(0x9E3779B97F4A7C15)  # Fibonacci hashing
 _KEY_SPAN = float(1 << 29)  # (set, last) keys: 24 bits of set, 5 of last user
 _MAX_GEN = 1 << 23  # generation * 2^29 + key stays exact in a float64 (2^53)
@@ -49,22 +48,24 @@ INCUMBENT_ITERATIONS = 50
 
 @njit(cache=True)
 def _greedy_from(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
-                 first: int, energy: np.ndarray, ebud: float) -> np.ndarray:
+                 first: int, energy: np.ndarray | None, ebud: float) -> np.ndarray:
     """Serve `first`, then again and again the feasible user that finishes soonest.
 
-    With a budget (`ebud` < inf: budget plus slack, Wh), a user is feasible only when the
+    With a budget (`energy` not None; `ebud` the budget plus slack, Wh), a user is
+    feasible only when the
     UAV can still end the mission from it (the prefix rule of `timing.skip_unsatisfiable`).
     """
     u = service.shape[0]
-    has = ebud < np.inf
     handled = np.zeros(u, np.bool_)
     order = np.empty(u, np.int64)
     done = travel[0, first + 1] + service[first]
     if done > deadline[first] + DEADLINE_SLACK_S:
         return order[:0]
-    e = energy[0, first + 1] if has else 0.0
-    if has and e + energy[first + 1, 0] > ebud:
-        return order[:0]
+    e = 0.0
+    if energy is not None:
+        e = energy[0, first + 1]
+        if e + energy[first + 1, 0] > ebud:
+            return order[:0]
     handled[first] = True
     order[0] = first
     t, pos, k = done, first + 1, 1
@@ -73,22 +74,25 @@ def _greedy_from(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         for j in range(u):
             d = t + travel[pos, j + 1] + service[j]
             if not handled[j] and d <= deadline[j] + DEADLINE_SLACK_S and d < best:
-                if has and e + energy[pos, j + 1] + energy[j + 1, 0] > ebud:
-                    continue
+                # nested, not `and`: numba drops a branch on `is None` of an argument
+                # only when it is the whole condition
+                if energy is not None:  # noqa: SIM102
+                    if e + energy[pos, j + 1] + energy[j + 1, 0] > ebud:
+                        continue
                 best, pick = d, j
         if pick < 0:
             return order[:k]
         handled[pick] = True
         order[k] = pick
         k += 1
-        if has:
+        if energy is not None:
             e += energy[pos, pick + 1]
         t, pos = best, pick + 1
 
 
 @njit(cache=True)
 def _greedy(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
-            energy: np.ndarray, ebud: float) -> np.ndarray:
+            energy: np.ndarray | None, ebud: float) -> np.ndarray:
     """The best of the greedy orders, one per first user: a quick lower bound."""
     best = np.empty(0, np.int64)
     for first in range(service.shape[0]):
@@ -162,18 +166,15 @@ def remaining_bound(mask: int, t: float, pos: int, legs: np.ndarray, service: np
                     deadline: np.ndarray, preds: np.ndarray, succs: np.ndarray,
                     feas: np.ndarray, scratch: np.ndarray, need: int = 0) -> int:
     """`remaining_bound_energy` without an energy budget."""
-    none = np.zeros((1, 1))
     return remaining_bound_energy(mask, t, pos, legs, service, deadline, preds, succs, feas,
-                                  scratch, need, 0.0, none, none[0], none.astype(np.int64),
-                                  np.inf)
+                                  scratch, need, 0.0, None, np.inf)
 
 
 @njit(cache=True)
 def remaining_bound_energy(mask: int, t: float, pos: int, legs: np.ndarray,
                            service: np.ndarray, deadline: np.ndarray, preds: np.ndarray,
                            succs: np.ndarray, feas: np.ndarray, scratch: np.ndarray,
-                           need: int, e: float, elegs: np.ndarray, eend: np.ndarray,
-                           epreds: np.ndarray, ebud: float) -> int:
+                           need: int, e: float, eb: tuple | None, ebud: float) -> int:
     """Admissible bound on how many more users can be satisfied after (mask, pos, t).
 
     `legs` must obey the triangle inequality (pass `shortest_legs(travel)`, and `preds`
@@ -192,9 +193,10 @@ def remaining_bound_energy(mask: int, t: float, pos: int, legs: np.ndarray,
     Legs are directed: legs[i, j + 1] is the leg from position i into user j, so inbound
     costs read columns and outbound costs rows.
 
-    Energy (`ebud` < inf: the budget plus slack, Wh; `e` spent so far): `elegs` is the
-    shortest-path closure of the energy matrix (`shortest_legs(energy)`, `epreds` ranked
-    on it), `eend[j]` the real energy of ending the mission from user j. Energy spent only
+    Energy (`eb` = `energy_terms(energy)`, None without a budget; `ebud` the budget plus
+    slack, Wh; `e` spent so far): `elegs` is the shortest-path closure of the energy
+    matrix (`shortest_legs(energy)`, `epreds` ranked on it), `eend[j]` the real energy of
+    ending the mission from user j. Energy spent only
     grows, so user j can still be served only if e + elegs[pos, j + 1] + eend[j] fits the
     budget: F keeps only those (the time bounds above hold on any F that contains every
     user a path can still serve). And a path through m users of F spends at least, per
@@ -207,15 +209,15 @@ def remaining_bound_energy(mask: int, t: float, pos: int, legs: np.ndarray,
     scratch arrays.
     """
     u = service.shape[0]
-    has = ebud < np.inf
     latest = -np.inf
     f = 0
     out_here = np.inf
     for j in range(u):
         leg = legs[pos, j + 1]
         feas[j] = not (mask >> j) & 1 and t + leg + service[j] <= deadline[j] + DEADLINE_SLACK_S
-        if has and feas[j]:
-            feas[j] = e + elegs[pos, j + 1] + eend[j] <= ebud
+        if eb is not None:  # noqa: SIM102 (see _greedy_from)
+            if feas[j]:
+                feas[j] = e + eb[1][pos, j + 1] + eb[2][j] <= ebud
         if feas[j]:
             latest = max(latest, deadline[j])
             out_here = min(out_here, leg)
@@ -223,35 +225,8 @@ def remaining_bound_energy(mask: int, t: float, pos: int, legs: np.ndarray,
     if f <= 1:
         return f  # no user, or at most the one
     cap = f  # the energy bound (f without a budget)
-    if has:
-        ecost = scratch[0]  # each user's cheapest inbound energy, ascending
-        end_min, first_e, a = np.inf, np.inf, 0
-        for j in range(u):
-            if not feas[j]:
-                continue
-            end_min = min(end_min, eend[j])
-            m = elegs[pos, j + 1]
-            for i in epreds[j]:  # the nearest position that can still precede j
-                if i == pos:
-                    break
-                if i > 0 and feas[i - 1]:
-                    m = elegs[i, j + 1]
-                    break
-            first_e = min(first_e, elegs[pos, j + 1] - m)
-            k = a
-            while k > 0 and ecost[k - 1] > m:
-                ecost[k] = ecost[k - 1]
-                k -= 1
-            ecost[k] = m
-            a += 1
-        left = ebud - e
-        acc = end_min + first_e
-        for a in range(f):
-            if acc + ecost[a] > left:
-                cap = a
-                break
-            acc += ecost[a]
-        cap = max(1, cap)
+    if eb is not None:
+        cap = _energy_count(f, pos, e, eb, ebud, feas, scratch[0])
         if cap < need or cap == 1:
             return cap
     budget = latest - t + DEADLINE_SLACK_S
@@ -336,17 +311,52 @@ def remaining_bound_energy(mask: int, t: float, pos: int, legs: np.ndarray,
 
 
 @njit(cache=True)
+def _energy_count(f: int, pos: int, e: float, eb: tuple, ebud: float, feas: np.ndarray,
+                  ecost: np.ndarray) -> int:
+    """The most users of F (`feas`, f of them) a path from `pos` can serve with the energy
+    left: each costs at least its cheapest inbound closure leg from here or F (the first
+    its real closure leg from here), the last one adds the cheapest ending in F."""
+    elegs, eend, epreds = eb[1], eb[2], eb[3]
+    end_min, first_e, a = np.inf, np.inf, 0
+    for j in range(feas.shape[0]):
+        if not feas[j]:
+            continue
+        end_min = min(end_min, eend[j])
+        m = elegs[pos, j + 1]
+        for i in epreds[j]:  # the nearest position that can still precede j
+            if i == pos:
+                break
+            if i > 0 and feas[i - 1]:
+                m = elegs[i, j + 1]
+                break
+        first_e = min(first_e, elegs[pos, j + 1] - m)
+        k = a  # insertion sort: ecost[:a + 1] ascending
+        while k > 0 and ecost[k - 1] > m:
+            ecost[k] = ecost[k - 1]
+            k -= 1
+        ecost[k] = m
+        a += 1
+    left = ebud - e
+    acc = end_min + first_e
+    for a in range(f):
+        if acc + ecost[a] > left:
+            return max(1, a)
+        acc += ecost[a]
+    return f
+
+
+@njit(cache=True)
 def _children(mask: int, t: float, pos: int, travel: np.ndarray, service: np.ndarray,
               deadline: np.ndarray, users: np.ndarray, done: np.ndarray, e: float,
-              energy: np.ndarray, ebud: float, spent: np.ndarray) -> int:
+              ec: tuple | None, ebud: float) -> int:
     """The users that can be served next and when they would finish, soonest first.
 
     Only the next step is filtered: a user too late now is tried again below (after a
     detour it may not be, when legs break the triangle inequality). With a budget
-    (`ebud` < inf), a user is also left out when the UAV could not end the mission from
-    it; `spent` gets the energy spent after each (`e`: before).
+    (`ec` = (energy matrix, spent), None without one), a user is also left out when the
+    UAV could not end the mission from it; `spent` gets the energy spent after each
+    (`e`: before).
     """
-    has = ebud < np.inf
     n = 0
     for j in range(service.shape[0]):
         if (mask >> j) & 1:
@@ -355,37 +365,36 @@ def _children(mask: int, t: float, pos: int, travel: np.ndarray, service: np.nda
         if d > deadline[j] + DEADLINE_SLACK_S:
             continue
         s = 0.0
-        if has:
-            s = e + energy[pos, j + 1]
-            if s + energy[j + 1, 0] > ebud:
+        if ec is not None:
+            s = e + ec[0][pos, j + 1]
+            if s + ec[0][j + 1, 0] > ebud:
                 continue
         k = n
         while k > 0 and done[k - 1] > d:
             done[k] = done[k - 1]
             users[k] = users[k - 1]
-            if has:
-                spent[k] = spent[k - 1]
+            if ec is not None:
+                ec[1][k] = ec[1][k - 1]
             k -= 1
         done[k] = d
         users[k] = j
-        if has:
-            spent[k] = s
+        if ec is not None:
+            ec[1][k] = s
         n += 1
     return n
 
 
 @njit(cache=True)
 def _satisfied(order: np.ndarray, travel: np.ndarray, service: np.ndarray,
-               deadline: np.ndarray, energy: np.ndarray, ebud: float) -> np.ndarray:
+               deadline: np.ndarray, energy: np.ndarray | None, ebud: float) -> np.ndarray:
     """The users of `order` that finish in time (and within the budget, the prefix rule)
     when the others are skipped: `timing.skip_unsatisfiable`."""
-    has = ebud < np.inf
     kept = np.empty(order.shape[0], np.int64)
     n, t, pos, e = 0, 0.0, 0, 0.0
     for j in order:
         d = t + travel[pos, j + 1] + service[j]
         if d <= deadline[j] + DEADLINE_SLACK_S:
-            if has:
+            if energy is not None:
                 if e + energy[pos, j + 1] + energy[j + 1, 0] > ebud:
                     continue
                 e += energy[pos, j + 1]
@@ -400,7 +409,7 @@ _PROVEN, _PAUSED, _STOPPED = 0, 1, 2  # what `_search` returns
 
 @njit(cache=True, nogil=True)
 def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
-            energy: np.ndarray, ebud: float,
+            eb: tuple | None, ebud: float,
             incumbent: np.ndarray, pause_at: int, table: np.ndarray, gen: int, bits: int,
             control: np.ndarray, ints: np.ndarray, best: np.ndarray, users: np.ndarray,
             done: np.ndarray, n_child: np.ndarray, next_child: np.ndarray,
@@ -423,16 +432,16 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     the table is reused without clearing. When it is 70 % full, new nodes are no longer
     recorded: the search stays exact, only slower.
 
-    With an energy budget (`ebud` < inf: budget plus slack, Wh; `energy` the (U+1, U+1)
-    matrix, else a dummy), a node is also its energy spent (`spent`, per child), a child
-    must leave enough to end the mission, and the table keeps (earliest finish, energy
-    then) per (set, last) in a third column: a node is dominated only when a node reached
-    before is no later *and* spent no more. Keeping the last node that was not dominated
-    (not every Pareto-optimal one) only prunes less. The bound adds the energy terms of
+    With an energy budget (`eb` = `energy_terms(energy)`, `ebud` the budget plus slack,
+    Wh; None: no budget, and numba compiles a search without any energy code), a node
+    is also its energy spent (`spent`, per child), a child must leave enough to end the
+    mission, and the table keeps (earliest finish, energy then) per (set, last) in a
+    third column: a node is dominated only when a node reached before is no later *and*
+    spent no more. Keeping the last node that was not dominated (not every
+    Pareto-optimal one) only prunes less. The bound adds the energy terms of
     `remaining_bound_energy`.
     """
     u = service.shape[0]
-    has = ebud < np.inf
     # the bound reads the shortest legs (admissible without the triangle inequality), the
     # search itself the real ones; the same for energy
     legs = shortest_legs(travel)
@@ -440,28 +449,28 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     succs = np.empty((0, 0), np.int64)
     feas = np.empty(u, np.bool_)
     scratch = np.empty((4, u))
-    if has:
-        elegs = shortest_legs(energy)
-        epreds = predecessors(elegs)
-        eend = energy[1:, 0].copy()
-    else:
-        elegs = np.zeros((1, 1))
-        epreds = np.zeros((1, 1), np.int64)
-        eend = np.zeros(1)
     if ints[0] == -2:  # a new search
-        greedy = _greedy(travel, service, deadline, energy, ebud)
+        # (each call written out: numba drops the branch a None argument rules out, and
+        # a variable that is None in one branch and a tuple in the other cannot compile)
+        if eb is not None:
+            greedy = _greedy(travel, service, deadline, eb[0], ebud)
+        else:
+            greedy = _greedy(travel, service, deadline, None, ebud)
         ints[3] = greedy.shape[0]
         best[:ints[3]] = greedy
         # the inbound bound alone first (need > U): often enough to prove the greedy
         ints[4] = remaining_bound_energy(0, 0.0, 0, legs, service, deadline, preds, succs,
-                                         feas, scratch, u + 1, 0.0, elegs, eend, epreds, ebud)
+                                         feas, scratch, u + 1, 0.0, eb, ebud)
         if ints[4] > ints[3]:
             succs = successors(legs)
             ints[4] = remaining_bound_energy(0, 0.0, 0, legs, service, deadline, preds,
-                                             succs, feas, scratch, 0, 0.0, elegs, eend,
-                                             epreds, ebud)
-        n_child[0] = _children(0, 0.0, 0, travel, service, deadline, users[0], done[0],
-                               0.0, energy, ebud, spent[0])
+                                             succs, feas, scratch, 0, 0.0, eb, ebud)
+        if eb is not None:
+            n_child[0] = _children(0, 0.0, 0, travel, service, deadline, users[0], done[0],
+                                   0.0, (eb[0], spent[0]), ebud)
+        else:
+            n_child[0] = _children(0, 0.0, 0, travel, service, deadline, users[0], done[0],
+                                   0.0, None, ebud)
         next_child[0] = 0
         node_mask[0] = 0
         ints[0] = 0
@@ -495,7 +504,9 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         next_child[d] += 1
         j = users[d, k]
         t = done[d, k]
-        e = spent[d, k] if has else 0.0
+        e = 0.0
+        if eb is not None:
+            e = spent[d, k]
         mask = node_mask[d] | (1 << j)
         key = (mask << 5) | j
         tagged = base + key
@@ -503,7 +514,7 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         while table[slot, 0] >= base and table[slot, 0] != tagged:
             slot = (slot + 1) & (cap - 1)
         if table[slot, 0] == tagged:
-            if has:
+            if eb is not None:
                 if table[slot, 1] <= t + _SAME_TIME and table[slot, 2] <= e + _SAME_ENERGY:
                     continue  # dominated: reached before, no later, with no more spent
                 table[slot, 2] = e
@@ -513,7 +524,7 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         elif stored < limit:
             table[slot, 0] = tagged
             table[slot, 1] = t
-            if has:
+            if eb is not None:
                 table[slot, 2] = e
             stored += 1
         path[d] = j
@@ -526,18 +537,29 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         if count == u:
             continue
         more = remaining_bound_energy(mask, t, j + 1, legs, service, deadline, preds, succs,
-                                      feas, scratch, best_n + 1 - count, e, elegs, eend,
-                                      epreds, ebud)
+                                      feas, scratch, best_n + 1 - count, e, eb, ebud)
         if count + more < best_n + 1:
             continue  # cannot beat the best order found
         d += 1
         node_mask[d] = mask
         next_child[d] = 0
-        n_child[d] = _children(mask, t, j + 1, travel, service, deadline, users[d], done[d],
-                               e, energy, ebud, spent[d])
+        if eb is not None:
+            n_child[d] = _children(mask, t, j + 1, travel, service, deadline, users[d],
+                                   done[d], e, (eb[0], spent[d]), ebud)
+        else:
+            n_child[d] = _children(mask, t, j + 1, travel, service, deadline, users[d],
+                                   done[d], e, None, ebud)
     ints[0], ints[1], ints[2], ints[3] = d, nodes, stored, best_n
     control[1] = nodes
     return status
+
+
+def energy_terms(energy: np.ndarray) -> tuple[np.ndarray, ...]:
+    """What the search and its bound read of an energy matrix: the matrix, its
+    shortest-path closure, each user's ending, and the closure's predecessor ranking."""
+    energy = np.ascontiguousarray(energy, dtype=np.float64)
+    elegs = shortest_legs(energy)
+    return energy, elegs, np.ascontiguousarray(energy[1:, 0]), predecessors(elegs)
 
 
 class _Table:
@@ -606,27 +628,27 @@ def exact_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     if control is None:
         control = np.zeros(2, np.int64)
     ebud = np.inf
-    if energy is None or not np.isfinite(budget_wh):
-        energy = _NO_ENERGY
-    else:
+    eb = None
+    if energy is not None and np.isfinite(budget_wh):
         ebud = float(budget_wh) + ENERGY_SLACK_WH
+        eb = energy_terms(energy)
     tables = _table()
     table, gen, bits = tables.arrays(u, 3 if ebud < np.inf else 2)
     state = tables.new_state(u)
     none = np.empty(0, np.int64)
-    status = _search(travel, service, deadline, energy, ebud, none, EASY_NODES, table, gen,
+    status = _search(travel, service, deadline, eb, ebud, none, EASY_NODES, table, gen,
                      bits, control, *state)
     if status == _PAUSED:  # a hard one: go on from the heuristic's order if it is better
-        if ebud < np.inf:
+        if eb is not None:
             found = heuristic_order(travel, service, deadline, 0, INCUMBENT_ITERATIONS,
                                     control, energy=energy, budget_wh=budget_wh)
         else:
             found = heuristic_order(travel, service, deadline, 0, INCUMBENT_ITERATIONS,
                                     control)
         found_order = _satisfied(np.array(found, np.int64), travel, service, deadline,
-                                 energy, ebud)
+                                 None if eb is None else eb[0], ebud)
         if control[0] == 0:  # not asked to stop during the heuristic
-            _search(travel, service, deadline, energy, ebud, found_order, -1, table, gen,
+            _search(travel, service, deadline, eb, ebud, found_order, -1, table, gen,
                     bits, control, *state)
     ints, best = state[0], state[1]
     return tuple(int(i) for i in best[:ints[3]])

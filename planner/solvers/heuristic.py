@@ -41,7 +41,6 @@ from planner.solvers.env import DEADLINE_SLACK_S, ENERGY_SLACK_WH
 NEIGHBOURS = 20  # K: candidate positions per user (2K + 2 insertion points)
 _MARGIN_S = 1e-10  # a shift must fit the slack by this much (float noise)
 _MARGIN_WH = 1e-10  # the same for energy
-_NO_ENERGY = np.zeros((1, 1))  # what `search` gets without a budget (never read)
 _NOISE = 0.2  # insertion noise, in units of the median nearest-neighbour cost, and
 _NOISE_WIDE = 1.0  # every other iteration this (diversifies: small U reach the optimum)
 _THRESHOLD = 0.5  # start of the acceptance threshold, in mean seconds per served user
@@ -85,13 +84,13 @@ def default_iterations(n_users: int) -> int:
 @njit(cache=True)
 def _schedule(route: np.ndarray, leg: np.ndarray, n: int, service: np.ndarray,
               due: np.ndarray, done: np.ndarray, suf: np.ndarray, start: int,
-              es: tuple, ebud: float) -> None:
+              es: tuple | None, ebud: float) -> None:
     """Finish times of the route's users from position `start` on (those before it are
     unchanged) and the suffix minima of their slack.
 
     `leg[m]` is the travel time to route[m] from the stop before it, so this never reads
     the matrix (a cache miss a read at large U); the sums are those of `timing.timeline`.
-    With a budget (`ebud` < inf), the same for energy (`es`, see `search`): the energy
+    With a budget (`es` not None), the same for energy (`es`, see `search`): the energy
     spent after each user, read from the matrix, and the suffix minima of the energy
     left after ending the mission there.
     """
@@ -106,29 +105,36 @@ def _schedule(route: np.ndarray, leg: np.ndarray, n: int, service: np.ndarray,
         if slack < s:
             s = slack
         suf[m] = s
-    if ebud < np.inf:
-        energy, ecum, esuf, eend = es[0], es[1], es[2], es[3]
-        e = ecum[start - 1] if start > 0 else 0.0
-        for m in range(start, n):
-            e += energy[route[m - 1] + 1 if m > 0 else 0, route[m] + 1]
-            ecum[m] = e
-        s = np.inf
-        esuf[n] = s
-        for m in range(n - 1, -1, -1):
-            slack = ebud - ecum[m] - eend[route[m]]
-            if slack < s:
-                s = slack
-            esuf[m] = s
+    if es is not None:
+        _schedule_energy(n, start, es, ebud)
+
+
+@njit(cache=True)
+def _schedule_energy(n: int, start: int, es: tuple, ebud: float) -> None:
+    """`_schedule`'s energy part: energy spent after each position from `start` on, and
+    the suffix minima of what is left after ending the mission there."""
+    energy, ecum, esuf, eend, route = es
+    e = ecum[start - 1] if start > 0 else 0.0
+    for m in range(start, n):
+        e += energy[route[m - 1] + 1 if m > 0 else 0, route[m] + 1]
+        ecum[m] = e
+    s = np.inf
+    esuf[n] = s
+    for m in range(n - 1, -1, -1):
+        slack = ebud - ecum[m] - eend[route[m]]
+        if slack < s:
+            s = slack
+        esuf[m] = s
 
 
 @njit(cache=True)
 def _shift(j: int, p: int, t_in: float, t_out: float, leg: np.ndarray, n: int,
            done: np.ndarray, suf: np.ndarray, service: np.ndarray,
-           due: np.ndarray, es: tuple, ebud: float) -> float:
+           due: np.ndarray, es: tuple | None, ebud: float) -> float:
     """Time added by serving user j before route position p, given the legs into it
     (t_in) and out of it (t_out, unused at the end); inf when infeasible.
 
-    With a budget (`ebud` < inf), also inf when j, or a user after it, could then not
+    With a budget (`es` not None), also inf when j, or a user after it, could then not
     end the mission within the budget (energy legs read from the matrix: the prefix
     rule, O(1) with the suffix minima of `_schedule`)."""
     t_prev = done[p - 1] if p > 0 else 0.0
@@ -141,24 +147,35 @@ def _shift(j: int, p: int, t_in: float, t_out: float, leg: np.ndarray, n: int,
         delta = dj + t_out - (t_prev + leg[p])
         if delta > suf[p] - _MARGIN_S:
             return np.inf
-    if ebud < np.inf:
-        energy, ecum, esuf, eend, route = es
-        a = route[p - 1] + 1 if p > 0 else 0
-        e_prev = ecum[p - 1] if p > 0 else 0.0
-        e_in = energy[a, j + 1]
-        if e_prev + e_in + eend[j] > ebud:
+    # nested, not `and`: numba drops a branch on `is None` of an argument only when it
+    # is the whole condition
+    if es is not None:  # noqa: SIM102
+        if not _energy_fits(j, p, n, es, ebud):
             return np.inf
-        if p < n:
-            d_e = e_in + energy[j + 1, route[p] + 1] - (ecum[p] - e_prev)
-            if d_e > esuf[p] - _MARGIN_WH:
-                return np.inf
     return delta
+
+
+@njit(cache=True)
+def _energy_fits(j: int, p: int, n: int, es: tuple, ebud: float) -> bool:
+    """Whether serving user j before route position p keeps the prefix rule, for j and
+    for every user after it (apart from `_shift`, which stays small enough to inline)."""
+    energy, ecum, esuf, eend, route = es
+    a = route[p - 1] + 1 if p > 0 else 0
+    e_prev = ecum[p - 1] if p > 0 else 0.0
+    e_in = energy[a, j + 1]
+    if e_prev + e_in + eend[j] > ebud:
+        return False
+    if p < n:
+        d_e = e_in + energy[j + 1, route[p] + 1] - (ecum[p] - e_prev)
+        if d_e > esuf[p] - _MARGIN_WH:
+            return False
+    return True
 
 
 @njit(cache=True)
 def _insert_cost(j: int, p: int, route: np.ndarray, leg: np.ndarray, n: int,
                  done: np.ndarray, suf: np.ndarray, travel: np.ndarray,
-                 service: np.ndarray, due: np.ndarray, es: tuple, ebud: float) -> float:
+                 service: np.ndarray, due: np.ndarray, es: tuple | None, ebud: float) -> float:
     """Time added by serving user j before route position p; inf when infeasible."""
     a = route[p - 1] + 1 if p > 0 else 0
     t_out = travel[j + 1, route[p] + 1] if p < n else 0.0
@@ -167,7 +184,7 @@ def _insert_cost(j: int, p: int, route: np.ndarray, leg: np.ndarray, n: int,
 
 @njit(cache=True)
 def _best_position(j: int, route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
-                   done: np.ndarray, suf: np.ndarray, pb: tuple, es: tuple,
+                   done: np.ndarray, suf: np.ndarray, pb: tuple, es: tuple | None,
                    ebud: float) -> tuple[float, int]:
     """User j's cheapest candidate insertion (cost, position); position -1 when none.
 
@@ -298,7 +315,7 @@ def _pop(heap: tuple) -> tuple[int, int]:
 @njit(cache=True)
 def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
               done: np.ndarray, suf: np.ndarray, pb: tuple, alive: np.ndarray,
-              noise: float, rev: tuple, cache: tuple, heap: tuple, es: tuple,
+              noise: float, rev: tuple, cache: tuple, heap: tuple, es: tuple | None,
               ebud: float) -> int:
     """Insert users, cheapest (plus a noise drawn once per user) first, until none fits;
     the new length.
@@ -420,7 +437,7 @@ def _ruin(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray, nbr: np
 
 @njit(cache=True)
 def _drop_late(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
-               travel: np.ndarray, service: np.ndarray, due: np.ndarray, es: tuple,
+               travel: np.ndarray, service: np.ndarray, due: np.ndarray, es: tuple | None,
                ebud: float) -> int:
     """Drop, in route order, the users that finish late (or break the budget's prefix
     rule); the new length.
@@ -431,8 +448,6 @@ def _drop_late(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
     route would count users it does not serve in time. Energy legs need not obey the
     inequality either (hover energy is folded into the arrival).
     """
-    has = ebud < np.inf
-    energy, eend = es[0], es[3]
     t = 0.0
     e = 0.0
     kept = 0
@@ -444,11 +459,11 @@ def _drop_late(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
         if d > due[j]:
             posof[j] = -1
             continue
-        if has:
-            if e + energy[prev, j + 1] + eend[j] > ebud:
+        if es is not None:
+            if e + es[0][prev, j + 1] + es[3][j] > ebud:
                 posof[j] = -1
                 continue
-            e += energy[prev, j + 1]
+            e += es[0][prev, j + 1]
         route[kept] = j
         leg[kept] = lg
         posof[j] = kept
@@ -470,21 +485,32 @@ def _restore(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
     return src_n
 
 
+@njit(cache=True)
+def _route_end(n: int, done: np.ndarray, es: tuple | None) -> float:
+    """What the acceptance compares between routes serving as many users: the finish
+    time, or with a budget the energy spent."""
+    if n == 0:
+        return 0.0
+    if es is not None:
+        return es[1][n - 1]
+    return done[n - 1]
+
+
 @njit(cache=True, nogil=True)
 def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
            nbr: np.ndarray, iterations: int, seed: int, control: np.ndarray,
-           energy: np.ndarray, ebud: float) -> np.ndarray:
+           es: tuple | None, ebud: float, route: np.ndarray) -> np.ndarray:
     """The best route found (user indices in service order).
 
     `control` (int64, 2): the iterations done go to control[1]; a non-zero control[0]
     ends the search after the current iteration, with the best route so far.
-    With a budget (`ebud` < inf: the budget plus slack, Wh; `energy` the (U+1, U+1)
-    matrix, else a dummy never read), every insertion keeps the prefix rule, checked in
-    O(1) like the deadlines (`_shift`), and of two routes serving as many users the one
-    spending less energy is preferred (the acceptance's time is then energy).
+    With a budget (`es` = `energy_state(energy, route)`, `ebud` the budget plus slack,
+    Wh; None: none, and numba compiles a search without any energy code), every
+    insertion keeps the prefix rule, checked in O(1) like the deadlines (`_shift`), and
+    of two routes serving as many users the one spending less energy is preferred (the
+    acceptance's time is then energy). `route` (int64, U + 1) is the working route.
     """
     u = service.shape[0]
-    has = ebud < np.inf
     k = nbr.shape[1]
     np.random.seed(seed)
     due = deadline + DEADLINE_SLACK_S
@@ -509,15 +535,8 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     alive = np.empty(u, np.bool_)
     for j in range(u):
         alive[j] = travel[0, j + 1] + service[j] <= due[j]
-        if has:
-            alive[j] = alive[j] and energy[0, j + 1] + energy[j + 1, 0] <= ebud
-    route = np.empty(u + 1, np.int64)
-    # energy state: the matrix, energy spent after each route position, the suffix minima
-    # of what is left after ending there, each user's ending, the route (`_schedule`)
-    if has:
-        es = (energy, np.empty(u + 1), np.empty(u + 2), energy[1:, 0].copy(), route)
-    else:
-        es = (energy, np.empty(1), np.empty(1), np.empty(1), route)
+        if es is not None:
+            alive[j] = alive[j] and es[0][0, j + 1] + es[3][j] <= ebud
     leg = np.empty(u + 1)
     posof = -np.ones(u, np.int64)
     done = np.empty(u + 1)
@@ -538,8 +557,7 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     _schedule(route, leg, 0, service, due, done, suf, 0, es, ebud)
     n = _recreate(route, leg, 0, posof, done, suf, pb, alive, 0.0, rev, cache, heap, es,
                   ebud)
-    ecum = es[1]
-    best_n, best_end = n, (ecum if has else done)[n - 1] if n > 0 else 0.0
+    best_n, best_end = n, _route_end(n, done, es)
     cur_n, cur_end = best_n, best_end
     cur = np.empty(u + 1, np.int64)
     cur_leg = np.empty(u + 1)
@@ -556,7 +574,7 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         noise = (_NOISE if it % 2 == 0 else _NOISE_WIDE) * scale
         n = _recreate(route, leg, n, posof, done, suf, pb, alive, noise, rev, cache, heap,
                       es, ebud)
-        end = (ecum if has else done)[n - 1] if n > 0 else 0.0
+        end = _route_end(n, done, es)
         threshold = _THRESHOLD * (1.0 - it / iterations) * cur_end / max(cur_n, 1)
         if n > cur_n or (n == cur_n and end <= cur_end + threshold):
             cur[:n] = route[:n]
@@ -596,6 +614,21 @@ def candidate_users(travel: np.ndarray, service: np.ndarray, deadline: np.ndarra
     return np.array(sorted(chosen), np.int64)
 
 
+def energy_state(energy: np.ndarray, route: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The search's energy arrays: the matrix, the energy spent after each route
+    position, the suffix minima of what is left after ending the mission there, each
+    user's ending, and the route they are for (`search`'s own).
+
+    Built here, not in the kernel: numba cannot compile a variable that is a tuple in one
+    branch and None in the other, and with None (no budget) it drops every energy branch,
+    so no helper pays for passing arrays it does not use.
+    """
+    energy = np.ascontiguousarray(energy, dtype=np.float64)
+    u = energy.shape[0] - 1
+    return (energy, np.empty(u + 1), np.empty(u + 2), np.ascontiguousarray(energy[1:, 0]),
+            route)
+
+
 def heuristic_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
                     seed: int, iterations: int | None = None,
                     control: np.ndarray | None = None,
@@ -615,11 +648,12 @@ def heuristic_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarra
     if nbr is None:
         nbr = nearest_users(travel)
     its = default_iterations(u) if iterations is None else iterations
+    route = np.empty(u + 1, np.int64)
     ebud = np.inf
-    if energy is None or not np.isfinite(budget_wh):
-        energy = _NO_ENERGY
-    else:
+    es = None
+    if energy is not None and np.isfinite(budget_wh):
         ebud = float(budget_wh) + ENERGY_SLACK_WH
+        es = energy_state(energy, route)
     order = search(travel, service, deadline, nbr, its, int(seed) % (2**31 - 1), control,
-                   energy, ebud)
+                   es, ebud, route)
     return tuple(int(i) for i in order)
