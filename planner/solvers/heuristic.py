@@ -130,13 +130,10 @@ def _schedule_energy(n: int, start: int, es: tuple, ebud: float) -> None:
 @njit(cache=True)
 def _shift(j: int, p: int, t_in: float, t_out: float, leg: np.ndarray, n: int,
            done: np.ndarray, suf: np.ndarray, service: np.ndarray,
-           due: np.ndarray, es: tuple | None, ebud: float) -> float:
+           due: np.ndarray) -> float:
     """Time added by serving user j before route position p, given the legs into it
-    (t_in) and out of it (t_out, unused at the end); inf when infeasible.
-
-    With a budget (`es` not None), also inf when j, or a user after it, could then not
-    end the mission within the budget (energy legs read from the matrix: the prefix
-    rule, O(1) with the suffix minima of `_schedule`)."""
+    (t_in) and out of it (t_out, unused at the end); inf when infeasible (in time; the
+    budget is `_energy_fits`'s)."""
     t_prev = done[p - 1] if p > 0 else 0.0
     dj = t_prev + t_in + service[j]
     if dj > due[j]:
@@ -147,18 +144,17 @@ def _shift(j: int, p: int, t_in: float, t_out: float, leg: np.ndarray, n: int,
         delta = dj + t_out - (t_prev + leg[p])
         if delta > suf[p] - _MARGIN_S:
             return np.inf
-    # nested, not `and`: numba drops a branch on `is None` of an argument only when it
-    # is the whole condition
-    if es is not None:  # noqa: SIM102
-        if not _energy_fits(j, p, n, es, ebud):
-            return np.inf
     return delta
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _energy_fits(j: int, p: int, n: int, es: tuple, ebud: float) -> bool:
-    """Whether serving user j before route position p keeps the prefix rule, for j and
-    for every user after it (apart from `_shift`, which stays small enough to inline)."""
+    """Whether serving user j before route position p keeps the budget's prefix rule,
+    for j and for every user after it: O(1) with `_schedule`'s energy spent and suffix
+    minima, the energy legs read from the matrix.
+
+    Its own function, called by the callers of `_shift` and inlined into them: passing
+    the energy arrays down to `_shift` costs reference counting on every call."""
     energy, ecum, esuf, eend, route = es
     a = route[p - 1] + 1 if p > 0 else 0
     e_prev = ecum[p - 1] if p > 0 else 0.0
@@ -175,11 +171,11 @@ def _energy_fits(j: int, p: int, n: int, es: tuple, ebud: float) -> bool:
 @njit(cache=True)
 def _insert_cost(j: int, p: int, route: np.ndarray, leg: np.ndarray, n: int,
                  done: np.ndarray, suf: np.ndarray, travel: np.ndarray,
-                 service: np.ndarray, due: np.ndarray, es: tuple | None, ebud: float) -> float:
+                 service: np.ndarray, due: np.ndarray) -> float:
     """Time added by serving user j before route position p; inf when infeasible."""
     a = route[p - 1] + 1 if p > 0 else 0
     t_out = travel[j + 1, route[p] + 1] if p < n else 0.0
-    return _shift(j, p, travel[a, j + 1], t_out, leg, n, done, suf, service, due, es, ebud)
+    return _shift(j, p, travel[a, j + 1], t_out, leg, n, done, suf, service, due)
 
 
 @njit(cache=True)
@@ -208,7 +204,10 @@ def _best_position(j: int, route: np.ndarray, leg: np.ndarray, n: int, posof: np
         return np.inf, -1
     best, where = np.inf, -1
     for p in (p_lo, p_hi):
-        c = _insert_cost(j, p, route, leg, n, done, suf, travel, service, due, es, ebud)
+        c = _insert_cost(j, p, route, leg, n, done, suf, travel, service, due)
+        if es is not None:  # noqa: SIM102 (numba drops it only as the whole condition)
+            if c < best and not _energy_fits(j, p, n, es, ebud):
+                c = np.inf
         if c < best:
             best, where = c, p
     for k in range(nbr.shape[1]):
@@ -219,16 +218,20 @@ def _best_position(j: int, route: np.ndarray, leg: np.ndarray, n: int, posof: np
         if p_lo <= p <= p_hi and (s + min_in[j] + nbr_out[j, k] - leg[p]
                                   <= suf[p] - _MARGIN_S):
             t_in = travel[route[p - 1] + 1 if p > 0 else 0, j + 1]
-            c = _shift(j, p, t_in, nbr_out[j, k], leg, n, done, suf, service, due, es,
-                       ebud)
+            c = _shift(j, p, t_in, nbr_out[j, k], leg, n, done, suf, service, due)
+            if es is not None:  # noqa: SIM102
+                if c < best and not _energy_fits(j, p, n, es, ebud):
+                    c = np.inf
             if c < best:
                 best, where = c, p
         p = px + 1  # just after x: the leg in is known
         if p_lo <= p <= p_hi and (p == n or s + nbr_in[j, k] + min_out[j] - leg[p]
                                   <= suf[p] - _MARGIN_S):
             t_out = travel[j + 1, route[p] + 1] if p < n else 0.0
-            c = _shift(j, p, nbr_in[j, k], t_out, leg, n, done, suf, service, due, es,
-                       ebud)
+            c = _shift(j, p, nbr_in[j, k], t_out, leg, n, done, suf, service, due)
+            if es is not None:  # noqa: SIM102
+                if c < best and not _energy_fits(j, p, n, es, ebud):
+                    c = np.inf
             if c < best:
                 best, where = c, p
     return best, where
@@ -389,8 +392,10 @@ def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
                 if dead[j]:
                     continue
                 for q in (bp, bp + 1):  # the two new positions, either side of bj
-                    c = _insert_cost(j, q, route, leg, n, done, suf, travel, service, due,
-                                     es, ebud)
+                    c = _insert_cost(j, q, route, leg, n, done, suf, travel, service, due)
+                    if es is not None:  # noqa: SIM102
+                        if c < cost[j] and not _energy_fits(j, q, n, es, ebud):
+                            c = np.inf
                     if c < cost[j]:
                         cost[j] = c
                         ver[j] += 1
