@@ -20,6 +20,12 @@ Legs may be asymmetric (wind: travel[a, b] != travel[b, a]; row = from, column =
 need not obey the triangle inequality: the search reads the real legs, the bound their
 shortest-path closure (`shortest_legs`), which does obey it, so that "cannot finish in
 time now" still means "never can" there.
+
+With an energy budget (`Problem.energy_wh`, issue 22) a node also carries its energy
+spent, a user is served only when the UAV can still end the mission from it, dominance
+asks for no later *and* no more energy, and the bound also drops users the energy
+matrix's shortest-path closure cannot reach within the budget and caps the count by the
+energy left (`remaining_bound_energy`). docs/model.md says why both stay valid.
 """
 
 from __future__ import annotations

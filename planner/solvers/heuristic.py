@@ -24,6 +24,10 @@ O(1), and a schedule update O(route length).
   best route seen is returned. An iteration costs O(U) evaluations (the unrouted users,
   once each) plus O(log U) per insertion.
 
+* Energy budget (optional): the same O(1) test for the budget's prefix rule, with the
+  energy spent after each position and the suffix minima of what is left after ending
+  the mission there (`_energy_fits`); routes serving as many users compare by energy.
+
 Deterministic for a seed and an iteration count. A stop request (Ctrl-C, or the time
 limit) in `control[0]` ends the search after the current iteration with the best route
 so far. Memory: the travel matrix ((U+1)^2 float64, the caller's) dominates; the search
