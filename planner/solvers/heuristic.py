@@ -24,6 +24,10 @@ O(1), and a schedule update O(route length).
   best route seen is returned. An iteration costs O(U) evaluations (the unrouted users,
   once each) plus O(log U) per insertion.
 
+* Energy budget (optional): the same O(1) test for the budget's prefix rule, with the
+  energy spent after each position and the suffix minima of what is left after ending
+  the mission there (`_energy_fits`); routes serving as many users compare by energy.
+
 Deterministic for a seed and an iteration count. A stop request (Ctrl-C, or the time
 limit) in `control[0]` ends the search after the current iteration with the best route
 so far. Memory: the travel matrix ((U+1)^2 float64, the caller's) dominates; the search
@@ -36,10 +40,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from planner.solvers.env import DEADLINE_SLACK_S
+from planner.solvers.env import DEADLINE_SLACK_S, ENERGY_SLACK_WH
 
 NEIGHBOURS = 20  # K: candidate positions per user (2K + 2 insertion points)
 _MARGIN_S = 1e-10  # a shift must fit the slack by this much (float noise)
+_MARGIN_WH = 1e-10  # the same for energy
 _NOISE = 0.2  # insertion noise, in units of the median nearest-neighbour cost, and
 _NOISE_WIDE = 1.0  # every other iteration this (diversifies: small U reach the optimum)
 _THRESHOLD = 0.5  # start of the acceptance threshold, in mean seconds per served user
@@ -82,12 +87,16 @@ def default_iterations(n_users: int) -> int:
 
 @njit(cache=True)
 def _schedule(route: np.ndarray, leg: np.ndarray, n: int, service: np.ndarray,
-              due: np.ndarray, done: np.ndarray, suf: np.ndarray, start: int) -> None:
+              due: np.ndarray, done: np.ndarray, suf: np.ndarray, start: int,
+              es: tuple | None, ebud: float) -> None:
     """Finish times of the route's users from position `start` on (those before it are
     unchanged) and the suffix minima of their slack.
 
     `leg[m]` is the travel time to route[m] from the stop before it, so this never reads
     the matrix (a cache miss a read at large U); the sums are those of `timing.timeline`.
+    With a budget (`es` not None), the same for energy (`es`, see `search`): the energy
+    spent after each user, read from the matrix, and the suffix minima of the energy
+    left after ending the mission there.
     """
     t = done[start - 1] if start > 0 else 0.0
     for m in range(start, n):
@@ -100,6 +109,26 @@ def _schedule(route: np.ndarray, leg: np.ndarray, n: int, service: np.ndarray,
         if slack < s:
             s = slack
         suf[m] = s
+    if es is not None:
+        _schedule_energy(n, start, es, ebud)
+
+
+@njit(cache=True)
+def _schedule_energy(n: int, start: int, es: tuple, ebud: float) -> None:
+    """`_schedule`'s energy part: energy spent after each position from `start` on, and
+    the suffix minima of what is left after ending the mission there."""
+    energy, ecum, esuf, eend, route = es
+    e = ecum[start - 1] if start > 0 else 0.0
+    for m in range(start, n):
+        e += energy[route[m - 1] + 1 if m > 0 else 0, route[m] + 1]
+        ecum[m] = e
+    s = np.inf
+    esuf[n] = s
+    for m in range(n - 1, -1, -1):
+        slack = ebud - ecum[m] - eend[route[m]]
+        if slack < s:
+            s = slack
+        esuf[m] = s
 
 
 @njit(cache=True)
@@ -107,17 +136,40 @@ def _shift(j: int, p: int, t_in: float, t_out: float, leg: np.ndarray, n: int,
            done: np.ndarray, suf: np.ndarray, service: np.ndarray,
            due: np.ndarray) -> float:
     """Time added by serving user j before route position p, given the legs into it
-    (t_in) and out of it (t_out, unused at the end); inf when infeasible."""
+    (t_in) and out of it (t_out, unused at the end); inf when infeasible (in time; the
+    budget is `_energy_fits`'s)."""
     t_prev = done[p - 1] if p > 0 else 0.0
     dj = t_prev + t_in + service[j]
     if dj > due[j]:
         return np.inf
     if p == n:
-        return dj - t_prev
-    delta = dj + t_out - (t_prev + leg[p])
-    if delta > suf[p] - _MARGIN_S:
-        return np.inf
+        delta = dj - t_prev
+    else:
+        delta = dj + t_out - (t_prev + leg[p])
+        if delta > suf[p] - _MARGIN_S:
+            return np.inf
     return delta
+
+
+@njit(cache=True, inline="always")
+def _energy_fits(j: int, p: int, n: int, es: tuple, ebud: float) -> bool:
+    """Whether serving user j before route position p keeps the budget's prefix rule,
+    for j and for every user after it: O(1) with `_schedule`'s energy spent and suffix
+    minima, the energy legs read from the matrix.
+
+    Its own function, called by the callers of `_shift` and inlined into them: passing
+    the energy arrays down to `_shift` costs reference counting on every call."""
+    energy, ecum, esuf, eend, route = es
+    a = route[p - 1] + 1 if p > 0 else 0
+    e_prev = ecum[p - 1] if p > 0 else 0.0
+    e_in = energy[a, j + 1]
+    if e_prev + e_in + eend[j] > ebud:
+        return False
+    if p < n:
+        d_e = e_in + energy[j + 1, route[p] + 1] - (ecum[p] - e_prev)
+        if d_e > esuf[p] - _MARGIN_WH:
+            return False
+    return True
 
 
 @njit(cache=True)
@@ -132,7 +184,8 @@ def _insert_cost(j: int, p: int, route: np.ndarray, leg: np.ndarray, n: int,
 
 @njit(cache=True)
 def _best_position(j: int, route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
-                   done: np.ndarray, suf: np.ndarray, pb: tuple) -> tuple[float, int]:
+                   done: np.ndarray, suf: np.ndarray, pb: tuple, es: tuple | None,
+                   ebud: float) -> tuple[float, int]:
     """User j's cheapest candidate insertion (cost, position); position -1 when none.
 
     Only positions in a window are tried: before p_hi the UAV can still reach j and
@@ -156,6 +209,9 @@ def _best_position(j: int, route: np.ndarray, leg: np.ndarray, n: int, posof: np
     best, where = np.inf, -1
     for p in (p_lo, p_hi):
         c = _insert_cost(j, p, route, leg, n, done, suf, travel, service, due)
+        if es is not None:  # noqa: SIM102 (numba drops it only as the whole condition)
+            if c < best and not _energy_fits(j, p, n, es, ebud):
+                c = np.inf
         if c < best:
             best, where = c, p
     for k in range(nbr.shape[1]):
@@ -167,6 +223,9 @@ def _best_position(j: int, route: np.ndarray, leg: np.ndarray, n: int, posof: np
                                   <= suf[p] - _MARGIN_S):
             t_in = travel[route[p - 1] + 1 if p > 0 else 0, j + 1]
             c = _shift(j, p, t_in, nbr_out[j, k], leg, n, done, suf, service, due)
+            if es is not None:  # noqa: SIM102
+                if c < best and not _energy_fits(j, p, n, es, ebud):
+                    c = np.inf
             if c < best:
                 best, where = c, p
         p = px + 1  # just after x: the leg in is known
@@ -174,6 +233,9 @@ def _best_position(j: int, route: np.ndarray, leg: np.ndarray, n: int, posof: np
                                   <= suf[p] - _MARGIN_S):
             t_out = travel[j + 1, route[p] + 1] if p < n else 0.0
             c = _shift(j, p, nbr_in[j, k], t_out, leg, n, done, suf, service, due)
+            if es is not None:  # noqa: SIM102
+                if c < best and not _energy_fits(j, p, n, es, ebud):
+                    c = np.inf
             if c < best:
                 best, where = c, p
     return best, where
@@ -260,7 +322,8 @@ def _pop(heap: tuple) -> tuple[int, int]:
 @njit(cache=True)
 def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
               done: np.ndarray, suf: np.ndarray, pb: tuple, alive: np.ndarray,
-              noise: float, rev: tuple, cache: tuple, heap: tuple) -> int:
+              noise: float, rev: tuple, cache: tuple, heap: tuple, es: tuple | None,
+              ebud: float) -> int:
     """Insert users, cheapest (plus a noise drawn once per user) first, until none fits;
     the new length.
 
@@ -287,7 +350,7 @@ def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
         if dead[j]:
             continue
         jitter[j] = noise * np.random.random() if noise > 0.0 else 0.0
-        c, p = _best_position(j, route, leg, n, posof, done, suf, pb)
+        c, p = _best_position(j, route, leg, n, posof, done, suf, pb, es, ebud)
         if p < 0:
             dead[j] = True
             continue
@@ -299,7 +362,7 @@ def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
             j, v = _pop(heap)
             if dead[j] or v != ver[j]:
                 continue
-            c, p = _best_position(j, route, leg, n, posof, done, suf, pb)
+            c, p = _best_position(j, route, leg, n, posof, done, suf, pb, es, ebud)
             if p < 0:
                 dead[j] = True
                 continue
@@ -324,7 +387,7 @@ def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
             leg[bp + 1] = travel[bj + 1, b + 1]
         dead[bj] = True
         n += 1
-        _schedule(route, leg, n, service, due, done, suf, bp)
+        _schedule(route, leg, n, service, due, done, suf, bp, es, ebud)
         for x in (bj, a, b):
             if x < 0:
                 continue
@@ -334,6 +397,9 @@ def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
                     continue
                 for q in (bp, bp + 1):  # the two new positions, either side of bj
                     c = _insert_cost(j, q, route, leg, n, done, suf, travel, service, due)
+                    if es is not None:  # noqa: SIM102
+                        if c < cost[j] and not _energy_fits(j, q, n, es, ebud):
+                            c = np.inf
                     if c < cost[j]:
                         cost[j] = c
                         ver[j] += 1
@@ -380,15 +446,19 @@ def _ruin(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray, nbr: np
 
 @njit(cache=True)
 def _drop_late(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
-               travel: np.ndarray, service: np.ndarray, due: np.ndarray) -> int:
-    """Drop, in route order, the users that finish late; the new length.
+               travel: np.ndarray, service: np.ndarray, due: np.ndarray, es: tuple | None,
+               ebud: float) -> int:
+    """Drop, in route order, the users that finish late (or break the budget's prefix
+    rule); the new length.
 
     A ruin replaces a removed stretch by one direct leg. Under the triangle inequality
     that leg is never longer, so nothing is dropped; with wind or overheads a detour can
     beat the direct leg, the users after the stretch finish later, and without this the
-    route would count users it does not serve in time.
+    route would count users it does not serve in time. Energy legs need not obey the
+    inequality either (hover energy is folded into the arrival).
     """
     t = 0.0
+    e = 0.0
     kept = 0
     for m in range(n):
         j = route[m]
@@ -398,6 +468,11 @@ def _drop_late(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
         if d > due[j]:
             posof[j] = -1
             continue
+        if es is not None:
+            if e + es[0][prev, j + 1] + es[3][j] > ebud:
+                posof[j] = -1
+                continue
+            e += es[0][prev, j + 1]
         route[kept] = j
         leg[kept] = lg
         posof[j] = kept
@@ -419,13 +494,30 @@ def _restore(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
     return src_n
 
 
+@njit(cache=True)
+def _route_end(n: int, done: np.ndarray, es: tuple | None) -> float:
+    """What the acceptance compares between routes serving as many users: the finish
+    time, or with a budget the energy spent."""
+    if n == 0:
+        return 0.0
+    if es is not None:
+        return es[1][n - 1]
+    return done[n - 1]
+
+
 @njit(cache=True, nogil=True)
 def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
-           nbr: np.ndarray, iterations: int, seed: int, control: np.ndarray) -> np.ndarray:
+           nbr: np.ndarray, iterations: int, seed: int, control: np.ndarray,
+           es: tuple | None, ebud: float, route: np.ndarray) -> np.ndarray:
     """The best route found (user indices in service order).
 
     `control` (int64, 2): the iterations done go to control[1]; a non-zero control[0]
     ends the search after the current iteration, with the best route so far.
+    With a budget (`es` = `energy_state(energy, route)`, `ebud` the budget plus slack,
+    Wh; None: none, and numba compiles a search without any energy code), every
+    insertion keeps the prefix rule, checked in O(1) like the deadlines (`_shift`), and
+    of two routes serving as many users the one spending less energy is preferred (the
+    acceptance's time is then energy). `route` (int64, U + 1) is the working route.
     """
     u = service.shape[0]
     k = nbr.shape[1]
@@ -452,7 +544,8 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     alive = np.empty(u, np.bool_)
     for j in range(u):
         alive[j] = travel[0, j + 1] + service[j] <= due[j]
-    route = np.empty(u + 1, np.int64)
+        if es is not None:
+            alive[j] = alive[j] and es[0][0, j + 1] + es[3][j] <= ebud
     leg = np.empty(u + 1)
     posof = -np.ones(u, np.int64)
     done = np.empty(u + 1)
@@ -470,9 +563,10 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         for j in range(u):
             near[j] = nbr_in[j, 0] + service[j]
         scale = np.median(near)
-    _schedule(route, leg, 0, service, due, done, suf, 0)
-    n = _recreate(route, leg, 0, posof, done, suf, pb, alive, 0.0, rev, cache, heap)
-    best_n, best_end = n, done[n - 1] if n > 0 else 0.0
+    _schedule(route, leg, 0, service, due, done, suf, 0, es, ebud)
+    n = _recreate(route, leg, 0, posof, done, suf, pb, alive, 0.0, rev, cache, heap, es,
+                  ebud)
+    best_n, best_end = n, _route_end(n, done, es)
     cur_n, cur_end = best_n, best_end
     cur = np.empty(u + 1, np.int64)
     cur_leg = np.empty(u + 1)
@@ -484,11 +578,12 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         if control[0] != 0 or cur_n == 0:
             break
         n = _ruin(route, leg, n, posof, nbr, travel, 10, gone)
-        n = _drop_late(route, leg, n, posof, travel, service, due)
-        _schedule(route, leg, n, service, due, done, suf, 0)
+        n = _drop_late(route, leg, n, posof, travel, service, due, es, ebud)
+        _schedule(route, leg, n, service, due, done, suf, 0, es, ebud)
         noise = (_NOISE if it % 2 == 0 else _NOISE_WIDE) * scale
-        n = _recreate(route, leg, n, posof, done, suf, pb, alive, noise, rev, cache, heap)
-        end = done[n - 1] if n > 0 else 0.0
+        n = _recreate(route, leg, n, posof, done, suf, pb, alive, noise, rev, cache, heap,
+                      es, ebud)
+        end = _route_end(n, done, es)
         threshold = _THRESHOLD * (1.0 - it / iterations) * cur_end / max(cur_n, 1)
         if n > cur_n or (n == cur_n and end <= cur_end + threshold):
             cur[:n] = route[:n]
@@ -499,16 +594,22 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
                 best_n, best_end = n, end
         else:
             n = _restore(route, leg, n, posof, cur, cur_leg, cur_n)
-            _schedule(route, leg, n, service, due, done, suf, 0)
+            _schedule(route, leg, n, service, due, done, suf, 0, es, ebud)
         control[1] = it + 1
     return best[:best_n].copy()
 
 
 def candidate_users(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
-                    order: tuple[int, ...], nbr: np.ndarray, limit: int) -> np.ndarray:
+                    order: tuple[int, ...], nbr: np.ndarray, limit: int,
+                    energy: np.ndarray | None = None,
+                    budget_wh: float = np.inf) -> np.ndarray:
     """The users of `order`, then their nearest neighbours (nearest first, round robin)
-    that can be served at all, up to `limit` users in all (sorted indices)."""
+    that can be served at all (in time and, with `energy` and a finite `budget_wh`,
+    within the budget straight from the start), up to `limit` users in all (sorted
+    indices)."""
     can = travel[0, 1:] + service <= deadline + DEADLINE_SLACK_S
+    if energy is not None and np.isfinite(budget_wh):
+        can &= energy[0, 1:] + energy[1:, 0] <= budget_wh + ENERGY_SLACK_WH
     chosen = list(dict.fromkeys(order))[:limit]
     seen = set(chosen)
     for k in range(nbr.shape[1]):
@@ -522,13 +623,31 @@ def candidate_users(travel: np.ndarray, service: np.ndarray, deadline: np.ndarra
     return np.array(sorted(chosen), np.int64)
 
 
+def energy_state(energy: np.ndarray, route: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The search's energy arrays: the matrix, the energy spent after each route
+    position, the suffix minima of what is left after ending the mission there, each
+    user's ending, and the route they are for (`search`'s own).
+
+    Built here, not in the kernel: numba cannot compile a variable that is a tuple in one
+    branch and None in the other, and with None (no budget) it drops every energy branch,
+    so no helper pays for passing arrays it does not use.
+    """
+    energy = np.ascontiguousarray(energy, dtype=np.float64)
+    u = energy.shape[0] - 1
+    return (energy, np.empty(u + 1), np.empty(u + 2), np.ascontiguousarray(energy[1:, 0]),
+            route)
+
+
 def heuristic_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
                     seed: int, iterations: int | None = None,
                     control: np.ndarray | None = None,
-                    nbr: np.ndarray | None = None) -> tuple[int, ...]:
+                    nbr: np.ndarray | None = None, *, energy: np.ndarray | None = None,
+                    budget_wh: float = np.inf) -> tuple[int, ...]:
     """Service order by insertion and ruin and recreate; see the module docstring.
 
-    `nbr` is `nearest_users(travel)` when the caller has it already.
+    `nbr` is `nearest_users(travel)` when the caller has it already. With `energy`
+    ((U+1, U+1) Wh, `timing.Problem.energy_wh`) and a finite `budget_wh`, the order keeps
+    the budget's prefix rule (`timing.skip_unsatisfiable` keeps all of it).
     """
     u = service.shape[0]
     if u == 0:
@@ -538,5 +657,12 @@ def heuristic_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarra
     if nbr is None:
         nbr = nearest_users(travel)
     its = default_iterations(u) if iterations is None else iterations
-    order = search(travel, service, deadline, nbr, its, int(seed) % (2**31 - 1), control)
+    route = np.empty(u + 1, np.int64)
+    ebud = np.inf
+    es = None
+    if energy is not None and np.isfinite(budget_wh):
+        ebud = float(budget_wh) + ENERGY_SLACK_WH
+        es = energy_state(energy, route)
+    order = search(travel, service, deadline, nbr, its, int(seed) % (2**31 - 1), control,
+                   es, ebud, route)
     return tuple(int(i) for i in order)
