@@ -201,7 +201,7 @@ def validate_piece(report: dict[str, Any]) -> Piece:
                       f"(the furthest: {worst['label']}, {worst['flown_s']:.2f} s flown "
                       f"against {worst['planned_s']:.2f} s planned, lag "
                       f"{worst['lag_s']:.2f} s; from the report's rounded times)")
-    leads = sorted(round(u["planned_arrive_s"] - u["flown_arrive_s"], 2)
+    leads = sorted(round(u["flown_arrive_s"] - u["planned_arrive_s"], 2)
                    for u in report["users"] if u["served"] and u["flown_arrive_s"] is not None)
     items = [
         users,
@@ -212,14 +212,11 @@ def validate_piece(report: dict[str, Any]) -> Piece:
         f"{saturation}; highest speed {k['max_speed_m_s']:.2f} m/s",
         legs_line,
     ]
-    if leads and leads[0] >= 0:
-        span = f"{leads[0]:.2f}" if leads[0] == leads[-1] else f"{leads[0]:.2f}-{leads[-1]:.2f}"
-        items.append(f"each served user's flown arrival is {span} s before the planned one "
-                     "(the waypoint overhead plus the arrival lead: see *flown arrival* "
-                     "above)")
-    elif leads:
-        items.append(f"the served users' flown arrivals are {leads[0]:.2f} to "
-                     f"{leads[-1]:.2f} s before the planned ones")
+    if leads:
+        span = (f"{leads[0]:+.2f} s" if leads[0] == leads[-1]
+                else f"{leads[0]:+.2f} to {leads[-1]:+.2f} s")
+        items.append(f"the served users' flown arrivals are {span} from the planned ones "
+                     "(the lag at the hover point: see *flown arrival* above)")
     items += [f"reason: {reason}" for reason in report["reasons"]]
     head = (f"`validate-mission {EXAMPLE} -o report.html` ({_conditions(report)}, "
             f"{report['airframe']}, {report['profile']['name']} profile at "

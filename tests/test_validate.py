@@ -127,13 +127,18 @@ def test_small_mission_passes(small_validation: Validation, small_planned: Any) 
         assert u.flown_arrive_s is not None and u.flown_done_s is not None
         assert u.flown_done_s == pytest.approx(u.flown_arrive_s + u.hold_s, abs=1e-12)
         assert u.satisfied_flown == (u.flown_done_s <= u.endurance_s)
-        # the planned arrival (the hover's start) comes after the waypoint overhead;
-        # the flown one is when the vehicle is first at the point and at rest, which
-        # the plan itself is arrival_lead_s (0.71 s at 1 m/s^3) before its leg ends
+        # the autopilot starts the hold when its own path ends: the planned arrival
+        # (the hover's start, after the waypoint overhead), flown as much later as the
+        # vehicle passed the arrival test after the plan did (the leg's lag); not when
+        # the vehicle is first at the point, which comes waypoint_overhead_s +
+        # arrival_lead_s (0.83 + 0.71 s) before it
         leg = next(lc for lc in v.check.legs if lc.to_id == u.id)
-        expected = u.planned_arrive_s - small_planned.profile.waypoint_overhead_s \
-            - leg.arrival_lead_s
-        assert u.flown_arrive_s == pytest.approx(expected, abs=0.15)
+        assert leg.lag_s is not None and abs(leg.lag_s) < 0.15
+        assert u.flown_arrive_s == pytest.approx(u.planned_arrive_s + leg.lag_s, abs=1e-6)
+        first_at_point = next(h for h in v.check.hovers if h.id == u.id).flown_start_s
+        assert first_at_point == pytest.approx(
+            u.planned_arrive_s - small_planned.profile.waypoint_overhead_s
+            - leg.arrival_lead_s, abs=0.15)
     assert v.satisfied_flown == 3
     assert v.check.max_tilt_deg < 35.0
     assert v.check.longest_saturation_s == 0.0

@@ -340,6 +340,10 @@ class HoverCheck:
     `FlightLimits`, searched as for the leg that ends there; None: never reached).
     The plan's hover starts after the waypoint overhead, at rest at the point, so the
     flown start is usually earlier than `planned_start_s`.
+
+    `planned_arrival_s` is when the plan itself passes the same test at the point (the
+    `LegCheck.planned_arrival_s` of the leg that ends there): `lag_s`, the flown
+    arrival minus it, is how much later than the plan the vehicle got there.
     """
 
     id: Any
@@ -347,6 +351,14 @@ class HoverCheck:
     planned_end_s: float
     flown_start_s: float | None
     max_drift_m: float | None
+    planned_arrival_s: float
+
+    @property
+    def lag_s(self) -> float | None:
+        """Flown arrival minus the plan's own arrival at the point (s); None if never."""
+        if self.flown_start_s is None:
+            return None
+        return self.flown_start_s - self.planned_arrival_s
 
 
 @dataclass(frozen=True)
@@ -934,7 +946,13 @@ def _judge_hovers(
         if flown_start is not None:
             sel = (log.t_s >= flown_start) & (log.t_s <= end)
             drift = float(dist[sel].max()) if sel.any() else None
-        out.append(HoverCheck(hv.id, start, end, flown_start, drift))
+        # the plan's own arrival here: that of the leg ending at this point, else the
+        # hover's start (a hover with no leg to it)
+        ends_here = k >= 0 and bool(
+            np.linalg.norm(np.asarray(traj.state_at(legs[k].planned_end_s)[0], float) - point)
+            <= 1e-6)
+        planned_arrival = legs[k].planned_arrival_s if ends_here else start
+        out.append(HoverCheck(hv.id, start, end, flown_start, drift, planned_arrival))
     return out
 
 

@@ -588,8 +588,10 @@ class LegResult:
 class UserResult:
     """One user: planned and flown arrival and completion against the endurance time.
 
-    The flown arrival is the arrival test at the hover point (`HoverCheck.flown_start_s`);
-    the flown completion is the flown arrival plus the hold (`hold_s`, the hold the
+    The flown arrival is the planned arrival (the hover's start, when the autopilot's
+    own path has ended and it starts the hold) plus the flight's lag at the hover point
+    (`HoverCheck.lag_s`: when the vehicle passed the arrival test there against when
+    the plan did); the flown completion is the flown arrival plus the hold (`hold_s`, the hold the
     autopilot is commanded, which covers `data_s`, the time the data needs). Times None
     when the user is not served, or (flown) when the hover point was never reached.
     """
@@ -675,8 +677,12 @@ def _user_results(mission: FlyableMission, check: FlightCheck) -> list[UserResul
         if served:
             p_arr, p_done = float(hovers[u.id].start_s), float(hovers[u.id].end_s)
             hc = flown.get(u.id)
-            if hc is not None and hc.flown_start_s is not None:
-                f_arr = float(hc.flown_start_s)
+            if hc is not None and hc.lag_s is not None:
+                # the autopilot starts the hold when its own path has ended (the plan's
+                # hover start, after the waypoint overhead that the reference spends at
+                # rest), not when the vehicle first passes the arrival test: flown, that
+                # moment comes as much later than planned as the arrival does
+                f_arr = p_arr + float(hc.lag_s)
                 f_done = f_arr + u.hold_s
         deadline = u.endurance_s + DEADLINE_SLACK_S
         out.append(
