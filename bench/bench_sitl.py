@@ -20,6 +20,8 @@ knew about wind).
     ARDUPILOT_SITL=... python bench/bench_sitl.py --scenarios 4 --winds 0,4,6,8 \
         --directions 0,90,180,270 [--gusts 2 --confidence 0.95] [--speedup 20] [--keep DIR]
     python bench/bench_sitl.py --compare-jsbsim DIR    # the JSBSim check against SITL
+    ARDUPILOT_SITL=... python bench/bench_sitl.py --compare-mc DIR --repeats 5 --runs 50
+        # SITL's frequencies over repeated flights against the JSBSim Monte Carlo
 """
 
 from __future__ import annotations
@@ -203,6 +205,16 @@ def main() -> int:
                         "of the plans a sweep left in DIR (--keep)")
     parser.add_argument("--keep", type=Path, metavar="DIR",
                         help="keep the sweep's plans and reports in DIR")
+    parser.add_argument("--compare-mc", type=Path, metavar="DIR",
+                        help="fly the plans a sweep left in DIR --repeats times on SITL and "
+                        "--runs times in the JSBSim Monte Carlo; compare per user")
+    parser.add_argument("--repeats", type=int, default=5,
+                        help="with --compare-mc: SITL flights per plan (default 5)")
+    parser.add_argument("--runs", type=int, default=50,
+                        help="with --compare-mc: JSBSim Monte Carlo runs per plan (default 50; 0: "
+                        "only fly SITL)")
+    parser.add_argument("--plans", help="with --compare-mc: a glob of the plans to take "
+                        "(default s*-w*-d*.plan)")
     args = parser.parse_args()
     if args.compare_jsbsim:
         text = compare_jsbsim(args.compare_jsbsim)
@@ -215,6 +227,13 @@ def main() -> int:
         print("set ARDUPILOT_SITL to an arducopter SITL binary (build-sitl builds one)",
               file=sys.stderr)
         return 2
+    if args.compare_mc:
+        text = compare_mc(args.compare_mc, binary, args.repeats, args.runs, args.speedup,
+                          args.plans)
+        print(text)
+        if args.out:
+            args.out.write_text(text)
+        return 0
     if args.winds:
         return sweep(args, binary)
     rows = []
@@ -281,6 +300,80 @@ def compare_jsbsim(folder: Path) -> str:
             f"JSBSim within 3 % of SITL on {within} ({100 * within / max(n, 1):.0f} %); "
             f"mean {100 * sum(errs) / max(n, 1):+.2f} %, worst "
             f"{100 * max((abs(e) for e in errs), default=0.0):.1f} %.\n")
+
+
+def compare_mc(folder: Path, binary: str, repeats: int, runs: int, speedup: float,
+               only: str | None = None) -> str:
+    """The JSBSim Monte Carlo against SITL's frequencies on the same plans: every plan in
+    `folder` (s*-w*-d*.plan; `only` a glob to pick some) flown `repeats` times on SITL
+    (the kept report beside it, if any, is the first; the others go to folder/repeat/),
+    and `runs` times in JSBSim (validate-mission --runs, in the plan's wind and gusts).
+    Per served user: the share of SITL flights that served it in time (satisfied when
+    flown) against the Monte Carlo's p_served. SITL's gusts (SIM_WIND_TURB) draw from
+    rand() with no seed to set, so the SITL flights differ only by the timing of the
+    link; a user is compared only when both sides flew it."""
+    rows, diffs = [], []
+    plans = sorted(folder.glob(only or "s*-w*-d*.plan"))
+    rep = folder / "repeat"
+    rep.mkdir(exist_ok=True)
+    flown: dict[Path, list[dict[str, Any]]] = {}
+    for plan_path in plans:  # SITL first: a rerun reuses the flights kept in repeat/
+        kept = plan_path.with_suffix(".json")
+        flights = [json.loads(kept.read_text())] if kept.exists() else []
+        for k in range(len(flights), repeats):
+            copy = rep / f"{plan_path.stem}-r{k}.plan"
+            if copy.with_suffix(".json").exists():
+                flights.append(json.loads(copy.with_suffix(".json").read_text()))
+                continue
+            copy.write_bytes(plan_path.read_bytes())
+            summary = plan_path.with_suffix(".summary.json")
+            if summary.exists():  # the plan's sidecar (its wind, gusts and timeline)
+                copy.with_suffix(".summary.json").write_bytes(summary.read_bytes())
+            for attempt in range(3):  # a loaded machine can miss SITL's start-up
+                try:
+                    _, data, wall = fly(copy, binary, speedup)
+                    break
+                except FileNotFoundError:
+                    print(f"{plan_path.stem} SITL flight {k + 1}: no report (attempt "
+                          f"{attempt + 1})", file=sys.stderr, flush=True)
+            else:
+                continue
+            flights.append(data)
+            print(f"{plan_path.stem} SITL flight {k + 1}/{repeats}: {wall:.0f} s",
+                  file=sys.stderr, flush=True)
+        flown[plan_path] = flights
+    if runs <= 0:
+        return f"{len(plans)} plans flown {repeats} times on SITL; reports in {rep}\n"
+    for plan_path in plans:
+        flights = flown[plan_path]
+        out = folder / "mc" / f"{plan_path.stem}.html"
+        out.parent.mkdir(exist_ok=True)
+        validate_main([str(plan_path), "-o", str(out), "-q", "--runs", str(runs),
+                       "--jobs", "1"])
+        mc = json.loads(out.with_suffix(".json").read_text())
+        for u in mc["users"]:
+            if u["planned_done_s"] is None:
+                continue
+            got = [next((x for x in f["users"] if x["id"] == u["id"]), None) for f in flights]
+            got = [x for x in got if x is not None]
+            if not got:
+                continue
+            freq = sum(bool(x["satisfied_flown"]) for x in got) / len(got)
+            d = u["p_served"] - freq
+            diffs.append(d)
+            promised = "yes" if u["satisfied_planned"] else "no"
+            rows.append(f"| {plan_path.stem} | {u['id']} | {promised}"
+                        f" | {sum(bool(x['satisfied_flown']) for x in got)}/{len(got)} "
+                        f"({freq:.2f}) | {u['p_served']:.2f} ({u['served_in_time']}/{u['runs']}) "
+                        f"| {d:+.2f} |")
+    n = len(diffs)
+    within = sum(abs(d) <= 0.1 + 1e-9 for d in diffs)
+    head = ("| plan | user | promised | SITL: served in time | JSBSim Monte Carlo p_served "
+            "| difference |\n|---|---|---|---|---|---|")
+    return (head + "\n" + "\n".join(rows) + f"\n\n{n} users: the Monte Carlo within 0.1 of "
+            f"SITL's frequency for {within} ({100 * within / max(n, 1):.0f} %); largest "
+            f"difference {max((abs(d) for d in diffs), default=0.0):.2f}; SITL {repeats} "
+            f"flights per plan, JSBSim {runs} runs.\n")
 
 
 def sweep(args: argparse.Namespace, binary: str) -> int:

@@ -129,12 +129,15 @@ def test_small_mission_passes(small_validation: Validation, small_planned: Any) 
         assert u.satisfied_flown == (u.flown_done_s <= u.endurance_s)
         # the autopilot starts the hold when its own path ends: the planned arrival
         # (the hover's start, after the waypoint overhead), flown as much later as the
-        # vehicle passed the arrival test after the plan did (the leg's lag); not when
-        # the vehicle is first at the point, which comes waypoint_overhead_s +
-        # arrival_lead_s (0.83 + 0.71 s) before it
+        # legs up to it were flown slower than planned (an autopilot waits for each
+        # arrival); not when the vehicle is first at the point, which comes
+        # waypoint_overhead_s + arrival_lead_s (0.83 + 0.71 s) before it
         leg = next(lc for lc in v.check.legs if lc.to_id == u.id)
-        assert leg.lag_s is not None and abs(leg.lag_s) < 0.15
-        assert u.flown_arrive_s == pytest.approx(u.planned_arrive_s + leg.lag_s, abs=1e-6)
+        before = [lc for lc in v.check.legs if lc.planned_end_s <= leg.planned_end_s]
+        late = sum(lc.flown_s - lc.planned_s for lc in before if lc.flown_s is not None)
+        assert len(before) >= 2 and all(lc.flown_s is not None for lc in before)
+        assert abs(late) < 0.15
+        assert u.flown_arrive_s == pytest.approx(u.planned_arrive_s + late, abs=1e-6)
         first_at_point = next(h for h in v.check.hovers if h.id == u.id).flown_start_s
         assert first_at_point == pytest.approx(
             u.planned_arrive_s - small_planned.profile.waypoint_overhead_s

@@ -91,8 +91,11 @@ AIRFRAMES: dict[str, AirframeSpec] = {
     "quad_x": AirframeSpec(
         name="quad_x",
         source="planner",
-        max_tilt_deg=35.0,
-        description="planner's own 2 kg X quadrotor (aircraft/quad_x)",
+        # ArduCopter's ANGLE_MAX default, 3000 cdeg: the lean the SITL quad it is fitted
+        # to flies at most (AC_PosControl limits its acceleration to it)
+        max_tilt_deg=30.0,
+        description="planner's 3 kg X quadrotor, fitted to ArduCopter SITL's quad "
+        "(aircraft/quad_x)",
     ),
     "F450": AirframeSpec(
         name="F450",
@@ -165,7 +168,13 @@ class Airframe:
     """A loadable JSBSim multirotor with the figures the controller and envelope use.
 
     Units: kg, kg m^2, m, m^2, N. `rotors` are in the JSBSim engine order (the index
-    of ``fcs/throttle-cmd-norm[i]``). `drag_area_m2` is CD * S of the drag axis.
+    of ``fcs/throttle-cmd-norm[i]``). `drag_area_m2` is CD * S of the model's
+    ``aero/coefficient/CD`` (along the air velocity, or on each body axis as quad_x
+    has it). `momentum_drag_coef` (N per m/s per sqrt(N), its ``aero/coefficient/CDm``;
+    0 when it has none) is the rotors' linear drag as ArduPilot SITL models it: on each
+    body axis, -CDm v sum_k sqrt(T_k) for the air velocity v along it and the rotor
+    thrusts T_k. `drag_on_body_axes` is True when the model's aerodynamics act on the
+    body axes (X, Y, Z), False when along the air velocity (DRAG).
     `ground_clearance_m` is how far the CG sits above the lowest contact point.
     """
 
@@ -181,6 +190,8 @@ class Airframe:
     propeller: Propeller
     drag_area_m2: float
     ground_clearance_m: float
+    momentum_drag_coef: float = 0.0
+    drag_on_body_axes: bool = False
 
     @property
     def name(self) -> str:
@@ -401,6 +412,7 @@ def _load_airframe_cached(name: str, root: str, acft: str, eng: str, sysp: str) 
     config = _read_xml(model_dir / f"{name}.xml")
     propulsion = _section(config, "propulsion", model_dir)
     ground = _section(config, "ground_reactions", model_dir)
+    aero_axes = {a.get("name") for a in _section(config, "aerodynamics", model_dir).iter("axis")}
     engine_dirs = [model_dir / d for d in ("Engines", "engines", "Engine", "engine")]
     engine_dirs.append(Path(eng) if Path(eng).is_absolute() else Path(root) / eng)
 
@@ -439,11 +451,9 @@ def _load_airframe_cached(name: str, root: str, acft: str, eng: str, sysp: str) 
             fdm["inertia/izz-slugs_ft2"] * _SLUG_FT2,
         )
         area = fdm["metrics/Sw-sqft"] * _FT * _FT
-        cd = (
-            fdm["aero/coefficient/CD"]
-            if fdm.get_property_manager().hasNode("aero/coefficient/CD")
-            else 0.0
-        )
+        pm = fdm.get_property_manager()
+        cd = fdm["aero/coefficient/CD"] if pm.hasNode("aero/coefficient/CD") else 0.0
+        cdm = fdm["aero/coefficient/CDm"] if pm.hasNode("aero/coefficient/CDm") else 0.0
         del fdm
     return Airframe(
         spec=spec,
@@ -458,6 +468,8 @@ def _load_airframe_cached(name: str, root: str, acft: str, eng: str, sysp: str) 
         propeller=props[0],
         drag_area_m2=cd * area,
         ground_clearance_m=clearance,
+        momentum_drag_coef=cdm,
+        drag_on_body_axes=bool(aero_axes & {"X", "Y", "Z"}),
     )
 
 

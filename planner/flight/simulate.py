@@ -32,6 +32,7 @@ from planner.flight.model import (
     quiet_jsbsim,
 )
 from planner.legs import leg_labels
+from planner.motion import START_ID
 
 __all__ = [
     "Envelope",
@@ -192,8 +193,8 @@ class FlightLog:
 class Envelope:
     """What an airframe can hold in still air at sea level.
 
-    `max_speed_m_s`: the highest steady level speed at the tilt limit (drag = weight x
-    tan(tilt), and the rotors still give weight / cos(tilt) at that inflow);
+    `max_speed_m_s`: the highest steady level speed at the tilt limit (the drag
+    balances the tilted thrust, and the rotors still give it at that inflow);
     `max_accel_m_s2`: horizontal acceleration at the tilt limit from hover, g tan(tilt);
     `max_climb_accel_m_s2`: (full static thrust - weight) / mass;
     `max_climb_speed_m_s`: the vertical speed at which full thrust, reduced by the
@@ -388,25 +389,48 @@ class FlightCheck:
 def airframe_envelope(airframe: str | Airframe) -> Envelope:
     """Speed and acceleration limits of `airframe`, computed from its JSBSim model.
 
-    The top speed solves drag(V) = m g tan(tilt) at sea-level density, then checks the
-    rotors: at the tilt limit each must give m g / (4 cos tilt) with V sin(tilt) of
-    inflow along its axis; if full throttle cannot, the speed is lowered until it can
-    (`speed_limited_by` says which bound holds). `steady_speed_at_tilt` measures it.
+    The top speed is level flight at the tilt limit with the air along the nose, at
+    sea-level density: thrust T along the tilted axis against the drag on the body's
+    forward and up axes (`Airframe`: quadratic on each, plus the rotors' momentum drag
+    where the model has it; or the drag along the air velocity, split onto them), T
+    from the vertical balance. Then it checks the
+    rotors: each must give T / 4 with V sin(tilt) of inflow along its axis; if full
+    throttle cannot, the speed is lowered until it can (`speed_limited_by` says which
+    bound holds). `steady_speed_at_tilt` measures it.
     """
     af = load_airframe(airframe) if isinstance(airframe, str) else airframe
     tilt = math.radians(af.max_tilt_deg)
     w = af.weight_n
     n_rot = len(af.rotors)
     k = 0.5 * RHO_SL_KG_M3 * af.drag_area_m2
-    v_drag = math.sqrt(w * math.tan(tilt) / k) if k > 0.0 else math.inf
+    km = af.momentum_drag_coef
+    st, ct = math.sin(tilt), math.cos(tilt)
+
+    def level(v: float) -> tuple[float, float]:
+        """(thrust N, horizontal force left over N) at speed v, leaning at the limit."""
+        ax, au = v * ct, v * st  # the air along the body's forward and up axes
+        thrust = w / ct
+        for _ in range(50):  # the momentum drag grows with sqrt(thrust): fixed point
+            root = math.sqrt(n_rot * thrust)
+            if af.drag_on_body_axes:
+                dx, du = k * ax * ax + km * ax * root, k * au * au + km * au * root
+            else:  # along the air velocity, split onto the two axes
+                d = k * v * v + km * v * root
+                dx, du = d * ct, d * st
+            thrust = max((w - dx * st + du * ct) / ct, 0.0)
+        return thrust, thrust * st - dx * ct - du * st
 
     def thrust_ok(v: float) -> bool:
-        # level flight at speed v: tilt from drag, thrust along the tilted axis
-        d = k * v * v
-        need = math.hypot(w, d) / n_rot
-        tilt_v = math.atan2(d, w)
-        return af.rotor_thrust_n(1.0, axial_speed_m_s=v * math.sin(tilt_v)) >= need
+        need = level(v)[0] / n_rot
+        return af.rotor_thrust_n(1.0, axial_speed_m_s=v * st) >= need
 
+    v_drag = math.inf
+    if k > 0.0 or km > 0.0:
+        lo, hi = 0.0, 200.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if level(mid)[1] >= 0.0 else (lo, mid)
+        v_drag = lo
     limited_by = "tilt"
     v_max = v_drag
     if not math.isfinite(v_drag) or not thrust_ok(v_drag):
@@ -418,7 +442,8 @@ def airframe_envelope(airframe: str | Airframe) -> Envelope:
         v_max = lo
 
     def climb_ok(v: float) -> bool:
-        return n_rot * af.rotor_thrust_n(1.0, axial_speed_m_s=v) >= w + k * v * v
+        thrust = n_rot * af.rotor_thrust_n(1.0, axial_speed_m_s=v)
+        return thrust >= w + k * v * v + km * v * math.sqrt(n_rot * thrust)
 
     lo, hi = 0.0, 100.0
     for _ in range(60):
@@ -611,6 +636,20 @@ def fly(
         )
 
 
+def _track_headings(traj: Any) -> list[tuple[float, float]]:
+    """(planned start s, heading rad from north) of each cruise leg the vehicle turns
+    its nose along: ArduCopter's WP_YAW_BEHAVIOR default faces the next waypoint, except
+    in RTL, which keeps the heading it has (so does a climb or a descent). The drag of
+    the vehicle is not the same on every side of it (quad_x's, like SITL's, acts on
+    each body axis), so the heading changes what a leg in wind can make good."""
+    out = []
+    for leg in getattr(traj, "legs", ()):
+        de, dn = (float(leg.end_enu_m[i]) - float(leg.start_enu_m[i]) for i in (0, 1))
+        if leg.kind == "cruise" and leg.to_id != START_ID and math.hypot(de, dn) > 1.0:
+            out.append((float(leg.start_s), math.atan2(de, dn)))
+    return out
+
+
 def _run_loop(
     fdm: Any,
     af: Airframe,
@@ -657,6 +696,8 @@ def _run_loop(
 
     ctrl = CascadeController(af, gains, dt_s=dt_s, rho_kg_m3=rho)
     ctrl.reset(psi_n.get_double_value())
+    turns = _track_headings(traj)
+    turn = 0
 
     total_s = duration + hold_s
     n_steps = round(total_s / dt_s) + 1
@@ -689,6 +730,9 @@ def _run_loop(
         t = k * dt_s
         if k % ref_every == 0:
             t_ref = min(t, duration)
+            while turn < len(turns) and t_ref >= turns[turn][0]:
+                ctrl.yaw_hold = turns[turn][1]
+                turn += 1
             p_, v_, a_ = traj.state_at(t_ref)
             rp = (float(p_[0]), float(p_[1]), float(p_[2]))
             rv = (float(v_[0]), float(v_[1]), float(v_[2]))

@@ -589,9 +589,11 @@ class UserResult:
     """One user: planned and flown arrival and completion against the endurance time.
 
     The flown arrival is the planned arrival (the hover's start, when the autopilot's
-    own path has ended and it starts the hold) plus the flight's lag at the hover point
-    (`HoverCheck.lag_s`: when the vehicle passed the arrival test there against when
-    the plan did); the flown completion is the flown arrival plus the hold (`hold_s`, the hold the
+    own path has ended and it starts the hold) plus the flight's lateness up to there:
+    flown minus planned time (`LegCheck.flown_s`, `planned_s`) summed over the legs
+    before it, as an autopilot waits for each arrival (None when one never arrived or
+    the hover point was never reached); the flown completion is the flown arrival plus
+    the hold (`hold_s`, the hold the
     autopilot is commanded, which covers `data_s`, the time the data needs). Times None
     when the user is not served, or (flown) when the hover point was never reached.
     """
@@ -666,6 +668,20 @@ def _leg_results(check: FlightCheck) -> list[LegResult]:
     ]
 
 
+def _lateness_s(check: FlightCheck, until_s: float) -> float | None:
+    """Flown minus planned time, summed over the legs planned to end by `until_s` (s):
+    how much later than planned an autopilot that waits for each arrival gets there.
+    None when one of them never arrived (the autopilot would never go on)."""
+    total = 0.0
+    for lc in check.legs:
+        if lc.planned_end_s > until_s + 1e-6:
+            break
+        if lc.flown_s is None:
+            return None
+        total += lc.flown_s - lc.planned_s
+    return total
+
+
 def _user_results(mission: FlyableMission, check: FlightCheck) -> list[UserResult]:
     traj = mission.trajectory
     hovers = {h.id: h for h in traj.hovers}
@@ -677,12 +693,15 @@ def _user_results(mission: FlyableMission, check: FlightCheck) -> list[UserResul
         if served:
             p_arr, p_done = float(hovers[u.id].start_s), float(hovers[u.id].end_s)
             hc = flown.get(u.id)
-            if hc is not None and hc.lag_s is not None:
+            late = _lateness_s(check, p_arr)
+            if hc is not None and hc.flown_start_s is not None and late is not None:
                 # the autopilot starts the hold when its own path has ended (the plan's
                 # hover start, after the waypoint overhead that the reference spends at
-                # rest), not when the vehicle first passes the arrival test: flown, that
-                # moment comes as much later than planned as the arrival does
-                f_arr = p_arr + float(hc.lag_s)
+                # rest), not when the vehicle first passes the arrival test; and it
+                # waits for every arrival before it starts the next item, so each leg's
+                # lateness delays all that come after it (the JSBSim reference runs on
+                # the plan's clock and would catch up on the next leg)
+                f_arr = p_arr + late
                 f_done = f_arr + u.hold_s
         deadline = u.endurance_s + DEADLINE_SLACK_S
         out.append(
