@@ -35,6 +35,7 @@ from planner.flight.model import new_fdm, quiet_jsbsim, throttle_for_thrust
 from planner.motion import Stop, build_trajectory, get_profile, profile_with
 from planner.pipeline import plan
 from planner.scenario import load_scenario
+from planner.wind import from_air_velocity
 
 REPO = Path(__file__).resolve().parents[1]
 LBF_N = 4.4482216152605
@@ -78,19 +79,35 @@ def _assert_timed_consistently(check: FlightCheck) -> None:
 # --- the model ----------------------------------------------------------------------
 
 
+def _isa_density(alt_m: float) -> float:
+    """ISA troposphere density (kg/m^3), as ArduPilot SITL's get_air_density."""
+    return 1.225 * (1.0 - 0.0065 * alt_m / 288.15) ** 4.2559
+
+
 def test_quad_x_documented_figures(quad):
-    assert quad.mass_kg == pytest.approx(2.0, rel=1e-6)
-    assert quad.inertia_kg_m2 == pytest.approx((0.015, 0.016, 0.026), rel=1e-4)
-    assert quad.drag_area_m2 == pytest.approx(0.065, rel=1e-6)
+    assert quad.mass_kg == pytest.approx(3.0, rel=1e-6)  # SITL's default_model.mass
+    assert quad.inertia_kg_m2 == pytest.approx((0.0225, 0.024, 0.039), rel=1e-4)
     assert len(quad.rotors) == 4
-    assert 2.0 <= quad.thrust_to_weight() <= 2.5
-    assert quad.hover_throttle() == pytest.approx(0.626, abs=0.005)
+    assert 2.3 <= quad.thrust_to_weight() <= 2.7
+    assert quad.hover_throttle() == pytest.approx(0.589, abs=0.005)
+    assert quad.drag_on_body_axes
+    # SIM_Frame.cpp Frame::init by hand, from the default model's constants: the drag at
+    # refSpd 15.08 m/s and refAngle 45 deg balances m g tan 45, less the momentum drag
+    # there, at refAlt 593 m; JSBSim flies at sea level, SITL's missions near 634 m
+    g, rho593, rho634 = 9.80665, _isa_density(593.0), _isa_density(634.0)
+    cos45 = math.cos(math.radians(45.0))
+    momentum = cos45 * 0.2 * 15.08 * cos45 * math.sqrt(3.0 * g / cos45 * rho593 * 0.385)
+    area_cd = (3.0 * g - momentum) / (0.5 * rho593 * 15.08**2)
+    assert area_cd == pytest.approx(0.1743, abs=5e-5)
+    assert quad.drag_area_m2 == pytest.approx(area_cd * rho634 / 1.225, rel=2e-3)
+    # SIM_Motor.cpp's momentum_drag_factor: mdrag_coef sqrt(rho disc_area / 4)
+    assert quad.momentum_drag_coef == pytest.approx(0.2 * math.sqrt(rho634 * 0.385 / 4), rel=2e-3)
     # X layout: diagonally opposite rotors turn the same way, neighbours opposite
     spins = [r.spin for r in quad.rotors]
     assert sum(spins) == 0 and spins[0] == spins[1] and spins[2] == spins[3]
 
 
-@pytest.mark.parametrize("throttle", [0.3, 0.626, 1.0])
+@pytest.mark.parametrize("throttle", [0.3, 0.589, 1.0])
 def test_static_thrust_curve_matches_jsbsim(quad, throttle):
     """The closed-form motor/propeller curve the mixer inverts is what JSBSim flies."""
     with quiet_jsbsim():
@@ -186,7 +203,7 @@ def test_200m_leg_flies_its_planned_duration(leg_200m):
     assert np.abs(log.pos_enu_m[sel, 2] - 20.0).max() < 3.0
     assert check.tracking_error_max_m < 3.0
     assert check.max_speed_m_s == pytest.approx(10.0, abs=0.5)
-    assert check.max_tilt_deg < 35.0
+    assert check.max_tilt_deg < 30.0 + FlightLimits().tilt_margin_deg
     assert check.longest_saturation_s == 0.0
 
 
@@ -218,12 +235,13 @@ def test_arrival_is_at_the_point_and_at_rest(leg_200m):
     hover = check.hovers[0]
     assert hover.flown_start_s == pytest.approx(cruise.flown_end_s)
     assert hover.max_drift_m is not None and hover.max_drift_m <= lim.arrival_radius_m
-    # after the 5 m/s^3 stop the largest distance in the hover is 0.12 m (it swayed back
-    # 0.25 m before the disturbance observer): a 0.1 m hover circle fails
-    tight = check_flight(traj, log, FlightLimits(hover_radius_m=0.1))
+    # after the 5 m/s^3 stop the vehicle sways a few centimetres in the hover (it swayed
+    # back 0.25 m before the disturbance observer): a circle smaller than that fails
+    assert hover.max_drift_m > 0.02
+    tight = check_flight(traj, log, FlightLimits(hover_radius_m=0.02))
     assert [r for r in tight.reasons if r.startswith("hover a drifted")] == [
         f"hover a drifted {hover.max_drift_m:.3f} m from its point during the hover "
-        "(limit 0.1 m)"
+        "(limit 0.02 m)"
     ]
 
 
@@ -287,13 +305,16 @@ def test_plan_at_50_m_s_is_beyond_the_envelope():
     reasons = check_plan(traj, "quad_x")
     assert any(
         "requested 50.0 m/s is beyond the airframe's envelope" in r
-        and f"max {env.max_speed_m_s:.1f} m/s at 35 deg tilt" in r
+        and f"max {env.max_speed_m_s:.1f} m/s at 30 deg tilt" in r
         for r in reasons
     ), reasons
     check = check_flight(traj, fly(traj))
     assert not check.passed
     assert reasons[0] in check.reasons
-    assert check.max_speed_m_s < env.max_speed_m_s * 1.1  # it cannot fly faster
+    # it cannot fly the 50 m/s asked; while it also climbs at full thrust the tilted
+    # thrust is more than m g / cos(tilt), so it passes the level top speed for a while
+    # (measured 12.3 m/s over the ground, 4.8 m/s up, at the 30 deg limit)
+    assert check.max_speed_m_s < env.max_speed_m_s * 1.3
     # the 1000 m leg is still ~500 m short when the log ends: not arrived, no duration
     cruise = next(lc for lc in check.legs if lc.kind == "cruise")
     assert (cruise.status, cruise.flown_end_s, cruise.flown_s) == ("not arrived", None, None)
@@ -308,15 +329,40 @@ def test_feasible_plan_fits_the_envelope():
     assert check_plan(traj) == ()
 
 
+def _sitl_top_airspeed(tilt_deg: float) -> float:
+    """SITL's default quad at `tilt_deg`, air along the nose, by hand: SIM_Frame's drag
+    on the body's forward and up axes (areaCd 0.1743 m^2, momentum drag 0.2 sqrt(rho
+    0.385 / 4) v sqrt(T) summed over 4 rotors) against the tilted thrust, at 634 m.
+    Bisection on the speed, the thrust from the vertical balance by fixed point."""
+    rho = _isa_density(634.0)
+    m, g, th = 3.0, 9.80665, math.radians(tilt_deg)
+    k, km = 0.5 * rho * 0.1743, 0.2 * math.sqrt(rho * 0.385 / 4.0)
+    lo, hi = 0.0, 30.0
+    for _ in range(50):
+        v = 0.5 * (lo + hi)
+        f, a = v * math.cos(th), v * math.sin(th)
+        thrust = m * g / math.cos(th)
+        for _ in range(30):
+            r = 4.0 * math.sqrt(thrust / 4.0)
+            dx, du = k * f * f + km * f * r, k * a * a + km * a * r
+            thrust = (m * g - dx * math.sin(th) + du * math.cos(th)) / math.cos(th)
+        ahead = thrust * math.sin(th) - dx * math.cos(th) - du * math.sin(th)
+        lo, hi = (v, hi) if ahead > 0.0 else (lo, v)
+    return lo
+
+
 def test_envelope_speed_matches_simulated_steady_flight():
     env = airframe_envelope("quad_x")
     assert env.speed_limited_by == "tilt"
-    # drag = m g tan(35 deg) by hand: sqrt(2 x 2.0 x 9.80665 x 0.7002 / (1.225 x 0.065))
-    by_hand = math.sqrt(2 * 2.0 * 9.80665 * math.tan(math.radians(35)) / (1.225 * 0.065))
-    assert env.max_speed_m_s == pytest.approx(by_hand, rel=1e-3)
+    # SITL's quad at ANGLE_MAX 30 deg: 10.30 m/s by its frame model, and measured on SITL
+    # in head winds (the arducopter profile's top airspeed)
+    assert _sitl_top_airspeed(30.0) == pytest.approx(10.30, abs=0.02)
+    assert env.max_speed_m_s == pytest.approx(_sitl_top_airspeed(30.0), rel=3e-3)
+    assert env.max_speed_m_s == pytest.approx(get_profile("arducopter").max_airspeed_m_s,
+                                              rel=0.01)
     speed, tilt = steady_speed_at_tilt("quad_x")
-    assert tilt == pytest.approx(35.0, abs=0.5)
-    assert speed == pytest.approx(env.max_speed_m_s, rel=0.10)
+    assert tilt == pytest.approx(30.0, abs=0.5)
+    assert speed == pytest.approx(env.max_speed_m_s, rel=0.01)
 
 
 def test_leg_that_never_arrives_fails_with_a_reason(leg_200m):
@@ -331,7 +377,7 @@ def test_leg_that_never_arrives_fails_with_a_reason(leg_200m):
 
 
 def test_wall_of_wind_leg_never_arrives():
-    """15 m/s against a 10 m/s leg: 25 m/s of air, beyond the 18.6 m/s envelope."""
+    """15 m/s against a 10 m/s leg: 25 m/s of air, beyond the 10.3 m/s envelope."""
     profile = profile_with(get_profile("arducopter"), max_jerk_m_s3=5.0)
     traj = build_trajectory((0, 0, 0), [Stop("a", (200.0, 0.0, 20.0), 5.0)], 20.0, profile, "land")
     check = check_flight(traj, fly(traj, wind_enu_m_s=(-15.0, 0.0, 0.0)))
@@ -342,20 +388,20 @@ def test_wall_of_wind_leg_never_arrives():
     assert not check.passed
     # the reason says why: it flew at the tilt limit, the plan is beyond the envelope
     tracking = next(r for r in check.reasons if r.startswith("tracking error reached"))
-    assert "the tilt was at the airframe's 35 deg limit for" in tracking
+    assert "the tilt was at the airframe's 30 deg limit for" in tracking
     # and it did not touch down while still moving over the ground (it would tip over)
-    assert check.max_tilt_deg < 36.0
+    assert check.max_tilt_deg < 31.0
     assert np.isfinite(check.tracking_error_max_m)
     _assert_timed_consistently(check)
 
 
 def test_late_leg_fails_and_early_leg_does_not(leg_200m):
-    # late: 10 m/s of headwind on a 10 m/s leg (20 m/s of air, the envelope is 18.6); the
-    # 30 s hover gives the vehicle time to arrive
+    # late: 5 m/s of headwind on a 10 m/s leg planned in still air (15 m/s of air, the
+    # envelope is 10.3: 5.3 m/s over the ground); the 30 s hover gives it time to arrive
     profile = profile_with(get_profile("arducopter"), max_jerk_m_s3=5.0)
     traj = build_trajectory((0, 0, 0), [Stop("a", (200.0, 0.0, 20.0), 30.0)], 20.0, profile,
                             "land")
-    check = check_flight(traj, fly(traj, wind_enu_m_s=(-10.0, 0.0, 0.0)))
+    check = check_flight(traj, fly(traj, wind_enu_m_s=(-5.0, 0.0, 0.0)))
     cruise = check.legs[1]
     assert cruise.status == "late" and cruise.flown_s is not None
     assert cruise.flown_s - cruise.planned_s > max(0.05 * cruise.planned_s, 1.0)
@@ -381,6 +427,28 @@ def test_flight_limits_reject_bad_values(field, value):
         FlightLimits(**{field: value})
 
 
+def _sitl_hover_tilt_deg(wind_m_s: float) -> float:
+    """The lean of SITL's default quad holding a point in a steady wind, by hand: the
+    air meets it along one body axis, SIM_Frame's drag on that axis and the up axis (as
+    `_sitl_top_airspeed`) against the tilted thrust. Bisection on the tilt."""
+    rho = _isa_density(634.0)
+    m, g, w = 3.0, 9.80665, wind_m_s
+    k, km = 0.5 * rho * 0.1743, 0.2 * math.sqrt(rho * 0.385 / 4.0)
+    lo, hi = 0.0, 60.0
+    for _ in range(50):
+        deg = 0.5 * (lo + hi)
+        th = math.radians(deg)
+        f, a = w * math.cos(th), w * math.sin(th)
+        thrust = m * g / math.cos(th)
+        for _ in range(30):
+            r = 4.0 * math.sqrt(thrust / 4.0)
+            dx, du = k * f * f + km * f * r, k * a * a + km * a * r
+            thrust = (m * g - dx * math.sin(th) + du * math.cos(th)) / math.cos(th)
+        ahead = thrust * math.sin(th) - dx * math.cos(th) - du * math.sin(th)
+        lo, hi = (lo, deg) if ahead > 0.0 else (deg, hi)
+    return lo
+
+
 def test_steady_wind_reaches_jsbsim():
     """The wind is set after run_ic, which would otherwise reset it to zero."""
     traj = build_trajectory((0, 0, 0), [Stop("h", (0.0, 0.0, 20.0), 15.0)], 20.0,
@@ -388,10 +456,10 @@ def test_steady_wind_reaches_jsbsim():
     log = fly(traj, wind_enu_m_s=(5.0, 0.0, 0.0))
     hover = traj.hovers[0]
     settled = (log.t_s >= hover.start_s + 5.0) & (log.t_s <= hover.end_s)
-    # holding against 5 m/s: drag 1/2 rho CdA v^2 = 0.5 x 1.225 x 0.065 x 25 = 1.0 N,
-    # tilt atan(1.0 N / (2 kg x 9.81 m/s^2)) = 2.9 deg, leaning into the wind (west)
-    drag_n = 0.5 * 1.225 * 0.065 * 25.0
-    tilt = math.degrees(math.atan(drag_n / (2.0 * 9.80665)))
+    # holding against 5 m/s: SITL's quadratic drag 1/2 rho areaCd v^2 = 2.5 N and its
+    # momentum drag 0.0666 x 5 x 4 sqrt(7.4 N) = 3.6 N, about 11.7 deg into the wind
+    tilt = _sitl_hover_tilt_deg(5.0)
+    assert tilt == pytest.approx(11.7, abs=0.3)
     assert np.mean(log.tilt_deg[settled]) == pytest.approx(tilt, abs=0.5)
     assert np.abs(log.pos_enu_m[settled, :2]).max() < 0.5  # and holds the point
 
@@ -411,19 +479,22 @@ def _along_track_overshoot_m(traj, log, leg) -> float:
 @pytest.mark.parametrize(
     "wind", [(-5.0, 0.0, 0.0), (0.0, 5.0, 0.0)], ids=["headwind", "crosswind"]
 )
-def test_leg_in_5_m_s_wind_arrives_on_time(leg_200m, wind):
-    """The 200 m leg in a 5 m/s headwind (15 m/s of air at cruise) or crosswind.
+def test_leg_in_5_m_s_wind_arrives_on_time(wind):
+    """The 200 m leg planned and flown in a 5 m/s headwind or crosswind: the plan slows
+    to what the 10.3 m/s airspeed allows (5.3 m/s over the ground into the wind).
 
     Before the disturbance observer, the drag feed-forward assumed still air: the
     example's headwind leg overshot its stop by 0.45 m and came back 3.7 s late (+21 %).
     """
-    traj, _ = leg_200m
+    profile = profile_with(get_profile("arducopter"), max_jerk_m_s3=5.0)
+    traj = build_trajectory((0, 0, 0), [Stop("a", (200.0, 0.0, 20.0), 5.0)], 20.0, profile,
+                            "land", wind=from_air_velocity(wind[0], wind[1]))
     log = fly(traj, wind_enu_m_s=wind)
     check = check_flight(traj, log)
     assert check.passed, check.reasons
     cruise = check.legs[1]
     assert cruise.status == "ok"
-    # measured: 0.14 % short in both winds, as in still air
+    # measured: within 0.2 % in both winds, as in still air
     assert cruise.flown_s == pytest.approx(cruise.planned_s, rel=0.05)
     assert abs(cruise.lag_s) < 0.1
     # a well-damped stop: no overshoot beyond the arrival radius (measured: < 1 cm)
@@ -436,7 +507,7 @@ def test_leg_in_5_m_s_wind_arrives_on_time(leg_200m, wind):
 
 
 def test_hover_in_8_m_s_wind_holds_its_point():
-    """8 m/s from the west: it leans 7.4 deg into the wind and stays on the point."""
+    """8 m/s from the west: it leans 21.9 deg into the wind and stays on the point."""
     traj = build_trajectory((0, 0, 0), [Stop("h", (0.0, 0.0, 20.0), 20.0)], 20.0,
                             get_profile("arducopter"), "land")
     log = fly(traj, wind_enu_m_s=(8.0, 0.0, 0.0))
@@ -446,8 +517,8 @@ def test_hover_in_8_m_s_wind_holds_its_point():
     # measured: within 1 mm once settled (the observer has learnt 8.06 m/s)
     assert np.abs(log.pos_enu_m[settled, :2]).max() < 0.5
     assert np.abs(log.pos_enu_m[settled, 2] - 20.0).max() < 0.5
-    # drag 1/2 rho CdA v^2 = 0.5 x 1.225 x 0.065 x 64 = 2.55 N: atan(2.55 / 19.61) = 7.4 deg
-    tilt = math.degrees(math.atan(0.5 * 1.225 * 0.065 * 64.0 / (2.0 * 9.80665)))
+    # SITL's quadratic and momentum drag at 8 m/s (`_sitl_hover_tilt_deg`)
+    tilt = _sitl_hover_tilt_deg(8.0)
     assert np.mean(log.tilt_deg[settled]) == pytest.approx(tilt, abs=0.5)
     assert log.wind_estimate_m_s[settled, 0].mean() == pytest.approx(8.0, abs=0.3)
     check = check_flight(traj, log)
@@ -457,14 +528,16 @@ def test_hover_in_8_m_s_wind_holds_its_point():
 
 
 def test_example_in_5_m_s_wind_flies_every_leg_on_time():
-    """missions/example.yaml with --wind 5,0: it failed (survey-1 -> survey-2 +21 %)."""
-    traj = plan(load_scenario(REPO / "missions" / "example.yaml")).trajectory
+    """missions/example.yaml planned and flown in 5 m/s from the west: it failed
+    (survey-1 -> survey-2 +21 %) before the observer."""
+    scenario = load_scenario(REPO / "missions" / "example.yaml")
+    traj = plan(dataclasses.replace(scenario, wind=from_air_velocity(5.0, 0.0))).trajectory
     check = check_flight(traj, fly(traj, wind_enu_m_s=(5.0, 0.0, 0.0)))
     assert check.passed, check.reasons
     for lc in check.legs:
         assert lc.status == "ok"
         assert lc.ratio == pytest.approx(1.0, abs=0.05), lc
-    assert check.tracking_error_max_m < 0.5
+    assert check.tracking_error_max_m < 1.5  # measured 1.31 m, near the 10.3 m/s top speed
     _assert_timed_consistently(check)
 
 
@@ -490,7 +563,8 @@ def test_diverged_simulation_fails_with_a_reason(leg_200m):
     check = check_flight(traj, dataclasses.replace(log, pos_enu_m=pos))
     assert not check.passed
     assert f"the simulation diverged at t={log.t_s[n]:.1f} s" in " ".join(check.reasons)
-    assert math.isfinite(check.tracking_error_max_m) and check.tracking_error_max_m < 1.0
+    # measured 1.19 m: the 10 m/s leg is near the 10.3 m/s top speed
+    assert math.isfinite(check.tracking_error_max_m) and check.tracking_error_max_m < 1.5
 
 
 @pytest.mark.parametrize(

@@ -65,5 +65,5 @@ def test_c_u_beyond_the_profile_and_airframe_is_a_warning(tmp_path: Path) -> Non
     result = plan(load_scenario(fast))
     assert len(result.warnings) == 2
     assert "above the arducopter profile's cruise speed (10 m/s)" in result.warnings[0]
-    assert "beyond the quad_x airframe's envelope (it holds 18.6 m/s" in result.warnings[1]
+    assert "beyond the quad_x airframe's envelope (it holds 10.3 m/s" in result.warnings[1]
     assert plan(load_scenario(EXAMPLE)).warnings == ()

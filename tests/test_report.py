@@ -206,8 +206,8 @@ def test_report_json_contents(report: tuple[Path, str, dict[str, Any]]) -> None:
         "tracking_error_max_m", "tracking_error_rms_m", "max_tilt_deg", "saturation_share_pct",
         "longest_saturation_s", "max_speed_m_s", "speed_c_u_m_s", "satisfied_flown",
     }
-    assert data["limits"]["max_tilt_deg"] == 35.0 and data["limits"]["max_saturation_s"] == 0.5
-    assert data["envelope"]["max_speed_m_s"] == 18.57
+    assert data["limits"]["max_tilt_deg"] == 30.0 and data["limits"]["max_saturation_s"] == 0.5
+    assert data["envelope"]["max_speed_m_s"] == 10.3  # SITL's quad at 30 deg (test_flight)
     assert set(data["legs"][0]) == {
         "index", "label", "kind", "from", "to", "distance_m", "planned_start_s", "planned_s",
         "flown_s", "lag_s", "status",
@@ -299,7 +299,7 @@ def test_failed_report_and_write(tmp_path: Path) -> None:
     page = render_html(data)
     assert '<div class="verdict fail" data-key="verdict">FAIL</div>' in page
     assert page.count('<li>') == len(data["reasons"]) == len(v.reasons) > 0
-    assert "beyond the airframe&#x27;s envelope (max 18.6 m/s" in page
+    assert "beyond the airframe&#x27;s envelope (max 10.3 m/s" in page
     assert '<div class="hint"><b>Hint:</b>' in page
     html_path, json_path = write_report(tmp_path / "out" / "fast.html", data)
     assert json_path == tmp_path / "out" / "fast.json"

@@ -143,7 +143,7 @@ def test_small_mission_passes(small_validation: Validation, small_planned: Any) 
             u.planned_arrive_s - small_planned.profile.waypoint_overhead_s
             - leg.arrival_lead_s, abs=0.15)
     assert v.satisfied_flown == 3
-    assert v.check.max_tilt_deg < 35.0
+    assert v.check.max_tilt_deg < 30.0 + v.limits.tilt_margin_deg
     assert v.check.longest_saturation_s == 0.0
 
 
@@ -193,8 +193,12 @@ def test_profile_within_envelope_caps_at_the_margin() -> None:
     at_envelope = profile_within_envelope(paper, env, 1.0)
     assert at_envelope.max_speed_m_s == pytest.approx(env.max_speed_m_s)
     # a profile already within the envelope is returned as it is
+    px4 = get_profile("px4")
+    assert profile_within_envelope(px4, env) is px4
+    # ArduCopter's 10 m/s is beyond 90 % of the SITL quad's 10.3 m/s top speed
     ardu = get_profile("arducopter")
-    assert profile_within_envelope(ardu, env) is ardu
+    assert profile_within_envelope(ardu, env).max_speed_m_s == pytest.approx(
+        0.9 * env.max_speed_m_s)
     for bad in (0.0, 1.5, math.nan):
         with pytest.raises(ValueError, match="margin"):
             profile_within_envelope(paper, env, bad)
@@ -380,11 +384,11 @@ def test_cli_plan_at_50_m_s_fails_naming_the_envelope(
     assert data["verdict"] == "fail" and data["airframe"] == "quad_x"
     assert "profile paper has no airframe: flown on quad_x" in data["notes"]
     assert any(
-        "requested 50.0 m/s is beyond the airframe's envelope (max 18.6 m/s at 35 deg tilt, "
+        "requested 50.0 m/s is beyond the airframe's envelope (max 10.3 m/s at 30 deg tilt, "
         "quad_x)" in r for r in data["reasons"]
     )
     assert data["envelope_reasons"] and set(data["envelope_reasons"]) <= set(data["reasons"])
-    assert "--within-envelope" in data["hint"] and "18.6 m/s" in data["hint"]
+    assert "--within-envelope" in data["hint"] and "10.3 m/s" in data["hint"]
     assert data["key"]["satisfied_flown"] == 0 < data["key"]["satisfied_planned"]
     # the vehicle cannot follow: its cruise legs never arrive, and have no flown time
     cruise = [lg for lg in data["legs"] if lg["kind"] == "cruise"]
@@ -396,7 +400,7 @@ def test_cli_plan_at_50_m_s_fails_naming_the_envelope(
     assert main([str(tmp_path / "fast.yaml"), "-o", str(out)]) == 1
     printed = capsys.readouterr().out
     assert "verdict: FAIL" in printed
-    assert "beyond the airframe's envelope (max 18.6 m/s" in printed
+    assert "beyond the airframe's envelope (max 10.3 m/s" in printed
     assert "hint: " in printed and "--within-envelope" in printed
 
 

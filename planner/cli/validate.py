@@ -126,7 +126,7 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--max-saturation-s", type=_positive, default=0.5, metavar="S",
                    help="longest a motor may stay saturated at a stretch (default 0.5 s)")
     g.add_argument("--max-tilt-deg", type=_positive, metavar="DEG",
-                   help="tilt limit (default: the airframe's, 35 deg for quad_x)")
+                   help="tilt limit (default: the airframe's, 30 deg for quad_x)")
     g.add_argument("--arrival-radius", type=_positive, metavar="M",
                    help="arrival test: a leg has arrived when the vehicle is within this "
                    "distance of its end point (3D) and slower than --arrival-speed "

@@ -246,15 +246,23 @@ class CascadeController:
         self.motor_k = dt_s / (self.gains.motor_tau_s + dt_s)
         self.mixer = Mixer.for_airframe(airframe, self.gains.min_rotor_share)
         self.max_total_n = self.gains.thrust_share * len(airframe.rotors) * self.mixer.max_thrust_n
-        # drag per unit air speed squared over mass, 1/m: D(u) = -kd |u| u (m/s^2)
+        # drag per unit air speed squared over mass, 1/m: D(u) = -(kd |u| + kl) u (m/s^2)
         self.kd = (
             0.5 * rho_kg_m3 * airframe.drag_area_m2 / airframe.mass_kg
             if self.gains.drag_feedforward
             else 0.0
         )
+        # and the rotors' momentum drag, linear in u: CDm sum_k sqrt(T_k) / m, 1/s, with
+        # the thrust shared by the rotors (sum_k sqrt(T_k) = sqrt(n T)), T the collective
+        self._kl_per_root_n = (
+            airframe.momentum_drag_coef * math.sqrt(len(airframe.rotors)) / airframe.mass_kg
+            if self.gains.drag_feedforward
+            else 0.0
+        )
+        self.kl = self._kl_per_root_n * math.sqrt(airframe.weight_n)
         # observer gains per step: residual low-pass; wind step per unit of drag slope
         self.residual_k = dt_s / (self.gains.disturbance_tau_s + dt_s)
-        self.wind_k = dt_s / (self.gains.wind_tau_s * self.kd) if self.kd else 0.0
+        self.wind_k = dt_s / self.gains.wind_tau_s if self.kd or self.kl else 0.0
         self.thr_a, self.thr_b, self.thr_c = throttle_coefficients(airframe, rho_kg_m3=rho_kg_m3)
         self.throttle = [0.0, 0.0, 0.0, 0.0]
         self.rotor_n = [0.0, 0.0, 0.0, 0.0]
@@ -313,6 +321,7 @@ class CascadeController:
         dt = self.dt_s
         m = self.mass_kg
         kd = self.kd
+        kl = self.kl
         rx, ry, rz = self.residual_m_s2
         wx, wy = self.wind_m_s
         # 0. disturbance observer: what the last step's velocity change says that thrust
@@ -330,13 +339,14 @@ class CascadeController:
             ux, uy, uz = vel[0] - wx, vel[1] - wy, vel[2]
             su = math.sqrt(ux * ux + uy * uy + uz * uz)
             kr = self.residual_k
-            rx += (dx + kd * su * ux - rx) * kr
-            ry += (dy + kd * su * uy - ry) * kr
-            rz += (dz + kd * su * uz - rz) * kr
-            if kd:
+            ks = kd * su + kl
+            rx += (dx + ks * ux - rx) * kr
+            ry += (dy + ks * uy - ry) * kr
+            rz += (dz + ks * uz - rz) * kr
+            if kd or kl:
                 # move the wind to explain the horizontal residual: a Gauss-Newton step
-                # on the drag's slope kd (2|u| + floor), regularised where |u| -> 0
-                kw = self.wind_k / (2.0 * su + g.wind_slope_floor_m_s)
+                # on the drag's slope kd (2|u| + floor) + kl, regularised where |u| -> 0
+                kw = self.wind_k / (kd * (2.0 * su + g.wind_slope_floor_m_s) + kl)
                 wx += rx * kw
                 wy += ry * kw
                 wn = math.hypot(wx, wy)
@@ -376,11 +386,12 @@ class CascadeController:
         # air, and the residual the observer has seen: cancelled before they act
         qx, qy, qz = ref_vel[0] - wx, ref_vel[1] - wy, ref_vel[2]
         sq = math.sqrt(qx * qx + qy * qy + qz * qz)
-        cx_ff = kd * sq * qx - rx
-        cy_ff = kd * sq * qy - ry
+        kq = kd * sq + kl
+        cx_ff = kq * qx - rx
+        cy_ff = kq * qy - ry
         ax += cx_ff
         ay += cy_ff
-        az += kd * sq * qz - rz
+        az += kq * qz - rz
         # 2. thrust vector with tilt and thrust limits. The tilt limit holds for the
         # vehicle, not only for the command: tilted beyond it (by a gust's moment), the
         # command aims `tilt_recovery` times as far inside it. Near the ground the tilt
@@ -442,6 +453,8 @@ class CascadeController:
         collective = -(fn * r13 + fe * r23 + fd * r33)
         collective = max(collective, 0.1 * m * G)
         self.collective_n = collective
+        if self._kl_per_root_n:  # the momentum drag grows with the thrust
+            self.kl = self._kl_per_root_n * math.sqrt(max(collective, 0.0))
 
         # 3. attitude error e = 1/2 vee(Rd^T R - R^T Rd); only the needed entries
         m12 = b1n * r12 + b1e * r22 + b1d * r32

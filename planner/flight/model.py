@@ -8,7 +8,8 @@ and the motor/propeller constants from the propulsion XML.
 
 Built-in airframes (`AIRFRAMES`):
 
-- ``quad_x``: our own 2 kg X quadrotor in ``aircraft/quad_x`` (see docs/flight.md).
+- ``quad_x``: our own 3 kg X quadrotor in ``aircraft/quad_x``, fitted to the quad that
+  ArduCopter SITL flies (mass, drag per body axis, 30 deg tilt; see docs/flight.md).
 - ``F450``: the DJI F450 model bundled with the jsbsim package (1.4 kg). Its own rate
   loops stay disengaged; the planner's controller drives its four ESC inputs.
 
