@@ -216,7 +216,7 @@ def validate_piece(report: dict[str, Any]) -> Piece:
         span = (f"{leads[0]:+.2f} s" if leads[0] == leads[-1]
                 else f"{leads[0]:+.2f} to {leads[-1]:+.2f} s")
         items.append(f"the served users' flown arrivals are {span} from the planned ones "
-                     "(the lag at the hover point: see *flown arrival* above)")
+                     "(the lateness of the legs before them: see *flown arrival* above)")
     items += [f"reason: {reason}" for reason in report["reasons"]]
     head = (f"`validate-mission {EXAMPLE} -o report.html` ({_conditions(report)}, "
             f"{report['airframe']}, {report['profile']['name']} profile at "
