@@ -348,9 +348,12 @@ def compare_mc(folder: Path, binary: str, repeats: int, runs: int, speedup: floa
         flights = flown[plan_path]
         out = folder / "mc" / f"{plan_path.stem}.html"
         out.parent.mkdir(exist_ok=True)
-        validate_main([str(plan_path), "-o", str(out), "-q", "--runs", str(runs),
-                       "--jobs", "1"])
-        mc = json.loads(out.with_suffix(".json").read_text())
+        done = out.with_suffix(".json")
+        if not (done.exists() and all(u["runs"] == runs for u in
+                                      json.loads(done.read_text())["monte_carlo"]["users"])):
+            validate_main([str(plan_path), "-o", str(out), "-q", "--runs", str(runs),
+                           "--jobs", "1"])
+        mc = json.loads(done.read_text())["monte_carlo"]
         for u in mc["users"]:
             if u["planned_done_s"] is None:
                 continue
