@@ -356,25 +356,30 @@ def test_feasible_plan_fits_the_envelope():
     assert check_plan(traj) == ()
 
 
-def _sitl_top_airspeed(tilt_deg: float) -> float:
-    """SITL's default quad at `tilt_deg`, air along the nose, by hand: SIM_Frame's drag
-    on the body's forward and up axes (areaCd 0.1743 m^2, momentum drag 0.2 sqrt(rho
-    0.385 / 4) v sqrt(T) summed over 4 rotors) against the tilted thrust, at 634 m.
-    Bisection on the speed, the thrust from the vertical balance by fixed point."""
+def _sitl_forward_force_n(air_m_s: float, tilt_deg: float) -> float:
+    """SITL's default quad tilted `tilt_deg` with the air along its nose at `air_m_s`,
+    by hand: the tilted thrust's forward part less SIM_Frame's drag on the body's forward
+    and up axes (areaCd 0.1743 m^2, momentum drag 0.2 sqrt(rho 0.385 / 4) v sqrt(T) summed
+    over 4 rotors), at 634 m; the thrust from the vertical balance by fixed point. > 0:
+    the quad gains speed."""
     rho = _isa_density(634.0)
     m, g, th = 3.0, 9.80665, math.radians(tilt_deg)
     k, km = 0.5 * rho * 0.1743, 0.2 * math.sqrt(rho * 0.385 / 4.0)
+    f, a = air_m_s * math.cos(th), air_m_s * math.sin(th)
+    thrust = m * g / math.cos(th)
+    for _ in range(30):
+        r = 4.0 * math.sqrt(thrust / 4.0)
+        dx, du = k * f * f + km * f * r, k * a * a + km * a * r
+        thrust = (m * g - dx * math.sin(th) + du * math.cos(th)) / math.cos(th)
+    return thrust * math.sin(th) - dx * math.cos(th) - du * math.sin(th)
+
+
+def _sitl_top_airspeed(tilt_deg: float) -> float:
+    """The airspeed at which `_sitl_forward_force_n` vanishes at `tilt_deg` (bisection)."""
     lo, hi = 0.0, 30.0
     for _ in range(50):
         v = 0.5 * (lo + hi)
-        f, a = v * math.cos(th), v * math.sin(th)
-        thrust = m * g / math.cos(th)
-        for _ in range(30):
-            r = 4.0 * math.sqrt(thrust / 4.0)
-            dx, du = k * f * f + km * f * r, k * a * a + km * a * r
-            thrust = (m * g - dx * math.sin(th) + du * math.cos(th)) / math.cos(th)
-        ahead = thrust * math.sin(th) - dx * math.cos(th) - du * math.sin(th)
-        lo, hi = (v, hi) if ahead > 0.0 else (lo, v)
+        lo, hi = (v, hi) if _sitl_forward_force_n(v, tilt_deg) > 0.0 else (lo, v)
     return lo
 
 
@@ -456,23 +461,11 @@ def test_flight_limits_reject_bad_values(field, value):
 
 def _sitl_hover_tilt_deg(wind_m_s: float) -> float:
     """The lean of SITL's default quad holding a point in a steady wind, by hand: the
-    air meets it along one body axis, SIM_Frame's drag on that axis and the up axis (as
-    `_sitl_top_airspeed`) against the tilted thrust. Bisection on the tilt."""
-    rho = _isa_density(634.0)
-    m, g, w = 3.0, 9.80665, wind_m_s
-    k, km = 0.5 * rho * 0.1743, 0.2 * math.sqrt(rho * 0.385 / 4.0)
+    tilt at which `_sitl_forward_force_n` vanishes for that air (bisection)."""
     lo, hi = 0.0, 60.0
     for _ in range(50):
         deg = 0.5 * (lo + hi)
-        th = math.radians(deg)
-        f, a = w * math.cos(th), w * math.sin(th)
-        thrust = m * g / math.cos(th)
-        for _ in range(30):
-            r = 4.0 * math.sqrt(thrust / 4.0)
-            dx, du = k * f * f + km * f * r, k * a * a + km * a * r
-            thrust = (m * g - dx * math.sin(th) + du * math.cos(th)) / math.cos(th)
-        ahead = thrust * math.sin(th) - dx * math.cos(th) - du * math.sin(th)
-        lo, hi = (lo, deg) if ahead > 0.0 else (deg, hi)
+        lo, hi = (lo, deg) if _sitl_forward_force_n(wind_m_s, deg) > 0.0 else (deg, hi)
     return lo
 
 

@@ -18,6 +18,7 @@ from planner.cli.common import (
     connection_argument,
     positive_number,
     run_guarded,
+    whole_number,
 )
 from planner.errors import MissionFileError, PlannerError
 
@@ -52,35 +53,15 @@ exit codes: 0 downloaded, 1 download failed, 2 bad arguments (e.g. output extens
 """
 
 
-def _retries(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if not 0 <= value <= 100:
-        raise argparse.ArgumentTypeError(f"must be in 0..100, got {value}")
-    return value
-
-
-def _baud(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if not 50 <= value <= 20_000_000:
-        raise argparse.ArgumentTypeError(f"must be a baud rate in 50..20000000, got {value}")
-    return value
-
-
 def _link_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--connect", required=True, metavar="URL", type=connection_argument,
                         help=_CONNECT_HELP)
-    parser.add_argument("--baud", type=_baud, default=57600,
+    parser.add_argument("--baud", type=whole_number(50, 20_000_000), default=57600,
                         help="serial baud rate (default 57600; ignored for UDP/TCP; serial "
                              "links use pyserial)")
     parser.add_argument("--timeout", type=positive_number, default=1.5, metavar="S",
                         help="seconds to wait for each answer before resending (default 1.5)")
-    parser.add_argument("--retries", type=_retries, default=5, metavar="N",
+    parser.add_argument("--retries", type=whole_number(0, 100), default=5, metavar="N",
                         help="resends of one message before giving up (default 5)")
     parser.add_argument("--heartbeat-timeout", type=positive_number, default=10.0,
                         metavar="S",
