@@ -554,3 +554,15 @@ def test_the_first_run_says_it_compiles_and_the_second_does_not(tmp_path: Path) 
     assert first.returncode == second.returncode == 0, first.stderr + second.stderr
     assert "compiling the solvers for this machine first" in first.stderr
     assert "compiling" not in second.stderr
+
+
+def test_build_sitl_resolves_its_paths_where_it_runs(tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    # `build-sitl TREE --venv v` made the venv TREE/v: the build runs in the tree, and the
+    # relative path was handed to it as it was (issue 26)
+    from planner.cli.sitl import build_paths
+
+    monkeypatch.chdir(tmp_path)
+    tree = Path("/somewhere/ardupilot")
+    assert build_paths(tree, Path("v"), Path("b.log")) == (tmp_path / "v", tmp_path / "b.log")
+    assert build_paths(tree, None, None) == (tree / ".build-sitl-venv", tree / "build-sitl.log")

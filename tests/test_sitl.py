@@ -30,7 +30,9 @@ pytestmark = [
 
 
 def _fly(tmp_path: Path, source: Path, *extra: str) -> tuple[int, dict[str, Any]]:
-    report = tmp_path / "flown.html"
+    # in a folder that does not exist yet: the telemetry's .part goes there first (it
+    # failed with "No such file" before the folder was made; issue 26)
+    report = tmp_path / "new" / "flown.html"
     rc = validate_main([str(source), "-o", str(report), "--sitl", BINARY, "-q", *extra])
     return rc, json.loads(report.with_suffix(".json").read_text())
 

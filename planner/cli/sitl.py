@@ -149,6 +149,13 @@ def build(tree: Path, *, jobs: int, venv_dir: Path, log: Path, loopback: bool) -
     return binary
 
 
+def build_paths(tree: Path, venv: Path | None, log: Path | None) -> tuple[Path, Path]:
+    """The venv and the log of a build: as given, relative to where the command runs (not
+    to the tree, where the build runs), else inside the tree."""
+    return (venv.expanduser().absolute() if venv else tree / ".build-sitl-venv",
+            log.expanduser().absolute() if log else tree / "build-sitl.log")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point of build-sitl."""
     parser = _parser()
@@ -158,9 +165,7 @@ def main(argv: list[str] | None = None) -> int:
 
     def body() -> int:
         tree = args.tree.expanduser().resolve()
-        # relative to where the command runs, not to the tree (the build runs in the tree)
-        venv_dir = args.venv.expanduser().absolute() if args.venv else tree / ".build-sitl-venv"
-        log = args.log.expanduser().absolute() if args.log else tree / "build-sitl.log"
+        venv_dir, log = build_paths(tree, args.venv, args.log)
         binary = build(tree, jobs=args.jobs, venv_dir=venv_dir, log=log,
                        loopback=args.loopback)
         print(f"built {binary}")
