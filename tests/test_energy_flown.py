@@ -20,14 +20,17 @@ from typing import Any
 
 import numpy as np
 import pytest
+import yaml
 
 from planner.cli.calibrate import main as calibrate_main
 from planner.cli.validate import main as validate_main
 from planner.flown.calibrate import (
+    PowerFit,
     PowerSample,
     fit_power,
     items_from_plan,
     power_leave_one_out,
+    power_model_from_fit,
     power_samples,
     predict_power_w,
 )
@@ -395,9 +398,51 @@ def test_calibrate_prints_the_power_terms_and_their_leave_one_out(
     out = capsys.readouterr().out
     assert rc == 0
     assert "hover_w          354.2 W" in out  # SITL's quad in a hold (fixture sitl-F)
-    assert "#   hover_w: 354.2" in out  # the YAML's comment block
+    # the YAML's uav.power: the profile's power model, its hover at the fitted 354.2 W
+    doc = yaml.safe_load(out[:out.index("\nfitted on all")])
+    power = doc["uav"]["power"]
+    assert power["blade_profile_w"] + power["induced_w"] == pytest.approx(354.2, abs=0.06)
     assert "power leave-one-out" in out and "held out sitl-F.tlog'" in out
     assert "sitl-F.tlog': worst part" in out
+
+
+def test_the_fitted_terms_become_the_profiles_power_model() -> None:
+    """Hand case: hover 354.2 W, cruise at 8 m/s 354.2 + 0.0252 * 8^3 = 367.1 W; the
+    model keeps the prior's split and shape, meets both, and descent is power saved."""
+    from planner.profiles import SITL_QUAD_POWER
+
+    fit = PowerFit(354.2, 0.0252, 11.7, -10.2, 3)
+    cruise = [_sample("cruise", 367.1, air=8.0, d=20.0)]
+    model = power_model_from_fit(fit, SITL_QUAD_POWER, cruise)
+    assert model.hover_w == pytest.approx(354.2)
+    assert model.blade_profile_w / model.hover_w == pytest.approx(
+        SITL_QUAD_POWER.blade_profile_w / SITL_QUAD_POWER.hover_w)
+    assert model.level_w(8.0) == pytest.approx(354.2 + 0.0252 * 512, abs=1e-6)
+    assert (model.climb_w_s_m, model.descent_w_s_m) == (11.7, 10.2)
+    assert model.tip_speed_m_s == SITL_QUAD_POWER.tip_speed_m_s
+    # a term not fitted keeps the prior's
+    bare = power_model_from_fit(PowerFit(300.0, None, None, None, 1), SITL_QUAD_POWER)
+    assert (bare.parasite_w_s3_m3, bare.climb_w_s_m) == (
+        SITL_QUAD_POWER.parasite_w_s3_m3, SITL_QUAD_POWER.climb_w_s_m)
+
+
+def test_calibrated_power_is_a_users_yaml_block(tmp_path: Path) -> None:
+    """calibrate-profile's uav: block (power included) is taken by plan-mission as it is."""
+    from planner.cli.plan import main as plan_main
+
+    fitted = tmp_path / "fit.yaml"
+    assert calibrate_main(["--log", str(DATA / "arducopter-sitl-A.bin.xz"), "-o", str(fitted),
+                           "-q"]) == 0
+    uav = yaml.safe_load(fitted.read_text())["uav"]
+    doc = yaml.safe_load((REPO / "missions" / "example.yaml").read_text())
+    doc["uav"].update(uav)
+    scenario = tmp_path / "users.yaml"
+    scenario.write_text(yaml.safe_dump(doc))
+    assert plan_main([str(scenario), "-o", str(tmp_path / "m.plan"), "-q"]) == 0
+    model = json.loads((tmp_path / "m.summary.json").read_text())["energy"]["power_model"]
+    assert model["blade_profile_w"] == pytest.approx(uav["power"]["blade_profile_w"], rel=1e-5)
+    assert model["parasite_w_s3_m3"] == pytest.approx(uav["power"]["parasite_w_s3_m3"],
+                                                      rel=1e-5)
 
 
 @pytest.mark.slow

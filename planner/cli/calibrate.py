@@ -132,9 +132,17 @@ def _load(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
     return flights, power
 
 
-def profile_yaml(profile: Any, flights: int, legs: int, in_wind: bool = False) -> str:
+# the power model's terms written into users.yaml's uav.power (planner.power.PowerModel)
+POWER_YAML_FIELDS = ("blade_profile_w", "induced_w", "tip_speed_m_s", "induced_velocity_m_s",
+                     "parasite_w_s3_m3", "climb_w_s_m", "descent_w_s_m", "takeoff_ground_w",
+                     "landing_ground_w")
+
+
+def profile_yaml(profile: Any, flights: int, legs: int, in_wind: bool = False,
+                 power: Any = None) -> str:
     """The fitted profile as YAML: `uav:` overrides for users.yaml, then the rest; the top
-    airspeed only when legs flown in wind (`in_wind`) fitted it."""
+    airspeed only when legs flown in wind (`in_wind`) fitted it; `power` (a PowerModel
+    fitted on the battery) as `uav.power`."""
     from planner.flown.calibrate import FITTED, USERS_YAML_FIELDS
 
     lines = [f"# calibrate-profile: fitted on {legs} legs of {flights} flight(s), "
@@ -143,6 +151,9 @@ def profile_yaml(profile: Any, flights: int, legs: int, in_wind: bool = False) -
              "uav:", f"  profile: {profile.source.split()[0]}"]
     lines += [f"  {f}: {getattr(profile, f):.3f}" for f in USERS_YAML_FIELDS
               if getattr(profile, f) is not None and (in_wind or f != "max_airspeed_m_s")]
+    if power is not None:
+        lines += ["  power:  # fitted on the battery (planner.power.PowerModel, docs/energy.md)"]
+        lines += [f"    {f}: {getattr(power, f):.6g}" for f in POWER_YAML_FIELDS]
     rest = [f for f in FITTED if f not in USERS_YAML_FIELDS]  # all fitted in any air
     lines += ["", "# users.yaml cannot take these (VehicleProfile fields: a profile of",
               "# planner/profiles.py, e.g. VehicleProfile(..., **this block)):",
@@ -210,9 +221,15 @@ def _run(args: argparse.Namespace) -> int:
         names = ", ".join(str(log) for log in args.log)
         raise MissionFileError(f"{names}: the fit is not a vehicle ({'; '.join(problems)}): "
                                "these legs do not determine it; nothing written")
-    text = profile_yaml(fit.profile, len(flights), len(legs), in_wind=in_wind)
     power_fit, power_lines = power_report(power)
-    if power_fit is not None:
+    model = None
+    if power_fit is not None and prior.power is not None:
+        from planner.flown.calibrate import power_model_from_fit
+
+        samples = [sm for ss in power.values() if not isinstance(ss, str) for sm in ss]
+        model = power_model_from_fit(power_fit, prior.power, samples)
+    text = profile_yaml(fit.profile, len(flights), len(legs), in_wind=in_wind, power=model)
+    if power_fit is not None and model is None:
         text += power_yaml(power_fit)
     print(text, end="")
     if args.output is not None:
@@ -247,8 +264,8 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def power_yaml(fit: Any) -> str:
-    """The fitted power terms as YAML comments: plain numbers for the profile's power
-    model (users.yaml does not take them yet)."""
+    """The fitted power terms as YAML comments, for a profile without a power model to
+    carry them (the --profile's `power` is None)."""
     def num(x: float | None) -> str:
         return "null" if x is None else f"{x:.4g}"
 

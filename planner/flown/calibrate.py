@@ -49,6 +49,7 @@ from planner.flown.logs import FlownMission, LoggedItem
 from planner.geo import GeoPoint, geodetic_to_enu
 from planner.mavlink.plan_file import MissionPlan, mav, to_mavlink_items
 from planner.motion import leg_duration_s
+from planner.power import PowerModel
 from planner.profiles import VehicleProfile, profile_with
 from planner.wind import CALM, Wind
 
@@ -494,6 +495,39 @@ def fit_power(samples: Sequence[PowerSample]) -> PowerFit:
                         s.duration_s) for s in samples if s.kind == kind])
 
     return PowerFit(hover_w, forward, excess("climb"), excess("descent"), len(samples))
+
+
+def power_model_from_fit(fit: PowerFit, prior: PowerModel,
+                         samples: Sequence[PowerSample] = ()) -> PowerModel:
+    """The profile's power model (Zeng et al. 2019 eq. (12)) carrying the fitted terms.
+
+    The hover power P0 + Pi is the fitted hover_w, split as the prior splits it (the
+    battery cannot tell the blade from the induced part: SITL draws current in proportion
+    to thrust); the parasite coefficient is the one whose P(V) meets hover_w +
+    forward_w_s3_m3 V^3 best (least squares, duration-weighted) at the cruise samples'
+    airspeeds; climb and descent are the fitted slopes (descent as power saved, >= 0).
+    A term the flights did not fit keeps the prior's value; so do the tip speed, v0 and
+    the ground terms. Pure.
+    """
+    share = prior.blade_profile_w / prior.hover_w
+    scaled = dataclasses.replace(prior, blade_profile_w=share * fit.hover_w,
+                                 induced_w=(1.0 - share) * fit.hover_w, parasite_w_s3_m3=0.0)
+    parasite = prior.parasite_w_s3_m3
+    cruise = [s for s in samples if s.kind == "cruise" and s.airspeed_m_s > 0.0]
+    if fit.forward_w_s3_m3 is not None and cruise:
+        v = np.array([s.airspeed_m_s for s in cruise])
+        w = np.array([s.duration_s for s in cruise])
+        want = fit.hover_w + fit.forward_w_s3_m3 * v ** 3
+        base = np.asarray(scaled.level_w(v))
+        parasite = max(0.0, float(np.sum(w * v ** 3 * (want - base)) / np.sum(w * v ** 6)))
+    return dataclasses.replace(
+        scaled, parasite_w_s3_m3=parasite,
+        climb_w_s_m=prior.climb_w_s_m if fit.climb_w_s_m is None else max(0.0,
+                                                                          fit.climb_w_s_m),
+        descent_w_s_m=prior.descent_w_s_m if fit.descent_w_s_m is None else max(
+            0.0, -fit.descent_w_s_m),
+        source=f"calibrate-profile: fitted on {fit.samples} steady parts, from {prior.source}"
+        if prior.source else f"calibrate-profile: fitted on {fit.samples} steady parts")
 
 
 def predict_power_w(sample: PowerSample, fit: PowerFit) -> float:
