@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Iterator, Sequence
@@ -21,6 +22,20 @@ from typing import IO
 from planner.errors import OutputError
 
 PathLike = str | os.PathLike[str]
+
+
+# what Python makes of a file name's bytes that are not UTF-8 (0xff -> "\udcff")
+_UNDECODED = re.compile("[\udc80-\udcff]")
+
+
+def _utf8(text: str) -> bytes:
+    """`text` as UTF-8; the undecodable bytes of a file name in it (a name that is not
+    UTF-8) are written as \\xNN, the byte they were, not a UnicodeEncodeError."""
+    try:
+        return text.encode("utf-8")
+    except UnicodeEncodeError:
+        shown = _UNDECODED.sub(lambda m: f"\\x{ord(m.group()) - 0xDC00:02x}", text)
+        return shown.encode("utf-8", "backslashreplace")
 
 
 def _cannot_write(target: Path, exc: OSError) -> OutputError:
@@ -137,7 +152,7 @@ def atomic_write_files(files: Sequence[tuple[PathLike, str | bytes]],
             fd, tmp = _new_temp(target)
             temps.append(tmp)
             try:
-                data = text.encode("utf-8") if isinstance(text, str) else text
+                data = _utf8(text) if isinstance(text, str) else text
                 with os.fdopen(fd, "wb") as fh:
                     fh.write(data)
                     _seal(fh, tmp)
