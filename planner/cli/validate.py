@@ -691,7 +691,10 @@ def _run_log(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Pa
                                   else ""))
     if flown.disarmed_s is None:
         raise MissionFileError(f"{log}: the log ends before the mission did (no disarm after "
-                               "the flight); truncated?")
+                               "the flight); truncated?"
+                               + "".join(f"; {note}" for note in flown.notes))
+    for note in flown.notes:  # what the reader skipped, one line each
+        print(f"note: {log}: {note}", file=sys.stderr)
     name = log.name.lower()
     kind = "tlog" if name.endswith(".tlog") else "ulog" if name.endswith(".ulg") else "dataflash"
     return write_flown(args, mission, mission_plan, path, flown,

@@ -28,7 +28,7 @@ import lzma
 import math
 import os
 import re
-import shutil
+import sys
 import tempfile
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
@@ -95,7 +95,8 @@ class FlownMission:
     `t_s`, `pos_enu_m` (east, north, up from `home`) and `speed_m_s` are the path flown
     (from arming on). `items` is the mission the log holds (empty when it holds none:
     a tlog records the mission only when a ground station downloaded it on that link),
-    `home` the home the positions are relative to, `source` the log's name.
+    `home` the home the positions are relative to, `source` the log's name. `notes` say
+    what the reader skipped: damaged bytes or records, a last message cut short.
     """
 
     t0_boot_s: float
@@ -110,6 +111,7 @@ class FlownMission:
     items: tuple[LoggedItem, ...] = ()
     home: GeoPoint | None = None
     source: str = ""
+    notes: tuple[str, ...] = ()
 
     def position_at(self, t_s: float) -> NDArray[np.float64]:
         """The flown position (ENU m) at `t_s`, interpolated (NaN without a path)."""
@@ -169,6 +171,7 @@ class FlightEvents:
         self.items: dict[int, LoggedItem] = {}
         self.home: GeoPoint | None = None
         self.messages = 0
+        self.notes: list[str] = []  # what a reader skipped (FlownMission.notes)
         self._heartbeats = 0
         # the vehicle was already armed at its first heartbeat: a live monitor joined in
         # flight, so the mission's start (its t = 0) was not seen
@@ -204,11 +207,21 @@ class FlightEvents:
             self.disarmed_at = self.boot_s
 
     def _position(self, lat: float, lon: float, rel_alt_m: float, speed_m_s: float) -> None:
-        # the flight only: before arming (and before a fix, at 0, 0) it is not flown
+        # the flight only: before arming (and before a fix, at 0, 0) it is not flown; a
+        # damaged sample (NaN, infinite, off the globe) is no position
         if self.armed_at is None or not (lat or lon):
+            return
+        if not (abs(lat) <= 90.0 and abs(lon) <= 180.0 and math.isfinite(rel_alt_m)
+                and math.isfinite(speed_m_s)):
             return
         self._path.append((self.boot_s, lat, lon, rel_alt_m, speed_m_s))
         self._airborne |= rel_alt_m > 1.0
+
+    def _home(self, lat: float, lon: float, alt_m: float, replace: bool = False) -> None:
+        # a damaged home (NaN, off the globe) is none: the plan's is asked for instead
+        if (replace or self.home is None) and abs(lat) <= 90.0 and abs(lon) <= 180.0 \
+                and math.isfinite(alt_m):
+            self.home = GeoPoint(lat, lon, alt_m)
 
     def _landed(self) -> None:
         if self._airborne and self.landed_at is None:
@@ -258,7 +271,7 @@ class FlightEvents:
                     int(msg.seq), int(msg.command), int(msg.frame), float(msg.param1),
                     float(msg.param2), msg.x / 1e7, msg.y / 1e7, float(msg.z))
         elif kind == "HOME_POSITION":
-            self.home = GeoPoint(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
+            self._home(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0, True)
 
     # --- ArduPilot dataflash ----------------------------------------------------------
 
@@ -288,10 +301,10 @@ class FlightEvents:
             self.items[int(msg.CNum)] = LoggedItem(
                 int(msg.CNum), int(msg.CId), int(msg.Frame), float(msg.Prm1), float(msg.Prm2),
                 float(msg.Lat), float(msg.Lng), float(msg.Alt))
-            if msg.CNum == 0 and self.home is None and (msg.Lat or msg.Lng):
-                self.home = GeoPoint(float(msg.Lat), float(msg.Lng), float(msg.Alt))
-        elif kind == "ORGN" and msg.Type == 1 and self.home is None:
-            self.home = GeoPoint(float(msg.Lat), float(msg.Lng), float(msg.Alt))
+            if msg.CNum == 0 and (msg.Lat or msg.Lng):
+                self._home(float(msg.Lat), float(msg.Lng), float(msg.Alt))
+        elif kind == "ORGN" and msg.Type == 1:
+            self._home(float(msg.Lat), float(msg.Lng), float(msg.Alt))
 
     # --- PX4 ULog -------------------------------------------------------------------------
 
@@ -339,14 +352,15 @@ class FlightEvents:
         no home while `home` is not given.
         """
         nav = sorted(self.started, key=lambda k: (self.started[k], k))
+        also = "".join(f"; {note}" for note in self.notes)
         if not nav:
             raise MissionFileError(f"{source}: no mission start in this log (no 'Mission: N' "
                                    "text, MISSION_CURRENT or PX4 mission_result while armed "
-                                   "in the mission mode)")
+                                   f"in the mission mode){also}")
         where = home if home is not None else self.home
         if where is None:
             raise MissionFileError(f"{source}: the log holds no home position "
-                                   "(HOME_POSITION, CMD 0, ORGN); give the plan")
+                                   f"(HOME_POSITION, CMD 0, ORGN); give the plan{also}")
         t0 = self.started[nav[0]]
         completed = dict(self.completed_boot)
         # an item never reported completed is done when the next one starts
@@ -375,6 +389,7 @@ class FlightEvents:
             items=tuple(self.items[k] for k in sorted(self.items)),
             home=where,
             source=source,
+            notes=tuple(self.notes),
         )
 
 
@@ -406,16 +421,30 @@ def _checked_file(path: str | Path) -> Path:
 
 def read_tlog(path: str | Path, home: GeoPoint | None = None,
               progress: Progress | None = None) -> FlownMission:
-    """Read a MAVLink telemetry log (.tlog) with pymavlink; see `flown_from_messages`."""
+    """Read a MAVLink telemetry log (.tlog) with pymavlink; see `flown_from_messages`.
+
+    A log cut inside a message (the battery or the link died) is read up to its last
+    whole message, and a note says where that ends; a message whose values are damaged
+    is skipped, and a note counts them.
+    """
     from pymavlink import mavutil
 
     p = _checked_file(path)
-    log = mavutil.mavlink_connection(str(p), robust_parsing=True)
+    # the plain log reader, not mavlink_connection: that indexes the file first (and
+    # fails on a cut message), and runs a file under a "/bin/" folder as a program
+    log = mavutil.mavlogfile(str(p), robust_parsing=True)
     events = FlightEvents()
+    size = p.stat().st_size
+    end, damaged = 0, 0  # where the last whole message ends; records skipped
     try:
         k = 0
         while (msg := log.recv_msg()) is not None:
-            events.add_mavlink(msg)
+            if msg.get_type() != "BAD_DATA":
+                end = log.f.tell()
+            try:
+                events.add_mavlink(msg)
+            except (AttributeError, TypeError, ValueError, OverflowError):
+                damaged += 1  # fields a damaged record cannot hold
             k += 1
             if progress is not None and k % 20000 == 0:
                 progress(getattr(log, "percent", 0.0) / 100.0)
@@ -424,28 +453,157 @@ def read_tlog(path: str | Path, home: GeoPoint | None = None,
     if events.messages == 0:
         raise MissionFileError(f"{p}: not a MAVLink telemetry log (no MAVLink message "
                                "from a vehicle in it)")
+    if damaged:
+        events.notes.append(f"skipped {damaged} damaged message(s)")
+    if end < size:
+        events.notes.append(f"the log ends inside a message: read up to the last whole "
+                            f"one, which ends at byte {end} of {size} (boot time "
+                            f"{events.boot_s:.1f} s)")
     return events.flown(home, str(p))
 
 
 _DATAFLASH_TYPES = ["MSG", "EV", "POS", "XKF1", "CMD", "ORGN"]
+_FMT_HEADER = b"\xa3\x95\x80"  # a dataflash FMT record: every log starts with them
+_FMT_SEARCH_BYTES = 1 << 16
+_RECORD_HEADER = b"\xa3\x95"
+# a MiB of a log without one record is no log (zeros, erased flash): refused, as DFReader
+# would spend seconds per MiB on it, a line per byte
+_CHUNK_BYTES = 1 << 20
+# a .bin.xz may expand to XZ_MAX_RATIO times its size (at least XZ_MIN_LIMIT_BYTES):
+# dataflash logs compress 3-10 times; past that it is a decompression bomb, not a log
+XZ_MAX_RATIO = 100
+XZ_MIN_LIMIT_BYTES = 64 << 20
+
+
+def _check_dataflash_head(p: Path, head: bytes) -> None:
+    """MissionFileError naming `p` unless `head` (its first bytes) holds an FMT record."""
+    if not head:
+        raise MissionFileError(f"{p}: empty file, not a dataflash log")
+    if _FMT_HEADER not in head:
+        raise MissionFileError(f"{p}: not an ArduPilot dataflash log (no FMT record in its "
+                               f"first {len(head)} bytes)")
+
+
+def _check_dataflash_chunk(p: Path, chunk: bytes, at: int) -> None:
+    """MissionFileError naming `p` when a whole MiB of it (from byte `at`) holds no record."""
+    if len(chunk) == _CHUNK_BYTES and _RECORD_HEADER not in chunk:
+        raise MissionFileError(f"{p}: no dataflash record in the MiB from byte {at}: "
+                               "damaged beyond reading (zeros or erased flash?)")
 
 
 @contextlib.contextmanager
 def _plain_dataflash(p: Path) -> Iterator[Path]:
-    """The log as a plain .bin file: itself, or an .xz decompressed to a temporary file."""
+    """The log as a plain .bin file: itself, or an .xz streamed to a temporary file.
+
+    The .xz is bounded (XZ_MAX_RATIO) and its start checked before the rest is
+    written; the temporary file goes on every way out (errors, Ctrl-C, SIGTERM).
+    """
     if not p.name.lower().endswith(".xz"):
+        with p.open("rb") as fh:
+            _check_dataflash_head(p, fh.read(_FMT_SEARCH_BYTES))
+            fh.seek(0)
+            at = 0
+            while chunk := fh.read(_CHUNK_BYTES):
+                _check_dataflash_chunk(p, chunk, at)
+                at += len(chunk)
         yield p
         return
+    limit = max(XZ_MIN_LIMIT_BYTES, XZ_MAX_RATIO * p.stat().st_size)
     fd, tmp = tempfile.mkstemp(suffix=".bin", prefix="flightlog-")
     try:
         with os.fdopen(fd, "wb") as out, lzma.open(p) as src:
-            shutil.copyfileobj(src, out, 1 << 20)
+            written = 0
+            while chunk := src.read(_CHUNK_BYTES):
+                if written == 0:
+                    _check_dataflash_head(p, chunk[:_FMT_SEARCH_BYTES])
+                _check_dataflash_chunk(p, chunk, written)
+                written += len(chunk)
+                if written > limit:
+                    raise MissionFileError(
+                        f"{p}: expands to more than {limit >> 20} MiB ({XZ_MAX_RATIO} times "
+                        "its size): not a flight log (a decompression bomb?)")
+                out.write(chunk)
+            if written == 0:
+                _check_dataflash_head(p, b"")
         yield Path(tmp)
     except (lzma.LZMAError, EOFError) as exc:
         raise MissionFileError(f"{p}: not a readable .xz file ({exc}); truncated?") from None
     finally:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+
+
+class _Discard:
+    """A stand-in for stderr that drops what DFReader prints there (a line per bad byte)."""
+
+    def write(self, text: str) -> int:
+        return len(text)
+
+    def flush(self) -> None:
+        """Nothing to flush."""
+
+
+@contextlib.contextmanager
+def _stderr_fd_silenced() -> Iterator[None]:
+    """Send what C code prints on file descriptor 2 to /dev/null meanwhile: DFReader's
+    compiled indexer prints a line per bad byte (34,094 lines for 200 KB of random bytes);
+    `_skipped_note` says it in one."""
+    with contextlib.suppress(AttributeError, ValueError, OSError):
+        sys.stderr.flush()
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+    except OSError:
+        yield
+        return
+    try:
+        saved = os.dup(2)
+    except OSError:  # no stderr at all: nothing to silence
+        os.close(null)
+        yield
+        return
+    try:
+        os.dup2(null, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(null)
+
+
+_TRAILING_BYTES = 528  # what DFReader lets a log end with unannounced (flash pages)
+
+
+def _skipped_notes(log: Any) -> list[str]:
+    """What of an indexed DFReader log is in no whole record, a line each: damaged bytes
+    (their count and the first), a last record cut short (where the whole ones end)."""
+    spans = [(offsets, log.formats[t].len) for t, offsets in enumerate(log.offsets)
+             if len(offsets) and t in log.formats]
+    if not spans:  # no record at all: an error later
+        return []
+    starts = np.concatenate([np.asarray(o, dtype=np.int64) for o, _ in spans])
+    ends = starts + np.concatenate([np.full(len(o), n, dtype=np.int64) for o, n in spans])
+    whole = ends <= log.data_len
+    starts, ends = starts[whole], ends[whole]
+    order = np.argsort(starts, kind="stable")
+    starts, reach = starts[order], np.maximum.accumulate(ends[order])
+    gaps = np.flatnonzero(starts[1:] > reach[:-1])
+    bad = int(starts[0] + (starts[1:][gaps] - reach[:-1][gaps]).sum())
+    first = 0 if starts[0] > 0 else int(reach[gaps[0]]) if len(gaps) else None
+    last = int(reach[-1])
+    # a record started (its header, or the first bytes of one) that does not fit
+    cut = not whole.all() or (0 < log.data_len - last < 3 and _RECORD_HEADER.startswith(
+        bytes(log.data_map[last:log.data_len])))
+    if not cut and log.data_len - last >= _TRAILING_BYTES:  # garbage, not a flash page
+        bad += log.data_len - last
+        first = last if first is None else first
+    notes = []
+    if bad:
+        notes.append(f"skipped {bad} damaged byte(s) that are no dataflash record (the "
+                     f"first at byte {first})")
+    if cut:
+        notes.append(f"the log ends inside a record: read up to the last whole one, which "
+                     f"ends at byte {last} of {log.data_len}")
+    return notes
 
 
 def read_dataflash(path: str | Path, home: GeoPoint | None = None,
@@ -460,25 +618,29 @@ def read_dataflash(path: str | Path, home: GeoPoint | None = None,
 
     p = _checked_file(path)
     events = FlightEvents()
-    with _plain_dataflash(p) as plain:
-        if plain.stat().st_size == 0:
-            raise MissionFileError(f"{p}: empty file, not a dataflash log")
-        # DFReader prints every bad header it skips on stdout: keep stdout for our output
-        with contextlib.redirect_stdout(io.StringIO()):
-            _read_dataflash_file(DFReader, p, plain, events, progress)
+    # DFReader prints what it skips on stdout and stderr, a line per bad byte: keep
+    # stdout for our output, and make one note of the rest
+    with _plain_dataflash(p) as plain, contextlib.redirect_stdout(io.StringIO()), \
+            contextlib.redirect_stderr(_Discard()):
+        _read_dataflash_file(DFReader, p, plain, events, progress)
     if events.messages == 0:
         raise MissionFileError(f"{p}: not an ArduPilot dataflash log (no MSG, EV, POS or "
-                               "CMD message in it)")
+                               "CMD message in it)"
+                               + "".join(f"; {note}" for note in events.notes))
     return events.flown(home, str(p))
 
 
 def _read_dataflash_file(dfreader: Any, p: Path, plain: Path, events: FlightEvents,
                          progress: Progress | None) -> None:
-    """Feed the messages of a plain .bin file to `events` (errors name `p`)."""
+    """Feed the messages of a plain .bin file to `events` (errors name `p`); a record
+    whose fields are damaged (a flipped FMT renames them) is skipped and noted."""
     try:
-        log = dfreader.DFReader_binary(str(plain), zero_time_base=True)
+        with _stderr_fd_silenced():
+            log = dfreader.DFReader_binary(str(plain), zero_time_base=True)
     except Exception as exc:  # DFReader raises what it meets: wrap at the boundary
         raise MissionFileError(f"{p}: not a readable dataflash log ({exc})") from None
+    events.notes.extend(_skipped_notes(log))
+    damaged: list[str] = []
     try:
         k = 0
         while True:
@@ -489,12 +651,18 @@ def _read_dataflash_file(dfreader: Any, p: Path, plain: Path, events: FlightEven
                                        f"{events.messages} messages ({exc})") from None
             if msg is None:
                 break
-            events.add_dataflash(msg)
+            try:
+                events.add_dataflash(msg)
+            except (AttributeError, TypeError, ValueError, OverflowError) as exc:
+                damaged.append(f"{msg.get_type()} before byte {log.offset} ({exc!r})")
             k += 1
             if progress is not None and k % 5000 == 0:
                 progress(float(log.percent) / 100.0)
     finally:
         log.close()
+    if damaged:
+        events.notes.append(f"skipped {len(damaged)} damaged record(s) (the first: "
+                            f"{damaged[0]})")
 
 
 # the uORB topics `read_ulog` reads and their fields, in the order of equal timestamps
