@@ -94,6 +94,8 @@ def _load(args: argparse.Namespace) -> dict[str, Any]:
                                     progress=percent_progress(bar))
         finally:
             bar.close()
+        for note in flown.notes:  # what the reader skipped, one line each
+            print(f"note: {log}: {note}", file=sys.stderr)
         if plan is not None:
             problems = match_log_mission(plan, flown)
             if problems:
@@ -181,10 +183,13 @@ def _run(args: argparse.Namespace) -> int:
         raise MissionFileError(f"--profile: {exc}") from None
     flights = _load(args)
     legs = [lg for ls in flights.values() for lg in ls]
-    fit = fit_profile(legs, prior)
+    names = ", ".join(str(log) for log in args.log)
+    try:
+        fit = fit_profile(legs, prior)
+    except ValueError as exc:  # legs the closed form cannot time
+        raise MissionFileError(f"{names}: {exc}; nothing written") from None
     in_wind = any(lg.wind.speed_m_s > 0.0 for lg in legs)
     if problems := fit_problems(fit.profile, in_wind):
-        names = ", ".join(str(log) for log in args.log)
         raise MissionFileError(f"{names}: the fit is not a vehicle ({'; '.join(problems)}): "
                                "these legs do not determine it; nothing written")
     text = profile_yaml(fit.profile, len(flights), len(legs), in_wind=in_wind)

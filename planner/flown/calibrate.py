@@ -100,7 +100,7 @@ def _enu(item: LoggedItem, home: GeoPoint) -> tuple[float, float, float]:
 def flight_legs(flown: FlownMission, items: Sequence[LoggedItem],
                 name: str = "", wind: Wind = CALM) -> tuple[CalibrationLeg, ...]:
     """The legs of one flight, flown in `wind`; ValueError when the mission or the log
-    lacks one.
+    lacks one, or a leg cannot be timed (a position that is not finite, a leg of 0 s).
 
     Items whose completion is missing end the cut (a log cut short gives its legs so far).
     """
@@ -115,6 +115,11 @@ def flight_legs(flown: FlownMission, items: Sequence[LoggedItem],
         if it.seq == 0 and it.frame == 0:
             continue  # ArduPilot's home
         done = flown.completed.get(it.seq)
+        values = (it.lat_deg, it.lon_deg, it.alt_m, it.param1, it.param2)
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError(f"{name}: item {it.seq} is damaged (lat, lon, alt, param1, "
+                             f"param2 = {', '.join(f'{v:g}' for v in values)}): its leg "
+                             "cannot be timed")
         if it.command == mav.MAV_CMD_DO_CHANGE_SPEED:
             speed = it.param2 if it.param2 > 0 else speed
             continue
@@ -140,6 +145,11 @@ def flight_legs(flown: FlownMission, items: Sequence[LoggedItem],
             raise ValueError(f"{name}: item {it.seq} (command {it.command}) is not timed by "
                              "the calibration (take-off, waypoints, DO_CHANGE_SPEED, RTL, LAND)")
         here, prev_done = end, done
+    for lg in legs:  # a relative error needs a duration
+        if not (math.isfinite(lg.flown_s) and lg.flown_s > 0.0):
+            raise ValueError(f"{name}: the {lg.name} leg lasted {lg.flown_s:g} s by the log "
+                             "(its item completed no later than the one before): a leg "
+                             "of no duration cannot be timed")
     if not legs:
         raise ValueError(f"{name}: no leg completed in this flight")
     return tuple(legs)
