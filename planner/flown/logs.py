@@ -583,6 +583,9 @@ def _skipped_notes(log: Any) -> list[str]:
     starts = np.concatenate([np.asarray(o, dtype=np.int64) for o, _ in spans])
     ends = starts + np.concatenate([np.full(len(o), n, dtype=np.int64) for o, n in spans])
     whole = ends <= log.data_len
+    if not whole.any():
+        return [f"the log ends inside its first record: no whole one, from byte "
+                f"{int(starts.min())} of {log.data_len}"]
     starts, ends = starts[whole], ends[whole]
     order = np.argsort(starts, kind="stable")
     starts, reach = starts[order], np.maximum.accumulate(ends[order])
