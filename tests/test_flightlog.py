@@ -383,6 +383,13 @@ def _truncated(tmp: Path, src: Path, keep: int) -> Path:
     (lambda t: DATA / "sitl-C.bin.xz", "holds a different mission"),
     (lambda t: DATA / "sitl-C.tlog", "holds a different mission"),
     (lambda t: t / "flight.csv", "unknown flight log kind"),
+    # issue 24: what the field makes of logs
+    (lambda t: _truncated(t, DATA / "sitl-B.tlog", 100), "the log ends inside a message: "
+     "read up to the last whole one, which ends at byte"),
+    (lambda t: (t / "r.bin").write_bytes(bytes(range(7, 256)) * 800) and t / "r.bin",
+     "not an ArduPilot dataflash log (no FMT record in its first 65536 bytes)"),
+    (lambda t: (t / "b.bin.xz").write_bytes(lzma.compress(bytes(1 << 20)) * 1000)
+     and t / "b.bin.xz", "not an ArduPilot dataflash log (no FMT record"),
 ])
 def test_bad_logs_exit_2_naming_the_file(tmp_path: Path, make: Any, message: str,
                                          capsys: pytest.CaptureFixture[str]) -> None:
