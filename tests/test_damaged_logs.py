@@ -240,7 +240,7 @@ def test_a_signal_while_reading_an_xz_removes_its_temporary_file(
         assert proc.poll() is None, proc.communicate()
         proc.send_signal(sig)
         started = time.monotonic()
-        out, err = proc.communicate(timeout=30)
+        _out, err = proc.communicate(timeout=30)
         took = time.monotonic() - started
     finally:
         proc.kill()
@@ -288,7 +288,7 @@ def _set_field(data: bytes, starts: tuple[int, ...], kind: str, field: str,
     fmts = {}
     for s in starts:  # FMT: Type, Length, Name, Format, Columns
         if data[s + 2] == 0x80:
-            t, length, name, form, cols = struct.unpack("<BB4s16s64s", data[s + 3:s + 89])
+            t, _length, name, form, cols = struct.unpack("<BB4s16s64s", data[s + 3:s + 89])
             fmts[t] = (name.rstrip(b"\0").decode(), form.rstrip(b"\0").decode(),
                        cols.rstrip(b"\0").decode().split(","))
     out = bytearray(data)
