@@ -578,7 +578,8 @@ def read_tlog(path: str | Path, home: GeoPoint | None = None,
                 end = log.f.tell()
             try:
                 events.add_mavlink(msg)
-            except (AttributeError, TypeError, ValueError, OverflowError):
+            except (AttributeError, TypeError, ValueError, OverflowError, IndexError,
+                    KeyError):
                 damaged += 1  # fields a damaged record cannot hold
             k += 1
             if progress is not None and k % 20000 == 0:
@@ -791,7 +792,8 @@ def _read_dataflash_file(dfreader: Any, p: Path, plain: Path, events: FlightEven
                 break
             try:
                 events.add_dataflash(msg)
-            except (AttributeError, TypeError, ValueError, OverflowError) as exc:
+            except (AttributeError, TypeError, ValueError, OverflowError, IndexError,
+                    KeyError) as exc:  # a record whose damaged format lacks a field
                 damaged.append(f"{msg.get_type()} before byte {log.offset} ({exc!r})")
             k += 1
             if progress is not None and k % 5000 == 0:
