@@ -47,6 +47,14 @@ class Problem:
     landing, or landing there with `end: land`), `energy_wh[0, 0]` ending it with no user.
     An order is feasible when the sum of its legs and its ending is at most
     `energy_budget_wh` (the battery above its reserve). Without a matrix, energy is free.
+
+    Orienteering terms (optional; issue 23), each defaulting to the paper's problem:
+    `priority` (U,) the weight a served user adds to the objective (default 1: the
+    paper's count, eq. (13)); `release_s` (U,) no service before it, the UAV waits
+    (hovering) when it arrives early (default 0); `mission_time_limit_s` the time by
+    which the mission must have ended from its last user (default inf), ending from node
+    i taking `end_s[i]` (U+1,) (default `travel_s[:, 0]`, the flight back to the start;
+    `end_s[0]`: ending with no user).
     """
 
     ids: tuple[str, ...]
@@ -56,9 +64,14 @@ class Problem:
     timing: str = "ruckig"
     energy_wh: NDArray[np.float64] | None = None
     energy_budget_wh: float = math.inf
+    priority: NDArray[np.float64] | None = None
+    release_s: NDArray[np.float64] | None = None
+    mission_time_limit_s: float = math.inf
+    end_s: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         u = len(self.ids)
+        self._check_orienteering(u)
         object.__setattr__(self, "travel_s", _frozen(self.travel_s))
         object.__setattr__(self, "service_s", _frozen(self.service_s))
         object.__setattr__(self, "deadline_s", _frozen(self.deadline_s))
@@ -82,9 +95,41 @@ class Problem:
         if math.isnan(self.energy_budget_wh) or self.energy_budget_wh < 0:
             raise ValueError("energy_budget_wh must be non-negative (inf: no budget)")
 
+    def _check_orienteering(self, u: int) -> None:
+        """Fill in and check the orienteering terms (before the arrays are frozen)."""
+        prio = np.ones(u) if self.priority is None else self.priority
+        object.__setattr__(self, "priority", _frozen(prio))
+        rel = np.zeros(u) if self.release_s is None else self.release_s
+        object.__setattr__(self, "release_s", _frozen(rel))
+        end = (np.asarray(self.travel_s, np.float64)[:, 0] if self.end_s is None
+               else self.end_s)
+        object.__setattr__(self, "end_s", _frozen(end))
+        assert self.priority is not None and self.release_s is not None
+        assert self.end_s is not None
+        if self.priority.shape != (u,) or self.release_s.shape != (u,):
+            raise ValueError("priority and release_s must have one entry per user")
+        if self.end_s.shape != (u + 1,):
+            raise ValueError(f"end_s must have {u + 1} entries (start, then users)")
+        if not (np.all(np.isfinite(self.priority)) and np.all(self.priority > 0)):
+            raise ValueError("priority must be finite and positive")
+        for name in ("release_s", "end_s"):
+            a = getattr(self, name)
+            if not (np.all(np.isfinite(a)) and np.all(a >= 0)):
+                raise ValueError(f"{name} must be finite and non-negative")
+        if math.isnan(self.mission_time_limit_s) or self.mission_time_limit_s < 0:
+            raise ValueError("mission_time_limit_s must be non-negative (inf: no limit)")
+
     @property
     def n_users(self) -> int:
         return len(self.ids)
+
+    @property
+    def orienteering(self) -> bool:
+        """Whether priorities, release times or a mission time limit depart from the
+        paper's problem (weights 1, no release times, no limit)."""
+        assert self.priority is not None and self.release_s is not None
+        return bool(np.any(self.priority != 1.0) or np.any(self.release_s > 0.0)
+                    or math.isfinite(self.mission_time_limit_s))
 
     @property
     def energy_bound(self) -> bool:
@@ -103,6 +148,7 @@ class Visit:
     done_s: float  # t_i = t^W + t^T (eq. (11))
     deadline_s: float  # T_i
     satisfied: bool  # 1{t_i <= T_i} (eq. (12))
+    wait_s: float = 0.0  # hovering until the user's release time (issue 23; 0 in the paper)
 
     @property
     def margin_s(self) -> float:
@@ -193,19 +239,52 @@ def build_problem(scenario: Scenario, timing: str | None = None) -> Problem:
 
 
 def timeline(problem: Problem, order: tuple[int, ...] | list[int]) -> tuple[Visit, ...]:
-    """Times of every user in `order` (user indices), served back to back."""
+    """Times of every user in `order` (user indices), served back to back.
+
+    A user reached before its release time is served from then on (the UAV hovers):
+    done = max(arrive, release) + service; without release times, eq. (11)'s sum.
+    """
+    assert problem.release_s is not None
     t = 0.0
     pos = 0
     out = []
     for i in order:
         arrive = t + float(problem.travel_s[pos, i + 1])
-        done = arrive + float(problem.service_s[i])
+        wait = max(0.0, float(problem.release_s[i]) - arrive)
+        done = arrive + wait + float(problem.service_s[i])
         deadline = float(problem.deadline_s[i])
         out.append(
-            Visit(i, problem.ids[i], t, arrive, done, deadline, done <= deadline + DEADLINE_SLACK_S)
+            Visit(i, problem.ids[i], t, arrive, done, deadline,
+                  done <= deadline + DEADLINE_SLACK_S, wait)
         )
         t, pos = done, i + 1
     return tuple(out)
+
+
+def mission_end_s(problem: Problem, order: tuple[int, ...] | list[int]) -> float:
+    """When the mission flying `order` (late users included) has ended: the last user's
+    finish plus `end_s` from it."""
+    assert problem.end_s is not None
+    visits = timeline(problem, order)
+    if not visits:
+        return float(problem.end_s[0])
+    return visits[-1].done_s + float(problem.end_s[visits[-1].index + 1])
+
+
+def within_time_limit(problem: Problem, order: tuple[int, ...] | list[int]) -> bool:
+    """Whether the mission flying `order` ends by `mission_time_limit_s`."""
+    return mission_end_s(problem, order) <= problem.mission_time_limit_s + DEADLINE_SLACK_S
+
+
+def served_value(problem: Problem, order: tuple[int, ...] | list[int]) -> float:
+    """The summed priority of the users of `order` that finish in time (issue 23's
+    objective; with unit priorities the count of (13)). 0 when the order breaks the
+    mission time limit: it cannot be flown at all."""
+    assert problem.priority is not None
+    if not within_time_limit(problem, order):
+        return 0.0
+    return float(sum(problem.priority[v.index] for v in timeline(problem, order)
+                     if v.satisfied))
 
 
 def skip_unsatisfiable(problem: Problem, order: tuple[int, ...] | list[int]) -> tuple[int, ...]:
@@ -213,16 +292,23 @@ def skip_unsatisfiable(problem: Problem, order: tuple[int, ...] | list[int]) -> 
 
     With an energy budget, a user is also skipped when serving it would leave too little
     energy to end the mission from it: the kept order always fits the budget (as long as
-    ending the mission with no user does).
+    ending the mission with no user does). Likewise with a mission time limit: a user is
+    skipped when the mission could not end by the limit from it. A user reached before
+    its release time is served from then on.
     """
+    assert problem.release_s is not None and problem.end_s is not None
     t = 0.0
     e = 0.0
     pos = 0
     kept = []
     energy = problem.energy_wh if problem.energy_bound else None
+    limit = problem.mission_time_limit_s + DEADLINE_SLACK_S
     for i in order:
-        done = t + float(problem.travel_s[pos, i + 1]) + float(problem.service_s[i])
+        arrive = t + float(problem.travel_s[pos, i + 1])
+        done = max(arrive, float(problem.release_s[i])) + float(problem.service_s[i])
         if done > problem.deadline_s[i] + DEADLINE_SLACK_S:
+            continue
+        if done + float(problem.end_s[i + 1]) > limit:
             continue
         if energy is not None:
             spent = e + float(energy[pos, i + 1])

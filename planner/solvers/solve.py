@@ -35,6 +35,7 @@ from planner.solvers.heuristic import (
 )
 from planner.solvers.learners import LearnerConfig, run_learner
 from planner.solvers.random_order import random_order
+from planner.solvers.windows import exact_window_order, window_heuristic_order
 from planner.timing import Problem, skip_unsatisfiable
 
 ALGORITHMS: dict[str, str] = {
@@ -50,6 +51,10 @@ ALGORITHMS: dict[str, str] = {
     "exact": "the true optimum by branch and bound over (served set, last user) (U <= 24)",
     "heuristic": "cheapest insertion, then ruin and recreate over candidate lists (any U)",
 }
+
+# The solvers that take priorities, release times and a mission time limit (issue 23;
+# `Problem.orienteering`); the others refuse such a problem.
+ORIENTEERING_ALGORITHMS = ("exact", "heuristic", "random")
 
 # Above this many users, double-q starts from the heuristic's order (its incumbent) and
 # learns on the candidate users only (the order's users and their nearest neighbours,
@@ -238,7 +243,15 @@ def solve(
         raise ValueError(f"unknown algorithm {algorithm!r}; choose one of {', '.join(ALGORITHMS)}")
     if time_limit_s is not None and not time_limit_s > 0:
         raise ValueError(f"time_limit_s must be positive, got {time_limit_s!r}")
+    if problem.orienteering and algorithm not in ORIENTEERING_ALGORITHMS:
+        raise ValueError(f"{algorithm} does not take priorities, release times or a mission "
+                         f"time limit; use {', '.join(ORIENTEERING_ALGORITHMS)}")
+    if problem.orienteering and problem.energy_bound:
+        raise ValueError("priorities, release times or a mission time limit cannot yet be "
+                         "combined with an energy budget")
     t0 = time.perf_counter()
+    if problem.orienteering and algorithm != "random":
+        return _solve_orienteering(problem, algorithm, seed, episodes, time_limit_s, t0)
     if algorithm == "exact":
         order, _ = _watched(lambda c: exact_order(problem.travel_s, problem.service_s,
                                                   problem.deadline_s, c,
@@ -286,6 +299,27 @@ def solve(
     )
 
 
+def _solve_orienteering(problem: Problem, algorithm: str, seed: int, episodes: int | None,
+                        time_limit_s: float | None, t0: float) -> Solution:
+    """The exact programme or the heuristic of `windows` (priorities, release times, a
+    mission time limit)."""
+    assert problem.priority is not None and problem.release_s is not None
+    assert problem.end_s is not None
+    args = (problem.travel_s, problem.service_s, problem.deadline_s, problem.release_s,
+            problem.priority, problem.end_s, problem.mission_time_limit_s)
+    if algorithm == "exact":
+        order, _ = _watched(lambda c: exact_window_order(*args, c), algorithm, 0, "sets")
+        return Solution(skip_unsatisfiable(problem, order), algorithm, seed, None,
+                        time.perf_counter() - t0, method="exact (dynamic programme)")
+    its = episodes or default_iterations(problem.n_users)
+    order, timed_out = _watched(lambda c: window_heuristic_order(*args, seed, its, c),
+                                "heuristic", its, "iterations", time_limit_s)
+    note = ", stopped by the time limit" if timed_out else ""
+    return Solution(skip_unsatisfiable(problem, order), algorithm, seed, its,
+                    time.perf_counter() - t0, method=f"heuristic ({its} iterations{note})",
+                    stopped_by_time_limit=timed_out)
+
+
 def _energy_args(problem: Problem) -> dict[str, Any]:
     """The energy keywords of the exact and heuristic solvers: none without a budget
     (their paths without energy then run exactly as before it existed)."""
@@ -298,10 +332,15 @@ def sub_problem(problem: Problem, users: np.ndarray) -> Problem:
     """`problem` restricted to `users` (sorted indices), with their energy terms."""
     keep = np.concatenate(([0], users + 1))
     energy = None if problem.energy_wh is None else problem.energy_wh[np.ix_(keep, keep)]
+    assert problem.priority is not None and problem.release_s is not None
+    assert problem.end_s is not None
     return dataclasses.replace(problem, ids=tuple(problem.ids[i] for i in users),
                                travel_s=problem.travel_s[np.ix_(keep, keep)],
                                service_s=problem.service_s[users],
-                               deadline_s=problem.deadline_s[users], energy_wh=energy)
+                               deadline_s=problem.deadline_s[users], energy_wh=energy,
+                               priority=problem.priority[users],
+                               release_s=problem.release_s[users],
+                               end_s=problem.end_s[keep])
 
 
 def _solve_large(problem: Problem, algorithm: str, seed: int, episodes: int | None,

@@ -1,0 +1,311 @@
+"""Solvers for the orienteering terms of issue 23: priorities, release times and a
+mission time limit (an orienteering problem with time windows, OPTW).
+
+The paper's problem (unit priorities, no release times, no limit) never comes here: it
+keeps its own kernels (`exact`, `heuristic`) unchanged. With the new terms:
+
+* Timing: a user reached before its release time is served from then on (the UAV
+  hovers), done = max(arrive, release) + service; the user counts when done <= its
+  deadline and the mission could still end by the limit from it (done + end_s <= limit,
+  the prefix rule of `timing.skip_unsatisfiable`). Done times are non-decreasing in the
+  arrival time, so arriving earlier is still never worse: the (set, last user) state
+  with the earliest finish dominates the others, release times or not.
+* `exact_window_order`: the dynamic programme over (set, last user) keeping that
+  earliest finish, every state reached (no bound: a sum of legs and services is no
+  bound on elapsed time once the UAV may wait, and a count is no bound on a weighted
+  objective, so none of `exact`'s bounds is reused). The answer maximises the summed
+  priority. Memory 2^U * U floats: at most MAX_USERS users.
+* `window_heuristic_order`: cheapest insertion (time added over priority squared, the
+  ratio of Vansteenwegen et al.'s ILS for the OPTW) then ruin and recreate. Each
+  insertion is tested in O(1) with each position's wait and "max shift" (the largest
+  delay of its arrival that keeps it and every user after it in time and within the
+  limit: wait + min(own slack, next max shift)), as in that ILS. Routes compare by
+  summed priority, then by when the mission ends. A threshold acceptance (up to 1 % of
+  the best value, shrinking over cycles of CYCLE iterations that each restart from the
+  best route) diversifies.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from planner.solvers.env import DEADLINE_SLACK_S
+
+MAX_USERS = 18  # 2^18 sets * 18 last users * 8 bytes = 38 MB of finish times
+CYCLE = 2000  # ruin-and-recreate iterations per acceptance cycle
+_ACCEPT = 0.01  # the threshold at a cycle's start, as a fraction of the best value
+_MARGIN_S = 1e-10
+_CHECK_EVERY = 1 << 14  # DP sets between two looks at the control array
+
+
+@njit(cache=True, nogil=True)
+def _dp(travel: np.ndarray, service: np.ndarray, due: np.ndarray, release: np.ndarray,
+        prio: np.ndarray, end: np.ndarray, limit: float,
+        control: np.ndarray) -> np.ndarray:
+    """The best order (user indices) by the (set, last) programme; see the module."""
+    u = service.shape[0]
+    full = 1 << u
+    best_t = np.full((full, max(u, 1)), np.inf)
+    value = np.zeros(full)
+    for mask in range(1, full):
+        low = mask & -mask
+        b = 0
+        while (1 << b) != low:
+            b += 1
+        value[mask] = value[mask ^ low] + prio[b]
+    for j in range(u):  # straight from the start
+        d = max(travel[0, j + 1], release[j]) + service[j]
+        if d <= due[j] and d + end[j + 1] <= limit:
+            best_t[1 << j, j] = d
+    best_mask, best_last, best_v = 0, -1, 0.0
+    for mask in range(1, full):
+        if mask % _CHECK_EVERY == 0:
+            control[1] = mask
+            if control[0] != 0:
+                break
+        for last in range(u):
+            t = best_t[mask, last]
+            if t == np.inf:
+                continue
+            if value[mask] > best_v:
+                best_mask, best_last, best_v = mask, last, value[mask]
+            for j in range(u):
+                if mask & (1 << j):
+                    continue
+                d = max(t + travel[last + 1, j + 1], release[j]) + service[j]
+                if d <= due[j] and d + end[j + 1] <= limit:
+                    nm = mask | (1 << j)
+                    if d < best_t[nm, j]:
+                        best_t[nm, j] = d
+    order = np.empty(u, np.int64)
+    n = 0
+    mask, last = best_mask, best_last
+    while last >= 0:  # walk back: a predecessor state whose step gives this finish
+        order[n] = last
+        n += 1
+        prev = mask ^ (1 << last)
+        t = best_t[mask, last]
+        nxt = -1
+        if prev != 0:
+            for p in range(u):
+                tp = best_t[prev, p]
+                if tp < np.inf and (max(tp + travel[p + 1, last + 1], release[last])
+                                    + service[last]) == t:
+                    nxt = p
+                    break
+        mask, last = prev, nxt
+    return order[:n][::-1].copy()
+
+
+def exact_window_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
+                       release: np.ndarray, priority: np.ndarray, end: np.ndarray,
+                       limit_s: float, control: np.ndarray | None = None) -> tuple[int, ...]:
+    """An order of greatest summed priority (every user in it in time, the mission
+    ending by `limit_s`). ValueError above MAX_USERS users."""
+    u = service.shape[0]
+    if u > MAX_USERS:
+        raise ValueError(f"the exact search with priorities, release times or a mission "
+                         f"time limit takes at most {MAX_USERS} users, got {u}; use the "
+                         "heuristic")
+    if u == 0:
+        return ()
+    if control is None:
+        control = np.zeros(2, np.int64)
+    order = _dp(np.ascontiguousarray(travel, np.float64), np.asarray(service, np.float64),
+                np.asarray(deadline, np.float64) + DEADLINE_SLACK_S,
+                np.asarray(release, np.float64), np.asarray(priority, np.float64),
+                np.asarray(end, np.float64), float(limit_s) + DEADLINE_SLACK_S, control)
+    return tuple(int(i) for i in order)
+
+
+@njit(cache=True)
+def _times(route: np.ndarray, n: int, pb: tuple, arr: np.ndarray, wait: np.ndarray,
+           done: np.ndarray, ms: np.ndarray) -> None:
+    """Arrival, wait and finish of each position and its max shift (module docstring)."""
+    travel, service, due, release, _prio, end, limit = pb
+    t = 0.0
+    pos = 0
+    for m in range(n):
+        j = route[m]
+        a = t + travel[pos, j + 1]
+        w = max(0.0, release[j] - a)
+        arr[m] = a
+        wait[m] = w
+        t = a + w + service[j]
+        done[m] = t
+        pos = j + 1
+    nxt = np.inf
+    ms[n] = nxt
+    for m in range(n - 1, -1, -1):
+        j = route[m]
+        slack = min(due[j] - done[m], limit - done[m] - end[j + 1], nxt)
+        ms[m] = wait[m] + slack
+        nxt = ms[m]
+
+
+@njit(cache=True)
+def _insert_cost(j: int, p: int, route: np.ndarray, n: int, pb: tuple, arr: np.ndarray,
+                 done: np.ndarray, ms: np.ndarray) -> float:
+    """Time added by serving j before position p (the delay of the next arrival, or at
+    the end the delay of the mission's end); inf when infeasible."""
+    travel, service, due, release, _prio, end, limit = pb
+    a = route[p - 1] + 1 if p > 0 else 0
+    t = done[p - 1] if p > 0 else 0.0
+    dj = max(t + travel[a, j + 1], release[j]) + service[j]
+    if dj > due[j] or dj + end[j + 1] > limit:
+        return np.inf
+    if p == n:
+        return dj + end[j + 1] - (t + end[a])
+    delta = dj + travel[j + 1, route[p] + 1] - arr[p]
+    if delta > ms[p] - _MARGIN_S:
+        return np.inf
+    return delta
+
+
+@njit(cache=True)
+def _recreate(route: np.ndarray, n: int, inroute: np.ndarray, pb: tuple,
+              arr: np.ndarray, wait: np.ndarray, done: np.ndarray, ms: np.ndarray,
+              noise: float, jitter: np.ndarray) -> int:
+    """Insert the best (time added / priority^2, plus noise) user and position, again and
+    again until none fits; the new length."""
+    prio = pb[4]
+    u = prio.shape[0]
+    for j in range(u):
+        jitter[j] = 1.0 + noise * np.random.random() if noise > 0.0 else 1.0
+    while True:
+        best, bj, bp = np.inf, -1, -1
+        for j in range(u):
+            if inroute[j]:
+                continue
+            w = jitter[j] / (prio[j] * prio[j])
+            for p in range(n + 1):
+                c = _insert_cost(j, p, route, n, pb, arr, done, ms)
+                if c < np.inf:
+                    s = (c if c > 0.0 else c / jitter[j] / jitter[j]) * w
+                    if s < best:
+                        best, bj, bp = s, j, p
+        if bj < 0:
+            return n
+        for m in range(n, bp, -1):
+            route[m] = route[m - 1]
+        route[bp] = bj
+        inroute[bj] = True
+        n += 1
+        _times(route, n, pb, arr, wait, done, ms)
+
+
+@njit(cache=True)
+def _ruin_and_clean(route: np.ndarray, n: int, inroute: np.ndarray, pb: tuple) -> int:
+    """Remove a random string or random users, then drop (in route order) any user the
+    shortcut made late (legs need not obey the triangle inequality); the new length."""
+    travel, service, due, release, _prio, end, limit = pb
+    q = 1 + np.random.randint(min(n, 10))
+    gone = np.zeros(n, np.bool_)
+    if np.random.random() < 0.5:
+        first = np.random.randint(n - q + 1)
+        gone[first:first + q] = True
+    else:
+        for _ in range(q):
+            gone[np.random.randint(n)] = True
+    kept = 0
+    t = 0.0
+    pos = 0
+    for m in range(n):
+        j = route[m]
+        if not gone[m]:
+            d = max(t + travel[pos, j + 1], release[j]) + service[j]
+            if d <= due[j] and d + end[j + 1] <= limit:
+                route[kept] = j
+                kept += 1
+                t, pos = d, j + 1
+                continue
+        inroute[j] = False
+    return kept
+
+
+@njit(cache=True)
+def _score(route: np.ndarray, n: int, pb: tuple, done: np.ndarray) -> tuple[float, float]:
+    """(summed priority, when the mission ends)."""
+    prio, end = pb[4], pb[5]
+    v = 0.0
+    for m in range(n):
+        v += prio[route[m]]
+    e = done[n - 1] + end[route[n - 1] + 1] if n > 0 else end[0]
+    return v, e
+
+
+@njit(cache=True, nogil=True)
+def window_search(travel: np.ndarray, service: np.ndarray, due: np.ndarray,
+                  release: np.ndarray, prio: np.ndarray, end: np.ndarray, limit: float,
+                  iterations: int, seed: int, control: np.ndarray) -> np.ndarray:
+    """The best route found. `due` and `limit` include the slack. `control` as in
+    `heuristic.search`: the iterations done to control[1]; non-zero control[0] stops."""
+    u = service.shape[0]
+    np.random.seed(seed)
+    pb = (travel, service, due, release, prio, end, limit)
+    route = np.empty(u + 1, np.int64)
+    inroute = np.zeros(u, np.bool_)
+    arr = np.empty(u + 1)
+    wait = np.empty(u + 1)
+    done = np.empty(u + 1)
+    ms = np.empty(u + 2)
+    jitter = np.ones(u)
+    _times(route, 0, pb, arr, wait, done, ms)
+    n = _recreate(route, 0, inroute, pb, arr, wait, done, ms, 0.0, jitter)
+    best = route[:n].copy()
+    best_v, best_e = _score(route, n, pb, done)
+    cur = best.copy()
+    cur_v, cur_e = best_v, best_e
+    control[1] = 0
+    for it in range(iterations):
+        if control[0] != 0 or n == 0:
+            break
+        if it % CYCLE == 0 and it > 0:  # a new cycle restarts from the best route
+            cur = best.copy()
+            cur_v, cur_e = best_v, best_e
+            inroute[:] = False
+            n = cur.shape[0]
+            route[:n] = cur
+            for m in range(n):
+                inroute[cur[m]] = True
+        n = _ruin_and_clean(route, n, inroute, pb)
+        _times(route, n, pb, arr, wait, done, ms)
+        noise = 0.2 if it % 2 == 0 else 1.0
+        n = _recreate(route, n, inroute, pb, arr, wait, done, ms, noise, jitter)
+        v, e = _score(route, n, pb, done)
+        thr = _ACCEPT * best_v * (1.0 - (it % CYCLE) / CYCLE)
+        if v > cur_v or (v == cur_v and e <= cur_e) or (thr > 0.0 and v >= cur_v - thr):
+            cur = route[:n].copy()
+            cur_v, cur_e = v, e
+            if v > best_v or (v == best_v and e < best_e):
+                best = cur.copy()
+                best_v, best_e = v, e
+        else:  # back to the current route
+            for m in range(n):
+                inroute[route[m]] = False
+            n = cur.shape[0]
+            route[:n] = cur
+            for m in range(n):
+                inroute[cur[m]] = True
+        control[1] = it + 1
+    return best
+
+
+def window_heuristic_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
+                           release: np.ndarray, priority: np.ndarray, end: np.ndarray,
+                           limit_s: float, seed: int, iterations: int,
+                           control: np.ndarray | None = None) -> tuple[int, ...]:
+    """A service order by insertion and ruin and recreate (module docstring)."""
+    u = service.shape[0]
+    if u == 0:
+        return ()
+    if control is None:
+        control = np.zeros(2, np.int64)
+    order = window_search(np.ascontiguousarray(travel, np.float64),
+                          np.asarray(service, np.float64),
+                          np.asarray(deadline, np.float64) + DEADLINE_SLACK_S,
+                          np.asarray(release, np.float64), np.asarray(priority, np.float64),
+                          np.asarray(end, np.float64), float(limit_s) + DEADLINE_SLACK_S,
+                          int(iterations), int(seed) % (2**31 - 1), control)
+    return tuple(int(i) for i in order)
