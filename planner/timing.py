@@ -71,7 +71,6 @@ class Problem:
 
     def __post_init__(self) -> None:
         u = len(self.ids)
-        self._check_orienteering(u)
         object.__setattr__(self, "travel_s", _frozen(self.travel_s))
         object.__setattr__(self, "service_s", _frozen(self.service_s))
         object.__setattr__(self, "deadline_s", _frozen(self.deadline_s))
@@ -94,6 +93,7 @@ class Problem:
                 raise ValueError("energy_wh must be finite and non-negative")
         if math.isnan(self.energy_budget_wh) or self.energy_budget_wh < 0:
             raise ValueError("energy_budget_wh must be non-negative (inf: no budget)")
+        self._check_orienteering(u)
 
     def _check_orienteering(self, u: int) -> None:
         """Fill in and check the orienteering terms (before the arrays are frozen)."""

@@ -1,0 +1,158 @@
+"""Our solvers on the orienteering literature's OPTW benchmark, beside PyVRP (issue 23).
+
+    python bench/bench_optw.py FILE [FILE ...] [--time-limit S] [--optima FILE]
+                               [--no-pyvrp] [--seed N]
+
+Reads instances in the Cordeau / Righini-Salani format of the OPTW benchmark (as the KU
+Leuven orienteering page distributes them): a first line `k v N t` (N: the customers),
+a second line, then N + 1 vertex lines `i x y d S ... O C` (vertex 0: the depot; d the
+service duration, S the profit, O and C the opening and closing of the window in which
+service must start; the depot's C is the time by which the route must be back). Travel
+times are the Euclidean distances between (x, y), unrounded, as the literature computes
+them for the Solomon-based sets. Such an instance is our `Problem` with priority = S,
+release_s = O, deadline_s = C + d (a deadline on the finish), mission_time_limit_s = the
+depot's C and the return to the depot as the ending; customers of profit 0 are dropped
+(they add nothing).
+
+Per instance, one line `NAME value=V optimum=O gap=G% time=T` (our heuristic, given
+--time-limit seconds), then PyVRP's value at the same time (prizes, optional clients,
+time windows; its route checked and scored by `planner.timing`), then the means. The
+optimum is printed only when --optima gives it (lines `NAME VALUE`, taken from a source
+the user cites); else `-`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from planner.solvers import solve
+from planner.timing import Problem, served_value, skip_unsatisfiable
+
+SCALE = 1000  # PyVRP's integer time unit: 1/1000 of the instance's unit
+
+
+def read_optw(path: Path) -> Problem:
+    """The instance at `path` (module docstring) as a Problem. ValueError when malformed."""
+    lines = [ln.split() for ln in path.read_text().splitlines()]
+    lines = [ln for ln in lines if ln]
+    try:
+        n = int(lines[0][2])
+        rows = lines[2:2 + n + 1]
+        if len(rows) != n + 1:
+            raise ValueError(f"{path}: {n + 1} vertex lines expected, got {len(rows)}")
+        xy = np.array([[float(r[1]), float(r[2])] for r in rows])
+        d = np.array([float(r[3]) for r in rows])
+        s = np.array([float(r[4]) for r in rows])
+        o = np.array([float(r[-2]) for r in rows])
+        c = np.array([float(r[-1]) for r in rows])
+    except (IndexError, ValueError) as exc:
+        raise ValueError(f"{path}: not an OPTW instance ({exc})") from None
+    if any(int(r[0]) != i for i, r in enumerate(rows)):
+        raise ValueError(f"{path}: vertex lines must be numbered 0..{n}")
+    keep = np.concatenate(([0], 1 + np.flatnonzero(s[1:] > 0)))
+    xy, d, s, o, c = xy[keep], d[keep], s[keep], o[keep], c[keep]
+    travel = np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=2)
+    t0 = o[0]  # the route starts when the depot opens
+    return Problem(ids=tuple(str(int(i)) for i in keep[1:]), travel_s=travel,
+                   service_s=d[1:], deadline_s=np.maximum(c[1:] + d[1:] - t0, 0.0),
+                   timing="optw", priority=s[1:], release_s=np.maximum(o[1:] - t0, 0.0),
+                   mission_time_limit_s=float(c[0] - t0))
+
+
+def pyvrp_order(pb: Problem, seconds: float, seed: int) -> tuple[int, ...]:
+    """PyVRP's best route on `pb`: prizes (profit times more than any route's length),
+    optional clients, windows on the start of service, one vehicle back by the limit.
+    Legs are rounded up to SCALE, so its route is feasible in ours; checked anyway."""
+    from pyvrp import Client, Depot, Location, ProblemData, VehicleType
+    from pyvrp import solve as pyvrp_solve
+    from pyvrp.stop import MaxRuntime
+
+    assert pb.priority is not None and pb.release_s is not None
+    u = pb.n_users
+    m = np.ceil(pb.travel_s * SCALE).astype(np.int64)
+    big = int(m.max()) * (u + 1) + 1
+    hold = np.ceil(pb.service_s * SCALE).astype(np.int64)
+    early = np.ceil(pb.release_s * SCALE).astype(np.int64)
+    late = np.floor((pb.deadline_s - pb.service_s) * SCALE).astype(np.int64)
+    clients = [Client(location=1 + i, service_duration=int(hold[i]), tw_early=int(early[i]),
+                      tw_late=int(late[i]), prize=round(pb.priority[i]) * big,
+                      required=False) for i in range(u)]
+    limit = math.floor(pb.mission_time_limit_s * SCALE)
+    data = ProblemData([Location(0.0, 0.0) for _ in range(u + 1)], clients,
+                       [Depot(0, tw_late=limit)], [VehicleType(1, tw_late=limit)], [m], [m])
+    best = pyvrp_solve(data, MaxRuntime(seconds), seed=seed, display=False).best
+    routes = best.routes()
+    visits = [] if not routes else [clients[a.idx].location - 1 for a in routes[0]
+                                    if a.is_client()]
+    return skip_unsatisfiable(pb, visits)
+
+
+def _optima(path: Path | None) -> dict[str, float]:
+    if path is None:
+        return {}
+    out = {}
+    for line in path.read_text().splitlines():
+        parts = line.split()
+        if len(parts) >= 2 and not parts[0].startswith("#"):
+            out[parts[0]] = float(parts[1])
+    return out
+
+
+def _gap(value: float, optimum: float | None) -> float | None:
+    return None if optimum is None or optimum <= 0 else 100.0 * (optimum - value) / optimum
+
+
+def _fmt(x: float | None, spec: str) -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("files", type=Path, nargs="+")
+    ap.add_argument("--time-limit", type=float, default=10.0, help="seconds per instance")
+    ap.add_argument("--optima", type=Path, help="lines 'NAME VALUE' (cite their source)")
+    ap.add_argument("--no-pyvrp", action="store_true")
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args(argv)
+    optima = _optima(args.optima)
+    warm = read_optw(args.files[0])
+    solve(warm, "heuristic", seed=0, episodes=1)  # compile outside the timing
+    ours: list[tuple[float, float | None, float]] = []
+    theirs: list[float] = []
+    for path in args.files:
+        name = path.stem
+        pb = read_optw(path)
+        t0 = time.perf_counter()
+        sol = solve(pb, "heuristic", seed=args.seed, episodes=10**9,
+                    time_limit_s=args.time_limit)
+        dt = time.perf_counter() - t0
+        value = served_value(pb, sol.order)
+        opt = optima.get(name)
+        gap = _gap(value, opt)
+        ours.append((value, gap, dt))
+        print(f"{name} value={value:g} optimum={_fmt(opt, 'g')} gap={_fmt(gap, '.2f')}% "
+              f"time={dt:.2f}", flush=True)
+        if not args.no_pyvrp:
+            t0 = time.perf_counter()
+            pv = served_value(pb, pyvrp_order(pb, args.time_limit, args.seed))
+            theirs.append(pv)
+            print(f"{name} pyvrp value={pv:g} time={time.perf_counter() - t0:.2f}"
+                  f"{'  (ours below PyVRP)' if value < pv else ''}", flush=True)
+    gaps = [g for _, g, _ in ours if g is not None]
+    print(f"mean value={np.mean([v for v, _, _ in ours]):.2f} "
+          f"gap={_fmt(float(np.mean(gaps)) if gaps else None, '.2f')}% "
+          f"max gap={_fmt(max(gaps) if gaps else None, '.2f')}% "
+          f"time={np.mean([t for _, _, t in ours]):.2f}")
+    if theirs:
+        print(f"mean pyvrp value={np.mean(theirs):.2f}; ours >= PyVRP on "
+              f"{sum(v >= p for (v, _, _), p in zip(ours, theirs, strict=True))}"
+              f"/{len(theirs)}")
+
+
+if __name__ == "__main__":
+    main()

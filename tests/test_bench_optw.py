@@ -1,0 +1,86 @@
+"""bench/bench_optw.py reads the OPTW format (Cordeau / Righini-Salani) into our Problem."""
+
+from __future__ import annotations
+
+import importlib.util
+import itertools
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+import pytest
+
+from planner.solvers.solve import solve
+from planner.timing import served_value, skip_unsatisfiable
+
+# k v N t; a line; the depot (closing 100); customers i x y d S f a list... O C. Customer
+# 2's visit-combination list has two entries; customer 3 has no profit (dropped).
+INSTANCE = """\
+1 1 4 1
+0 0
+0 0.0 0.0 0.0 0 0 0 0 100
+1 3.0 4.0 1.0 5 1 1 1 0 50
+2 6.0 8.0 2.0 3 1 2 1 2 20 30
+3 0.0 10.0 1.0 0 1 1 1 0 100
+4 -3.0 -4.0 1.0 2 1 1 1 0 10
+"""
+
+
+def _bench() -> ModuleType:
+    path = Path(__file__).parent.parent / "bench" / "bench_optw.py"
+    spec = importlib.util.spec_from_file_location("bench_optw", path)
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture
+def instance(tmp_path: Path) -> Path:
+    p = tmp_path / "tiny.txt"
+    p.write_text(INSTANCE)
+    return p
+
+
+def test_reads_the_format_by_hand(instance: Path) -> None:
+    pb = _bench().read_optw(instance)
+    assert pb.ids == ("1", "2", "4")  # 3 has no profit
+    assert pb.travel_s[0, 1] == pytest.approx(5.0)  # Euclidean, unrounded
+    assert pb.travel_s[1, 2] == pytest.approx(5.0)
+    assert pb.travel_s[2, 3] == pytest.approx(np.hypot(9, 12))
+    assert list(pb.priority) == [5, 3, 2]
+    assert list(pb.release_s) == [0, 20, 0]
+    assert list(pb.deadline_s) == [51, 32, 11]  # service starts by C: done by C + d
+    assert pb.mission_time_limit_s == 100.0
+    assert list(pb.end_s) == pytest.approx([0, 5, 10, 5])  # back to the depot
+
+
+def test_values_on_the_instance_by_hand(instance: Path) -> None:
+    pb = _bench().read_optw(instance)
+    # 4 (done 6), 1 (done 6 + 10 + 1 = 17), 2 (arrive 22, opens 20: done 24): all, 10
+    assert served_value(pb, (2, 0, 1)) == 10.0
+    best = max(served_value(pb, o) for k in range(1, 4)
+               for o in itertools.permutations(range(3), k) if skip_unsatisfiable(pb, o) == o)
+    assert best == 10.0
+    assert served_value(pb, solve(pb, "exact").order) == best
+    assert served_value(pb, solve(pb, "heuristic", episodes=50).order) == best
+
+
+def test_main_prints_one_line_per_instance(instance: Path, tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    optima = tmp_path / "optima.txt"
+    optima.write_text("# name value (source)\ntiny 10\n")
+    _bench().main([str(instance), "--time-limit", "0.2", "--no-pyvrp",
+                   "--optima", str(optima)])
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("tiny value=10 optimum=10 gap=0.00% time=")
+    assert lines[1].startswith("mean value=10.00 gap=0.00% max gap=0.00%")
+
+
+@pytest.mark.parametrize("text", ["", "1 1 3 1\n0 0\n0 0 0 0 0 0 0 0 100\n",
+                                  "1 1 1 1\n0 0\n0 0 0 0 0 0 0 0 100\n2 1 1 1 1 1 1 1 0 9\n"])
+def test_malformed_files_raise(tmp_path: Path, text: str) -> None:
+    p = tmp_path / "bad.txt"
+    p.write_text(text)
+    with pytest.raises(ValueError, match=r"bad\.txt"):
+        _bench().read_optw(p)
