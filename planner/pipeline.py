@@ -38,6 +38,7 @@ from planner.radio import hover_points, user_rates_bps
 from planner.scenario import Scenario
 from planner.solvers import Solution, solve
 from planner.solvers.solve import LARGE_USERS
+from planner.solvers.windows import MAX_USERS as WINDOW_EXACT_MAX_USERS
 from planner.timing import (
     DEADLINE_SLACK_S,
     ENERGY_SLACK_WH,
@@ -45,6 +46,7 @@ from planner.timing import (
     Visit,
     build_problem,
     commanded_holds,
+    served_value,
     skip_unsatisfiable,
     timeline,
     vehicle_profile,
@@ -69,7 +71,7 @@ class PlannedMission:
     problem: Problem
     solution: Solution
     visits: tuple[Visit, ...]
-    optimum: int | None
+    optimum: float | None  # the exact optimum's summed priority (its count by default)
     rates_bps: NDArray[np.float64]
     hover_enu_m: NDArray[np.float64]
     profile: VehicleProfile
@@ -93,6 +95,14 @@ class PlannedMission:
     @property
     def satisfied(self) -> int:
         return sum(v.satisfied for v in self.visits)
+
+    @property
+    def value(self) -> float:
+        """The objective: the summed priority of the users served in time (issue 23;
+        with unit priorities the count of eq. (13))."""
+        assert self.problem.priority is not None
+        return float(sum(self.problem.priority[v.index] for v in self.visits
+                         if v.satisfied))
 
     @property
     def mission_wh(self) -> float | None:
@@ -141,6 +151,13 @@ def plan(
         raise ScenarioError(scenario.source, [f"wind: {exc}"]) from None
     except ValueError as exc:
         raise PlannerError(f"{scenario.source}: {exc}") from None
+    assert problem.release_s is not None
+    if np.any(problem.release_s > 0.0):
+        # the solvers wait for a release (timing.timeline), but the mission file does not
+        # yet command that wait as part of the user's hold: refuse rather than fly early
+        raise PlannerError(f"{scenario.source}: users[].available_from_s is taken by the "
+                           "solvers (planner.solve) but plan-mission cannot yet command the "
+                           "wait in the mission; remove it to plan")
     warnings: tuple[str, ...] = ()
     if scenario.battery is not None and timing == "ruckig":
         note("energy of every leg")
@@ -187,10 +204,15 @@ def plan(
     # energy constraint or not (planner.timing.skip_unsatisfiable)
     solution = dataclasses.replace(solution, order=skip_unsatisfiable(planned, solution.order))
     optimum = None
-    if problem.n_users <= cfg.exact_max_users:
+    exact_users = cfg.exact_max_users
+    if planned.orienteering:  # the exact programme of solvers.windows
+        exact_users = min(exact_users, WINDOW_EXACT_MAX_USERS)
+    if problem.n_users <= exact_users:
         note("exact optimum (branch and bound)")
-        optimum = len(solution.order) if algorithm == "exact" else len(
-            skip_unsatisfiable(planned, run(planned, "exact").order))
+        best = solution.order if algorithm == "exact" else skip_unsatisfiable(
+            planned, run(planned, "exact").order)
+        value = served_value(planned, best)
+        optimum = int(value) if value.is_integer() else value
     trajectory = None
     paper_check = None
     if timing == "ruckig":
@@ -199,6 +221,10 @@ def plan(
         trajectory = build_trajectory(scenario.uav.start_enu_m, stops, scenario.uav.altitude_m,
                                       profile, scenario.planner.end, scenario.wind)
         check_headway(scenario, trajectory)
+        mission_limit = scenario.planner.mission_time_limit_s
+        if mission_limit is not None and trajectory.duration_s > mission_limit + 1e-6:
+            warnings += (f"the mission ends at {trajectory.duration_s:.1f} s, after its "
+                         f"mission_time_limit_s ({mission_limit:g} s)",)
         # what planning on the paper's d / c_U would have given, flown with real times
         note("paper-timing order (for comparison)")
         try:
@@ -490,6 +516,8 @@ def summary_dict(result: PlannedMission, travel_s_file: str | None = None) -> di
             "rate_mbps": float(result.rates_bps[i] / 1e6),
             "data_s": float(result.data_s[i]),  # what the data needs (eq. (10))
             "hold_s": float(pb.service_s[i]),  # what the autopilot is commanded and flies
+            "priority": u.priority,  # its weight in the objective (issue 23)
+            "available_from_s": u.available_from_s,
         }
         for i, u in enumerate(sc.users)
     ]
@@ -527,11 +555,14 @@ def summary_dict(result: PlannedMission, travel_s_file: str | None = None) -> di
                 "done_s": v.done_s,
                 "deadline_s": v.deadline_s,
                 "satisfied": v.satisfied,
+                "wait_s": v.wait_s,
                 "p_served": None if result.p_served is None else result.p_served[k],
             }
             for k, v in enumerate(result.visits)
         ],
         "satisfied": result.satisfied,
+        "served_value": result.value,  # the summed priority of the users served in time
+        "mission_time_limit_s": sc.planner.mission_time_limit_s,
         "profile": dataclasses.asdict(result.profile) if pb.timing == "ruckig" else None,
         "mission_duration_s": None if traj is None else traj.duration_s,
         "paper_timing_order": None if check is None else {

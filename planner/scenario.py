@@ -55,6 +55,7 @@ Algorithm = Literal[
     "heuristic",
 ]
 TIME_LIMIT_MAX_S = 86_400.0  # planner.time_limit_s: a day
+PRIORITY_MAX = 1e6  # users[].priority: weights beyond a million to one are a typo
 TimingMode = Literal["paper", "ruckig"]
 ALGORITHMS: tuple[str, ...] = get_args(Algorithm)
 
@@ -317,6 +318,12 @@ class PlannerModel(_Strict):
         None, description="plan so that each promised user is served in time with at least "
         "this probability under the wind's gusts (0.5 to 0.999...); null: the mean leg "
         "times; --confidence overrides")
+    mission_time_limit_s: Annotated[float, _real(0.0, ENDURANCE_MAX_S, lo_open=True),
+                                    _NUMBER] | None = Field(
+        None, description="the mission must have ended by then, seconds from the start: "
+        "back home and landed (or landed at the last user with end: land); users it could "
+        "not end from in time are not served. Not time_limit_s (the solver's compute time); "
+        "null: no limit")
 
 
 class WindModel(_Strict):
@@ -364,6 +371,12 @@ class UserModel(_Strict):
     data_gbyte: Annotated[float, _data_size("data_gbyte"), _NUMBER] | None = None
     endurance_s: Annotated[float, _real(0.0, ENDURANCE_MAX_S, lo_open=True), _NUMBER] = Field(
         description="endurance time T_i, seconds from mission start")
+    priority: Annotated[float, _real(0.0, PRIORITY_MAX, lo_open=True), _NUMBER] = Field(
+        1.0, description="the weight of serving this user in the objective (the summed "
+        "priority of users served in time; 1 for all: the paper's count)")
+    available_from_s: Annotated[float, _real(0.0, ENDURANCE_MAX_S), _NUMBER] = Field(
+        0.0, description="no service before this, seconds from mission start: the UAV "
+        "waits, hovering, if it arrives early")
 
     def size_mbit(self) -> float:
         """The requested data A_i in Mbit (the one data_<unit> key given)."""
@@ -405,6 +418,8 @@ class User:
     enu_m: tuple[float, float, float]
     data_mbit: float
     endurance_s: float
+    priority: float = 1.0  # the weight of serving it (issue 23)
+    available_from_s: float = 0.0  # no service before this (s from mission start)
 
 
 @dataclass(frozen=True)
@@ -452,6 +467,7 @@ class PlannerConfig:
     end: Literal["rtl", "land"] = "rtl"
     time_limit_s: float | None = None
     confidence: float | None = None
+    mission_time_limit_s: float | None = None  # the mission ends by then (issue 23)
 
 
 @dataclass(frozen=True)
@@ -718,6 +734,12 @@ def _rule_problems(data: dict[str, Any]) -> list[_Problem]:
                         f"(also users[{first[uid]}])"))
         elif isinstance(uid, str):
             first[uid] = i
+        start, end = raw.get("available_from_s"), raw.get("endurance_s")
+        if (isinstance(start, int | float) and isinstance(end, int | float)
+                and not isinstance(start, bool) and not isinstance(end, bool)
+                and start >= end):
+            out.append((("users", i, "available_from_s"), f"{start:g} s is not before the "
+                        f"user's endurance_s ({end:g} s): it could never be served"))
         out += _user_problems(i, raw, data)
     return out
 
@@ -783,7 +805,8 @@ def _build(model: ScenarioModel, source: str) -> Scenario:
         else:
             assert u.geo is not None and model.origin is not None
             enu = _geo_to_enu(u.geo, model.origin)
-        users.append(User(u.id, u.kind, enu, u.size_mbit(), float(u.endurance_s)))  # type: ignore[arg-type]
+        users.append(User(u.id, u.kind, enu, u.size_mbit(), float(u.endurance_s),  # type: ignore[arg-type]
+                          float(u.priority), float(u.available_from_s)))
     overrides = {
         k: float(v)
         for k in ("max_accel_m_s2", "max_jerk_m_s3", "climb_speed_m_s", "descent_speed_m_s",
@@ -924,6 +947,8 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
             "enu_m": [round(c, 3) for c in u.enu_m],
             "data_mbit": round(u.data_mbit, 3),
             "endurance_s": u.endurance_s,
+            **({"priority": u.priority} if u.priority != 1.0 else {}),
+            **({"available_from_s": u.available_from_s} if u.available_from_s else {}),
         }
         for u in sc.users
     ]

@@ -17,7 +17,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from planner.motion import paper_travel_time_matrix, travel_time_matrix
+from planner.motion import (
+    Stop,
+    build_trajectory,
+    paper_travel_time_matrix,
+    travel_time_matrix,
+)
 from planner.power import PowerModel
 from planner.profiles import VehicleProfile, get_profile, profile_with
 from planner.radio import hover_points, transmission_delay_s, user_rates_bps
@@ -229,13 +234,38 @@ def build_problem(scenario: Scenario, timing: str | None = None) -> Problem:
                                       min_headway_m_s(scenario.wind))
     else:
         raise ValueError(f"unknown timing {mode!r}; use 'paper' or 'ruckig'")
+    limit = scenario.planner.mission_time_limit_s
+    end_s = None
+    if limit is not None and mode == "ruckig":
+        end_s = ending_times_s(scenario, pts)
     return Problem(
         ids=tuple(u.id for u in scenario.users),
         travel_s=travel_s,
         service_s=service,
         deadline_s=np.array([u.endurance_s for u in scenario.users]),
         timing=mode,
+        priority=np.array([u.priority for u in scenario.users]),
+        release_s=np.array([u.available_from_s for u in scenario.users]),
+        mission_time_limit_s=math.inf if limit is None else float(limit),
+        end_s=end_s,
     )
+
+
+def ending_times_s(scenario: Scenario, pts: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(U+1,) how long ending the mission takes from each hover point (index 0: from
+    the start, with no user: 0), as `motion.build_trajectory` flies it: with `end: rtl`
+    the climb to the RTL altitude, the flight home, its loiter and the landing; with
+    `end: land` the landing there. Each ending starts at rest, so it does not depend on
+    the users before it: a one-stop trajectory gives it exactly."""
+    profile = vehicle_profile(scenario)
+    out = np.zeros(len(pts) + 1)
+    for j, p in enumerate(pts):
+        traj = build_trajectory(scenario.uav.start_enu_m,
+                                [Stop("u", (float(p[0]), float(p[1]), float(p[2])), 0.0)],
+                                scenario.uav.altitude_m, profile, scenario.planner.end,
+                                scenario.wind)
+        out[j + 1] = traj.duration_s - traj.arrivals["u"]
+    return out
 
 
 def timeline(problem: Problem, order: tuple[int, ...] | list[int]) -> tuple[Visit, ...]:

@@ -8,8 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from planner.pipeline import mission_plan, plan
-from planner.scenario import load_scenario
+from planner.errors import PlannerError
+from planner.pipeline import mission_plan, plan, summary_dict
+from planner.scenario import Scenario, load_scenario
 from planner.timing import timeline
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "missions" / "example.yaml"
@@ -96,3 +97,48 @@ def test_c_u_beyond_the_profile_and_airframe_is_a_warning(tmp_path: Path) -> Non
     assert "above the arducopter profile's cruise speed (10 m/s)" in result.warnings[0]
     assert "beyond the quad_x airframe's envelope (it holds 10.3 m/s" in result.warnings[1]
     assert plan(load_scenario(EXAMPLE)).warnings == ()
+
+
+def _with_terms(limit_s: float | None, algorithm: str = "heuristic",
+                **user_fields: object) -> Scenario:
+    """The example with priorities 1..8 (and `user_fields` on every user) and a limit."""
+    sc = load_scenario(EXAMPLE)
+    users = tuple(dataclasses.replace(u, priority=float(k + 1), **user_fields)  # type: ignore[arg-type]
+                  for k, u in enumerate(sc.users))
+    return dataclasses.replace(sc, users=users, planner=dataclasses.replace(
+        sc.planner, algorithm=algorithm, mission_time_limit_s=limit_s))
+
+
+def test_mission_time_limit_and_priorities_end_to_end() -> None:
+    free = plan(_with_terms(None))
+    assert free.trajectory is not None
+    limit = 0.6 * free.trajectory.duration_s
+    result = plan(_with_terms(limit))
+    traj, pb = result.trajectory, result.problem
+    assert traj is not None and pb.end_s is not None and pb.priority is not None
+    assert traj.duration_s <= limit  # landed by the limit
+    assert result.satisfied < free.satisfied  # and the limit binds
+    # the problem's ending from the last user is what the full trajectory flies
+    last = result.visits[-1]
+    assert traj.duration_s == pytest.approx(last.done_s + pb.end_s[last.index + 1], abs=1e-6)
+    # the objective is the summed priority; the exact programme's optimum bounds it
+    assert result.value == sum(pb.priority[v.index] for v in result.visits)
+    assert result.optimum is not None and result.value <= result.optimum
+    exact = plan(_with_terms(limit, "exact"))
+    assert exact.value == exact.optimum == result.optimum
+    summary = summary_dict(result)
+    assert summary["served_value"] == result.value
+    assert summary["mission_time_limit_s"] == limit
+    assert [u["priority"] for u in summary["users"]] == [float(k) for k in range(1, 9)]
+    assert all(t["wait_s"] == 0.0 for t in summary["timeline"])
+
+
+def test_solvers_without_the_new_terms_are_refused_by_name() -> None:
+    with pytest.raises(PlannerError, match=r"double-q does not take priorities.*use exact, "
+                                           "heuristic, random"):
+        plan(_with_terms(None, "double-q"))
+
+
+def test_available_from_is_refused_until_the_mission_commands_the_wait() -> None:
+    with pytest.raises(PlannerError, match="available_from_s"):
+        plan(_with_terms(None, available_from_s=5.0))

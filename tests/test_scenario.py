@@ -113,6 +113,14 @@ BROKEN = {
     # item 4: the exact solver's true limit
     "exact_max_users_too_big.yaml": "planner.exact_max_users: Input should be less than or "
                                     "equal to 24, got 25",
+    # issue 23: priorities, availability windows and a mission time limit
+    "zero_priority.yaml": "users[0](id=u1).priority: Input should be greater than 0, got 0",
+    "negative_available_from.yaml": "users[0](id=u1).available_from_s: Input should be "
+                                    "greater than or equal to 0, got -5",
+    "available_after_endurance.yaml": "users[0](id=u1).available_from_s: 60 s is not before "
+                                      "the user's endurance_s (50 s): it could never be served",
+    "zero_mission_time_limit.yaml": "planner.mission_time_limit_s: Input should be greater "
+                                    "than 0, got 0",
 }
 
 

@@ -223,11 +223,17 @@ def _print_table(result: object) -> None:
             f"{k:>3}  {v.id:<10} {kinds[v.id]:<7} {v.arrive_s:>9.2f} {data:>7.2f} {hold:>7.2f} "
             f"{v.done_s:>9.2f} {v.deadline_s:>10.2f} {v.margin_s:>9.2f}{p}"
         )
-    opt = "not computed" if result.optimum is None else str(result.optimum)
+    opt = "not computed" if result.optimum is None else f"{result.optimum:g}"
     print(
         f"satisfied {result.satisfied} of {len(sc.users)} users "
         f"({result.solution.algorithm}, {result.problem.timing} timing); optimum: {opt}"
     )
+    if result.problem.orienteering:  # issue 23: the objective is the summed priority
+        limit = sc.planner.mission_time_limit_s
+        print(f"served value {result.value:g} (summed priority); priorities "
+              + ", ".join(f"{v.id} {result.problem.priority[v.index]:g}"  # type: ignore[index]
+                          for v in result.visits)
+              + ("" if limit is None else f"; mission time limit {limit:g} s"))
     print(f"solver: {result.solution.method} in {result.solution.elapsed_s:.2f} s")
     if result.trajectory is not None:
         prof = result.profile

@@ -1,0 +1,4 @@
+# available from after its endurance: never servable
+users:
+  - {id: u1, kind: ground, enu_m: [0, 0, 0], data_mbit: 1, endurance_s: 50,
+     available_from_s: 60}
