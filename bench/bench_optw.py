@@ -1,18 +1,19 @@
 """Our solvers on the orienteering literature's OPTW benchmark, beside PyVRP (issue 23).
 
     python bench/bench_optw.py FILE [FILE ...] [--time-limit S] [--optima FILE]
-                               [--no-pyvrp] [--seed N]
+                               [--no-pyvrp] [--seed N] [--distances truncate1|exact]
 
 Reads instances in the Cordeau / Righini-Salani format of the OPTW benchmark (as the KU
 Leuven orienteering page distributes them): a first line `k v N t` (N: the customers),
 a second line, then N + 1 vertex lines `i x y d S ... O C` (vertex 0: the depot; d the
 service duration, S the profit, O and C the opening and closing of the window in which
 service must start; the depot's C is the time by which the route must be back). Travel
-times are the Euclidean distances between (x, y), unrounded, as the literature computes
-them for the Solomon-based sets. Such an instance is our `Problem` with priority = S,
-release_s = O, deadline_s = C + d (a deadline on the finish), mission_time_limit_s = the
-depot's C and the return to the depot as the ending; customers of profit 0 are dropped
-(they add nothing).
+times are the Euclidean distances between (x, y) truncated to one decimal, as the
+literature computes them for the Solomon-based sets (with unrounded legs some instances
+are worth less: rc108 288 instead of 298 here); `--distances exact` keeps them unrounded.
+Such an instance is our `Problem` with priority = S, release_s = O, deadline_s = C + d (a
+deadline on the finish), mission_time_limit_s = the depot's C and the return to the
+depot as the ending; customers of profit 0 are dropped (they add nothing).
 
 Per instance, one line `NAME value=V optimum=O gap=G% time=T` (our heuristic, given
 --time-limit seconds), then PyVRP's value at the same time (prizes, optional clients,
@@ -36,8 +37,10 @@ from planner.timing import Problem, served_value, skip_unsatisfiable
 SCALE = 1000  # PyVRP's integer time unit: 1/1000 of the instance's unit
 
 
-def read_optw(path: Path) -> Problem:
-    """The instance at `path` (module docstring) as a Problem. ValueError when malformed."""
+def read_optw(path: Path, distances: str = "truncate1") -> Problem:
+    """The instance at `path` (module docstring) as a Problem, its legs the Euclidean
+    distances truncated to one decimal ("truncate1") or unrounded ("exact").
+    ValueError when malformed."""
     lines = [ln.split() for ln in path.read_text().splitlines()]
     lines = [ln for ln in lines if ln]
     try:
@@ -57,6 +60,10 @@ def read_optw(path: Path) -> Problem:
     keep = np.concatenate(([0], 1 + np.flatnonzero(s[1:] > 0)))
     xy, d, s, o, c = xy[keep], d[keep], s[keep], o[keep], c[keep]
     travel = np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=2)
+    if distances == "truncate1":
+        travel = np.floor(travel * 10.0 + 1e-9) / 10.0
+    elif distances != "exact":
+        raise ValueError(f"distances must be 'truncate1' or 'exact', got {distances!r}")
     t0 = o[0]  # the route starts when the depot opens
     return Problem(ids=tuple(str(int(i)) for i in keep[1:]), travel_s=travel,
                    service_s=d[1:], deadline_s=np.maximum(c[1:] + d[1:] - t0, 0.0),
@@ -118,15 +125,17 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--optima", type=Path, help="lines 'NAME VALUE' (cite their source)")
     ap.add_argument("--no-pyvrp", action="store_true")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--distances", choices=("truncate1", "exact"), default="truncate1",
+                    help="legs truncated to one decimal (the literature's) or unrounded")
     args = ap.parse_args(argv)
     optima = _optima(args.optima)
-    warm = read_optw(args.files[0])
+    warm = read_optw(args.files[0], args.distances)
     solve(warm, "heuristic", seed=0, episodes=1)  # compile outside the timing
     ours: list[tuple[float, float | None, float]] = []
     theirs: list[float] = []
     for path in args.files:
         name = path.stem
-        pb = read_optw(path)
+        pb = read_optw(path, args.distances)
         t0 = time.perf_counter()
         sol = solve(pb, "heuristic", seed=args.seed, episodes=10**9,
                     time_limit_s=args.time_limit)

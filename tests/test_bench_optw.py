@@ -47,7 +47,14 @@ def test_reads_the_format_by_hand(instance: Path) -> None:
     assert pb.ids == ("1", "2", "4")  # 3 has no profit
     assert pb.travel_s[0, 1] == pytest.approx(5.0)  # Euclidean, unrounded
     assert pb.travel_s[1, 2] == pytest.approx(5.0)
-    assert pb.travel_s[2, 3] == pytest.approx(np.hypot(9, 12))
+    assert pb.travel_s[2, 3] == 15.0
+    assert pb.travel_s[1, 3] == 10.0
+    # legs truncated to one decimal, as the literature computes them; or not
+    odd = instance.read_text().replace("-3.0 -4.0", "-3.0 -4.1")
+    instance.write_text(odd)
+    assert _bench().read_optw(instance).travel_s[1, 3] == 10.0  # hypot(6, 8.1) = 10.08
+    assert _bench().read_optw(instance, "exact").travel_s[1, 3] == pytest.approx(
+        np.hypot(6, 8.1))
     assert list(pb.priority) == [5, 3, 2]
     assert list(pb.release_s) == [0, 20, 0]
     assert list(pb.deadline_s) == [51, 32, 11]  # service starts by C: done by C + d

@@ -34,8 +34,10 @@ from planner.solvers.env import DEADLINE_SLACK_S
 
 MAX_USERS = 18  # 2^18 sets * 18 last users * 8 bytes = 38 MB of finish times
 CYCLE = 2000  # ruin-and-recreate iterations per acceptance cycle
-_ACCEPT = 0.01  # the threshold at a cycle's start, as a fraction of the best value
+_ACCEPT = 0.05  # the threshold at a cycle's start, as a fraction of the best value
+_ACCEPT_END = 0.01  # and for as much value ending later, as a fraction of the end time
 _MARGIN_S = 1e-10
+_MAX_REMOVE = 20  # users a ruin removes, at most
 _CHECK_EVERY = 1 << 14  # DP sets between two looks at the control array
 
 
@@ -200,7 +202,7 @@ def _ruin_and_clean(route: np.ndarray, n: int, inroute: np.ndarray, pb: tuple) -
     """Remove a random string or random users, then drop (in route order) any user the
     shortcut made late (legs need not obey the triangle inequality); the new length."""
     travel, service, due, release, _prio, end, limit = pb
-    q = 1 + np.random.randint(min(n, 10))
+    q = 1 + np.random.randint(min(n, _MAX_REMOVE))
     gone = np.zeros(n, np.bool_)
     if np.random.random() < 0.5:
         first = np.random.randint(n - q + 1)
@@ -274,8 +276,11 @@ def window_search(travel: np.ndarray, service: np.ndarray, due: np.ndarray,
         noise = 0.2 if it % 2 == 0 else 1.0
         n = _recreate(route, n, inroute, pb, arr, wait, done, ms, noise, jitter)
         v, e = _score(route, n, pb, done)
-        thr = _ACCEPT * best_v * (1.0 - (it % CYCLE) / CYCLE)
-        if v > cur_v or (v == cur_v and e <= cur_e) or (thr > 0.0 and v >= cur_v - thr):
+        phase = 1.0 - (it % CYCLE) / CYCLE
+        thr = _ACCEPT * best_v * phase
+        thr_e = _ACCEPT_END * cur_e * phase
+        if (v > cur_v or (v == cur_v and e <= cur_e + thr_e)
+                or (thr > 0.0 and v >= cur_v - thr)):
             cur = route[:n].copy()
             cur_v, cur_e = v, e
             if v > best_v or (v == best_v and e < best_e):
