@@ -20,9 +20,9 @@ keeps its own kernels (`exact`, `heuristic`) unchanged. With the new terms:
   insertion is tested in O(1) with each position's wait and "max shift" (the largest
   delay of its arrival that keeps it and every user after it in time and within the
   limit: wait + min(own slack, next max shift)), as in that ILS. Routes compare by
-  summed priority, then by when the mission ends. A threshold acceptance (up to 1 % of
-  the best value, shrinking over cycles of CYCLE iterations that each restart from the
-  best route) diversifies.
+  summed priority, then by when the mission ends. A threshold acceptance (up to 5 % of the
+  best value less, or as much value ending up to 1 % later, both shrinking over
+  cycles of CYCLE iterations that each restart from the best route) diversifies.
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ from planner.solvers.env import DEADLINE_SLACK_S
 MAX_USERS = 18  # 2^18 sets * 18 last users * 8 bytes = 38 MB of finish times
 CYCLE = 2000  # ruin-and-recreate iterations per acceptance cycle
 _ACCEPT = 0.05  # the threshold at a cycle's start, as a fraction of the best value
+# (one profit is 10-40 of ~300 on the Solomon sets: 1 % never accepted a worse route)
 _ACCEPT_END = 0.01  # and for as much value ending later, as a fraction of the end time
 _MARGIN_S = 1e-10
 _MAX_REMOVE = 20  # users a ruin removes, at most
