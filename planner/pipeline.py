@@ -37,7 +37,7 @@ from planner.profiles import VehicleProfile, get_profile
 from planner.radio import hover_points, user_rates_bps
 from planner.scenario import Scenario
 from planner.solvers import Solution, solve
-from planner.solvers.solve import LARGE_USERS
+from planner.solvers.solve import LARGE_USERS, ORIENTEERING_ALGORITHMS
 from planner.solvers.windows import MAX_USERS as WINDOW_EXACT_MAX_USERS
 from planner.timing import (
     DEADLINE_SLACK_S,
@@ -132,6 +132,7 @@ def plan(
     Raises PlannerError for unusable settings.
     """
     cfg = scenario.planner
+    asked = algorithm  # None: the scenario's (or the default) solver, not the caller's
     algorithm = algorithm or cfg.algorithm
     seed = cfg.seed if seed is None else seed
     timing = timing or cfg.timing
@@ -159,6 +160,12 @@ def plan(
                            "solvers (planner.solve) but plan-mission cannot yet command the "
                            "wait in the mission; remove it to plan")
     warnings: tuple[str, ...] = ()
+    if problem.orienteering and asked is None and algorithm not in ORIENTEERING_ALGORITHMS:
+        # priorities or a mission time limit: the learners do not take them (yet), so the
+        # solver nobody asked for by name is the one that does
+        warnings += (f"priorities or a mission time limit: planned with the heuristic "
+                     f"(planner.algorithm {algorithm} does not take them yet)",)
+        algorithm = "heuristic"
     if scenario.battery is not None and timing == "ruckig":
         note("energy of every leg")
         problem = with_energy(scenario, problem, profile, pts)

@@ -134,11 +134,30 @@ def test_mission_time_limit_and_priorities_end_to_end() -> None:
 
 
 def test_solvers_without_the_new_terms_are_refused_by_name() -> None:
+    # asked for by name (plan-mission --algorithm); the scenario's own planner.algorithm
+    # gives way to the heuristic with a warning (the test below)
     with pytest.raises(PlannerError, match=r"double-q does not take priorities.*use exact, "
                                            "heuristic, random"):
-        plan(_with_terms(None, "double-q"))
+        plan(_with_terms(None, "double-q"), algorithm="double-q")
 
 
 def test_available_from_is_refused_until_the_mission_commands_the_wait() -> None:
     with pytest.raises(PlannerError, match="available_from_s"):
         plan(_with_terms(None, available_from_s=5.0))
+
+
+def test_priorities_plan_with_the_heuristic_unless_a_learner_is_asked_for() -> None:
+    """The default solver (double-q) does not take priorities yet: a scenario with them
+    is planned with the heuristic, said in a warning; asking for double-q by name is an
+    error naming the solvers that do (issue 23)."""
+    sc = load_scenario(EXAMPLE)
+    first = dataclasses.replace(sc.users[0], priority=5.0)
+    sc = dataclasses.replace(sc, users=(first, *sc.users[1:]))
+    assert sc.planner.algorithm == "double-q"
+    result = plan(sc)
+    assert result.solution.algorithm == "heuristic"
+    assert any("planned with the heuristic" in w for w in result.warnings)
+    # the priority-5 user is served (the value counts it five times)
+    assert 0 in result.solution.order
+    with pytest.raises(PlannerError, match="double-q does not take priorities"):
+        plan(sc, algorithm="double-q")
