@@ -275,8 +275,41 @@ def _local(fn: Callable[[T], R], items: Sequence[T], jobs: int) -> Generator[R, 
         pool.join()
 
 
+def _as_completed_while_workers(pending: Any, client: Any,
+                                no_worker_s: float) -> Generator[Any, None, None]:
+    """The futures of `pending` (a distributed.as_completed) as they finish; a ClusterError
+    when the cluster has had no worker for `no_worker_s` (every worker gone, or their
+    nannies failed to restart them): Dask itself would wait for one forever."""
+    import time
+
+    alone_since: float | None = None
+    asked = 0.0  # when the scheduler was last asked for its workers (once a second)
+    while not pending.is_empty():
+        batch = pending.next_batch(block=False)
+        if batch:
+            alone_since = None
+            yield from batch
+            continue
+        now = time.monotonic()
+        if now - asked < 1.0:
+            time.sleep(0.05)
+            continue
+        asked = now
+        if client.scheduler_info().get("workers"):
+            alone_since = None
+        else:
+            alone_since = now if alone_since is None else alone_since
+            if now - alone_since > no_worker_s:
+                raise ClusterError(f"the Dask cluster at {client.scheduler.address} has had no "
+                                   f"worker for {no_worker_s:g} s (they died or could not "
+                                   "start; see their logs); the pieces finished before are "
+                                   "kept")
+        time.sleep(0.05)
+
+
 def _dask(fn: Callable[[T], R], items: Sequence[T], scheduler: str, client: Any | None,
-          label: Callable[[T], str]) -> Generator[R, None, None]:
+          label: Callable[[T], str],
+          no_worker_s: float = WORKER_TIMEOUT_S) -> Generator[R, None, None]:
     from concurrent.futures import CancelledError
 
     from distributed import KilledWorker, as_completed
@@ -291,7 +324,8 @@ def _dask(fn: Callable[[T], R], items: Sequence[T], scheduler: str, client: Any 
                    for i, item in enumerate(items)]
         index = {f.key: i for i, f in enumerate(futures)}
         try:
-            for future in as_completed(futures, loop=client.loop):
+            for future in _as_completed_while_workers(as_completed(futures, loop=client.loop),
+                                                      client, no_worker_s):
                 try:
                     result = future.result()
                 except CancelledError as exc:  # not by us (we cancel after the loop)

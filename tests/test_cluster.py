@@ -269,6 +269,27 @@ def test_a_worker_without_this_code_is_refused_before_any_chunk(
 
 
 @pytest.mark.slow
+def test_a_cluster_left_without_workers_is_a_cluster_error(tmp_path: Path) -> None:
+    """The only worker and its nanny die (SIGKILL to both): Dask would wait forever for
+    another; after `no_worker_s` alone it is an error naming the scheduler. (A nanny that
+    failed to restart its worker under load hung the slow suite so.)"""
+    from planner.engine import _dask
+
+    with start_cluster(1, tmp_path / "logs") as c:
+        client = connect(c.address)
+        try:
+            pieces = _dask(time.sleep, [30.0, 30.0], c.address, client, repr, no_worker_s=3.0)
+            threading.Timer(2.0, c.kill_worker, (0,)).start()
+            started = time.monotonic()
+            with pytest.raises(ClusterError, match=rf"the Dask cluster at {c.address} has "
+                               r"had no worker for 3 s"):
+                list(pieces)
+            assert time.monotonic() - started < 20.0
+        finally:
+            client.close()
+
+
+@pytest.mark.slow
 def test_a_piece_that_kills_every_worker_is_a_cluster_error(tmp_path: Path) -> None:
     # os._exit kills the worker process running it; its nanny restarts it and the scheduler
     # retries the piece until allowed-failures (3) is used up
