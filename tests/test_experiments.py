@@ -312,3 +312,42 @@ def test_chunk_records_are_checked_strictly(record: dict[str, object]) -> None:
     d = {"setting": "U20-T50-A10-v50", "variant": "random", "first": 0} | record
     with pytest.raises((ValueError, TypeError)):
         ChunkResult.from_dict(d)
+
+
+@pytest.mark.slow
+def test_sigterm_keeps_the_cache_and_leaves_no_worker(tmp_path: Path) -> None:
+    """SIGTERM to reproduce-paper's main process alone, its pool busy: exit 143, the runs
+    finished so far kept in the cache (whole lines), no traceback, no worker left running,
+    no temporary file (issue 26: the pool's workers were orphaned, BrokenPipe printed)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "planner.cli.reproduce", "--figures", "3", "--runs", "400",
+         "--runs-exact", "400", "--runs-ours", "400", "--jobs", "2", "-o", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+        env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])})
+    time.sleep(12.0)  # the pool is up and computing (400 runs a point take far longer)
+    assert proc.poll() is None, "finished before the signal: ask for more runs"
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143 and "terminated" in err, err
+    for word in ("Traceback", "BrokenPipe", "leaked"):
+        assert word not in err, err
+    deadline = time.monotonic() + 10.0
+    while True:  # the process group: the pool's workers included (zombies do not count)
+        ps = subprocess.run(["ps", "-o", "stat=", "-g", str(proc.pid)], capture_output=True,
+                            text=True, check=False).stdout.split()
+        if not [s for s in ps if not s.startswith("Z")] or time.monotonic() > deadline:
+            break
+        time.sleep(0.2)
+    assert [s for s in ps if not s.startswith("Z")] == []
+    cache = out / CACHE_NAME
+    if cache.exists():  # every line kept is whole (no half-written record)
+        for line in cache.read_text().splitlines():
+            json.loads(line)
+    assert not [p for p in out.rglob("*.tmp")]
