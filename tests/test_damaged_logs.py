@@ -336,3 +336,24 @@ def test_a_log_and_plan_named_in_bytes_that_are_not_utf8(tmp_path: Path) -> None
                           names["sitl-D.tlog"], "-q"]) == 0
     assert "l\\xff.tlog" in out.read_text(encoding="utf-8")
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+def test_a_full_disk_while_decompressing_names_the_files(tmp_path: Path) -> None:
+    """The .xz's temporary .bin cannot be written (file sizes capped at 50 kB, EFBIG as on
+    a full disk): exit 1 naming the log and the temporary file, which is removed (it
+    named no file; issue 26)."""
+    import resource
+
+    def cap() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (50_000, 50_000))
+
+    env = {**os.environ, "TMPDIR": str(tmp_path)}
+    done = subprocess.run(
+        [sys.executable, "-m", "planner.cli.validate", str(DATA / "sitl-B.plan"), "--log",
+         str(DATA / "sitl-B.bin.xz"), "-o", str(tmp_path / "r.html"), "-q"],
+        capture_output=True, text=True, preexec_fn=cap, env=env, timeout=120,
+        cwd=Path(__file__).resolve().parents[1])
+    assert done.returncode == 1, done.stderr
+    assert f"{DATA / 'sitl-B.bin.xz'}: cannot decompress it into {tmp_path}" in done.stderr
+    assert "File too large" in done.stderr and "Traceback" not in done.stderr
+    assert list(tmp_path.iterdir()) == []

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import errno
 import io
 import itertools
 import lzma
@@ -49,7 +50,7 @@ import numpy as np
 import pymap3d
 from numpy.typing import NDArray
 
-from planner.errors import MissionFileError
+from planner.errors import MissionFileError, OutputError
 from planner.geo import GeoPoint
 
 __all__ = [
@@ -627,6 +628,10 @@ def _check_dataflash_chunk(p: Path, chunk: bytes, at: int) -> None:
                                "damaged beyond reading (zeros or erased flash?)")
 
 
+# the errors of a write the disk refuses (full, quota, file size cap, read-only)
+_WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS})
+
+
 @contextlib.contextmanager
 def _plain_dataflash(p: Path) -> Iterator[Path]:
     """The log as a plain .bin file: itself, or an .xz streamed to a temporary file.
@@ -645,22 +650,32 @@ def _plain_dataflash(p: Path) -> Iterator[Path]:
         yield p
         return
     limit = max(XZ_MIN_LIMIT_BYTES, XZ_MAX_RATIO * p.stat().st_size)
-    fd, tmp = tempfile.mkstemp(suffix=".bin", prefix="flightlog-")
     try:
-        with os.fdopen(fd, "wb") as out, lzma.open(p) as src:
-            written = 0
-            while chunk := src.read(_CHUNK_BYTES):
+        fd, tmp = tempfile.mkstemp(suffix=".bin", prefix="flightlog-")
+    except OSError as exc:
+        raise OutputError(f"{p}: cannot make a temporary file to decompress it into: "
+                          f"{exc.strerror or exc} (set TMPDIR to a folder with room)") from None
+    try:
+        try:
+            with os.fdopen(fd, "wb") as out, lzma.open(p) as src:
+                written = 0
+                while chunk := src.read(_CHUNK_BYTES):
+                    if written == 0:
+                        _check_dataflash_head(p, chunk[:_FMT_SEARCH_BYTES])
+                    _check_dataflash_chunk(p, chunk, written)
+                    written += len(chunk)
+                    if written > limit:
+                        raise MissionFileError(
+                            f"{p}: expands to more than {limit >> 20} MiB ({XZ_MAX_RATIO} "
+                            "times its size): not a flight log (a decompression bomb?)")
+                    out.write(chunk)
                 if written == 0:
-                    _check_dataflash_head(p, chunk[:_FMT_SEARCH_BYTES])
-                _check_dataflash_chunk(p, chunk, written)
-                written += len(chunk)
-                if written > limit:
-                    raise MissionFileError(
-                        f"{p}: expands to more than {limit >> 20} MiB ({XZ_MAX_RATIO} times "
-                        "its size): not a flight log (a decompression bomb?)")
-                out.write(chunk)
-            if written == 0:
-                _check_dataflash_head(p, b"")
+                    _check_dataflash_head(p, b"")
+        except OSError as exc:
+            if exc.errno not in _WRITE_ERRNOS:
+                raise
+            raise OutputError(f"{p}: cannot decompress it into {tmp}: {exc.strerror or exc} "
+                              "(a full disk? set TMPDIR to a folder with room)") from None
         yield Path(tmp)
     except (lzma.LZMAError, EOFError) as exc:
         raise MissionFileError(f"{p}: not a readable .xz file ({exc}); truncated?") from None
