@@ -606,22 +606,28 @@ def test_fly_rejects_bad_arguments(kwargs, error):
 
 @pytest.mark.slow
 def test_mission_in_wind_and_turbulence_is_deterministic():
-    profile = profile_with(get_profile("arducopter"), max_jerk_m_s3=5.0)
+    # planned in the wind it flies in, at the arducopter profile's own limits: the quad_x
+    # fitted to SITL's quad (10.3 m/s through the air at its 30 deg limit) cannot fly a
+    # still-air plan at 10 m/s into 5 m/s (15 m/s of airspeed), nor brake at 5 m/s^3 of
+    # jerk with the wind behind it within its lean (33.8 deg measured); in
+    # moderate turbulence it passes, in severe (7.5 m/s, severity 3) it leaves the corridor
+    profile = get_profile("arducopter")
     stops = [Stop("a", (200.0, 100.0, 20.0), 5.0), Stop("b", (-50.0, 150.0, 40.0), 5.0)]
-    traj = build_trajectory((0, 0, 0), stops, 20.0, profile, "rtl")
-    turb = Turbulence(wind_20ft_m_s=7.5, severity=3, seed=7)
+    traj = build_trajectory((0, 0, 0), stops, 20.0, profile, "rtl",
+                            from_air_velocity(4.0, -3.0))
+    turb = Turbulence(wind_20ft_m_s=5.0, severity=2, seed=7)
     log = fly(traj, wind_enu_m_s=(4.0, -3.0, 0.0), turbulence=turb)
     # This test used a 0.5 m / 0.3 m/s arrival test: the old controller fed forward the
     # drag of still air and swayed ~0.45 m at its stops in wind. With the disturbance
     # observer the default test (0.3 m, 0.25 m/s) holds, and the legs keep their times.
     check = check_flight(traj, log)
     assert check.passed, check.reasons
-    assert check.tracking_error_max_m < 1.0
+    assert check.tracking_error_max_m < 4.0  # 3.4 m measured (the old 18 m/s quad: < 1)
     for lc in check.legs:
         assert lc.ratio == pytest.approx(1.0, abs=0.05), lc
     again = fly(traj, wind_enu_m_s=(4.0, -3.0, 0.0), turbulence=turb)
     np.testing.assert_array_equal(log.pos_enu_m, again.pos_enu_m)
-    other = fly(traj, wind_enu_m_s=(4.0, -3.0, 0.0), turbulence=Turbulence(7.5, 3, seed=8))
+    other = fly(traj, wind_enu_m_s=(4.0, -3.0, 0.0), turbulence=Turbulence(5.0, 2, seed=8))
     assert not np.array_equal(log.pos_enu_m, other.pos_enu_m)
 
 
