@@ -11,6 +11,7 @@ commands report its errors.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import re
 import shutil
@@ -22,6 +23,10 @@ from typing import IO
 from planner.errors import OutputError
 
 PathLike = str | os.PathLike[str]
+
+# The errors of a write the disk refuses (full, over quota, past a file size cap,
+# read-only): an OutputError naming the file, not a bare "No space left on device".
+WRITE_REFUSED_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS})
 
 
 # what Python makes of a file name's bytes that are not UTF-8 (0xff -> "\udcff")

@@ -121,10 +121,8 @@ def percent_progress(bar: tqdm[NoReturn]) -> Callable[[float], None]:
     return progress
 
 
-def whole_number(low: int = 1, high: int | None = None,
-                 why: str = "") -> Callable[[str], int]:
-    """argparse type: an integer in low..high (no upper bound when None); `why` explains
-    the bound in the message."""
+def whole_number(low: int = 1, high: int | None = None) -> Callable[[str], int]:
+    """argparse type: an integer in low..high (no upper bound when None)."""
     def parse(text: str) -> int:
         bounds = f">= {low}" if high is None else f"in {low}..{high}"
         try:
@@ -133,7 +131,7 @@ def whole_number(low: int = 1, high: int | None = None,
             raise argparse.ArgumentTypeError(
                 f"expected a whole number {bounds}, got {text!r}") from None
         if n < low or (high is not None and n > high):
-            raise argparse.ArgumentTypeError(f"expected a whole number {bounds}, got {n}{why}")
+            raise argparse.ArgumentTypeError(f"expected a whole number {bounds}, got {n}")
         return n
 
     return parse

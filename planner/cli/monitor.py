@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import errno
 import itertools
 import os
 import struct
@@ -33,6 +32,7 @@ from planner.cli.common import (
     run_guarded,
 )
 from planner.errors import MissionFileError, OutputError, ScenarioError
+from planner.files import WRITE_REFUSED_ERRNOS
 
 DESCRIPTION = """\
 Follow a vehicle that flies a mission, without ever sending it anything, and say per
@@ -128,10 +128,6 @@ def served_line(uid: str, done_s: float, mission: Any) -> str:
             f"({100 * err / planned:+.1f} %)")
 
 
-# the errors of a write that the disk refuses (full, quota, file size cap, read-only, I/O)
-_WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EIO})
-
-
 def _connect(url: str) -> Any:
     from pymavlink import mavutil
 
@@ -217,7 +213,7 @@ def _run(args: argparse.Namespace) -> int:
         interrupted = True
         partial = "partial: interrupted (Ctrl-C) before the mission ended"
     except OSError as exc:
-        if exc.errno not in _WRITE_ERRNOS:
+        if exc.errno not in WRITE_REFUSED_ERRNOS:
             raise
         # the recording failed (a full disk): name the file; what it has is kept
         raise OutputError(f"{tlog}: cannot record the telemetry: {exc.strerror or exc} "

@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import errno
 import io
 import itertools
 import lzma
@@ -51,6 +50,7 @@ import pymap3d
 from numpy.typing import NDArray
 
 from planner.errors import MissionFileError, OutputError
+from planner.files import WRITE_REFUSED_ERRNOS
 from planner.geo import GeoPoint
 
 __all__ = [
@@ -628,10 +628,6 @@ def _check_dataflash_chunk(p: Path, chunk: bytes, at: int) -> None:
                                "damaged beyond reading (zeros or erased flash?)")
 
 
-# the errors of a write the disk refuses (full, quota, file size cap, read-only)
-_WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS})
-
-
 @contextlib.contextmanager
 def _plain_dataflash(p: Path) -> Iterator[Path]:
     """The log as a plain .bin file: itself, or an .xz streamed to a temporary file.
@@ -672,7 +668,7 @@ def _plain_dataflash(p: Path) -> Iterator[Path]:
                 if written == 0:
                     _check_dataflash_head(p, b"")
         except OSError as exc:
-            if exc.errno not in _WRITE_ERRNOS:
+            if exc.errno not in WRITE_REFUSED_ERRNOS:
                 raise
             raise OutputError(f"{p}: cannot decompress it into {tmp}: {exc.strerror or exc} "
                               "(a full disk? set TMPDIR to a folder with room)") from None
