@@ -97,6 +97,9 @@ class PlannedMission:
     # but the battery does not (`left_out_for_energy`)
     energy: tuple[EnergyItem, ...] | None = None
     left_out_for_energy: tuple[str, ...] = ()
+    # (s, percent): a user was promised with max(s, percent % of its finish) to spare
+    # (ruckig timing; planner.margin_s or the profile's promise_margin_s); None: none
+    promise_margin: tuple[float, float] | None = None
 
     @property
     def satisfied(self) -> int:
@@ -212,9 +215,15 @@ def plan(
                                    profile, scenario.wind)
         z = NormalDist().inv_cdf(confidence)
         planned = dataclasses.replace(planned, travel_s=planned.travel_s + z * sd)
-    if timing == "ruckig" and (cfg.margin_s > 0.0 or cfg.margin_percent > 0.0):
+    promise: tuple[float, float] | None = None
+    if timing == "ruckig":
+        promise = (profile.promise_margin_s if cfg.margin_s is None else cfg.margin_s,
+                   cfg.margin_percent)
+        if not any(promise):
+            promise = None
+    if promise is not None:
         planned = dataclasses.replace(planned, deadline_s=promise_deadlines_s(
-            planned.deadline_s, cfg.margin_s, cfg.margin_percent))
+            planned.deadline_s, *promise))
     solution = run(planned, algorithm)
     # every solver's order within the deadlines and the battery, whether it knows the
     # energy constraint or not (planner.timing.skip_unsatisfiable)
@@ -264,7 +273,8 @@ def plan(
                           data_s=exact_problem.service_s, autopilot=autopilot,
                           warnings=warnings, confidence=confidence,
                           p_served=None if sd is None else served_probabilities(visits, sd),
-                          energy=energy, left_out_for_energy=left_out)
+                          energy=energy, left_out_for_energy=left_out,
+                          promise_margin=promise)
 
 
 def promise_deadlines_s(deadline_s: NDArray[np.float64], margin_s: float,
@@ -592,8 +602,8 @@ def summary_dict(result: PlannedMission, travel_s_file: str | None = None) -> di
         "order": [v.id for v in result.visits],
         "confidence": result.confidence,
         # a user is promised with max(s, percent of its finish) to spare (ruckig timing)
-        "promise_margin": ({"s": sc.planner.margin_s, "percent": sc.planner.margin_percent}
-                           if pb.timing == "ruckig" else None),
+        "promise_margin": (None if result.promise_margin is None else
+                           {"s": result.promise_margin[0], "percent": result.promise_margin[1]}),
         "timeline": [
             {
                 "id": v.id,

@@ -35,6 +35,7 @@ _NON_NEGATIVE_FIELDS = (
     "land_detect_s",
     "hold_lead_s",
     "waypoint_turn_s",
+    "promise_margin_s",
 )
 
 
@@ -78,6 +79,10 @@ class VehicleProfile:
     allows under both it and the commanded speed (`planner.wind`). None: no limit known,
     the commanded ground speed is flown in any wind.
 
+    `promise_margin_s` is the least time (s) before its deadline at which a user is
+    promised by default (planner.margin_s overrides; with ruckig timing): what flights
+    on this autopilot were off by, the take-off's spread included (docs/motion.md).
+
     `power` is the vehicle's electrical power model (`planner.power.PowerModel`, issue
     22): what its battery delivers hovering, flying, climbing. None: energy unknown.
     """
@@ -105,6 +110,7 @@ class VehicleProfile:
     airframe: str | None = None
     source: str = ""
     power: PowerModel | None = None
+    promise_margin_s: float = 1.5
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -246,6 +252,9 @@ PROFILES: dict[str, VehicleProfile] = {
         airframe="quad_x",
         source="ArduCopter 4.7 defaults (AC_WPNav, AC_PosControl), checked on a SITL log",
         power=SITL_QUAD_POWER,
+        # every completion of the 130 plans of the wind grid flown on SITL was within
+        # max(3 %, 1.5 s) of the plan (docs/results/sitl-wind.md)
+        promise_margin_s=1.5,
     ),
     "px4": VehicleProfile(
         name="px4",
@@ -288,6 +297,10 @@ PROFILES: dict[str, VehicleProfile] = {
         # on PX4 SIH (bench seed 1, positions by the ULog's home), so 3 s
         acceptance_radius_m=2.0,
         hold_lead_s=3.0,
+        # 107 users of 20 PX4 SIH flights (bench_sitl seeds 21-30, twice) finished up to
+        # 4.46 s behind the plan (mean +0.76 s, sd 1.59 s): PX4's take-off alone varies by
+        # -1.3 to +3.4 s (its trajectory's time stretch, docs/motion.md)
+        promise_margin_s=4.5,
         airframe="quad_x",
         source="PX4 v1.14 multicopter defaults, fitted to PX4 SIH mission flights",
         # the ArduPilot SITL quad's power: PX4 SIH simulates no current (docs/energy.md)

@@ -318,11 +318,13 @@ class PlannerModel(_Strict):
         None, description="plan so that each promised user is served in time with at least "
         "this probability under the wind's gusts (0.5 to 0.999...); null: the mean leg "
         "times; --confidence overrides")
-    margin_s: Annotated[float, Field(ge=0, le=600, allow_inf_nan=False), _NUMBER] = Field(
-        1.5, description="with ruckig timing, a user is promised only if it finishes at "
+    margin_s: Annotated[float, Field(ge=0, le=600, allow_inf_nan=False),
+                        _NUMBER] | None = Field(
+        None, description="with ruckig timing, a user is promised only if it finishes at "
         "least this many seconds before its deadline, or margin_percent of its finish "
         "time if that is more: what the timing model is off by on a real autopilot "
-        "(docs/wind.md); 0 and 0: promise up to the deadline")
+        "(docs/wind.md); null: the vehicle profile's promise_margin_s (arducopter 1.5 s, "
+        "px4 4.5 s); 0 and 0: promise up to the deadline")
     margin_percent: Annotated[float, Field(ge=0, le=50, allow_inf_nan=False),
                               _NUMBER] = Field(
         3.0, description="see margin_s: percent of the user's finish time")
@@ -476,8 +478,9 @@ class PlannerConfig:
     time_limit_s: float | None = None
     confidence: float | None = None
     mission_time_limit_s: float | None = None  # the mission ends by then (issue 23)
-    # promise a user only with max(margin_s, margin_percent % of its finish) to spare
-    margin_s: float = 1.5
+    # promise a user only with max(margin_s, margin_percent % of its finish) to spare;
+    # margin_s None: the vehicle profile's promise_margin_s
+    margin_s: float | None = None
     margin_percent: float = 3.0
 
 

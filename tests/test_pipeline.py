@@ -220,3 +220,33 @@ def test_a_user_is_promised_only_with_the_margin_to_spare(spare_s: float) -> Non
     need = max(1.5, 0.03 * done)
     assert plan(kept).satisfied == (1 if spare_s >= need else 0)
     assert (spare_s >= need) == (spare_s == 2.0)  # the two cases are one of each
+
+
+@pytest.mark.parametrize("profile", ["arducopter", "px4"])
+def test_the_default_margin_is_the_vehicle_profiles(profile: str) -> None:
+    """Without planner.margin_s a user is promised only with the profile's
+    promise_margin_s to spare: 1.5 s on ArduCopter, 4.5 s on PX4 (its take-off alone
+    varies by -1.3 to +3.4 s on SIH). A user 3 s early is promised on the first, not on
+    the second, unless the scenario gives its own margin."""
+    from planner.profiles import get_profile
+
+    sc = load_scenario(EXAMPLE)
+    one = dataclasses.replace(
+        sc, users=sc.users[:1], uav=dataclasses.replace(sc.uav, profile=profile),
+        planner=dataclasses.replace(sc.planner, margin_s=0.0, margin_percent=0.0,
+                                    algorithm="exact"))
+    done = plan(one).visits[0].done_s
+    assert 0.03 * done < 3.0  # 3 % of the finish is below the 3 s spare: margin_s decides
+    user = dataclasses.replace(one.users[0], endurance_s=done + 3.0)
+    default = dataclasses.replace(one, users=(user,), planner=dataclasses.replace(
+        one.planner, margin_s=None, margin_percent=3.0))
+    result = plan(default)
+    expected = {"arducopter": 1.5, "px4": 4.5}[profile]
+    assert get_profile(profile).promise_margin_s == expected
+    assert result.promise_margin == (expected, 3.0)
+    assert result.satisfied == (1 if profile == "arducopter" else 0)
+    assert summary_dict(result, "m.plan")["promise_margin"] == {"s": expected, "percent": 3.0}
+    own = dataclasses.replace(default, planner=dataclasses.replace(default.planner,
+                                                                  margin_s=1.5))
+    assert plan(own).satisfied == 1  # the scenario's own margin wins over the profile's
+    assert load_scenario(EXAMPLE).planner.margin_s is None  # the file leaves it to the profile

@@ -242,10 +242,11 @@ def _print_table(result: object) -> None:
               f"({prof.max_speed_m_s:g} m/s, {prof.max_accel_m_s2:g} m/s^2, "
               f"{prof.max_jerk_m_s3:g} m/s^3){wind}")
     _print_energy(result)
-    margin = (sc.planner.margin_s, sc.planner.margin_percent)
-    if result.problem.timing == "ruckig" and any(margin):
-        print(f"promised with max({margin[0]:g} s, {margin[1]:g} %) to spare "
-              "(planner.margin_s, margin_percent)")
+    margin = result.promise_margin
+    if margin is not None:
+        whose = ("planner.margin_s, margin_percent" if sc.planner.margin_s is not None
+                 else f"{result.profile.name} profile; planner.margin_s")
+        print(f"promised with max({margin[0]:g} s, {margin[1]:g} %) to spare ({whose})")
     if result.confidence is not None:
         print(f"planned for P >= {result.confidence:g} per promised user under gusts of "
               f"{sc.wind.turbulence_m_s:g} m/s (P: each user's probability)")
