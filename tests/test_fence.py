@@ -9,7 +9,7 @@ from dataclasses import replace
 import pytest
 
 from planner.geo import GeoPoint, enu_to_geodetic
-from planner.mavlink.fence import allowed, fence_breaches
+from planner.mavlink.fence import allowed, fence_breaches, rally_return
 from planner.mavlink.plan_file import (
     FenceCircle,
     FencePolygon,
@@ -81,3 +81,21 @@ def test_an_exclusion_off_the_path_or_an_inclusion_around_it_passes(inclusion: b
     plan = replace(_plan((0.0, 150.0), (-100.0, 0.0)),
                    fence_polygons=(box,))
     assert fence_breaches(plan) == []
+
+
+@pytest.mark.parametrize("autopilot", ["px4", "ardupilot"])
+def test_a_rally_point_closer_than_home_takes_the_rtl(autopilot: str) -> None:
+    """The last user is 100 m east: a rally point 10 m from it is where the RTL goes (the
+    closest of home and the rally points), one 150 m west of home is not, and a plan
+    without rally points or without an RTL says nothing."""
+    wps = [Waypoint(p.lat_deg, p.lon_deg, 30.0, 2.0)
+           for p in (_at(0.0, 60.0), _at(100.0, 0.0))]
+    plan = build_mission(HOME, 30.0, 8.0, wps, autopilot=autopilot)
+    assert rally_return(plan) is None
+    near = replace(plan, rally_points=(_at(-150.0, 0.0), _at(100.0, 10.0)))
+    text = rally_return(near)
+    assert text is not None
+    assert "rally point 2 (10 m away), not home (100 m)" in text
+    assert rally_return(replace(plan, rally_points=(_at(-150.0, 0.0),))) is None
+    no_rtl = replace(near, items=tuple(i for i in near.items if i.command != 20))
+    assert rally_return(no_rtl) is None

@@ -135,8 +135,12 @@ def upload_main(argv: Sequence[str] | None = None) -> int:
             if args.json:
                 _emit_json({"ok": False, "error": str(exc), "exit_code": 2})
             raise
+        from planner.mavlink.fence import rally_return
         from planner.mavlink.upload import MissionMismatch, UploadFailed, upload_mission
 
+        rally = rally_return(plan)
+        if rally is not None and not args.json:
+            print(f"warning: {args.mission}: {rally}", file=sys.stderr)
         progress, close = _progress_bars(not args.json)
         try:
             report = upload_mission(
@@ -162,7 +166,8 @@ def upload_main(argv: Sequence[str] | None = None) -> int:
                 print(f"warning: {warning}", file=sys.stderr)
         if args.json:
             _emit_json({"ok": True, "mission": args.mission, "exit_code": 0,
-                        "report": report.to_dict()})
+                        "report": report.to_dict(),
+                        "warnings": [] if rally is None else [rally]})
         else:
             check = ("read back and verified" if report.verified
                      else "not verified (--no-verify)")

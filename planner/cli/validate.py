@@ -369,6 +369,11 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         from planner.mavlink.plan_file import load_mission
 
         mission_plan = load_mission(path)
+        from planner.mavlink.fence import rally_return
+
+        if (rally := rally_return(mission_plan)) is not None:
+            print(f"warning: {path}: {rally}", file=sys.stderr)
+            notes.append(f"{path}: {rally}")
         if args.autopilot not in (None, mission_plan.autopilot):
             raise MissionFileError(f"{path}: a {mission_plan.autopilot} mission, not "
                                    f"{args.autopilot} (--autopilot); plan it again with "

@@ -1,4 +1,4 @@
-"""Where a plan's own flight path leaves its own geofence, found before anything flies.
+"""Where a plan's own geofence and rally points change its flight, found before it flies.
 
 PX4 enforces an uploaded geofence by default: GF_ACTION 2 switches to Hold at a breach
 (navigator/geofence_params.c), so a mission whose path leaves its fence never ends (on
@@ -10,6 +10,11 @@ defaults), the same rule otherwise.
 
 The path checked is the one the mission flies: straight up from home, straight legs
 from waypoint to waypoint and back home for the RTL, sampled every `step_m`.
+
+Rally points move the RTL: both autopilots return to the closest of home and the rally
+points (ArduCopter: AP_Rally::calc_best_rally_or_home_location with RALLY_INCL_HOME 1,
+its copter default; PX4: RTL_TYPE 0, rtl_params.c), while the plan's timeline, the
+JSBSim check and the report time the return to home (`rally_return`).
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ import numpy as np
 from planner.geo import GeoPoint, enu_to_geodetic_array, geodetic_to_enu
 from planner.mavlink.plan_file import GLOBAL_FRAMES, FencePolygon, MissionPlan
 
-__all__ = ["allowed", "fence_breaches"]
+__all__ = ["allowed", "fence_breaches", "rally_return"]
 
 _NAV_COMMANDS = frozenset({16, 21, 22})  # NAV_WAYPOINT, NAV_LAND, NAV_TAKEOFF
 _RTL = 20
@@ -92,3 +97,31 @@ def fence_breaches(plan: MissionPlan, step_m: float = 1.0) -> list[str]:
                            f"({lat:.7f}, {lon:.7f})")
                 break
     return out
+
+
+def rally_return(plan: MissionPlan) -> str | None:
+    """A sentence when the mission's RTL would end at a rally point, not home: the closest
+    of home and the rally points seen from where the RTL starts (the last positioned item
+    before it). None without rally points, without an RTL, or when home is the closest."""
+    if not plan.rally_points:
+        return None
+    route = _route(plan)
+    rtl = next((k for k, (name, _) in enumerate(route) if name == "home (RTL)"), None)
+    if rtl is None:
+        return None
+    from_name, here = route[rtl - 1]
+
+    def away_m(p: GeoPoint) -> float:
+        return float(np.linalg.norm(geodetic_to_enu(GeoPoint(p.lat_deg, p.lon_deg, 0.0),
+                                                    GeoPoint(here.lat_deg, here.lon_deg,
+                                                             0.0))[:2]))
+
+    home_m = away_m(plan.home)
+    k, rally_m = min(enumerate(map(away_m, plan.rally_points)), key=lambda kv: kv[1])
+    if rally_m >= home_m:
+        return None
+    return (f"the RTL from {from_name} goes to rally point {k + 1} ({rally_m:.0f} m away), "
+            f"not home ({home_m:.0f} m): the autopilot returns to the closest of home and "
+            "its rally points (ArduCopter RALLY_INCL_HOME 1, PX4 RTL_TYPE 0), while the "
+            "plan times the return and the landing at home; move the rally point, or expect "
+            "the mission to end there")
