@@ -29,6 +29,7 @@ from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 from planner.errors import UploadError
+from planner.geo import GeoPoint
 from planner.mavlink.dialect import (
     FENCE_CIRCLE_COMMANDS,
     FENCE_POLYGON_COMMANDS,
@@ -751,6 +752,7 @@ def download_mission(
                                     item_timeout_s=item_timeout_s, retries=retries,
                                     progress=progress, stage="download",
                                     busy_wait_s=BUSY_WAIT_S)
+            home = _vehicle_home(link) if px4 else None
             for mt in (FENCE, RALLY):
                 try:
                     extra[mt], _ = _receive_items(
@@ -763,7 +765,10 @@ def download_mission(
         finally:
             link.close()
     try:
-        plan = from_mavlink_items(got, dialect)
+        if px4 and home is None and notes is not None:
+            notes.append(f"PX4 sent no HOME_POSITION within {HOME_WAIT_S:g} s: the plan's "
+                         "home is its first item's position at 0 m AMSL")
+        plan = from_mavlink_items(got, dialect, home=home)
         circles, polygons = fence_from_items(extra.get(FENCE, []))
         # PX4 keeps a rally point's frame but sends every one back as GLOBAL_INT
         rally = rally_from_items(extra.get(RALLY, []), plan.home, frame_lost=px4)
@@ -774,6 +779,24 @@ def download_mission(
         return replace(plan, fence_circles=circles, fence_polygons=polygons, rally_points=rally)
     except ValueError as exc:
         raise UploadError(f"the vehicle's mission cannot be represented: {exc}") from None
+
+
+# How long a download waits for the vehicle's HOME_POSITION (PX4 streams it at 0.5 Hz
+# and answers MAV_CMD_REQUEST_MESSAGE at once)
+HOME_WAIT_S = 3.0
+
+
+def _vehicle_home(link: Link) -> GeoPoint | None:
+    """The vehicle's home from its HOME_POSITION (asked for with MAV_CMD_REQUEST_MESSAGE):
+    a PX4 mission carries no home item, and without it the plan's home altitude would
+    be a guess. None when none comes within HOME_WAIT_S."""
+    link.conn.mav.command_long_send(link.target_system, link.target_component,
+                                    mav.MAV_CMD_REQUEST_MESSAGE, 0,
+                                    mav.MAVLINK_MSG_ID_HOME_POSITION, 0, 0, 0, 0, 0, 0)
+    msg = link.recv(["HOME_POSITION"], HOME_WAIT_S)
+    if msg is None:
+        return None
+    return GeoPoint(msg.latitude / 1e7, msg.longitude / 1e7, msg.altitude / 1000.0)
 
 
 def _check_timing(timeout_s: float, item_timeout_s: float, retries: int,
