@@ -259,39 +259,44 @@ PROFILES: dict[str, VehicleProfile] = {
     "px4": VehicleProfile(
         name="px4",
         # PX4 v1.14 multicopter defaults and a fit to PX4 SIH mission flights
-        # (calibrate-profile on the ULogs of 13 bench_sitl --autopilot px4 flights, seeds
-        # 1-10 and 101-103; judged on seeds 11-20; docs/motion.md has the source lines).
+        # (calibrate-profile --keep rtl_speed_m_s on the ULogs of 29 bench_sitl
+        # --autopilot px4 flights, seeds 21-40, c_U 6-10 m/s; judged on seeds 41-50;
+        # docs/motion.md has the source lines, docs/results/px4-sitl.md the flights).
         max_speed_m_s=5.0,  # MPC_XY_CRUISE; the mission's DO_CHANGE_SPEED sets c_U
         # fitted (MPC_ACC_HOR 3, MPC_JERK_AUTO 4 are PX4's limits, but its arrival is
         # the position-error approach of MPC_XY_TRAJ_P; with legs that reach cruise the
-        # jerk and the waypoint overhead trade off: 14.9 m/s^3 with 2.34 s)
-        max_accel_m_s2=1.49,
-        max_jerk_m_s3=14.9,
-        climb_speed_m_s=2.37,  # fitted (MPC_Z_V_AUTO_UP 3; the capture of the height is slow)
-        descent_speed_m_s=1.23,  # fitted (MPC_Z_V_AUTO_DN 1.5)
+        # jerk and the waypoint overhead trade off: the fit finds no jerk limit, 103
+        # m/s^3, with 2.41 s)
+        max_accel_m_s2=1.48,
+        max_jerk_m_s3=103.0,
+        # fitted: MPC_Z_V_AUTO_UP 3, less PX4's trajectory time stretch (docs/motion.md)
+        climb_speed_m_s=2.93,
+        descent_speed_m_s=1.29,  # fitted (MPC_Z_V_AUTO_DN 1.5)
         # min(MPC_ACC_UP_MAX 4, MPC_ACC_DOWN_MAX 3): one vertical limit for both ways.
         vertical_accel_m_s2=3.0,
         vertical_jerk_m_s3=4.0,  # MPC_JERK_AUTO applies to all axes in AUTO
-        waypoint_overhead_s=2.34,  # fitted
+        waypoint_overhead_s=2.41,  # fitted
         # the same on PX4, which turns the nose toward the next waypoint too (MPC_YAW_MODE
         # 0, MPC_YAWRAUTO_MAX 45 deg/s): a reversal 2.1 s longer than straight on, fitted
-        # on the 86 legs of the 20 PX4 SIH flights above (docs/results/px4-sitl.md)
-        waypoint_turn_s=2.1,
+        # with the other terms on the 29 flights above (2.1 s on the 86 legs of seeds
+        # 1-20 alone; docs/results/px4-sitl.md)
+        waypoint_turn_s=1.68,
         # fitted: COM_SPOOLUP_TIME 1 s + MPC_TKO_RAMP_T 3 s + the climb below
-        # MPC_LAND_ALT1 (10 m) at MPC_TKO_SPEED 1.5 m/s (3.3 s), less what the slower
-        # fitted climb speed already counts
-        takeoff_overhead_s=6.27,
+        # MPC_LAND_ALT1 (10 m) at MPC_TKO_SPEED 1.5 m/s (3.3 s) + the slow capture of
+        # the height within NAV_MC_ALT_RAD
+        takeoff_overhead_s=10.08,
         # RTL: RTL_RETURN_ALT 30 m (rc.mc_defaults), back at MPC_XY_CRUISE whatever
         # DO_CHANGE_SPEED said (RTL::on_activation resets the cruising speed), down to
         # RTL_DESCEND_ALT 10 m, RTL_LAND_DELAY 0 s, LAND slowing from MPC_LAND_ALT1 10 m
         # to MPC_LAND_SPEED 0.7 m/s at MPC_LAND_ALT2 5 m; COM_DISARM_LAND 2 s after the
-        # land detector.
+        # land detector, which said "landed" 3.7-9.1 s after the estimated height fell
+        # below 0.5 m: fitted 4.65 s from the descent's end to the disarm.
         rtl_alt_m=30.0,
         rtl_speed_m_s=5.0,
         rtl_loiter_s=0.0,
         land_alt_low_m=5.0,
         land_speed_m_s=0.7,
-        land_detect_s=2.0,
+        land_detect_s=4.65,
         # NAV_ACC_RAD 2 m (rc.mc_defaults) written into every served waypoint; PX4's hold
         # timer starts on entering it: the braking inside it took 2.0-2.5 s of the hold
         # on PX4 SIH (bench seed 1, positions by the ULog's home), so 3 s
