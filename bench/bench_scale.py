@@ -1,7 +1,8 @@
 """Scale benchmark: heuristic, double-q, exact and PyVRP on the same instances.
 
     python bench/bench_scale.py [--sizes 20 50 ...] [--seeds 3] [--pyvrp-s 10]
-                                [--kind half|paper|both]
+                                [--kind half|paper|both] [--time-limit S ...]
+                                [--algorithms heuristic double-q] [--per-seed]
 
 Instances (`--kind`): `half` (default), the paper's setting (`paper_scenario`, d / c_U
 timing, ArduPilot's whole-second holds as service), with per-user deadlines drawn
@@ -25,6 +26,11 @@ other work on a shared machine); the load average is printed before and after. B
 the table, the issue's targets per size: the heuristic serves at least PyVRP's count
 (mean) in at most a tenth of PyVRP's time limit (worst instance, wall), and where the
 exact search runs (U <= 20) it is within 1 % of the optimum (total).
+
+`--time-limit S` (one or more) adds a row "heuristic S s" per limit: the heuristic
+searching until the limit (no iteration bound), as PyVRP does, so that its quality at
+PyVRP's time can be read beside the default's; `--per-seed` prints each seed's served
+users per solver (the issue's "on every seed").
 """
 
 from __future__ import annotations
@@ -119,6 +125,13 @@ def main() -> None:
     ap.add_argument("--no-pyvrp", action="store_true")
     ap.add_argument("--kind", choices=[*KINDS, "both"], default="half",
                     help="instances (see the module docstring)")
+    ap.add_argument("--time-limit", type=float, nargs="+", default=[], metavar="S",
+                    help="also the heuristic searching S seconds (a row per limit)")
+    ap.add_argument("--algorithms", nargs="+", default=["heuristic", "double-q"],
+                    choices=["heuristic", "double-q"],
+                    help="our solvers at their defaults (exact too at U <= 20)")
+    ap.add_argument("--per-seed", action="store_true",
+                    help="print each seed's served users per solver")
     args = ap.parse_args()
     kinds = list(KINDS) if args.kind == "both" else [args.kind]
     warm = instance(20, 0)
@@ -131,17 +144,22 @@ def main() -> None:
     print("| kind | U | solver | mean served | served / PyVRP | mean s | s / PyVRP's | "
           "max s | mean CPU s |")
     print("|---|---|---|---|---|---|---|---|---|")
-    targets = []
+    targets: list[str] = []
+    per_seed: list[str] = []
     for kind, u in ((k, u) for k in kinds for u in args.sizes):
         rows: dict[str, list[tuple[int, float, float]]] = {}
         for seed in range(1, args.seeds + 1):
             pb = KINDS[kind](u, seed)
-            algs = ["heuristic", "double-q"] + (["exact"] if u <= 20 else [])
-            for alg in algs:
-                sol, dt, cpu = _timed(solve, pb, alg, seed=seed)
+            runs: list[tuple[str, str, dict[str, Any]]] = [
+                (alg, alg, {}) for alg in args.algorithms]
+            runs += [("exact", "exact", {})] if u <= 20 else []
+            runs += [(f"heuristic {s:g} s", "heuristic",
+                      {"episodes": 10**9, "time_limit_s": s}) for s in args.time_limit]
+            for name, alg, kw in runs:
+                sol, dt, cpu = _timed(solve, pb, alg, seed=seed, **kw)
                 checked = skip_unsatisfiable(pb, sol.order)
                 assert checked == sol.order, f"{alg} returned an infeasible order"
-                rows.setdefault(alg, []).append((len(checked), dt, cpu))
+                rows.setdefault(name, []).append((len(checked), dt, cpu))
             if not args.no_pyvrp:
                 order, dt, cpu = _timed(pyvrp_order, pb, args.pyvrp_s, seed)
                 rows.setdefault(f"PyVRP {args.pyvrp_s:g} s", []).append((len(order), dt,
@@ -155,6 +173,12 @@ def main() -> None:
             print(f"| {kind} | {u} | {name} | {served:.2f} | {ratio} | {np.mean(secs):.3f} | "
                   f"{tratio} | {max(secs):.3f} | {np.mean([v[2] for v in vals]):.3f} |",
                   flush=True)
+        if args.per_seed:
+            per_seed.extend(f"{kind}, U = {u}, {name}: served per seed "
+                            f"{' '.join(str(v[0]) for v in vals)}"
+                            for name, vals in rows.items())
+        if "heuristic" not in rows:
+            continue
         heur = rows["heuristic"]
         line = f"{kind}, U = {u}: heuristic max {max(v[1] for v in heur):.3f} s " \
                f"(target <= {args.pyvrp_s / 10:g} s)"
@@ -166,6 +190,8 @@ def main() -> None:
         targets.append(line)
     print(f"\nload average {_load()}")
     print("\n".join(targets))
+    if per_seed:
+        print("\n" + "\n".join(per_seed))
 
 
 if __name__ == "__main__":
