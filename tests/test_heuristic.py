@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -148,3 +149,52 @@ def test_candidate_users_start_with_the_order_and_stay_servable() -> None:
     assert len(sub) == len(set(sub.tolist())) <= SUBPROBLEM_USERS
     assert set(order) <= set(sub.tolist())
     assert np.all(p.travel_s[0, sub + 1] + p.service_s[sub] <= p.deadline_s[sub] + 1e-9)
+
+
+def _two_regions() -> Problem:
+    """12 users on a line east of the start, 1 s apart (the nearest at 1 s), and 15
+    users packed 12 s to the west (0.01 s apart); each hold 0.5 s, every deadline 20 s.
+
+    By hand: the western 15 fit (done at 12 + 15 x 0.5 + 14 x 0.01 = 19.64 s), the east
+    holds only 12, and any mix is worse (one eastern user first puts the UAV in the west
+    at 14.5 s, room for 10 more; the west first leaves no time to fly east). Cheapest
+    insertion starts east (1.5 s against 12.5 s added) and fills it; no ruin of a few
+    users can move the route west.
+    """
+    east = [(1.0 + i, 0.0) for i in range(12)]
+    west = [(-12.0 - 0.01 * i, 0.0) for i in range(15)]
+    pts = np.array([(0.0, 0.0), *east, *west])
+    travel = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=2)
+    n = len(east) + len(west)
+    return Problem(tuple(f"u{i}" for i in range(n)), travel, np.full(n, 0.5),
+                   np.full(n, 20.0), "paper")
+
+
+def test_a_restart_elsewhere_reaches_the_better_region() -> None:
+    p = _two_regions()
+    west = tuple(range(12, 27))
+    assert skip_unsatisfiable(p, west) == west  # the hand optimum is feasible
+    for seed in (0, 1, 2):
+        order = solve(p, "heuristic", seed=seed, episodes=2000).order
+        assert skip_unsatisfiable(p, order) == order
+        assert len(order) == 15 and set(order) == set(west)
+
+
+def _end_s(p: Problem, order: tuple[int, ...]) -> float:
+    return timeline(p, order)[-1].done_s if order else 0.0
+
+
+@pytest.mark.parametrize("seed", [1, 4, 8])
+def test_more_iterations_never_return_a_worse_route(seed: int) -> None:
+    # the schedule is the cycle's, not the run's: a longer run (or time limit) only
+    # adds iterations to the same ones, so (served, earliest end) never gets worse
+    p = build_problem(paper_scenario(150, seed), "paper")
+    p = dataclasses.replace(p, deadline_s=np.full(p.n_users, 40.0))
+    nbr = nearest_users(p.travel_s)
+    last = (-1, 0.0)
+    for its in (0, 150, 400, 700, 1200, 2500):
+        order = heuristic_order(p.travel_s, p.service_s, p.deadline_s, seed, its, None, nbr)
+        assert skip_unsatisfiable(p, order) == order
+        now = (len(order), -_end_s(p, order))
+        assert now >= last, f"{its} iterations: {now} after {last}"
+        last = now

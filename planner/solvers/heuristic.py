@@ -20,9 +20,14 @@ O(1), and a schedule update O(route length).
 * Improvement (iterated local search): remove a few users (a string of the route, or a
   user and its nearest routed neighbours), re-insert by noisy cheapest insertion (the
   noise wider every other iteration), and keep the result when it serves more users,
-  or as many ending no later than a threshold that shrinks to zero over the run. The
-  best route seen is returned. An iteration costs O(U) evaluations (the unrouted users,
-  once each) plus O(log U) per insertion.
+  or as many ending no later than a threshold that shrinks to zero over a cycle of
+  `CYCLE` iterations. Cycles start in turn from the best route and from a fresh
+  construction around a user drawn at random: where deadlines are tight and few of
+  many users fit, the best routes lie in different regions and share no user, which
+  small ruins of one route never reach. The best route seen is returned; the schedule
+  does not depend on the iteration count, so a longer run never returns a worse one.
+  An iteration costs O(U) evaluations (the unrouted users, once each) plus O(log U)
+  per insertion.
 
 * Energy budget (optional): the same O(1) test for the budget's prefix rule, with the
   energy spent after each position and the suffix minima of what is left after ending
@@ -52,6 +57,12 @@ _MARGIN_WH = 1e-10  # the same for energy
 _NOISE = 0.2  # insertion noise, in units of the median nearest-neighbour cost, and
 _NOISE_WIDE = 1.0  # every other iteration this (diversifies: small U reach the optimum)
 _THRESHOLD = 0.5  # start of the acceptance threshold, in mean seconds per served user
+# Iterations per cycle. Each cycle shrinks the threshold from _THRESHOLD to 0 and starts
+# from the best route (even cycles) or from a fresh construction around a user drawn at
+# random (odd ones). The schedule is the cycle's, never the run's: the first N iterations
+# are the same whatever the total, so more iterations (a longer time limit) never return
+# a worse route, and a long run keeps exploring instead of freezing.
+CYCLE = 200
 _BLOCK = 256  # rows per block when ranking neighbours (bounds the temporary memory)
 
 
@@ -518,6 +529,32 @@ def _restore(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
 
 
 @njit(cache=True)
+def _fresh_start(r: int, route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
+                 done: np.ndarray, suf: np.ndarray, pb: tuple, alive: np.ndarray,
+                 rev: tuple, cache: tuple, heap: tuple, es: tuple | None,
+                 ebud: float) -> int:
+    """Replace the working route by a cheapest insertion around user r (served first,
+    by time added alone, as the first construction); its length.
+
+    Where few users fit (tight deadlines, many users), the best routes of different
+    regions share no user, and ruins of a few users around one route never reach
+    another region: a restart there does.
+    """
+    travel, service, due = pb[0], pb[1], pb[2]
+    for m in range(n):
+        posof[route[m]] = -1
+    route[0] = r
+    leg[0] = travel[0, r + 1]
+    posof[r] = 0
+    if es is not None:
+        es[5][0] = 1.0
+        es[5][1] = 0.0
+    _schedule(route, leg, 1, service, due, done, suf, 0, es, ebud)
+    return _recreate(route, leg, 1, posof, done, suf, pb, alive, 0.0, rev, cache, heap,
+                     es, ebud)
+
+
+@njit(cache=True)
 def _route_end(n: int, done: np.ndarray, es: tuple | None) -> float:
     """What the acceptance compares between routes serving as many users: the finish
     time, or with a budget the mission's energy (its ending included)."""
@@ -602,10 +639,26 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     cur[:n] = route[:n]
     cur_leg[:n] = leg[:n]
     best = cur.copy()
+    best_leg = cur_leg.copy()
+    starts = np.nonzero(alive)[0]  # the users a fresh start may begin with
     control[1] = 0
     for it in range(iterations):
         if control[0] != 0 or cur_n == 0:
             break
+        if it % CYCLE == 0 and it > 0:  # a new cycle: from the best, or from elsewhere
+            if (it // CYCLE) % 2 == 1:
+                r = starts[np.random.randint(starts.shape[0])]
+                n = _fresh_start(r, route, leg, n, posof, done, suf, pb, alive, rev,
+                                 cache, heap, es, ebud)
+                cur[:n] = route[:n]
+                cur_leg[:n] = leg[:n]
+                cur_n, cur_end = n, _route_end(n, done, es)
+            else:
+                n = _restore(route, leg, n, posof, best, best_leg, best_n)
+                _schedule(route, leg, n, service, due, done, suf, 0, es, ebud)
+                cur[:n] = route[:n]
+                cur_leg[:n] = leg[:n]
+                cur_n, cur_end = best_n, best_end
         n = _ruin(route, leg, n, posof, nbr, travel, 10, gone)
         n = _drop_late(route, leg, n, posof, travel, service, due, es, ebud)
         _schedule(route, leg, n, service, due, done, suf, 0, es, ebud)
@@ -617,13 +670,15 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         n = _recreate(route, leg, n, posof, done, suf, pb, alive, noise, rev, cache, heap,
                       es, ebud)
         end = _route_end(n, done, es)
-        threshold = _THRESHOLD * (1.0 - it / iterations) * cur_end / max(cur_n, 1)
+        phase = 1.0 - (it % CYCLE) / CYCLE  # of the cycle, not of the run (see CYCLE)
+        threshold = _THRESHOLD * phase * cur_end / max(cur_n, 1)
         if n > cur_n or (n == cur_n and end <= cur_end + threshold):
             cur[:n] = route[:n]
             cur_leg[:n] = leg[:n]
             cur_n, cur_end = n, end
             if n > best_n or (n == best_n and end < best_end):
                 best[:n] = route[:n]
+                best_leg[:n] = leg[:n]
                 best_n, best_end = n, end
         else:
             n = _restore(route, leg, n, posof, cur, cur_leg, cur_n)
