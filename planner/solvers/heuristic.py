@@ -20,14 +20,14 @@ O(1), and a schedule update O(route length).
 * Improvement (iterated local search): remove a few users (a string of the route, or a
   user and its nearest routed neighbours), re-insert by noisy cheapest insertion (the
   noise wider every other iteration), and keep the result when it serves more users,
-  or as many ending no later than a threshold that shrinks to zero over a cycle of
-  `CYCLE` iterations. Cycles start in turn from the best route and from a fresh
-  construction around a user drawn at random: where deadlines are tight and few of
-  many users fit, the best routes lie in different regions and share no user, which
-  small ruins of one route never reach. The best route seen is returned; the schedule
-  does not depend on the iteration count, so a longer run never returns a worse one.
-  An iteration costs O(U) evaluations (the unrouted users, once each) plus O(log U)
-  per insertion.
+  or as many ending no later than a threshold that shrinks to zero over a cycle
+  (`CYCLE` iterations, more for long routes). Cycles start in turn from the best
+  route and from a fresh construction around a user drawn at random: where deadlines
+  are tight and few of many users fit, the best routes lie in different regions and
+  share no user, which small ruins of one route never reach. The best route seen is
+  returned; the schedule does not depend on the iteration count, so a longer run never
+  returns a worse one. An iteration costs O(U) evaluations (the unrouted users, once
+  each) plus O(log U) per insertion.
 
 * Energy budget (optional): the same O(1) test for the budget's prefix rule, with the
   energy spent after each position and the suffix minima of what is left after ending
@@ -57,12 +57,15 @@ _MARGIN_WH = 1e-10  # the same for energy
 _NOISE = 0.2  # insertion noise, in units of the median nearest-neighbour cost, and
 _NOISE_WIDE = 1.0  # every other iteration this (diversifies: small U reach the optimum)
 _THRESHOLD = 0.5  # start of the acceptance threshold, in mean seconds per served user
-# Iterations per cycle. Each cycle shrinks the threshold from _THRESHOLD to 0 and starts
-# from the best route (even cycles) or from a fresh construction around a user drawn at
-# random (odd ones). The schedule is the cycle's, never the run's: the first N iterations
-# are the same whatever the total, so more iterations (a longer time limit) never return
-# a worse route, and a long run keeps exploring instead of freezing.
+# Iterations per cycle: CYCLE, or _CYCLE_PER_USER per user of the best route when more
+# (a long route takes more ruins to work through). Each cycle shrinks the threshold from
+# _THRESHOLD to 0 and starts from the best route (even cycles) or from a fresh
+# construction around a user drawn at random (odd ones). The schedule is the cycles',
+# never the run's: the first N iterations are the same whatever the total, so more
+# iterations (a longer time limit) never return a worse route, and a long run keeps
+# exploring instead of freezing.
 CYCLE = 200
+_CYCLE_PER_USER = 2
 _BLOCK = 256  # rows per block when ranking neighbours (bounds the temporary memory)
 
 
@@ -641,12 +644,14 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     best = cur.copy()
     best_leg = cur_leg.copy()
     starts = np.nonzero(alive)[0]  # the users a fresh start may begin with
+    c0, clen, cyc = 0, max(CYCLE, int(_CYCLE_PER_USER * best_n)), 0
     control[1] = 0
     for it in range(iterations):
         if control[0] != 0 or cur_n == 0:
             break
-        if it % CYCLE == 0 and it > 0:  # a new cycle: from the best, or from elsewhere
-            if (it // CYCLE) % 2 == 1:
+        if it - c0 == clen:  # a new cycle: from the best, or from elsewhere
+            c0, clen, cyc = it, max(CYCLE, int(_CYCLE_PER_USER * best_n)), cyc + 1
+            if cyc % 2 == 1:
                 r = starts[np.random.randint(starts.shape[0])]
                 n = _fresh_start(r, route, leg, n, posof, done, suf, pb, alive, rev,
                                  cache, heap, es, ebud)
@@ -670,7 +675,7 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         n = _recreate(route, leg, n, posof, done, suf, pb, alive, noise, rev, cache, heap,
                       es, ebud)
         end = _route_end(n, done, es)
-        phase = 1.0 - (it % CYCLE) / CYCLE  # of the cycle, not of the run (see CYCLE)
+        phase = 1.0 - (it - c0) / clen  # of the cycle, not of the run (see CYCLE)
         threshold = _THRESHOLD * phase * cur_end / max(cur_n, 1)
         if n > cur_n or (n == cur_n and end <= cur_end + threshold):
             cur[:n] = route[:n]
