@@ -37,6 +37,7 @@ from planner.motion import (
     START_ID,
     Trajectory,
     build_trajectory,
+    headwind_extra_s,
     path_limits,
     wind_speeds,
 )
@@ -390,7 +391,8 @@ def energy_matrix(start_enu_m: ArrayLike, hover_points_enu_m: ArrayLike, altitud
         r1 = min(u + 1, r0 + rows)
         out[r0:r1] = legs_energy_wh(delta[r0:r1], profile, power, wind, heights[r0:r1])
     hover_w = node_hover_w(start, hover, altitude_m, power, wind)[1:]
-    overhead = np.where(length[:, 1:] > 0.0, profile.waypoint_overhead_s, 0.0)
+    overhead = np.where(length[:, 1:] > 0.0, profile.waypoint_overhead_s, 0.0) + \
+        headwind_extra_s(delta[:, 1:, :2], profile, wind, heights[:, 1:])
     out[:, 1:] += hover_w[None, :] * (overhead + holds[None, :]) * WH_PER_J
     out[0, 1:] += takeoff_energy_wh(profile, power, altitude_m - float(start[2]), wind)
     out[1:, 0] = _endings_wh(start, hover, altitude_m, profile, power, end, wind)

@@ -39,6 +39,7 @@ from planner.wind import (
     effective_airspeed_m_s,
     ground_speed_limit,
     ground_speed_limit_nose,
+    headwind_m_s,
     leg_time_sd_s,
 )
 
@@ -196,6 +197,18 @@ def wind_speeds(delta_enu_m: ArrayLike, profile: VehicleProfile, wind: Wind,
     return np.minimum(cap, limit)
 
 
+def headwind_extra_s(track_en: ArrayLike, profile: VehicleProfile, wind: Wind,
+                     height_m: ArrayLike) -> FloatArray:
+    """What legs along the horizontal tracks `track_en` (..., 2) at `height_m` above the
+    take-off point take beyond their wind-triangle time: `headwind_s_per_m_s` times the
+    headwind along each (`planner.wind.headwind_m_s`), 0 with the wind or across it."""
+    track = np.asarray(track_en, dtype=np.float64)
+    if profile.headwind_s_per_m_s == 0.0 or wind.speed_m_s == 0.0:
+        return np.zeros(track.shape[:-1])
+    air = wind.factor_at(height_m)[..., None] * np.asarray(wind.air_velocity_en_m_s)
+    return profile.headwind_s_per_m_s * headwind_m_s(track, air)
+
+
 def check_hover_wind(profile: VehicleProfile, wind: Wind, height_m: float) -> None:
     """InfeasibleTrajectory when the wind at `height_m` above the take-off point (the
     service altitude, where the climb ends and the RTL flies) is at or above the
@@ -296,7 +309,8 @@ def travel_time_matrix(
     Index 0 is the start, index i+1 user i; rows are "from", columns "to".
 
     - Between hover points: rest-to-rest time of the straight 3D leg plus
-      `profile.waypoint_overhead_s` (legs of length 0 cost 0).
+      `profile.waypoint_overhead_s` and, in wind, `headwind_extra_s` (legs of length 0
+      cost 0).
     - Row 0 (leave the start): `takeoff_overhead_s`, the vertical climb from the start's
       z to `altitude_m` under the vertical limits, then the leg from above the start to
       the hover point (with its waypoint overhead).
@@ -331,6 +345,9 @@ def travel_time_matrix(
     times = np.asarray(rest_to_rest_duration(length, v, a, j))
     if profile.waypoint_overhead_s > 0.0:
         times = times + np.where(length > 0.0, profile.waypoint_overhead_s, 0.0)
+    into = headwind_extra_s(np.stack([dx, dy], axis=-1), profile, wind, heights)
+    into[:, 0] = 0.0  # the return is the RTL's (build_trajectory): no headwind term
+    times = times + into
     climb_s = leg_duration_s((0.0, 0.0, altitude - start[2]), profile, wind)
     times[0, 1:] += profile.takeoff_overhead_s + climb_s
     if speeds is not None and min_headway_m_s > 0.0:
@@ -788,7 +805,9 @@ def build_trajectory(
     came: FloatArray | None = None  # the horizontal track into `here` (None: from the start)
     for stop in stops:
         track = np.subtract(stop.pos_enu_m[:2], here[:2])
-        arrive_s = profile.waypoint_overhead_s
+        height = 0.5 * (here[2] + stop.pos_enu_m[2]) - start[2]
+        arrive_s = profile.waypoint_overhead_s + float(
+            headwind_extra_s(track, profile, wind, height))
         cos = None if came is None else turn_cos(came, track)
         if profile.waypoint_turn_s > 0.0 and cos is not None:
             # the turn at `here` before this leg (planner.timing.Problem.turn_extra_s):

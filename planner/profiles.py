@@ -36,6 +36,7 @@ _NON_NEGATIVE_FIELDS = (
     "hold_lead_s",
     "waypoint_turn_s",
     "promise_margin_s",
+    "headwind_s_per_m_s",
 )
 
 
@@ -79,6 +80,10 @@ class VehicleProfile:
     allows under both it and the commanded speed (`planner.wind`). None: no limit known,
     the commanded ground speed is flown in any wind.
 
+    `headwind_s_per_m_s` is what a leg between hover points (or from the start) takes
+    beyond its wind-triangle time per m/s of headwind along it (`motion.headwind_extra_s`):
+    measured on ArduCopter SITL, not derived (docs/wind.md). The RTL has none.
+
     `promise_margin_s` is the least time (s) before its deadline at which a user is
     promised by default (planner.margin_s overrides; with ruckig timing): what flights
     on this autopilot were off by, the take-off's spread included (docs/motion.md).
@@ -111,6 +116,7 @@ class VehicleProfile:
     source: str = ""
     power: PowerModel | None = None
     promise_margin_s: float = 1.5
+    headwind_s_per_m_s: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -255,6 +261,10 @@ PROFILES: dict[str, VehicleProfile] = {
         # every completion of the 130 plans of the wind grid flown on SITL was within
         # max(3 %, 1.5 s) of the plan (docs/results/sitl-wind.md)
         promise_margin_s=1.5,
+        # legs into the wind flew 0.067 s longer per m/s of headwind than the wind
+        # triangle gives: fitted on 164 SITL legs of the first sweep, 0.066 on the 550 of
+        # the second, 0.091 on its 130 legs from the start (docs/wind.md)
+        headwind_s_per_m_s=0.067,
     ),
     "px4": VehicleProfile(
         name="px4",

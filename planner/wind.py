@@ -49,6 +49,7 @@ __all__ = [
     "from_air_velocity",
     "ground_speed_limit",
     "ground_speed_limit_nose",
+    "headwind_m_s",
     "leg_time_sd_s",
     "min_headway_m_s",
     "parse_wind",
@@ -240,6 +241,18 @@ def ground_speed_limit(track_en: ArrayLike, air_en_m_s: ArrayLike,
     u = along + np.maximum(room, 0.0) ** (1.0 / DRAG_NORM_P)
     u = np.where(room > 0.0, np.maximum(u, 0.0), 0.0)
     return np.where(length > 0.0, u, np.inf)
+
+
+def headwind_m_s(track_en: ArrayLike, air_en_m_s: ArrayLike) -> NDArray[np.float64]:
+    """The headwind (m/s, >= 0) along each horizontal track of `track_en` (..., 2): the
+    part of the air velocity `air_en_m_s` (one, or one per track) against the track;
+    0 where the air moves with it or across it, and for zero-length tracks."""
+    track = np.asarray(track_en, dtype=np.float64)
+    air = np.asarray(air_en_m_s, dtype=np.float64)
+    length = np.hypot(track[..., 0], track[..., 1])
+    safe = np.where(length > 0.0, length, 1.0)
+    along = (air[..., 0] * track[..., 0] + air[..., 1] * track[..., 1]) / safe
+    return np.where(length > 0.0, np.maximum(-along, 0.0), 0.0)
 
 
 # ArduPilot SITL's gusts (SIM_WIND_TURB; SIM_Aircraft::update_wind): at every physics

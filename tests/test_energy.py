@@ -134,7 +134,13 @@ def test_closed_form_leg_energy_matches_the_sampled_trajectory(
     leg = next(item for item in trajectory_energy(traj, prof.power, dt_s=0.02)
                if item.label == "u -> v")
     closed = float(legs_energy_wh(np.subtract(b, a), prof, prof.power, wind, height_m=0.0))
-    overhead = prof.waypoint_overhead_s * prof.power.level_w(wind_m_s) / 3600.0
+    # the hover at its end: the waypoint overhead and, into the wind, the headwind term
+    # (the air moves toward from_deg + 180: its part against the track, by hand)
+    rad = math.radians(from_deg)
+    h = math.hypot(x, y)
+    against = 0.0 if h == 0.0 else wind_m_s * (math.sin(rad) * x + math.cos(rad) * y) / h
+    wait_s = prof.waypoint_overhead_s + prof.headwind_s_per_m_s * max(against, 0.0)
+    overhead = wait_s * prof.power.level_w(wind_m_s) / 3600.0
     assert closed + overhead == pytest.approx(leg.wh, rel=2e-4, abs=1e-6)
 
 

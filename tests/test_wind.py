@@ -20,6 +20,7 @@ from planner.motion import (
     build_trajectory,
     get_profile,
     leg_duration_s,
+    profile_with,
     travel_time_matrix,
     travel_time_sd_matrix,
 )
@@ -34,6 +35,7 @@ from planner.wind import (
     from_air_velocity,
     ground_speed_limit,
     ground_speed_limit_nose,
+    headwind_m_s,
     leg_time_sd_s,
     min_headway_m_s,
     parse_wind,
@@ -366,3 +368,39 @@ def test_the_wind_is_judged_at_the_height_the_mission_flies() -> None:
     # no leg it flies is without headway, and every one keeps at least the 1 m/s
     assert all(lg.wind_speed_m_s is None or lg.wind_speed_m_s >= 1.0
                for lg in result.trajectory.legs if lg.kind == "cruise")
+
+
+def test_the_headwind_along_a_track_by_hand() -> None:
+    # the air moving west at 6 m/s: 6 against a track east, 0 west (with it) and north
+    # (across), 6 cos 60 = 3 against a track 60 deg off east; 0 for no track
+    air = (-6.0, 0.0)
+    tracks = [(10.0, 0.0), (-10.0, 0.0), (0.0, 5.0), (math.cos(math.pi / 3), math.sin(math.pi / 3)),
+              (0.0, 0.0)]
+    np.testing.assert_allclose(headwind_m_s(tracks, air), [6.0, 0.0, 0.0, 3.0, 0.0],
+                               atol=1e-12)
+
+
+def test_legs_into_the_wind_take_the_headwind_term() -> None:
+    """The matrix and the trajectory both add headwind_s_per_m_s per m/s of headwind to
+    a leg into the wind (measured on SITL, docs/wind.md), none with the wind, none on the
+    return (the RTL), none in calm air; the timeline and the trajectory agree."""
+    prof = get_profile("arducopter")
+    assert prof.headwind_s_per_m_s == pytest.approx(0.067)
+    none = profile_with(prof, headwind_s_per_m_s=0.0)
+    wind = Wind(5.0, 90.0, height_m=0.0)  # from the east: the air moves west at 5 m/s
+    start, pts = (0.0, 0.0, 0.0), [(100.0, 0.0, 40.0), (100.0, 80.0, 40.0)]
+    with_term = travel_time_matrix(start, pts, 40.0, prof, wind)
+    without = travel_time_matrix(start, pts, 40.0, none, wind)
+    extra = with_term - without
+    assert extra[0, 1] == pytest.approx(0.067 * 5.0)  # east, into the wind
+    assert extra[1, 2] == pytest.approx(0.0, abs=1e-12)  # north, across it
+    # from (100, 80) back to (100, 0) is south (across), to the start is the RTL
+    assert extra[2, 1] == pytest.approx(0.0, abs=1e-12)
+    assert np.all(extra[:, 0] == 0.0)
+    assert np.all(travel_time_matrix(start, pts, 40.0, prof) ==
+                  travel_time_matrix(start, pts, 40.0, none))  # calm: nothing
+    stops = [Stop("a", pts[0], 2.0), Stop("b", pts[1], 2.0)]
+    late = build_trajectory(start, stops, 40.0, prof, "rtl", wind).arrive_s("a")
+    early = build_trajectory(start, stops, 40.0, none, "rtl", wind).arrive_s("a")
+    assert late - early == pytest.approx(0.067 * 5.0, abs=1e-9)
+    assert late == pytest.approx(with_term[0, 1], abs=1e-6)

@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 from planner.flown.logs import FlownMission, LoggedItem
 from planner.geo import GeoPoint, geodetic_to_enu
 from planner.mavlink.plan_file import MissionPlan, mav, to_mavlink_items
-from planner.motion import leg_duration_s, turn_cos
+from planner.motion import headwind_extra_s, leg_duration_s, turn_cos
 from planner.power import PowerModel
 from planner.profiles import VehicleProfile, profile_with
 from planner.wind import CALM, Wind
@@ -215,7 +215,8 @@ def predict_s(leg: CalibrationLeg, p: VehicleProfile) -> float:
         hold = max(leg.hold_s - p.hold_lead_s, 0.0) if leg.hold_s > 0.0 else 0.0
         cos = None if leg.came_en is None else turn_cos(leg.came_en, b - a)
         turn = 0.0 if cos is None else -0.5 * p.waypoint_turn_s * cos
-        return move + (p.waypoint_overhead_s + turn if np.any(b != a) else 0.0) + hold
+        into = float(headwind_extra_s((b - a)[:2], p, leg.wind, 0.5 * (a[2] + b[2])))
+        return move + (p.waypoint_overhead_s + turn + into if np.any(b != a) else 0.0) + hold
     if leg.kind == "land":
         return _land_s(float(a[2]), p)
     t = 0.0
