@@ -331,10 +331,11 @@ def test_px4_takes_a_fence_and_rally_points_and_gives_them_back(px4_plan: Path) 
     assert report.vehicle_autopilot == "MAV_AUTOPILOT_PX4" and report.storage_model == "px4"
     assert (report.items_sent, report.fence_items_sent, report.rally_items_sent) == (7, 4, 1)
     assert back.autopilot == "px4" and len(back.items) == 7
-    # the home PX4 reports (HOME_POSITION), not the first item's position at 0 m AMSL
+    # the home PX4 reports (HOME_POSITION), not the first item's position at 0 m AMSL;
+    # SIH moves its home's altitude by up to 2 m while its GPS settles (planner.flown.logs)
     assert abs(back.home.lat_deg - plan.home.lat_deg) < 1e-5
     assert abs(back.home.lon_deg - plan.home.lon_deg) < 1e-5
-    assert back.home.alt_amsl_m == pytest.approx(plan.home.alt_amsl_m, abs=1.0)
+    assert back.home.alt_amsl_m == pytest.approx(plan.home.alt_amsl_m, abs=3.0)
     assert back.fence_circles == plan.fence_circles
     assert len(back.fence_polygons) == 1 and not back.fence_polygons[0].inclusion
     for (a, b), (c, d) in zip(back.fence_polygons[0].vertices, plan.fence_polygons[0].vertices,
