@@ -287,9 +287,9 @@ PROFILES: dict[str, VehicleProfile] = {
         vertical_jerk_m_s3=4.0,  # MPC_JERK_AUTO applies to all axes in AUTO
         waypoint_overhead_s=2.41,  # fitted
         # the same on PX4, which turns the nose toward the next waypoint too (MPC_YAW_MODE
-        # 0, MPC_YAWRAUTO_MAX 45 deg/s): a reversal 2.1 s longer than straight on, fitted
-        # with the other terms on the 29 flights above (2.1 s on the 86 legs of seeds
-        # 1-20 alone; docs/results/px4-sitl.md)
+        # 0, MPC_YAWRAUTO_MAX 45 deg/s): a reversal 1.68 s longer than straight on,
+        # fitted with the other terms on the 29 flights above (2.1 s on the 86 legs of
+        # seeds 1-20 alone; docs/results/px4-sitl.md)
         waypoint_turn_s=1.68,
         # fitted: COM_SPOOLUP_TIME 1 s + MPC_TKO_RAMP_T 3 s + the climb below
         # MPC_LAND_ALT1 (10 m) at MPC_TKO_SPEED 1.5 m/s (3.3 s) + the slow capture of

@@ -218,6 +218,18 @@ def ground_speed_limit_nose(track_en: tuple[float, float], air_en_m_s: tuple[flo
     return lo
 
 
+def _along_across(track: NDArray[np.float64], air: NDArray[np.float64],
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """(length, along, across) of tracks (..., 2) in the air velocity `air` (..., 2): the
+    track's length and the air's part along its unit vector and across it (w x t);
+    zero-length tracks get a unit vector of 0 (the callers mask them)."""
+    length = np.hypot(track[..., 0], track[..., 1])
+    safe = np.where(length > 0.0, length, 1.0)
+    te, tn = track[..., 0] / safe, track[..., 1] / safe
+    we, wn = air[..., 0], air[..., 1]
+    return length, we * te + wn * tn, we * tn - wn * te
+
+
 def ground_speed_limit(track_en: ArrayLike, air_en_m_s: ArrayLike,
                        max_airspeed_m_s: float | None) -> NDArray[np.float64]:
     """The fastest ground speed (m/s) along each horizontal track of `track_en` (..., 2)
@@ -229,14 +241,9 @@ def ground_speed_limit(track_en: ArrayLike, air_en_m_s: ArrayLike,
     track = np.asarray(track_en, dtype=np.float64)
     air = np.asarray(air_en_m_s, dtype=np.float64)  # (2,) or one per track (..., 2)
     shape = np.broadcast_shapes(track.shape[:-1], air.shape[:-1])
-    we, wn = air[..., 0], air[..., 1]
     if max_airspeed_m_s is None or not np.any(air):
         return np.full(shape, np.inf)
-    length = np.hypot(track[..., 0], track[..., 1])
-    safe = np.where(length > 0.0, length, 1.0)
-    te, tn = track[..., 0] / safe, track[..., 1] / safe
-    along = we * te + wn * tn
-    cross = we * tn - wn * te
+    length, along, cross = _along_across(track, air)
     room = max_airspeed_m_s**DRAG_NORM_P - np.abs(cross) ** DRAG_NORM_P
     u = along + np.maximum(room, 0.0) ** (1.0 / DRAG_NORM_P)
     u = np.where(room > 0.0, np.maximum(u, 0.0), 0.0)
@@ -247,11 +254,8 @@ def headwind_m_s(track_en: ArrayLike, air_en_m_s: ArrayLike) -> NDArray[np.float
     """The headwind (m/s, >= 0) along each horizontal track of `track_en` (..., 2): the
     part of the air velocity `air_en_m_s` (one, or one per track) against the track;
     0 where the air moves with it or across it, and for zero-length tracks."""
-    track = np.asarray(track_en, dtype=np.float64)
-    air = np.asarray(air_en_m_s, dtype=np.float64)
-    length = np.hypot(track[..., 0], track[..., 1])
-    safe = np.where(length > 0.0, length, 1.0)
-    along = (air[..., 0] * track[..., 0] + air[..., 1] * track[..., 1]) / safe
+    length, along, _ = _along_across(np.asarray(track_en, dtype=np.float64),
+                                     np.asarray(air_en_m_s, dtype=np.float64))
     return np.where(length > 0.0, np.maximum(-along, 0.0), 0.0)
 
 

@@ -45,13 +45,18 @@ def _in_polygon(poly: FencePolygon, lat: float, lon: float) -> bool:
     return inside
 
 
+def _ground_m(a: GeoPoint, b: GeoPoint) -> float:
+    """The horizontal distance (m) between two positions, altitudes ignored."""
+    return float(np.linalg.norm(geodetic_to_enu(GeoPoint(a.lat_deg, a.lon_deg, 0.0),
+                                                GeoPoint(b.lat_deg, b.lon_deg, 0.0))[:2]))
+
+
 def allowed(plan: MissionPlan, lat: float, lon: float) -> bool:
     """True when (lat, lon) (deg) is inside the plan's geofence by PX4's rule."""
     had_inclusion = inside_inclusion = False
     for c in plan.fence_circles:
-        d = float(np.linalg.norm(geodetic_to_enu(GeoPoint(lat, lon, 0.0),
-                                                 GeoPoint(c.lat_deg, c.lon_deg, 0.0))[:2]))
-        inside = d < c.radius_m
+        inside = _ground_m(GeoPoint(lat, lon, 0.0), GeoPoint(c.lat_deg, c.lon_deg, 0.0)) \
+            < c.radius_m
         if c.inclusion:
             had_inclusion = True
             inside_inclusion |= inside
@@ -110,14 +115,9 @@ def rally_return(plan: MissionPlan) -> str | None:
     if rtl is None:
         return None
     from_name, here = route[rtl - 1]
-
-    def away_m(p: GeoPoint) -> float:
-        return float(np.linalg.norm(geodetic_to_enu(GeoPoint(p.lat_deg, p.lon_deg, 0.0),
-                                                    GeoPoint(here.lat_deg, here.lon_deg,
-                                                             0.0))[:2]))
-
-    home_m = away_m(plan.home)
-    k, rally_m = min(enumerate(map(away_m, plan.rally_points)), key=lambda kv: kv[1])
+    home_m = _ground_m(plan.home, here)
+    k, rally_m = min(enumerate(_ground_m(p, here) for p in plan.rally_points),
+                     key=lambda kv: kv[1])
     if rally_m >= home_m:
         return None
     return (f"the RTL from {from_name} goes to rally point {k + 1} ({rally_m:.0f} m away), "
