@@ -259,6 +259,7 @@ def plan(
         paper_order = run(paper_problem, algorithm).order
         paper_check = (paper_order, sum(v.satisfied for v in timeline(problem, paper_order)))
     visits = timeline(problem, solution.order)
+    warnings += dialect_warnings(scenario, autopilot)
     warnings += envelope_warnings(scenario, profile, autopilot)
     if timing == "ruckig" and scenario.wind.speed_m_s > 0.0:
         calm = with_commanded_holds(
@@ -438,6 +439,24 @@ def wind_warnings(scenario: Scenario, visits: tuple[Visit, ...],
                        f"{v.id}'s {c.margin_s:.1f} s margin ({100 * lost / c.margin_s:.0f} %); "
                        f"{v.margin_s:.1f} s are left")
     return tuple(out)
+
+
+# the vehicle profile whose timing, holds and margin stand for each mission dialect
+DIALECT_PROFILES: dict[str, str] = {"ardupilot": "arducopter", "px4": "px4"}
+
+
+def dialect_warnings(scenario: Scenario, autopilot: str) -> tuple[str, ...]:
+    """A sentence when the scenario's vehicle profile stands for another autopilot than
+    the mission's dialect: the plan's times, holds and promise margin are that other
+    autopilot's (ArduCopter and PX4 differ by seconds per leg, docs/motion.md). The
+    paper profile stands for none."""
+    own = DIALECT_PROFILES.get(autopilot)
+    name = scenario.uav.profile
+    if own is None or name == own or name not in DIALECT_PROFILES.values():
+        return ()
+    return (f"uav.profile is {name} but the mission is for {autopilot} (--autopilot): its "
+            f"times, holds and promise margin are the {name} profile's, not the autopilot's "
+            f"that flies it; set uav.profile: {own} in {scenario.source}",)
 
 
 def envelope_warnings(scenario: Scenario, profile: VehicleProfile,

@@ -358,10 +358,28 @@ def test_validate_mission_log_writes_the_flown_report(tmp_path: Path, suffix: st
         assert u["satisfied_flown"] and abs(u["error_percent"]) < 2.0
         assert u["flown_arrive_s"] == pytest.approx(u["flown_done_s"] - u["hold_s"])
     assert abs(data["mission"]["error_percent"]) < 1.0
+    assert data["notes"] == []  # a plan flown as written: nothing to say of it
     assert "return home and landing" in capsys.readouterr().out
     for f in data["figures"]:  # as wide as the JSBSim report's figures
         png = base64.b64decode(f["png_base64"])
         assert int.from_bytes(png[16:20], "big") == 900, f["name"]
+
+
+def test_the_flown_report_keeps_validate_missions_notes(tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    """What validate-mission says of how it planned (here: ruckig timing where the
+    scenario asks for the paper's) reaches the flown report, not only the JSBSim one."""
+    src = tmp_path / "paper-timing.yaml"
+    src.write_text((DATA / "sitl-D.yaml").read_text().replace("  end: rtl\n",
+                                                             "  end: rtl\n  timing: paper\n"))
+    out = tmp_path / "flown.html"
+    rc = validate_main([str(src), "-o", str(out), "--log", str(DATA / "sitl-D.tlog")])
+    assert rc == 0
+    note = ("planned with ruckig timing (the scenario asks for 'paper'; a flight needs a "
+            "trajectory)")
+    assert json.loads(out.with_suffix(".json").read_text())["notes"] == [note]
+    assert f"Notes: {note}".replace("'", "&#x27;") in out.read_text()
+    assert f"note: {note}" in capsys.readouterr().out
 
 
 def _truncated(tmp: Path, src: Path, keep: int) -> Path:

@@ -127,6 +127,28 @@ def test_px4_warns_only_beyond_mpc_xy_vel_max(tmp_path: Path, speed: float,
     assert any("above the px4 profile's cruise speed (5 m/s)" in w for w in ardu)
 
 
+@pytest.mark.parametrize(("profile", "autopilot", "warned"), [
+    ("arducopter", "px4", True), ("px4", "ardupilot", True), ("px4", "px4", False),
+    ("arducopter", "ardupilot", False), ("paper", "px4", False)])
+def test_a_profile_of_another_autopilot_is_warned(tmp_path: Path, profile: str,
+                                                  autopilot: str, warned: bool) -> None:
+    """The profile times the plan as its own autopilot flies it (px4's legs are seconds
+    longer, its margin 4.5 s against 1.5): a mission for the other autopilot says so."""
+    import yaml
+
+    doc = yaml.safe_load(EXAMPLE.read_text())
+    doc["uav"] |= {"profile": profile, "speed_m_s": 8}
+    src = tmp_path / "u.yaml"
+    src.write_text(yaml.safe_dump(doc))
+    said = [w for w in plan(load_scenario(src), autopilot=autopilot).warnings
+            if "uav.profile" in w]
+    own = {"px4": "px4", "ardupilot": "arducopter"}[autopilot]
+    assert said == ([f"uav.profile is {profile} but the mission is for {autopilot} "
+                     f"(--autopilot): its times, holds and promise margin are the {profile} "
+                     f"profile's, not the autopilot's that flies it; set uav.profile: {own} "
+                     f"in {src}"] if warned else [])
+
+
 def _with_terms(limit_s: float | None, algorithm: str = "heuristic",
                 **user_fields: object) -> Scenario:
     """The example with priorities 1..8 (and `user_fields` on every user) and a limit."""

@@ -8,7 +8,7 @@ import json
 import signal
 import sys
 import textwrap
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -352,6 +352,10 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         # the holds as the autopilot keeps them (ArduPilot: whole seconds; PX4: exact)
         dialect: Autopilot = "px4" if args.autopilot == "px4" else "ardupilot"
         planned = plan(scenario, timing="ruckig", autopilot=dialect)
+        for warning in planned.warnings:  # as plan-mission would say them
+            if not args.quiet:
+                print(f"warning: {path}: {warning}", file=sys.stderr)
+            notes.append(warning)
         mission = mission_from_planned(planned)
         wind = mission.wind
         if args.sitl is not None or args.log is not None:
@@ -363,8 +367,8 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
                                      str(path))
             if args.sitl is not None:
                 return _run_sitl(args, mission, build_plan(planned, dialect), path, wind,
-                                 energy)
-            return _run_log(args, mission, build_plan(planned, dialect), path, energy)
+                                 energy, notes)
+            return _run_log(args, mission, build_plan(planned, dialect), path, energy, notes)
     elif suffix in (".plan", ".waypoints"):
         from planner.mavlink.plan_file import load_mission
 
@@ -389,9 +393,9 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             notes.append(f"planned in {mission.wind.describe()}, flown in {wind.describe()} "
                          "(--wind / --gusts)")
         if args.sitl is not None:
-            return _run_sitl(args, mission, mission_plan, path, wind, energy)
+            return _run_sitl(args, mission, mission_plan, path, wind, energy, notes)
         if args.log is not None:
-            return _run_log(args, mission, mission_plan, path, energy)
+            return _run_log(args, mission, mission_plan, path, energy, notes)
         airframe = resolve_airframe(mission.profile, args.airframe)
         if args.within_envelope:
             requested = mission.profile
@@ -605,12 +609,13 @@ def _sitl_binary(args: argparse.Namespace) -> Path:
 
 
 def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,
-              wind: Wind, energy: Any = None) -> int:
+              wind: Wind, energy: Any = None, notes: Sequence[str] = ()) -> int:
     """Fly `mission_plan` on its autopilot's SITL and write the planned-against-flown
     report: ArduCopter in `wind` (SIM_WIND_*), from the tlog; PX4 SIH, from its ULog.
-    `energy` the plan's (a PlannedEnergy), compared with the flown battery."""
+    `energy` the plan's (a PlannedEnergy), compared with the flown battery; `notes` what
+    the report says of how the plan was made or flown."""
     if mission_plan.autopilot == "px4":
-        return _run_px4(args, mission, mission_plan, path, wind, energy)
+        return _run_px4(args, mission, mission_plan, path, wind, energy, notes)
     from planner.flown.logs import read_tlog
     from planner.flown.sitl import fly_in_sitl, run_sitl
 
@@ -628,7 +633,7 @@ def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: P
     flown = read_tlog(tlog, mission_plan.home)
     extra = {"sitl": str(binary), **_flight_extra(args, flight, wind)}
     return write_flown(args, mission, mission_plan, path, flown, autopilot="ArduCopter SITL",
-                       tlog=tlog, extra=extra, energy=energy)
+                       tlog=tlog, extra=extra, energy=energy, notes=notes)
 
 
 def _px4_build(args: argparse.Namespace) -> Path:
@@ -650,7 +655,7 @@ def _px4_build(args: argparse.Namespace) -> Path:
 
 
 def _run_px4(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,
-             wind: Wind, energy: Any = None) -> int:
+             wind: Wind, energy: Any = None, notes: Sequence[str] = ()) -> int:
     """Fly `mission_plan` (px4 dialect) on PX4 SIH and write the planned-against-flown
     report from PX4's own ULog, by PX4's clock."""
     from planner.flown.logs import read_ulog
@@ -681,7 +686,7 @@ def _run_px4(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Pa
     extra = {"px4_sitl": str(build), **_flight_extra(args, flight, wind), "log": str(ulog),
              "log_kind": "ulog", "sim_duration_s": round(flight.sim_duration_s, 2)}
     return write_flown(args, mission, mission_plan, path, flown, autopilot="PX4 SITL (SIH)",
-                       tlog=ulog, extra=extra, energy=energy)
+                       tlog=ulog, extra=extra, energy=energy, notes=notes)
 
 
 def _flight_extra(args: argparse.Namespace, flight: Any, wind: Wind) -> dict[str, Any]:
@@ -720,7 +725,7 @@ def _fly_with_bar(args: argparse.Namespace, name: str, expected_s: float,
 
 
 def _run_log(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,
-             energy: Any = None) -> int:
+             energy: Any = None, notes: Sequence[str] = ()) -> int:
     """Read the flight log of `mission_plan` and write the planned-against-flown report."""
     from planner.flown.compare import match_log_mission
     from planner.flown.logs import read_flight_log
@@ -750,16 +755,18 @@ def _run_log(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Pa
     return write_flown(args, mission, mission_plan, path, flown,
                        autopilot="PX4 (flight log)" if kind == "ulog" else
                        "ArduPilot (flight log)", tlog=log,
-                       extra={"log": str(log), "log_kind": kind}, energy=energy)
+                       extra={"log": str(log), "log_kind": kind}, energy=energy,
+                       notes=notes)
 
 
 def write_flown(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Path,
                 flown: Any, *, autopilot: str, tlog: Path,
-                extra: dict[str, Any], energy: Any = None) -> int:
+                extra: dict[str, Any], energy: Any = None, notes: Sequence[str] = ()) -> int:
     """Compare planned with flown, write the report (HTML + JSON), print the tables.
 
     Shared by --sitl, --log and monitor-mission; exit 0 when it passes, 1 otherwise.
-    `energy` the plan's (PlannedEnergy, the summary's `energy` block) or None.
+    `energy` the plan's (PlannedEnergy, the summary's `energy` block) or None; `notes`
+    the report's notes on how the plan was made or flown.
     """
     from planner.flight.report import flown_report_data, render_flown_figures, write_flown_report
     from planner.flown.compare import compare_flown
@@ -769,7 +776,7 @@ def write_flown(args: argparse.Namespace, mission: Any, mission_plan: Any, path:
         cmp = dataclasses.replace(cmp, reasons=(str(extra["partial"]), *cmp.reasons))
     data = flown_report_data(cmp, mission, flown, input_path=str(path), autopilot=autopilot,
                              tlog=str(tlog), figures=render_flown_figures(cmp, mission,
-                             flown), extra=extra)
+                             flown), extra=extra, notes=notes)
     html_path, json_path = write_flown_report(args.output, data)
     if not args.quiet:
         def t(x: float | None, spec: str = ".2f") -> str:
@@ -809,6 +816,8 @@ def write_flown(args: argparse.Namespace, mission: Any, mission_plan: Any, path:
         print(f"verdict: {'PASS' if cmp.passed else 'FAIL'}")
         for r in cmp.reasons:
             print(f"  - {r}")
+        for note in notes:
+            print(f"note: {note}")
         print(f"wrote {html_path} and {json_path} (telemetry: {tlog})")
     return EXIT_OK if cmp.passed else EXIT_FAIL
 

@@ -1089,8 +1089,10 @@ def flown_energy_data(cmp: FlownComparison, flown: FlownMission) -> dict[str, An
 def flown_report_data(cmp: FlownComparison, mission: FlyableMission, flown: FlownMission,
                       *, input_path: str, autopilot: str, tlog: str,
                       figures: Sequence[FigurePng] = (),
-                      extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """The report of a real autopilot's flight as one JSON-ready dict (planner.flown.compare/1)."""
+                      extra: Mapping[str, Any] | None = None,
+                      notes: Sequence[str] = ()) -> dict[str, Any]:
+    """The report of a real autopilot's flight as one JSON-ready dict (planner.flown.compare/1);
+    `notes` how the plan was made or flown (validate-mission's, as in the JSBSim report)."""
     users = [
         {
             "id": u.id,
@@ -1129,6 +1131,7 @@ def flown_report_data(cmp: FlownComparison, mission: FlyableMission, flown: Flow
         "tlog": tlog,
         "verdict": "pass" if cmp.passed else "fail",
         "reasons": list(cmp.reasons),
+        "notes": list(notes),
         "profile": _profile_dict(mission.profile),
         "speed_c_u_m_s": _r(mission.speed_m_s, "speed"),
         "satisfied_planned": cmp.satisfied_planned,
@@ -1235,6 +1238,8 @@ def render_flown_html(data: Mapping[str, Any]) -> str:
     else:
         reasons += ("<p>Every user promised as satisfied was served in time, and the vehicle "
                     "stayed at each hover point as long as its data needs.</p>")
+    if data.get("notes"):  # reports written before the notes have none
+        reasons += '<p class="sub">Notes: ' + "; ".join(_e(n) for n in data["notes"]) + "</p>"
     reasons += "</section>"
     cards = ('<section class="cards">'
              + _card("satisfied flown / planned",
