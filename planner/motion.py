@@ -388,19 +388,27 @@ def travel_time_sd_matrix(
 ) -> FloatArray:
     """Standard deviation (s) of each leg's flown time in the wind's gusts, (U+1, U+1),
     indexed as `travel_time_matrix`: legs that fly at the airspeed limit spread
-    (`planner.wind.leg_time_sd_s`, their cruise taken as the whole leg), the others do not.
-    Zero in calm air, without gusts or without an airspeed limit."""
+    (`planner.wind.leg_time_sd_s`, their cruise taken as the whole leg), and every leg to
+    a hover point by the profile's measured `gust_leg_sd_s_per_m_s` per m/s of gusts on
+    top (independent: the variances add). Zero without gusts."""
     limited, speeds = wind_limited_legs(start_enu_m, hover_points_enu_m, altitude_m,
                                         profile, wind)
-    if wind.turbulence_m_s == 0.0 or not limited.any():
-        return np.zeros(limited.shape)
-    start = _as_point(start_enu_m, "start_enu_m")
-    nodes = _node_points(start, _as_points(hover_points_enu_m, "hover_points_enu_m"),
-                         altitude_m)
-    h = np.hypot(nodes[None, :, 0] - nodes[:, None, 0], nodes[None, :, 1] - nodes[:, None, 1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        cruise = np.where(limited, h / speeds, 0.0)
-    return leg_time_sd_s(cruise, np.where(limited, speeds, 1.0), wind)
+    sd = np.zeros(limited.shape)
+    if wind.turbulence_m_s == 0.0:
+        return sd
+    if limited.any():
+        start = _as_point(start_enu_m, "start_enu_m")
+        nodes = _node_points(start, _as_points(hover_points_enu_m, "hover_points_enu_m"),
+                             altitude_m)
+        h = np.hypot(nodes[None, :, 0] - nodes[:, None, 0],
+                     nodes[None, :, 1] - nodes[:, None, 1])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cruise = np.where(limited, h / speeds, 0.0)
+        sd = leg_time_sd_s(cruise, np.where(limited, speeds, 1.0), wind)
+    legs = ~np.eye(len(sd), dtype=bool)
+    legs[:, 0] = False  # the return home serves no one
+    return np.where(legs, np.hypot(sd, profile.gust_leg_sd_s_per_m_s * wind.turbulence_m_s),
+                    sd)
 
 
 def paper_travel_time_matrix(

@@ -37,6 +37,7 @@ _NON_NEGATIVE_FIELDS = (
     "waypoint_turn_s",
     "promise_margin_s",
     "headwind_s_per_m_s",
+    "gust_leg_sd_s_per_m_s",
 )
 
 
@@ -84,6 +85,10 @@ class VehicleProfile:
     beyond its wind-triangle time per m/s of headwind along it (`motion.headwind_extra_s`):
     measured on ArduCopter SITL, not derived (docs/wind.md). The RTL has none.
 
+    `gust_leg_sd_s_per_m_s` is the standard deviation (s) of every leg's time per m/s of
+    gusts (SIM_WIND_TURB) on top of the airspeed limit's spread (`motion.travel_time_sd_matrix`):
+    the autopilot's own arrival in gusts, measured on repeated SITL flights (docs/wind.md).
+
     `promise_margin_s` is the least time (s) before its deadline at which a user is
     promised by default (planner.margin_s overrides; with ruckig timing): what flights
     on this autopilot were off by, the take-off's spread included (docs/motion.md).
@@ -117,6 +122,7 @@ class VehicleProfile:
     power: PowerModel | None = None
     promise_margin_s: float = 1.5
     headwind_s_per_m_s: float = 0.0
+    gust_leg_sd_s_per_m_s: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -265,6 +271,10 @@ PROFILES: dict[str, VehicleProfile] = {
         # triangle gives: fitted on 164 SITL legs of the first sweep, 0.066 on the 550 of
         # the second, 0.091 on its 130 legs from the start (docs/wind.md)
         headwind_s_per_m_s=0.067,
+        # in gusts of 2 m/s (SIM_WIND_TURB 2), legs below the airspeed limit still spread
+        # by 0.069 s (rms of the sd of 10 legs over 2 x 20 flights of one plan each,
+        # docs/results/sitl-wind.md): 0.035 s per m/s
+        gust_leg_sd_s_per_m_s=0.035,
     ),
     "px4": VehicleProfile(
         name="px4",

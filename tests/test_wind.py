@@ -300,7 +300,7 @@ def test_gusts_have_the_sitl_standard_deviation_and_no_mean() -> None:
     assert a == [Gusts(1.0, seed=9).stepper(0.005)() for _ in range(3)]
 
 
-def test_gusts_cost_top_airspeed_and_spread_only_limited_legs() -> None:
+def test_gusts_cost_top_airspeed_and_spread_limited_legs_most() -> None:
     gusty = Wind(6.0, 90.0, 2.0)
     # drag ~ airspeed^2: gusts of sd 2 m/s (2 m^2/s^2 on each horizontal axis) leave
     # sqrt(10.6^2 - 2) of the top airspeed
@@ -311,10 +311,19 @@ def test_gusts_cost_top_airspeed_and_spread_only_limited_legs() -> None:
         2.0 * math.sqrt(40.0 / 400.0 / 2.0) / 4.0)
     assert float(leg_time_sd_s(0.0, 4.0, gusty)) == 0.0
     pts = np.array([[200.0, 0.0, 60.0], [-200.0, 0.0, 60.0]])
-    sd = travel_time_sd_matrix((0, 0, 0), pts, 60.0, ARDU, gusty)
+    still = dataclasses.replace(ARDU, gust_leg_sd_s_per_m_s=0.0)
+    sd = travel_time_sd_matrix((0, 0, 0), pts, 60.0, still, gusty)
     assert sd[0, 1] > 0.0 and sd[2, 1] > 0.0  # eastwards, into the wind: at the limit
     assert sd[0, 2] == 0.0 and sd[1, 2] == 0.0  # westwards: the commanded 10 m/s holds
     assert np.all(travel_time_sd_matrix((0, 0, 0), pts, 60.0, ARDU, Wind(6.0, 90.0)) == 0)
+    # with the arducopter profile's measured 0.035 s per m/s on every leg to a user:
+    # 0.07 s in gusts of 2 m/s, its variance added to the limit's
+    jittered = travel_time_sd_matrix((0, 0, 0), pts, 60.0, ARDU, gusty)
+    assert ARDU.gust_leg_sd_s_per_m_s == 0.035
+    assert jittered[0, 2] == pytest.approx(0.07) and jittered[1, 2] == pytest.approx(0.07)
+    assert jittered[0, 1] == pytest.approx(math.sqrt(sd[0, 1] ** 2 + 0.07**2))
+    assert np.array_equal(jittered[:, 0], sd[:, 0])  # the return home serves no one
+    assert jittered[1, 1] == 0.0
 
 
 def test_served_probabilities_add_the_spreads_of_the_legs_flown() -> None:
