@@ -91,3 +91,22 @@ def test_malformed_files_raise(tmp_path: Path, text: str) -> None:
     p.write_text(text)
     with pytest.raises(ValueError, match=r"bad\.txt"):
         _bench().read_optw(p)
+
+
+def test_held_users_go_back_last() -> None:
+    """A ruin's users wait in the recreate until no other user fits: of two users that
+    exclude each other, the one of lower priority then gets in."""
+    from planner.solvers import windows
+
+    travel = np.array([[0.0, 10.0, 10.0], [10.0, 0.0, 30.0], [10.0, 30.0, 0.0]])
+    service, due = np.array([1.0, 1.0]), np.array([12.0, 12.0])
+    pb = (travel, service, due, np.zeros(2), np.array([10.0, 1.0]), travel[:, 0].copy(),
+          100.0)
+    for hold, want in ((False, 0), (True, 1)):
+        route, inroute = np.empty(3, np.int64), np.zeros(2, np.bool_)
+        arr, wait, done, ms = np.empty(3), np.empty(3), np.empty(3), np.empty(4)
+        held = np.array([hold, False])
+        windows._times(route, 0, pb, arr, wait, done, ms)
+        n = windows._recreate(route, 0, inroute, pb, arr, wait, done, ms, 0.0, np.ones(2),
+                              held)
+        assert list(route[:n]) == [want] and not held.any()

@@ -22,7 +22,11 @@ keeps its own kernels (`exact`, `heuristic`) unchanged. With the new terms:
   limit: wait + min(own slack, next max shift)), as in that ILS. Routes compare by
   summed priority, then by when the mission ends. A threshold acceptance (up to 5 % of the
   best value less, or as much value ending up to 1 % later, both shrinking over
-  cycles of CYCLE iterations that each restart from the best route) diversifies.
+  cycles of CYCLE iterations that each restart from the best route) diversifies. The
+  recreate puts the users its ruin removed back only after every other user that fits
+  (every HOLD_EVERY-th iteration; 1: all): by the ratio, a user of high priority next
+  to the start is always put back first, and the two cheaper users that fit only in
+  its stead (r110: 16 out, 9 + 8 in) never got in.
 """
 
 from __future__ import annotations
@@ -39,6 +43,8 @@ _ACCEPT = 0.05  # the threshold at a cycle's start, as a fraction of the best va
 _ACCEPT_END = 0.01  # and for as much value ending later, as a fraction of the end time
 _MARGIN_S = 1e-10
 _MAX_REMOVE = 20  # users a ruin removes, at most
+HOLD_EVERY = 1  # every HOLD_EVERY-th ruin's users are re-inserted after the others
+# (r110, 60 000 iterations, seeds 1-8: 1 reached 284 on 8, 2 on 2, 3 on 1 of them)
 _CHECK_EVERY = 1 << 14  # DP sets between two looks at the control array
 
 
@@ -169,17 +175,23 @@ def _insert_cost(j: int, p: int, route: np.ndarray, n: int, pb: tuple, arr: np.n
 @njit(cache=True)
 def _recreate(route: np.ndarray, n: int, inroute: np.ndarray, pb: tuple,
               arr: np.ndarray, wait: np.ndarray, done: np.ndarray, ms: np.ndarray,
-              noise: float, jitter: np.ndarray) -> int:
+              noise: float, jitter: np.ndarray, held: np.ndarray) -> int:
     """Insert the best (time added / priority^2, plus noise) user and position, again and
-    again until none fits; the new length."""
+    again until none fits; the new length. Users marked in `held` (those the ruin just
+    removed, or none) wait until no other user fits: otherwise a user of high priority
+    next to its old place is always put back first, and a pair of cheaper users that
+    fit only in its stead never is. `held` is cleared."""
     prio = pb[4]
     u = prio.shape[0]
     for j in range(u):
         jitter[j] = 1.0 + noise * np.random.random() if noise > 0.0 else 1.0
+    holding = False
+    for j in range(u):
+        holding = holding or held[j]
     while True:
         best, bj, bp = np.inf, -1, -1
         for j in range(u):
-            if inroute[j]:
+            if inroute[j] or (holding and held[j]):
                 continue
             w = jitter[j] / (prio[j] * prio[j])
             for p in range(n + 1):
@@ -189,6 +201,10 @@ def _recreate(route: np.ndarray, n: int, inroute: np.ndarray, pb: tuple,
                     if s < best:
                         best, bj, bp = s, j, p
         if bj < 0:
+            if holding:
+                holding = False
+                held[:] = False
+                continue
             return n
         for m in range(n, bp, -1):
             route[m] = route[m - 1]
@@ -199,9 +215,11 @@ def _recreate(route: np.ndarray, n: int, inroute: np.ndarray, pb: tuple,
 
 
 @njit(cache=True)
-def _ruin_and_clean(route: np.ndarray, n: int, inroute: np.ndarray, pb: tuple) -> int:
+def _ruin_and_clean(route: np.ndarray, n: int, inroute: np.ndarray, pb: tuple,
+                    held: np.ndarray, hold: bool) -> int:
     """Remove a random string or random users, then drop (in route order) any user the
-    shortcut made late (legs need not obey the triangle inequality); the new length."""
+    shortcut made late (legs need not obey the triangle inequality); the new length.
+    With `hold`, the removed users are marked in `held` (see `_recreate`)."""
     travel, service, due, release, _prio, end, limit = pb
     q = 1 + np.random.randint(min(n, _MAX_REMOVE))
     gone = np.zeros(n, np.bool_)
@@ -224,6 +242,8 @@ def _ruin_and_clean(route: np.ndarray, n: int, inroute: np.ndarray, pb: tuple) -
                 t, pos = d, j + 1
                 continue
         inroute[j] = False
+        if hold and gone[m]:
+            held[j] = True
     return kept
 
 
@@ -255,7 +275,8 @@ def window_search(travel: np.ndarray, service: np.ndarray, due: np.ndarray,
     ms = np.empty(u + 2)
     jitter = np.ones(u)
     _times(route, 0, pb, arr, wait, done, ms)
-    n = _recreate(route, 0, inroute, pb, arr, wait, done, ms, 0.0, jitter)
+    held = np.zeros(u, np.bool_)
+    n = _recreate(route, 0, inroute, pb, arr, wait, done, ms, 0.0, jitter, held)
     best = route[:n].copy()
     best_v, best_e = _score(route, n, pb, done)
     cur = best.copy()
@@ -272,10 +293,10 @@ def window_search(travel: np.ndarray, service: np.ndarray, due: np.ndarray,
             route[:n] = cur
             for m in range(n):
                 inroute[cur[m]] = True
-        n = _ruin_and_clean(route, n, inroute, pb)
+        n = _ruin_and_clean(route, n, inroute, pb, held, it % HOLD_EVERY == HOLD_EVERY - 1)
         _times(route, n, pb, arr, wait, done, ms)
         noise = 0.2 if it % 2 == 0 else 1.0
-        n = _recreate(route, n, inroute, pb, arr, wait, done, ms, noise, jitter)
+        n = _recreate(route, n, inroute, pb, arr, wait, done, ms, noise, jitter, held)
         v, e = _score(route, n, pb, done)
         phase = 1.0 - (it % CYCLE) / CYCLE
         thr = _ACCEPT * best_v * phase
@@ -315,3 +336,4 @@ def window_heuristic_order(travel: np.ndarray, service: np.ndarray, deadline: np
                           np.asarray(end, np.float64), float(limit_s) + DEADLINE_SLACK_S,
                           int(iterations), int(seed) % (2**31 - 1), control)
     return tuple(int(i) for i in order)
+
