@@ -1,7 +1,8 @@
 """Our solvers on the orienteering literature's OPTW benchmark, beside PyVRP (issue 23).
 
     python bench/bench_optw.py FILE [FILE ...] [--time-limit S] [--optima FILE]
-                               [--no-pyvrp] [--seed N] [--distances truncate1|exact]
+                               [--prove S] [--no-pyvrp] [--seed N]
+                               [--distances truncate1|exact]
 
 Reads instances in the Cordeau / Righini-Salani format of the OPTW benchmark (as the KU
 Leuven orienteering page distributes them): a first line `k v N t` (N: the customers),
@@ -18,20 +19,26 @@ depot as the ending; customers of profit 0 are dropped (they add nothing).
 Per instance, one line `NAME value=V optimum=O gap=G% time=T` (our heuristic, given
 --time-limit seconds), then PyVRP's value at the same time (prizes, optional clients,
 time windows; its route checked and scored by `planner.timing`), then the means. The
-optimum is printed only when --optima gives it (lines `NAME VALUE`, taken from a source
-the user cites); else `-`.
+optimum is printed when --optima gives it (lines `NAME VALUE`, taken from a source the
+user cites), or when `--prove S` proves it here: the branch and bound of
+`windows.prove_window_order`, started from our heuristic's route and given S seconds,
+prints `optimum=O (proven here in T s)` when it ends (no route is worth more), and when
+it does not, `optimum=- (not proven in S s; between L and B)`: L the best route it
+found, B the relaxation's upper bound. Else `-`.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import threading
 import time
 from pathlib import Path
 
 import numpy as np
 
 from planner.solvers import solve
+from planner.solvers.windows import prove_window_order
 from planner.timing import Problem, served_value, skip_unsatisfiable
 
 SCALE = 1000  # PyVRP's integer time unit: 1/1000 of the instance's unit
@@ -114,6 +121,25 @@ def _gap(value: float, optimum: float | None) -> float | None:
     return None if optimum is None or optimum <= 0 else 100.0 * (optimum - value) / optimum
 
 
+def prove(pb: Problem, incumbent: tuple[int, ...], seconds: float
+          ) -> tuple[float, bool, float, float]:
+    """The branch and bound on `pb` from `incumbent`, stopped after `seconds`: (the best
+    value it found, proven, the relaxation's bound, seconds taken)."""
+    assert pb.priority is not None and pb.release_s is not None and pb.end_s is not None
+    control = np.zeros(2, np.int64)
+    timer = threading.Timer(seconds, control.__setitem__, (0, 1))
+    t0 = time.perf_counter()
+    timer.start()
+    try:
+        order, proven, bound = prove_window_order(
+            pb.travel_s, pb.service_s, pb.deadline_s, pb.release_s, pb.priority, pb.end_s,
+            pb.mission_time_limit_s, incumbent, control)
+    finally:
+        timer.cancel()
+    order = skip_unsatisfiable(pb, order)  # keeps all of it: a check
+    return served_value(pb, order), proven, bound, time.perf_counter() - t0
+
+
 def _fmt(x: float | None, spec: str) -> str:
     return "-" if x is None else format(x, spec)
 
@@ -123,6 +149,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("files", type=Path, nargs="+")
     ap.add_argument("--time-limit", type=float, default=10.0, help="seconds per instance")
     ap.add_argument("--optima", type=Path, help="lines 'NAME VALUE' (cite their source)")
+    ap.add_argument("--prove", type=float, metavar="S",
+                    help="prove the optimum by branch and bound, S seconds at most")
     ap.add_argument("--no-pyvrp", action="store_true")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--distances", choices=("truncate1", "exact"), default="truncate1",
@@ -131,6 +159,9 @@ def main(argv: list[str] | None = None) -> None:
     optima = _optima(args.optima)
     warm = read_optw(args.files[0], args.distances)
     solve(warm, "heuristic", seed=0, episodes=1)  # compile outside the timing
+    if args.prove is not None:
+        prove(warm, (), 0.001)
+    proven_n = 0
     ours: list[tuple[float, float | None, float]] = []
     theirs: list[float] = []
     for path in args.files:
@@ -142,10 +173,21 @@ def main(argv: list[str] | None = None) -> None:
         dt = time.perf_counter() - t0
         value = served_value(pb, sol.order)
         opt = optima.get(name)
+        note = ""
+        if args.prove is not None:
+            found, proven, bound, pt = prove(pb, sol.order, args.prove)
+            if proven:
+                proven_n += 1
+                if opt is not None and opt != found:
+                    note = f" (--optima says {opt:g})"
+                opt = found
+                note = f" (proven here in {pt:.2f} s){note}"
+            else:
+                note = f" (not proven in {args.prove:g} s; between {found:g} and {bound:g})"
         gap = _gap(value, opt)
         ours.append((value, gap, dt))
-        print(f"{name} value={value:g} optimum={_fmt(opt, 'g')} gap={_fmt(gap, '.2f')}% "
-              f"time={dt:.2f}", flush=True)
+        print(f"{name} value={value:g} optimum={_fmt(opt, 'g')}{note} "
+              f"gap={_fmt(gap, '.2f')}% time={dt:.2f}", flush=True)
         if not args.no_pyvrp:
             t0 = time.perf_counter()
             pv = served_value(pb, pyvrp_order(pb, args.time_limit, args.seed))
@@ -156,7 +198,8 @@ def main(argv: list[str] | None = None) -> None:
     print(f"mean value={np.mean([v for v, _, _ in ours]):.2f} "
           f"gap={_fmt(float(np.mean(gaps)) if gaps else None, '.2f')}% "
           f"max gap={_fmt(max(gaps) if gaps else None, '.2f')}% "
-          f"time={np.mean([t for _, _, t in ours]):.2f}")
+          f"time={np.mean([t for _, _, t in ours]):.2f}"
+          f"{f'; optimum proven here on {proven_n}/{len(ours)}' if args.prove else ''}")
     if theirs:
         print(f"mean pyvrp value={np.mean(theirs):.2f}; ours >= PyVRP on "
               f"{sum(v >= p for (v, _, _), p in zip(ours, theirs, strict=True))}"

@@ -93,6 +93,104 @@ def test_malformed_files_raise(tmp_path: Path, text: str) -> None:
         _bench().read_optw(p)
 
 
+DATA = Path(__file__).parent / "data" / "optw8.txt"  # 8 customers, written for the tests
+
+
+def _brute_force(pb) -> float:  # type: ignore[no-untyped-def]
+    """The greatest value of any order, by trying every order whose prefixes all serve."""
+    best = 0.0
+    stack: list[tuple[int, ...]] = [()]
+    while stack:
+        order = stack.pop()
+        best = max(best, served_value(pb, order))
+        for j in range(pb.n_users):
+            if j not in order:
+                nxt = (*order, j)
+                if skip_unsatisfiable(pb, nxt) == nxt:
+                    stack.append(nxt)
+    return best
+
+
+def test_prove_finds_the_brute_force_optimum() -> None:
+    from planner.solvers.windows import prove_window_order, window_bound
+
+    pb = _bench().read_optw(DATA)
+    args = (pb.travel_s, pb.service_s, pb.deadline_s, pb.release_s, pb.priority, pb.end_s,
+            pb.mission_time_limit_s)
+    best = _brute_force(pb)
+    greedy = served_value(pb, solve(pb, "heuristic", episodes=1).order)
+    assert greedy < best  # the instance is not one the construction solves
+    order, proven, bound = prove_window_order(*args)
+    assert proven and served_value(pb, order) == best
+    assert skip_unsatisfiable(pb, order) == order
+    assert bound >= best and bound == window_bound(*args)[2]
+    # from a worse incumbent too, and the DP over sets agrees
+    order, proven, _ = prove_window_order(*args, incumbent=solve(pb, "heuristic",
+                                                                 episodes=1).order)
+    assert proven and served_value(pb, order) == best
+    assert served_value(pb, solve(pb, "exact").order) == best
+
+
+@pytest.mark.parametrize("seed", range(60))
+def test_prove_agrees_with_the_dp_over_sets(seed: int) -> None:
+    """Random instances (release times, deadlines, a limit, priorities; legs asymmetric
+    and off any grid for some): the branch and bound's value is the DP's, and its bound
+    is never below it."""
+    from planner.solvers.windows import exact_window_order, prove_window_order
+
+    rng = np.random.default_rng(seed)
+    u = int(rng.integers(1, 10))
+    xy = rng.uniform(0, 50, (u + 1, 2))
+    travel = np.linalg.norm(xy[:, None] - xy[None], axis=2)
+    if seed % 3 == 0:
+        travel = np.floor(travel * 10) / 10
+    if seed % 4 == 1:
+        travel = travel * rng.uniform(0.7, 1.3, travel.shape)
+    service = rng.uniform(0.2, 10, u) if seed % 2 else np.full(u, 10.0)
+    release = rng.uniform(0, 100, u) * (rng.random(u) < 0.7)
+    deadline = release + service + rng.uniform(0, 80, u)
+    prio = rng.integers(1, 30, u).astype(float)
+    args = (travel, service, deadline, release, prio, travel[:, 0].copy(),
+            float(rng.uniform(40, 200)))
+    exact = prio[list(exact_window_order(*args))].sum()
+    order, proven, bound = prove_window_order(*args)
+    assert proven and prio[list(order)].sum() == exact and bound >= exact
+
+
+def test_prove_stops_unproven_when_told() -> None:
+    from planner.solvers.windows import prove_window_order
+
+    rng = np.random.default_rng(0)
+    u = 40  # wide windows: the relaxation is weak, the search long
+    xy = rng.uniform(0, 50, (u + 1, 2))
+    travel = np.floor(np.linalg.norm(xy[:, None] - xy[None], axis=2) * 10) / 10
+    args = (travel, np.full(u, 1.0), np.full(u, 1e3), np.zeros(u), np.ones(u),
+            travel[:, 0].copy(), 300.0)
+    control = np.array([1, 0], np.int64)  # stop at the first look
+    order, proven, bound = prove_window_order(*args, control=control)
+    assert not proven and control[1] == 4096
+    assert len(order) <= bound
+
+
+def test_main_proves_the_optimum(capsys: pytest.CaptureFixture[str]) -> None:
+    best = _brute_force(_bench().read_optw(DATA))
+    _bench().main([str(DATA), "--time-limit", "0.2", "--no-pyvrp", "--prove", "30"])
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith(f"optw8 value={best:g} optimum={best:g} (proven here in ")
+    assert "gap=0.00%" in lines[0]
+    assert lines[1].endswith("; optimum proven here on 1/1")
+
+
+def test_main_says_when_not_proven(instance: Path, capsys: pytest.CaptureFixture[str],
+                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    bench = _bench()
+    monkeypatch.setattr(bench, "prove", lambda pb, inc, s: (10.0, False, 12.0, s))
+    bench.main([str(instance), "--time-limit", "0.2", "--no-pyvrp", "--prove", "1"])
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("tiny value=10 optimum=- (not proven in 1 s; between 10 "
+                               "and 12) gap=-%")
+
+
 def test_held_users_go_back_last() -> None:
     """A ruin's users wait in the recreate until no other user fits: of two users that
     exclude each other, the one of lower priority then gets in."""

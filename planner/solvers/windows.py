@@ -27,6 +27,16 @@ keeps its own kernels (`exact`, `heuristic`) unchanged. With the new terms:
   (every HOLD_EVERY-th iteration; 1: all): by the ratio, a user of high priority next
   to the start is always put back first, and the two cheaper users that fit only in
   its stead (r110: 16 out, 9 + 8 in) never got in.
+* `prove_window_order`: branch and bound for any number of users, to prove an optimum
+  (bench/bench_optw.py --prove). Depth first from the start, children best bound first,
+  from an incumbent (the heuristic's route); the bound of a route extended by user k is
+  its value plus `_relaxation`'s f[k, arrival]: the most a route that may serve users
+  more than once can still collect from k on, by a backward programme over a time grid
+  (0.1 s: the legs of the OPTW files are tenths) whose arrivals are rounded down, so it
+  is optimistic on any data. It relies on arriving earlier never being worse, which
+  holds with release times (done = max(arrive, release) + service is non-decreasing).
+  Where windows are tight a route cannot come back to a user in time, the relaxation
+  is nearly elementary and the search short; where they are wide it is weak.
 """
 
 from __future__ import annotations
@@ -337,3 +347,184 @@ def window_heuristic_order(travel: np.ndarray, service: np.ndarray, deadline: np
                           int(iterations), int(seed) % (2**31 - 1), control)
     return tuple(int(i) for i in order)
 
+PROVE_STEP_S = 0.1  # the relaxation's time grid (the OPTW files' legs are tenths)
+_PROVE_MAX_STEPS = 50_000  # grid points at most: the step grows for longer missions
+_PROVE_EPS = 1e-6  # the relaxation's slack on deadlines and the limit (looser: a bound)
+
+
+@njit(cache=True, nogil=True)
+def _relaxation(travel: np.ndarray, service: np.ndarray, due: np.ndarray,
+                release: np.ndarray, prio: np.ndarray, end: np.ndarray, limit: float,
+                step: float) -> np.ndarray:
+    """f[j, g] (U, G + 1): at least the priority any route can still collect (j's
+    included) when it reaches user j at time g * step or later and serves it next.
+
+    A route that may visit a user more than once (the state-space relaxation of the
+    OPTW's elementary routes), computed backwards over a time grid whose points are
+    never later than the real times (arrivals are rounded down to the grid: only
+    optimistic), so it is an upper bound whatever the data; on data in multiples of the
+    step it is the relaxation's exact value. Valid with release times because a later
+    arrival is never better (done = max(arrive, release) + service is non-decreasing).
+    -inf where j can no longer be served in time (or the mission not end by the limit).
+    Needs service + shortest leg out >= step for every user (see `prove_window_order`).
+    """
+    u = service.shape[0]
+    g_max = int(np.floor(limit / step)) + 1
+    f = np.full((u, g_max + 1), -np.inf)
+    for g in range(g_max, -1, -1):
+        for j in range(u):
+            tau = max(g * step, np.floor(release[j] / step) * step)
+            done = tau + service[j]
+            if done > due[j] + _PROVE_EPS or done + end[j + 1] > limit + _PROVE_EPS:
+                continue
+            best = 0.0
+            for k in range(u):
+                if k == j:
+                    continue
+                gk = int(np.floor((done + travel[j + 1, k + 1]) / step))
+                if gk <= g:  # cannot happen with the step's precondition; stay safe
+                    gk = g + 1
+                if gk <= g_max and f[k, gk] > best:
+                    best = f[k, gk]
+            f[j, g] = prio[j] + best
+    return f
+
+
+@njit(cache=True, nogil=True)
+def _branch_and_bound(travel: np.ndarray, service: np.ndarray, due: np.ndarray,
+                      release: np.ndarray, prio: np.ndarray, end: np.ndarray,
+                      limit: float, f: np.ndarray, step: float, incumbent: np.ndarray,
+                      control: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Depth-first search over routes from the start, children tried best bound first,
+    a child expanded only when its value plus `f` at its arrival beats the best route
+    so far (`incumbent` to begin with). (best route, True when the search finished)."""
+    u = service.shape[0]
+    g_max = f.shape[1] - 1
+    best_v = 0.0
+    for m in range(incumbent.shape[0]):
+        best_v += prio[incumbent[m]]
+    best = incumbent.copy()
+    tol = 1e-9 * max(1.0, best_v)
+    visited = np.zeros(u, np.bool_)
+    path = np.empty(u + 1, np.int64)
+    t_at = np.empty(u + 1)  # finish time of the route of depth d (d = 0: the start)
+    v_at = np.empty(u + 1)
+    cand = np.empty((u + 1, u), np.int64)
+    ncand = np.zeros(u + 1, np.int64)
+    nxt = np.zeros(u + 1, np.int64)
+    bnd = np.empty(u)
+    t_at[0] = 0.0
+    v_at[0] = 0.0
+    d = 0
+    nodes = 0
+    expand = True
+    while d >= 0:
+        if expand:  # list the children of the route of depth d, best bound first
+            nodes += 1
+            if nodes % 4096 == 0:
+                control[1] = nodes
+                if control[0] != 0:
+                    return best, False
+            last = path[d - 1] + 1 if d > 0 else 0
+            t, v = t_at[d], v_at[d]
+            c = 0
+            for k in range(u):
+                if visited[k]:
+                    continue
+                a = t + travel[last, k + 1]
+                done = max(a, release[k]) + service[k]
+                if done > due[k] or done + end[k + 1] > limit:
+                    continue
+                gk = int(np.floor(a / step))
+                b = v + (f[k, gk] if gk <= g_max else prio[k])
+                if b > best_v + tol:
+                    bnd[k] = b
+                    i = c  # insertion sort, highest bound first
+                    while i > 0 and bnd[cand[d, i - 1]] < b:
+                        cand[d, i] = cand[d, i - 1]
+                        i -= 1
+                    cand[d, i] = k
+                    c += 1
+            ncand[d] = c
+            nxt[d] = 0
+            expand = False
+        if nxt[d] < ncand[d]:
+            k = cand[d, nxt[d]]
+            nxt[d] += 1
+            last = path[d - 1] + 1 if d > 0 else 0
+            a = t_at[d] + travel[last, k + 1]
+            v = v_at[d] + prio[k]
+            gk = int(np.floor(a / step))
+            if v_at[d] + (f[k, gk] if gk <= g_max else prio[k]) <= best_v + tol:
+                continue  # the incumbent improved since the list was made
+            path[d] = k
+            visited[k] = True
+            t_at[d + 1] = max(a, release[k]) + service[k]
+            v_at[d + 1] = v
+            if v > best_v + tol:
+                best_v = v
+                tol = 1e-9 * max(1.0, best_v)
+                best = path[:d + 1].copy()
+            d += 1
+            expand = True
+        else:  # back up
+            d -= 1
+            if d >= 0:
+                visited[path[d]] = False
+    control[1] = nodes
+    return best, True
+
+
+def window_bound(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
+                 release: np.ndarray, priority: np.ndarray, end: np.ndarray,
+                 limit_s: float) -> tuple[np.ndarray, float, float]:
+    """The relaxation `_relaxation` on the problem's data, its time step and the upper
+    bound it gives on any route's summed priority."""
+    u = service.shape[0]
+    travel = np.ascontiguousarray(travel, np.float64)
+    service = np.asarray(service, np.float64)
+    limit = float(limit_s) + DEADLINE_SLACK_S
+    step = max(PROVE_STEP_S, limit / _PROVE_MAX_STEPS)
+    inner = travel[1:, 1:] + np.where(np.eye(u, dtype=bool), np.inf, 0.0)
+    shortest = float(np.min(service + inner.min(axis=1))) if u > 1 else np.inf
+    if not shortest >= step:
+        raise ValueError(f"the bound's time step {step:g} s is longer than a user's "
+                         f"service and shortest leg ({shortest:g} s)")
+    f = _relaxation(travel, service, np.asarray(deadline, np.float64) + DEADLINE_SLACK_S,
+                    np.asarray(release, np.float64), np.asarray(priority, np.float64),
+                    np.asarray(end, np.float64), limit, step)
+    top = 0.0
+    for k in range(u):
+        g = int(np.floor(travel[0, k + 1] / step))
+        if g < f.shape[1]:
+            top = max(top, float(f[k, g]))
+    return f, step, top
+
+
+def prove_window_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
+                       release: np.ndarray, priority: np.ndarray, end: np.ndarray,
+                       limit_s: float, incumbent: tuple[int, ...] = (),
+                       control: np.ndarray | None = None
+                       ) -> tuple[tuple[int, ...], bool, float]:
+    """Branch and bound for any number of users: (best order, proven optimal, the
+    relaxation's upper bound on the optimum).
+
+    Starts from `incumbent` (a feasible order, e.g. the heuristic's) and prunes by the
+    relaxation of `_relaxation`. The search ends when it has tried every route the
+    bound cannot rule out (proven: no order is worth more), or, unproven, when
+    control[0] is set (a time limit). The relaxation is weak where windows are wide
+    (a route may come back to a user), so there the search rarely ends.
+    """
+    if control is None:
+        control = np.zeros(2, np.int64)
+    if service.shape[0] == 0:
+        return (), True, 0.0
+    f, step, top = window_bound(travel, service, deadline, release, priority, end,
+                                limit_s)
+    order, done = _branch_and_bound(
+        np.ascontiguousarray(travel, np.float64), np.asarray(service, np.float64),
+        np.asarray(deadline, np.float64) + DEADLINE_SLACK_S,
+        np.asarray(release, np.float64), np.asarray(priority, np.float64),
+        np.asarray(end, np.float64), float(limit_s) + DEADLINE_SLACK_S, f, step,
+        np.asarray(incumbent, np.int64), control)
+    return tuple(int(i) for i in order), bool(done), top
