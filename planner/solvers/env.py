@@ -60,3 +60,42 @@ def random_keys(n: int, seed: int) -> np.ndarray:
             )
         keys[i] = k
     return keys
+
+
+@njit(cache=True, inline="always")
+def turn_cos(before: int, at: int, to: int, nodes: np.ndarray) -> float:
+    """cos of the heading change at node `at` (0 the start, i + 1 user i) between the
+    track from `before` and the one to `to`, `nodes` (U+1, 2) their horizontal
+    positions; NaN when there is no turn term there (at the start, or a track of length
+    0): `timing.Problem._turn_cos` in compiled form."""
+    if at == 0:
+        return np.nan
+    ax = nodes[at, 0] - nodes[before, 0]
+    ay = nodes[at, 1] - nodes[before, 1]
+    bx = nodes[to, 0] - nodes[at, 0]
+    by = nodes[to, 1] - nodes[at, 1]
+    la = np.hypot(ax, ay)
+    lb = np.hypot(bx, by)
+    if la == 0.0 or lb == 0.0:
+        return np.nan
+    return (ax * bx + ay * by) / (la * lb)
+
+
+@njit(cache=True, inline="always")
+def turn_extra(before: int, at: int, to: int, nodes: np.ndarray, half: float) -> float:
+    """What the leg from `at` to `to` takes beyond the travel matrix, come to `at` from
+    `before` (`half` = turn_s / 2): `timing.Problem.turn_extra_s`."""
+    c = turn_cos(before, at, to, nodes)
+    return 0.0 if np.isnan(c) else -half * c
+
+
+@njit(cache=True)
+def turn_cosines(nodes: np.ndarray) -> np.ndarray:
+    """(U+1, U+1, U+1): out[before, at, to] = `turn_cos(before, at, to, nodes)`."""
+    n = nodes.shape[0]
+    out = np.empty((n, n, n))
+    for b in range(n):
+        for a in range(n):
+            for c in range(n):
+                out[b, a, c] = turn_cos(b, a, c, nodes)
+    return out

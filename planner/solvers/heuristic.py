@@ -49,7 +49,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from planner.solvers.env import DEADLINE_SLACK_S, ENERGY_SLACK_WH
+from planner.solvers.env import DEADLINE_SLACK_S, ENERGY_SLACK_WH, turn_extra
 
 NEIGHBOURS = 20  # K: candidate positions per user (2K + 2 insertion points)
 _MARGIN_S = 1e-10  # a shift must fit the slack by this much (float noise)
@@ -214,17 +214,62 @@ def _with_energy(c: float, j: int, p: int, n: int, es: tuple, ebud: float,
 @njit(cache=True)
 def _insert_cost(j: int, p: int, route: np.ndarray, leg: np.ndarray, n: int,
                  done: np.ndarray, suf: np.ndarray, travel: np.ndarray,
-                 service: np.ndarray, due: np.ndarray) -> float:
+                 service: np.ndarray, due: np.ndarray, tt: tuple | None) -> float:
     """Time added by serving user j before route position p; inf when infeasible."""
+    if tt is not None:
+        return _insert_cost_turn(j, p, route, leg, n, done, suf, travel, service, due,
+                                 tt[0], tt[1])
     a = route[p - 1] + 1 if p > 0 else 0
     t_out = travel[j + 1, route[p] + 1] if p < n else 0.0
     return _shift(j, p, travel[a, j + 1], t_out, leg, n, done, suf, service, due)
 
 
 @njit(cache=True)
+def _insert_cost_turn(j: int, p: int, route: np.ndarray, leg: np.ndarray, n: int,
+                      done: np.ndarray, suf: np.ndarray, travel: np.ndarray,
+                      service: np.ndarray, due: np.ndarray, nodes: np.ndarray,
+                      half: float) -> float:
+    """`_insert_cost` with the turn term (`env.turn_extra`): the legs into j and out of
+    it take their turns, and the leg after the next user b changes too (b is now reached
+    from j), so b and the users after it shift by different times: b's must fit its own
+    slack, the rest's (the time added, returned) the least slack after b."""
+    a = route[p - 1] + 1 if p > 0 else 0
+    z = route[p - 2] + 1 if p > 1 else 0
+    t_prev = done[p - 1] if p > 0 else 0.0
+    dj = t_prev + travel[a, j + 1] + turn_extra(z, a, j + 1, nodes, half) + service[j]
+    if dj > due[j]:
+        return np.inf
+    if p == n:
+        return dj - t_prev
+    b = route[p] + 1
+    d_b = dj + travel[j + 1, b] + turn_extra(a, j + 1, b, nodes, half) - (t_prev + leg[p])
+    if p + 1 == n:
+        return d_b if d_b <= suf[p] - _MARGIN_S else np.inf
+    if d_b > due[b - 1] - done[p] - _MARGIN_S:
+        return np.inf
+    c = route[p + 1] + 1
+    d_c = d_b + travel[b, c] + turn_extra(j + 1, b, c, nodes, half) - leg[p + 1]
+    if d_c > suf[p + 1] - _MARGIN_S:
+        return np.inf
+    return d_c
+
+
+@njit(cache=True)
+def _relegs(route: np.ndarray, leg: np.ndarray, lo: int, hi: int, travel: np.ndarray,
+            tt: tuple) -> None:
+    """leg[m] for m in lo..hi - 1 from the route, with the turn term (`tt` = (nodes,
+    turn_s / 2)): the leg into route[m] takes the turn at the stop before it."""
+    for m in range(lo, hi):
+        at = route[m - 1] + 1 if m > 0 else 0
+        before = route[m - 2] + 1 if m > 1 else 0
+        leg[m] = travel[at, route[m] + 1] + turn_extra(before, at, route[m] + 1, tt[0],
+                                                        tt[1])
+
+
+@njit(cache=True)
 def _best_position(j: int, route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
                    done: np.ndarray, suf: np.ndarray, pb: tuple, es: tuple | None,
-                   ebud: float) -> tuple[float, int]:
+                   ebud: float, tt: tuple | None) -> tuple[float, int]:
     """User j's cheapest candidate insertion (cost, position); position -1 when none.
 
     Only positions in a window are tried: before p_hi the UAV can still reach j and
@@ -235,20 +280,26 @@ def _best_position(j: int, route: np.ndarray, leg: np.ndarray, n: int, posof: np
     the candidate lists) and the other at least j's shortest one, which rules most
     positions out without reading the matrix. Legs are directed: x's leg is nbr_out
     (j -> x) when j goes just before x, nbr_in (x -> j) just after.
+
+    With the turn term (`tt` = (nodes, turn_s / 2), None: none), `min_in` already allows
+    for it, the window and the neighbour tests are widened by 2 turn_s (the turns
+    before and after j, and the one at the next user, can take back up to that), and
+    every candidate is costed by `_insert_cost_turn`.
     """
     travel, service, due, min_in, min_out, nbr, nbr_in, nbr_out = pb
     tw, ew = (es[5][0], es[5][1]) if es is not None else (1.0, 0.0)
+    relax = 4.0 * tt[1] if tt is not None else 0.0
     s = service[j]
     latest = due[j] - s - min_in[j]  # the latest start of the leg to j
     if latest < 0.0:
         return np.inf, -1
     p_hi = np.searchsorted(done[:n], latest, side="right")
-    p_lo = np.searchsorted(suf[:n + 1], s + _MARGIN_S, side="left")
+    p_lo = np.searchsorted(suf[:n + 1], s - relax + _MARGIN_S, side="left")
     if p_lo > p_hi:
         return np.inf, -1
     best, where = np.inf, -1
     for p in (p_lo, p_hi):
-        c = _insert_cost(j, p, route, leg, n, done, suf, travel, service, due)
+        c = _insert_cost(j, p, route, leg, n, done, suf, travel, service, due, tt)
         if es is not None:
             c = _with_energy(c, j, p, n, es, ebud, best, tw, ew)
         if c < best:
@@ -258,19 +309,25 @@ def _best_position(j: int, route: np.ndarray, leg: np.ndarray, n: int, posof: np
         if px < 0:
             continue
         p = px  # just before x: the leg out is known
-        if p_lo <= p <= p_hi and (s + min_in[j] + nbr_out[j, k] - leg[p]
+        if p_lo <= p <= p_hi and (s + min_in[j] + nbr_out[j, k] - leg[p] - relax
                                   <= suf[p] - _MARGIN_S):
-            t_in = travel[route[p - 1] + 1 if p > 0 else 0, j + 1]
-            c = _shift(j, p, t_in, nbr_out[j, k], leg, n, done, suf, service, due)
+            if tt is not None:
+                c = _insert_cost(j, p, route, leg, n, done, suf, travel, service, due, tt)
+            else:
+                t_in = travel[route[p - 1] + 1 if p > 0 else 0, j + 1]
+                c = _shift(j, p, t_in, nbr_out[j, k], leg, n, done, suf, service, due)
             if es is not None:
                 c = _with_energy(c, j, p, n, es, ebud, best, tw, ew)
             if c < best:
                 best, where = c, p
         p = px + 1  # just after x: the leg in is known
         if p_lo <= p <= p_hi and (p == n or s + nbr_in[j, k] + min_out[j] - leg[p]
-                                  <= suf[p] - _MARGIN_S):
-            t_out = travel[j + 1, route[p] + 1] if p < n else 0.0
-            c = _shift(j, p, nbr_in[j, k], t_out, leg, n, done, suf, service, due)
+                                  - relax <= suf[p] - _MARGIN_S):
+            if tt is not None:
+                c = _insert_cost(j, p, route, leg, n, done, suf, travel, service, due, tt)
+            else:
+                t_out = travel[j + 1, route[p] + 1] if p < n else 0.0
+                c = _shift(j, p, nbr_in[j, k], t_out, leg, n, done, suf, service, due)
             if es is not None:
                 c = _with_energy(c, j, p, n, es, ebud, best, tw, ew)
             if c < best:
@@ -360,7 +417,7 @@ def _pop(heap: tuple) -> tuple[int, int]:
 def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
               done: np.ndarray, suf: np.ndarray, pb: tuple, alive: np.ndarray,
               noise: float, rev: tuple, cache: tuple, heap: tuple, es: tuple | None,
-              ebud: float) -> int:
+              ebud: float, tt: tuple | None) -> int:
     """Insert users, cheapest (plus a noise drawn once per user) first, until none fits;
     the new length.
 
@@ -388,7 +445,7 @@ def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
         if dead[j]:
             continue
         jitter[j] = noise * np.random.random() if noise > 0.0 else 0.0
-        c, p = _best_position(j, route, leg, n, posof, done, suf, pb, es, ebud)
+        c, p = _best_position(j, route, leg, n, posof, done, suf, pb, es, ebud, tt)
         if p < 0:
             dead[j] = True
             continue
@@ -400,7 +457,7 @@ def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
             j, v = _pop(heap)
             if dead[j] or v != ver[j]:
                 continue
-            c, p = _best_position(j, route, leg, n, posof, done, suf, pb, es, ebud)
+            c, p = _best_position(j, route, leg, n, posof, done, suf, pb, es, ebud, tt)
             if p < 0:
                 dead[j] = True
                 continue
@@ -420,11 +477,14 @@ def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
             posof[route[m]] = m
         route[bp] = bj
         posof[bj] = bp
-        leg[bp] = travel[a + 1, bj + 1]
-        if b >= 0:
-            leg[bp + 1] = travel[bj + 1, b + 1]
         dead[bj] = True
         n += 1
+        if tt is not None:  # the legs into bj, b and the user after b take new turns
+            _relegs(route, leg, bp, min(bp + 3, n), travel, tt)
+        else:
+            leg[bp] = travel[a + 1, bj + 1]
+            if b >= 0:
+                leg[bp + 1] = travel[bj + 1, b + 1]
         _schedule(route, leg, n, service, due, done, suf, bp, es, ebud)
         for x in (bj, a, b):
             if x < 0:
@@ -434,7 +494,8 @@ def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
                 if dead[j]:
                     continue
                 for q in (bp, bp + 1):  # the two new positions, either side of bj
-                    c = _insert_cost(j, q, route, leg, n, done, suf, travel, service, due)
+                    c = _insert_cost(j, q, route, leg, n, done, suf, travel, service, due,
+                                     tt)
                     if es is not None:
                         c = _with_energy(c, j, q, n, es, ebud, cost[j], tw, ew)
                     if c < cost[j]:
@@ -445,8 +506,10 @@ def _recreate(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
 
 @njit(cache=True)
 def _ruin(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray, nbr: np.ndarray,
-          travel: np.ndarray, max_remove: int, gone: np.ndarray) -> int:
-    """Remove a string of the route or a user and its routed neighbours; the new length."""
+          travel: np.ndarray, max_remove: int, gone: np.ndarray, tt: tuple | None) -> int:
+    """Remove a string of the route or a user and its routed neighbours; the new length.
+    With the turn term (`tt`), every leg is computed again (a turn moves with the stop
+    before it)."""
     q = 1 + np.random.randint(min(max_remove, n))
     c = route[np.random.randint(n)]
     for m in range(n):
@@ -478,13 +541,15 @@ def _ruin(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray, nbr: np
             route[kept] = j
             posof[j] = kept
             kept += 1
+    if tt is not None:
+        _relegs(route, leg, 0, kept, travel, tt)
     return kept
 
 
 @njit(cache=True)
 def _drop_late(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
                travel: np.ndarray, service: np.ndarray, due: np.ndarray, es: tuple | None,
-               ebud: float) -> int:
+               ebud: float, tt: tuple | None) -> int:
     """Drop, in route order, the users that finish late (or break the budget's prefix
     rule); the new length.
 
@@ -500,7 +565,11 @@ def _drop_late(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
     for m in range(n):
         j = route[m]
         prev = route[kept - 1] + 1 if kept > 0 else 0  # the last stop kept (row = from)
-        lg = leg[m] if kept == m else travel[prev, j + 1]
+        if tt is not None:  # the leg's turn, at the last stop kept, from the one before
+            before = route[kept - 2] + 1 if kept > 1 else 0
+            lg = travel[prev, j + 1] + turn_extra(before, prev, j + 1, tt[0], tt[1])
+        else:
+            lg = leg[m] if kept == m else travel[prev, j + 1]
         d = t + lg + service[j]
         if d > due[j]:
             posof[j] = -1
@@ -535,7 +604,7 @@ def _restore(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
 def _fresh_start(r: int, route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
                  done: np.ndarray, suf: np.ndarray, pb: tuple, alive: np.ndarray,
                  rev: tuple, cache: tuple, heap: tuple, es: tuple | None,
-                 ebud: float) -> int:
+                 ebud: float, tt: tuple | None) -> int:
     """Replace the working route by a cheapest insertion around user r (served first,
     by time added alone, as the first construction); its length.
 
@@ -554,7 +623,7 @@ def _fresh_start(r: int, route: np.ndarray, leg: np.ndarray, n: int, posof: np.n
         es[5][1] = 0.0
     _schedule(route, leg, 1, service, due, done, suf, 0, es, ebud)
     return _recreate(route, leg, 1, posof, done, suf, pb, alive, 0.0, rev, cache, heap,
-                     es, ebud)
+                     es, ebud, tt)
 
 
 @njit(cache=True)
@@ -569,7 +638,8 @@ def _route_end(n: int, done: np.ndarray, es: tuple | None) -> float:
 @njit(cache=True, nogil=True)
 def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
            nbr: np.ndarray, iterations: int, seed: int, control: np.ndarray,
-           es: tuple | None, ebud: float, route: np.ndarray) -> np.ndarray:
+           es: tuple | None, ebud: float, route: np.ndarray,
+           tt: tuple | None = None) -> np.ndarray:
     """The best route found (user indices in service order).
 
     `control` (int64, 2): the iterations done go to control[1]; a non-zero control[0]
@@ -579,6 +649,9 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     insertion keeps the prefix rule, checked in O(1) like the deadlines (`_shift`), and
     of two routes serving as many users the one spending less energy is preferred (the
     acceptance's time is then energy). `route` (int64, U + 1) is the working route.
+    With the turn term (`tt` = (nodes (U+1, 2), turn_s / 2), `env.turn_extra`; None:
+    none, compiled without it), every leg of the route takes its turn and every
+    insertion is checked with them (`_insert_cost_turn`); the energy legs do not.
     """
     u = service.shape[0]
     k = nbr.shape[1]
@@ -586,11 +659,13 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     due = deadline + DEADLINE_SLACK_S
     min_in = np.full(u, np.inf)  # each user's shortest leg in (from the start too)
     min_out = np.full(u, np.inf)  # and out (to users: the return home is never flown)
+    half = tt[1] if tt is not None else 0.0  # a turn takes at most this off a leg
     for a in range(u + 1):
         for j in range(u):
             if a != j + 1:
-                if travel[a, j + 1] < min_in[j]:
-                    min_in[j] = travel[a, j + 1]
+                m_in = travel[a, j + 1] - (half if a > 0 else 0.0)
+                if m_in < min_in[j]:
+                    min_in[j] = m_in
                 if a > 0 and travel[j + 1, a] < min_out[j]:
                     min_out[j] = travel[j + 1, a]
     nbr_in = np.empty((u, k))  # the legs between each user and its neighbours
@@ -634,7 +709,7 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
             rate = scale / typical_e
     _schedule(route, leg, 0, service, due, done, suf, 0, es, ebud)
     n = _recreate(route, leg, 0, posof, done, suf, pb, alive, 0.0, rev, cache, heap, es,
-                  ebud)
+                  ebud, tt)
     best_n, best_end = n, _route_end(n, done, es)
     cur_n, cur_end = best_n, best_end
     cur = np.empty(u + 1, np.int64)
@@ -654,7 +729,7 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
             if cyc % 2 == 1:
                 r = starts[np.random.randint(starts.shape[0])]
                 n = _fresh_start(r, route, leg, n, posof, done, suf, pb, alive, rev,
-                                 cache, heap, es, ebud)
+                                 cache, heap, es, ebud, tt)
                 cur[:n] = route[:n]
                 cur_leg[:n] = leg[:n]
                 cur_n, cur_end = n, _route_end(n, done, es)
@@ -664,8 +739,8 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
                 cur[:n] = route[:n]
                 cur_leg[:n] = leg[:n]
                 cur_n, cur_end = best_n, best_end
-        n = _ruin(route, leg, n, posof, nbr, travel, 10, gone)
-        n = _drop_late(route, leg, n, posof, travel, service, due, es, ebud)
+        n = _ruin(route, leg, n, posof, nbr, travel, 10, gone, tt)
+        n = _drop_late(route, leg, n, posof, travel, service, due, es, ebud, tt)
         _schedule(route, leg, n, service, due, done, suf, 0, es, ebud)
         noise = (_NOISE if it % 2 == 0 else _NOISE_WIDE) * scale
         if es is not None:  # the insertion cost: time, energy or a mix, drawn anew
@@ -673,7 +748,7 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
             es[5][0] = 1.0 - w
             es[5][1] = w * rate
         n = _recreate(route, leg, n, posof, done, suf, pb, alive, noise, rev, cache, heap,
-                      es, ebud)
+                      es, ebud, tt)
         end = _route_end(n, done, es)
         phase = 1.0 - (it - c0) / clen  # of the cycle, not of the run (see CYCLE)
         threshold = _THRESHOLD * phase * cur_end / max(cur_n, 1)
@@ -736,12 +811,16 @@ def heuristic_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarra
                     seed: int, iterations: int | None = None,
                     control: np.ndarray | None = None,
                     nbr: np.ndarray | None = None, *, energy: np.ndarray | None = None,
-                    budget_wh: float = np.inf) -> tuple[int, ...]:
+                    budget_wh: float = np.inf, nodes: np.ndarray | None = None,
+                    turn_s: float = 0.0) -> tuple[int, ...]:
     """Service order by insertion and ruin and recreate; see the module docstring.
 
     `nbr` is `nearest_users(travel)` when the caller has it already. With `energy`
     ((U+1, U+1) Wh, `timing.Problem.energy_wh`) and a finite `budget_wh`, the order keeps
-    the budget's prefix rule (`timing.skip_unsatisfiable` keeps all of it).
+    the budget's prefix rule (`timing.skip_unsatisfiable` keeps all of it). With
+    `turn_s` > 0 and `nodes` ((U+1, 2), `timing.Problem.nodes_en_m`), every leg takes
+    the turn term (`timing.Problem.leg_s`), so the order's times are the timeline's; its
+    energy does not take the turn's (the caller's `skip_unsatisfiable` does).
     """
     u = service.shape[0]
     if u == 0:
@@ -757,6 +836,9 @@ def heuristic_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarra
     if energy is not None and np.isfinite(budget_wh):
         ebud = float(budget_wh) + ENERGY_SLACK_WH
         es = energy_state(energy, route)
+    tt = None
+    if turn_s > 0.0 and nodes is not None:
+        tt = (np.ascontiguousarray(nodes, dtype=np.float64), 0.5 * float(turn_s))
     order = search(travel, service, deadline, nbr, its, int(seed) % (2**31 - 1), control,
-                   es, ebud, route)
+                   es, ebud, route, tt)
     return tuple(int(i) for i in order)
