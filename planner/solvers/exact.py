@@ -31,11 +31,12 @@ energy left (`remaining_bound_energy`). docs/model.md says why both stay valid.
 from __future__ import annotations
 
 import threading
+from typing import Any
 
 import numpy as np
 from numba import njit
 
-from planner.solvers.env import DEADLINE_SLACK_S, ENERGY_SLACK_WH
+from planner.solvers.env import DEADLINE_SLACK_S, ENERGY_SLACK_WH, turn_cosines
 from planner.solvers.heuristic import heuristic_order
 
 MAX_USERS = 24  # (set, last) keys are packed into one integer: 2^24 sets * 32
@@ -54,12 +55,14 @@ INCUMBENT_ITERATIONS = 50
 
 @njit(cache=True)
 def _greedy_from(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
-                 first: int, energy: np.ndarray | None, ebud: float) -> np.ndarray:
+                 first: int, energy: np.ndarray | None, ebud: float,
+                 tt: tuple | None) -> np.ndarray:
     """Serve `first`, then again and again the feasible user that finishes soonest.
 
     With a budget (`energy` not None; `ebud` the budget plus slack, Wh), a user is
     feasible only when the
     UAV can still end the mission from it (the prefix rule of `timing.skip_unsatisfiable`).
+    With the turn term (`tt` = `turn_terms(...)`, None without), each leg takes it.
     """
     u = service.shape[0]
     handled = np.zeros(u, np.bool_)
@@ -74,17 +77,25 @@ def _greedy_from(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
             return order[:0]
     handled[first] = True
     order[0] = first
-    t, pos, k = done, first + 1, 1
+    t, pos, prev, k = done, first + 1, 0, 1
     while True:
-        best, pick = np.inf, -1
+        best, pick, e_pick = np.inf, -1, 0.0
         for j in range(u):
+            if handled[j]:
+                continue
             d = t + travel[pos, j + 1] + service[j]
-            if not handled[j] and d <= deadline[j] + DEADLINE_SLACK_S and d < best:
+            if tt is not None:
+                d += tt[0][prev, pos, j + 1]
+            if d <= deadline[j] + DEADLINE_SLACK_S and d < best:
                 # nested, not `and`: numba drops a branch on `is None` of an argument
                 # only when it is the whole condition
-                if energy is not None:  # noqa: SIM102
-                    if e + energy[pos, j + 1] + energy[j + 1, 0] > ebud:
+                if energy is not None:
+                    s = e + energy[pos, j + 1]
+                    if tt is not None:
+                        s += tt[2][prev, pos, j + 1]
+                    if s + energy[j + 1, 0] > ebud:
                         continue
+                    e_pick = s
                 best, pick = d, j
         if pick < 0:
             return order[:k]
@@ -92,17 +103,17 @@ def _greedy_from(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         order[k] = pick
         k += 1
         if energy is not None:
-            e += energy[pos, pick + 1]
-        t, pos = best, pick + 1
+            e = e_pick
+        t, prev, pos = best, pos, pick + 1
 
 
 @njit(cache=True)
 def _greedy(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
-            energy: np.ndarray | None, ebud: float) -> np.ndarray:
+            energy: np.ndarray | None, ebud: float, tt: tuple | None) -> np.ndarray:
     """The best of the greedy orders, one per first user: a quick lower bound."""
     best = np.empty(0, np.int64)
     for first in range(service.shape[0]):
-        order = _greedy_from(travel, service, deadline, first, energy, ebud)
+        order = _greedy_from(travel, service, deadline, first, energy, ebud, tt)
         if order.shape[0] > best.shape[0]:
             best = order
     return best
@@ -352,27 +363,33 @@ def _energy_count(f: int, pos: int, e: float, eb: tuple, ebud: float, feas: np.n
 
 
 @njit(cache=True)
-def _children(mask: int, t: float, pos: int, travel: np.ndarray, service: np.ndarray,
-              deadline: np.ndarray, users: np.ndarray, done: np.ndarray, e: float,
-              ec: tuple | None, ebud: float) -> int:
+def _children(mask: int, t: float, pos: int, prev: int, travel: np.ndarray,
+              service: np.ndarray, deadline: np.ndarray, users: np.ndarray,
+              done: np.ndarray, e: float, ec: tuple | None, ebud: float,
+              tt: tuple | None) -> int:
     """The users that can be served next and when they would finish, soonest first.
 
     Only the next step is filtered: a user too late now is tried again below (after a
     detour it may not be, when legs break the triangle inequality). With a budget
     (`ec` = (energy matrix, spent), None without one), a user is also left out when the
     UAV could not end the mission from it; `spent` gets the energy spent after each
-    (`e`: before).
+    (`e`: before). With the turn term (`tt`), the leg out of `pos` takes it, come to
+    `pos` from `prev`.
     """
     n = 0
     for j in range(service.shape[0]):
         if (mask >> j) & 1:
             continue
         d = t + travel[pos, j + 1] + service[j]
+        if tt is not None:
+            d += tt[0][prev, pos, j + 1]
         if d > deadline[j] + DEADLINE_SLACK_S:
             continue
         s = 0.0
         if ec is not None:
             s = e + ec[0][pos, j + 1]
+            if tt is not None:
+                s += tt[2][prev, pos, j + 1]
             if s + ec[0][j + 1, 0] > ebud:
                 continue
         k = n
@@ -392,21 +409,27 @@ def _children(mask: int, t: float, pos: int, travel: np.ndarray, service: np.nda
 
 @njit(cache=True)
 def _satisfied(order: np.ndarray, travel: np.ndarray, service: np.ndarray,
-               deadline: np.ndarray, energy: np.ndarray | None, ebud: float) -> np.ndarray:
+               deadline: np.ndarray, energy: np.ndarray | None, ebud: float,
+               tt: tuple | None) -> np.ndarray:
     """The users of `order` that finish in time (and within the budget, the prefix rule)
     when the others are skipped: `timing.skip_unsatisfiable`."""
     kept = np.empty(order.shape[0], np.int64)
-    n, t, pos, e = 0, 0.0, 0, 0.0
+    n, t, prev, pos, e = 0, 0.0, 0, 0, 0.0
     for j in order:
         d = t + travel[pos, j + 1] + service[j]
+        if tt is not None:
+            d += tt[0][prev, pos, j + 1]
         if d <= deadline[j] + DEADLINE_SLACK_S:
             if energy is not None:
-                if e + energy[pos, j + 1] + energy[j + 1, 0] > ebud:
+                s = e + energy[pos, j + 1]
+                if tt is not None:
+                    s += tt[2][prev, pos, j + 1]
+                if s + energy[j + 1, 0] > ebud:
                     continue
-                e += energy[pos, j + 1]
+                e = s
             kept[n] = j
             n += 1
-            t, pos = d, j + 1
+            t, prev, pos = d, pos, j + 1
     return kept[:n]
 
 
@@ -415,7 +438,7 @@ _PROVEN, _PAUSED, _STOPPED = 0, 1, 2  # what `_search` returns
 
 @njit(cache=True, nogil=True)
 def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
-            eb: tuple | None, ebud: float,
+            eb: tuple | None, ebud: float, tt: tuple | None,
             incumbent: np.ndarray, pause_at: int, table: np.ndarray, gen: int, bits: int,
             control: np.ndarray, ints: np.ndarray, best: np.ndarray, users: np.ndarray,
             done: np.ndarray, n_child: np.ndarray, next_child: np.ndarray,
@@ -446,11 +469,23 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     spent no more. Keeping the last node that was not dominated (not every
     Pareto-optimal one) only prunes less. The bound adds the energy terms of
     `remaining_bound_energy`.
+
+    With the turn term (`tt` = `turn_terms(...)`; None: none, compiled without it), the
+    leg out of a node depends on the node before it: children take their real legs
+    (`tt[0]`), the bound reads the shortest-path closure of each leg's least time over
+    every node it could come from (`tt[4]`), and the table also keeps the previous node
+    of the node it holds (last column): a node is dominated by one of the same (set,
+    last) reached from another previous node only when it is no earlier than that one
+    plus the most its next leg can gain by the other turn (`tt[1]`; with energy the same
+    for the energy, `tt[3]`).
     """
     u = service.shape[0]
     # the bound reads the shortest legs (admissible without the triangle inequality), the
     # search itself the real ones; the same for energy
-    legs = shortest_legs(travel)
+    if tt is not None:  # noqa: SIM108 (a whole `if` on None: numba drops the branch)
+        legs = shortest_legs(tt[4])
+    else:
+        legs = shortest_legs(travel)
     preds = predecessors(legs)
     succs = np.empty((0, 0), np.int64)
     feas = np.empty(u, np.bool_)
@@ -459,9 +494,9 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         # (each call written out: numba drops the branch a None argument rules out, and
         # a variable that is None in one branch and a tuple in the other cannot compile)
         if eb is not None:
-            greedy = _greedy(travel, service, deadline, eb[0], ebud)
+            greedy = _greedy(travel, service, deadline, eb[0], ebud, tt)
         else:
-            greedy = _greedy(travel, service, deadline, None, ebud)
+            greedy = _greedy(travel, service, deadline, None, ebud, tt)
         ints[3] = greedy.shape[0]
         best[:ints[3]] = greedy
         # the inbound bound alone first (need > U): often enough to prove the greedy
@@ -472,11 +507,11 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
             ints[4] = remaining_bound_energy(0, 0.0, 0, legs, service, deadline, preds,
                                              succs, feas, scratch, 0, 0.0, eb, ebud)
         if eb is not None:
-            n_child[0] = _children(0, 0.0, 0, travel, service, deadline, users[0], done[0],
-                                   0.0, (eb[0], spent[0]), ebud)
+            n_child[0] = _children(0, 0.0, 0, 0, travel, service, deadline, users[0],
+                                   done[0], 0.0, (eb[0], spent[0]), ebud, tt)
         else:
-            n_child[0] = _children(0, 0.0, 0, travel, service, deadline, users[0], done[0],
-                                   0.0, None, ebud)
+            n_child[0] = _children(0, 0.0, 0, 0, travel, service, deadline, users[0],
+                                   done[0], 0.0, None, ebud, tt)
         next_child[0] = 0
         node_mask[0] = 0
         ints[0] = 0
@@ -492,6 +527,7 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     base = float(gen) * _KEY_SPAN
     shift = np.uint64(64 - bits)
     limit = cap * 7 // 10
+    pcol = table.shape[1] - 1  # with the turn term: the previous node's column
     status = _PROVEN
     while d >= 0:
         nodes += 1
@@ -514,24 +550,36 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         if eb is not None:
             e = spent[d, k]
         mask = node_mask[d] | (1 << j)
+        prev = path[d - 1] + 1 if d > 0 else 0  # the node before j (0: the start)
         key = (mask << 5) | j
         tagged = base + key
         slot = np.int64((np.uint64(key) * _HASH_MULT) >> shift)
         while table[slot, 0] >= base and table[slot, 0] != tagged:
             slot = (slot + 1) & (cap - 1)
         if table[slot, 0] == tagged:
+            gain, egain = 0.0, 0.0  # what the stored node's next leg may lose to ours
+            if tt is not None:
+                other = np.int64(table[slot, pcol])
+                gain = tt[1][j + 1, other, prev]
+                if eb is not None:
+                    egain = tt[3][j + 1, other, prev]
             if eb is not None:
-                if table[slot, 1] <= t + _SAME_TIME and table[slot, 2] <= e + _SAME_ENERGY:
+                if (table[slot, 1] + gain <= t + _SAME_TIME
+                        and table[slot, 2] + egain <= e + _SAME_ENERGY):
                     continue  # dominated: reached before, no later, with no more spent
                 table[slot, 2] = e
-            elif table[slot, 1] <= t + _SAME_TIME:
+            elif table[slot, 1] + gain <= t + _SAME_TIME:
                 continue  # dominated: reached before, no later
             table[slot, 1] = t
+            if tt is not None:
+                table[slot, pcol] = prev
         elif stored < limit:
             table[slot, 0] = tagged
             table[slot, 1] = t
             if eb is not None:
                 table[slot, 2] = e
+            if tt is not None:
+                table[slot, pcol] = prev
             stored += 1
         path[d] = j
         count = d + 1
@@ -550,22 +598,87 @@ def _search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         node_mask[d] = mask
         next_child[d] = 0
         if eb is not None:
-            n_child[d] = _children(mask, t, j + 1, travel, service, deadline, users[d],
-                                   done[d], e, (eb[0], spent[d]), ebud)
+            n_child[d] = _children(mask, t, j + 1, prev, travel, service, deadline,
+                                   users[d], done[d], e, (eb[0], spent[d]), ebud, tt)
         else:
-            n_child[d] = _children(mask, t, j + 1, travel, service, deadline, users[d],
-                                   done[d], e, None, ebud)
+            n_child[d] = _children(mask, t, j + 1, prev, travel, service, deadline,
+                                   users[d], done[d], e, None, ebud, tt)
     ints[0], ints[1], ints[2], ints[3] = d, nodes, stored, best_n
     control[1] = nodes
     return status
 
 
-def energy_terms(energy: np.ndarray) -> tuple[np.ndarray, ...]:
+def energy_terms(energy: np.ndarray,
+                 least: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
     """What the search and its bound read of an energy matrix: the matrix, its
-    shortest-path closure, each user's ending, and the closure's predecessor ranking."""
+    shortest-path closure, each user's ending, and the closure's predecessor ranking.
+    `least`: the least energy of each leg when it depends on more than the matrix (the
+    turn term, `turn_terms`); the closure is then that of `least`."""
     energy = np.ascontiguousarray(energy, dtype=np.float64)
-    elegs = shortest_legs(energy)
+    elegs = shortest_legs(energy if least is None
+                          else np.ascontiguousarray(least, dtype=np.float64))
     return energy, elegs, np.ascontiguousarray(energy[1:, 0]), predecessors(elegs)
+
+
+def _most_gain(extra: np.ndarray) -> np.ndarray:
+    """out[at, a, b]: the most the leg out of `at` into a user can take more, come to `at`
+    from node a, than come from node b (`extra[before, at, to]`: a turn term)."""
+    n = extra.shape[0]
+    out = np.zeros((n, n, n))
+    for at in range(1, n):
+        cols = [c for c in range(1, n) if c != at]
+        if not cols:
+            continue
+        x = extra[:, at, cols]  # (before, to)
+        out[at] = (x[:, None, :] - x[None, :, :]).max(axis=2)
+    return out
+
+
+def _least_leg(matrix: np.ndarray, extra: np.ndarray) -> np.ndarray:
+    """out[at, to]: matrix[at, to] plus the least `extra[before, at, to]` over the nodes
+    it can come from (not `at` or `to`; from the start there is no extra)."""
+    n = matrix.shape[0]
+    ex = extra.copy()
+    idx = np.arange(n)
+    ex[idx, idx, :] = np.inf  # before == at
+    ex[idx, :, idx] = np.inf  # before == to
+    least = ex.min(axis=0)
+    least[~np.isfinite(least)] = 0.0
+    least[0, :] = 0.0
+    return np.asarray(matrix, np.float64) + least
+
+
+def turn_terms(nodes: np.ndarray, turn_s: float, travel: np.ndarray,
+               energy: np.ndarray | None = None,
+               hover_w: np.ndarray | None = None
+               ) -> tuple[tuple[np.ndarray, ...], np.ndarray | None]:
+    """What `_search` reads of the turn term (`timing.Problem`: a leg from node `at` to
+    `to`, come to `at` from `before`, takes `travel[at, to]` plus `-(turn_s / 2) cos`
+    of the heading change, from the positions `nodes` (U+1, 2)): ((that extra
+    [before, at, to], `_most_gain` of it, the energy extra [before, at, to] (zeros
+    without `energy` and `hover_w`), `_most_gain` of that, each leg's least time), each
+    leg's least energy (None without `energy`)). The turn is spent hovering at `at`, the
+    mean's half comes off the hover at `to` (`Problem.turn_extra_wh`); the ending (into
+    node 0) has none."""
+    cos = turn_cosines(np.ascontiguousarray(nodes, dtype=np.float64))
+    has = ~np.isnan(cos)
+    half = 0.5 * turn_s
+    extra = np.where(has, -half * np.where(has, cos, 0.0), 0.0)
+    n = extra.shape[0]
+    eextra = np.zeros((n, n, n))
+    least_e = None
+    if energy is not None:
+        if hover_w is not None:
+            w = np.asarray(hover_w, np.float64)
+            c = np.where(has, cos, 0.0)
+            eextra = np.where(has, half * (w[None, :, None] * (1.0 - c) - w[None, None, :])
+                              / 3600.0, 0.0)
+            eextra[:, :, 0] = 0.0
+        # a leg's energy with its turn is never negative (the turn's hover is part of
+        # the leg): clamping at 0 keeps the bound below every real leg
+        least_e = np.maximum(_least_leg(energy, eextra), 0.0)
+    return ((extra, _most_gain(extra), eextra, _most_gain(eextra),
+             _least_leg(travel, extra)), least_e)
 
 
 class _Table:
@@ -579,7 +692,8 @@ class _Table:
         self.state: tuple[np.ndarray, ...] = ()
 
     def arrays(self, u: int, columns: int = 2) -> tuple[np.ndarray, int, int]:
-        """The table (`columns`: 2, or 3 with energy), a generation of its own and the
+        """The table (`columns`: 2, one more with energy, one more with the turn
+        term), a generation of its own and the
         table's size in bits."""
         bits = min(22, max(10, u + 3))
         if bits != self.bits or self.gen >= _MAX_GEN or self.table.shape[1] != columns:
@@ -615,7 +729,9 @@ def _table() -> _Table:
 
 def exact_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
                 control: np.ndarray | None = None, energy: np.ndarray | None = None,
-                budget_wh: float = np.inf) -> tuple[int, ...]:
+                budget_wh: float = np.inf, *, nodes: np.ndarray | None = None,
+                turn_s: float = 0.0,
+                hover_w: np.ndarray | None = None) -> tuple[int, ...]:
     """Optimal service order (user indices); every user in it is satisfied.
 
     With `energy` ((U+1, U+1) Wh, `timing.Problem.energy_wh`) and a finite `budget_wh`,
@@ -625,6 +741,10 @@ def exact_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     the bound is from the optimum (fine to about U = 20 at the paper's settings, see
     bench/bench_solvers.py). `control` is `_search`'s (None: not watched); a stopped
     search returns the best order found so far, not necessarily the optimum.
+
+    With `turn_s` > 0 and `nodes` ((U+1, 2), `timing.Problem.nodes_en_m`) each leg takes
+    the turn term (`timing.Problem.leg_s`; with energy and `hover_w`, its energy too,
+    `Problem.turn_extra_wh`), and the order is optimal for those legs.
     """
     if service.shape[0] == 0:
         return ()
@@ -635,26 +755,34 @@ def exact_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
         control = np.zeros(2, np.int64)
     ebud = np.inf
     eb = None
-    if energy is not None and np.isfinite(budget_wh):
+    budget = energy is not None and np.isfinite(budget_wh)
+    tt = None
+    least_e = None
+    turns: dict[str, Any] = {}
+    if turn_s > 0.0 and nodes is not None:
+        tt, least_e = turn_terms(nodes, turn_s, travel, energy if budget else None, hover_w)
+        turns = {"nodes": nodes, "turn_s": turn_s}
+    if budget:
+        assert energy is not None
         ebud = float(budget_wh) + ENERGY_SLACK_WH
-        eb = energy_terms(energy)
+        eb = energy_terms(energy, least_e)
     tables = _table()
-    table, gen, bits = tables.arrays(u, 3 if ebud < np.inf else 2)
+    table, gen, bits = tables.arrays(u, 2 + (ebud < np.inf) + (tt is not None))
     state = tables.new_state(u)
     none = np.empty(0, np.int64)
-    status = _search(travel, service, deadline, eb, ebud, none, EASY_NODES, table, gen,
+    status = _search(travel, service, deadline, eb, ebud, tt, none, EASY_NODES, table, gen,
                      bits, control, *state)
     if status == _PAUSED:  # a hard one: go on from the heuristic's order if it is better
         if eb is not None:
             found = heuristic_order(travel, service, deadline, 0, INCUMBENT_ITERATIONS,
-                                    control, energy=energy, budget_wh=budget_wh)
+                                    control, energy=energy, budget_wh=budget_wh, **turns)
         else:
             found = heuristic_order(travel, service, deadline, 0, INCUMBENT_ITERATIONS,
-                                    control)
+                                    control, **turns)
         found_order = _satisfied(np.array(found, np.int64), travel, service, deadline,
-                                 None if eb is None else eb[0], ebud)
+                                 None if eb is None else eb[0], ebud, tt)
         if control[0] == 0:  # not asked to stop during the heuristic
-            _search(travel, service, deadline, eb, ebud, found_order, -1, table, gen,
+            _search(travel, service, deadline, eb, ebud, tt, found_order, -1, table, gen,
                     bits, control, *state)
     ints, best = state[0], state[1]
     return tuple(int(i) for i in best[:ints[3]])
