@@ -253,11 +253,14 @@ def solve(
     if problem.orienteering and algorithm != "random":
         return _solve_orienteering(problem, algorithm, seed, episodes, time_limit_s, t0)
     if algorithm == "exact":
+        turns = _turn_args(problem)
+        if turns and problem.energy_bound:
+            turns["hover_w"] = problem.hover_w
         order, _ = _watched(lambda c: exact_order(problem.travel_s, problem.service_s,
                                                   problem.deadline_s, c,
-                                                  **_energy_args(problem)),
+                                                  **_energy_args(problem), **turns),
                             algorithm, 0, "nodes")
-        if problem.energy_bound:
+        if problem.energy_bound or turns:
             order = skip_unsatisfiable(problem, order)  # keeps all of it: a check
         return Solution(order, algorithm, seed, None, time.perf_counter() - t0,
                         method="exact")
@@ -320,6 +323,14 @@ def _solve_orienteering(problem: Problem, algorithm: str, seed: int, episodes: i
                     stopped_by_time_limit=timed_out)
 
 
+def _turn_args(problem: Problem) -> dict[str, Any]:
+    """The turn keywords of the exact and heuristic solvers: none without a turn term
+    (their paths without it then run exactly as before it existed)."""
+    if problem.turn_s == 0.0 or problem.nodes_en_m is None:
+        return {}
+    return {"nodes": problem.nodes_en_m, "turn_s": problem.turn_s}
+
+
 def _energy_args(problem: Problem) -> dict[str, Any]:
     """The energy keywords of the exact and heuristic solvers: none without a budget
     (their paths without energy then run exactly as before it existed)."""
@@ -359,9 +370,10 @@ def _solve_large(problem: Problem, algorithm: str, seed: int, episodes: int | No
         problem.n_users)
     nbr = nearest_users(problem.travel_s, None)
     energy = _energy_args(problem)
+    turns = _turn_args(problem)
     order, timed_out = _watched(
         lambda c: heuristic_order(problem.travel_s, problem.service_s, problem.deadline_s,
-                                  seed, its, c, nbr, **energy),
+                                  seed, its, c, nbr, **energy, **turns),
         "heuristic", its, "iterations", time_limit_s)
     order = skip_unsatisfiable(problem, order)
     method = f"heuristic ({its} iterations{', stopped by the time limit' if timed_out else ''})"
