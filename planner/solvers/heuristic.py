@@ -549,7 +549,7 @@ def _ruin(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray, nbr: np
 @njit(cache=True)
 def _drop_late(route: np.ndarray, leg: np.ndarray, n: int, posof: np.ndarray,
                travel: np.ndarray, service: np.ndarray, due: np.ndarray, es: tuple | None,
-               ebud: float, tt: tuple | None) -> int:
+               ebud: float, tt: tuple | None = None) -> int:
     """Drop, in route order, the users that finish late (or break the budget's prefix
     rule); the new length.
 
