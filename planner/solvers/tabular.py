@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from planner.solvers.env import DEADLINE_SLACK_S, random_keys
+from planner.solvers.env import DEADLINE_SLACK_S, random_keys, turn_extra
 
 _TIE = 1e-12
 _SAME_TIME = 1e-9
@@ -113,7 +113,7 @@ def _grown(pint: np.ndarray, pflt: np.ndarray, size: int) -> tuple[np.ndarray, n
 def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episodes: int,
           two_tables: bool, alpha: float, gamma: float, eps_start: float, eps_end: float,
           eps_decay_episodes: int, seed: int, capacity: int, control: np.ndarray,
-          energy: np.ndarray, ebud: float
+          energy: np.ndarray, ebud: float, nodes: np.ndarray, half: float
           ) -> tuple[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray]:
     """Train; return (order, best_episode_count, qa_trace, qb_trace, return_trace).
 
@@ -130,6 +130,12 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
     spent, a row's feasibility is for a (clock, energy) pair, and a visit is dominated
     only when it is later than the state's tag *and* has spent no less than the tag's
     visit. Without one, every step is what it was before energy existed.
+
+    With the turn term (`half` = turn_s / 2 > 0, `nodes` the (U+1, 2) positions; else a
+    dummy never read), every leg takes `env.turn_extra` at the position it leaves, come
+    there from the node before (`before`), and the state is (set, position, the node
+    before it): the leg out of a position depends on it. The optimistic values take each
+    later user's cheapest inbound leg `half` shorter (a leg straight on).
     """
     u = service.shape[0]
     has = ebud < np.inf
@@ -138,6 +144,8 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
         raise ValueError("too many users for the row pool (int16)")
     user_z = random_keys(u, seed * 3 + 1)
     pos_z = random_keys(u + 1, seed * 3 + 2)
+    turning = half > 0.0
+    before_z = random_keys(u + 1, seed * 3 + 3) if turning else np.zeros(1, np.int64)
     np.random.seed(seed)
     due = deadline + DEADLINE_SLACK_S
     cost = min_inbound(travel, service)
@@ -146,6 +154,8 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
     for p in range(u + 1):
         for j in range(u):
             extra[p, j] = travel[p, j + 1] + service[j] - cost[j]
+    if turning:
+        cost = cost - half
     powers = _powers(gamma, u + 2)
 
     size = 1 << 12
@@ -168,7 +178,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
     best_actions = np.empty(u, np.int64)
     greedy = np.empty(u, np.int64)
     best_n, best_count, best_time = 0, -1, np.inf
-    s0 = pos_z[0]
+    s0 = pos_z[0] ^ (before_z[0] if turning else 0)
 
     qa_hist = np.zeros(episodes)
     qb_hist = np.zeros(episodes)
@@ -200,6 +210,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
         for j in range(u):
             handled[j] = False
         t, pos, key, count, n_act = 0.0, 0, s0, 0, 0
+        before = 0  # the node before `pos` (read only with the turn term)
         spent = 0.0  # energy spent (Wh; stays 0 without a budget)
         prev = -1  # pool entry of the action that led here, its update pending
         update_a = True
@@ -219,7 +230,12 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                     e, e_end = sint[i, 0], sint[i, 0] + sint[i, 1]
                 off = end = pool_n
                 for j in range(u):
-                    if not handled[j] and t + travel[pos, j + 1] + service[j] <= due[j]:
+                    if handled[j]:
+                        continue
+                    d = t + travel[pos, j + 1] + service[j]
+                    if turning:
+                        d += turn_extra(before, pos, j + 1, nodes, half)
+                    if d <= due[j]:
                         if has and spent + energy[pos, j + 1] + eend[j] > ebud:
                             continue
                         while e < e_end and pint[e, _USER] < j:
@@ -254,8 +270,12 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                         t_lo = sflt[i, 0] - _SAME_TIME
                         sint[i, 0] = pool_n
                         for j in range(u):
-                            if not handled[j] and \
-                                    t_lo + travel[pos, j + 1] + service[j] <= due[j]:
+                            if handled[j]:
+                                continue
+                            d = t_lo + travel[pos, j + 1] + service[j]
+                            if turning:
+                                d += turn_extra(before, pos, j + 1, nodes, half)
+                            if d <= due[j]:
                                 pint[pool_n, _USER] = j
                                 pint[pool_n, _WRITTEN] = 0
                                 pool_n += 1
@@ -286,6 +306,8 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                 for e in range(off, end):
                     a = pint[e, _USER]
                     done = t + travel[pos, a + 1] + service[a]
+                    if turning:
+                        done += turn_extra(before, pos, a + 1, nodes, half)
                     active = done <= due[a]
                     if has and active:
                         active = spent + energy[pos, a + 1] + eend[a] <= ebud
@@ -297,7 +319,10 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                     latest, first, m = -np.inf, np.inf, 0
                     for q in range(nub):
                         j = unhandled[q]
-                        if j != a and done + travel[pa, j + 1] + service[j] <= due[j]:
+                        dj = done + travel[pa, j + 1] + service[j]
+                        if turning:
+                            dj += turn_extra(pos, pa, j + 1, nodes, half)
+                        if j != a and dj <= due[j]:
                             latest = max(latest, deadline[j])
                             first = min(first, extra[pa, j])
                             fits[m] = j
@@ -359,18 +384,24 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                     if pint[e, _ACTIVE] == 1:
                         v = pflt[e, _QA] + pflt[e, _QB] if two_tables else pflt[e, _QA]
                         d = travel[pos, pint[e, _USER] + 1] + service[pint[e, _USER]]
+                        if turning:
+                            d += turn_extra(before, pos, pint[e, _USER] + 1, nodes, half)
                         if v > best + _TIE or (v >= best - _TIE and d < soon):
                             best, pe, soon = max(v, best), e, d
             prev = pe
             a = pint[pe, _USER]
             done = t + travel[pos, a + 1] + service[a]
+            if turning:
+                done += turn_extra(before, pos, a + 1, nodes, half)
             handled[a] = True
             key ^= user_z[a]
             if done <= due[a]:  # always: the candidates are feasible
                 key ^= pos_z[pos] ^ pos_z[a + 1]
+                if turning:
+                    key ^= before_z[before] ^ before_z[pos]
                 if has:
                     spent += energy[pos, a + 1]
-                t, pos = done, a + 1
+                t, before, pos = done, pos, a + 1
                 count += 1
                 episode_actions[n_act] = a
                 n_act += 1
