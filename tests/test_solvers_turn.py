@@ -13,6 +13,7 @@ import pytest
 
 from planner.solvers.exact import exact_order, turn_terms
 from planner.solvers.heuristic import heuristic_order
+from planner.solvers.learners import LearnerConfig, run_learner
 from planner.solvers.solve import solve
 from planner.timing import (
     DEADLINE_SLACK_S,
@@ -135,7 +136,7 @@ def test_the_reproducer_serves_all_six() -> None:
     p = _reproducer()
     brute = max(served_value(p, list(o)) for o in itertools.permutations(range(6)))
     assert brute == 6 == _brute(p)
-    for algorithm in ("exact", "heuristic"):
+    for algorithm in ("exact", "heuristic", "double-q"):
         order = solve(p, algorithm, seed=1).order
         assert served_value(p, order) == 6, algorithm
     # on the mean legs the optimum is 5: the turns are what serve the sixth
@@ -196,3 +197,13 @@ def test_without_a_turn_nothing_changes() -> None:
         assert solve(p, "exact").order == plain
         h = heuristic_order(p.travel_s, p.service_s, p.deadline_s, 0, 200)
         assert solve(p, "heuristic", episodes=200).order == h
+
+
+def test_double_q_learns_on_the_turns() -> None:
+    hits, seeds = 0, range(20)
+    for seed in seeds:
+        p = _random_problem(seed)
+        order = run_learner(p, LearnerConfig(episodes=1500, epsilon=0.1), seed).order
+        assert skip_unsatisfiable(p, order) == order, seed  # masked on the legs flown
+        hits += len(order) == _brute(p)
+    assert hits >= 0.8 * len(seeds)  # 100 of 100 seeds at the default episodes
