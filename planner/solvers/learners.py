@@ -11,7 +11,6 @@ from planner.solvers.tabular import learn
 from planner.timing import ENERGY_SLACK_WH, Problem
 
 _NO_ENERGY = np.zeros((1, 1))
-_NO_NODES = np.zeros((1, 2))
 
 
 @dataclass(frozen=True)
@@ -79,10 +78,11 @@ def run_learner(problem: Problem, config: LearnerConfig, seed: int,
         out = learn_literal_controlled(*args, seed, config.episodes * problem.n_users + 1,
                                        control, energy, ebud)
     else:  # epsilon decays linearly to 0 over the first 30 % of the episodes
-        nodes, half = _NO_NODES, 0.0  # without a turn term: never read
+        rest = (0.0, max(1, int(0.3 * config.episodes)), seed,
+                _capacity(problem, config.episodes), control, energy, ebud)
         if problem.turn_s > 0.0 and problem.nodes_en_m is not None:
-            nodes, half = problem.nodes_en_m, 0.5 * problem.turn_s
-        out = learn(*args, 0.0, max(1, int(0.3 * config.episodes)), seed,
-                    _capacity(problem, config.episodes), control, energy, ebud, nodes, half)
+            out = learn(*args, *rest, problem.nodes_en_m, 0.5 * problem.turn_s)
+        else:  # (written out: numba compiles the kernel without the turn for None)
+            out = learn(*args, *rest, None, 0.0)
     order, _, qa, qb, ret = out
     return LearnerResult(tuple(int(i) for i in order), qa, qb, ret)

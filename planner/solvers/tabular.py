@@ -113,7 +113,7 @@ def _grown(pint: np.ndarray, pflt: np.ndarray, size: int) -> tuple[np.ndarray, n
 def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episodes: int,
           two_tables: bool, alpha: float, gamma: float, eps_start: float, eps_end: float,
           eps_decay_episodes: int, seed: int, capacity: int, control: np.ndarray,
-          energy: np.ndarray, ebud: float, nodes: np.ndarray, half: float
+          energy: np.ndarray, ebud: float, nodes: np.ndarray | None, half: float
           ) -> tuple[np.ndarray, int, np.ndarray, np.ndarray, np.ndarray]:
     """Train; return (order, best_episode_count, qa_trace, qb_trace, return_trace).
 
@@ -131,11 +131,12 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
     only when it is later than the state's tag *and* has spent no less than the tag's
     visit. Without one, every step is what it was before energy existed.
 
-    With the turn term (`half` = turn_s / 2 > 0, `nodes` the (U+1, 2) positions; else a
-    dummy never read), every leg takes `env.turn_extra` at the position it leaves, come
-    there from the node before (`before`), and the state is (set, position, the node
-    before it): the leg out of a position depends on it. The optimistic values take each
-    later user's cheapest inbound leg `half` shorter (a leg straight on).
+    With the turn term (`nodes` the (U+1, 2) positions, `half` = turn_s / 2; None: none,
+    and numba compiles the kernel without it), every leg takes `env.turn_extra` at the
+    position it leaves, come there from the node before (`before`), and the state is
+    (set, position, the node before it): the leg out of a position depends on it. The
+    optimistic values take each later user's cheapest inbound leg `half` shorter (a leg
+    straight on).
     """
     u = service.shape[0]
     has = ebud < np.inf
@@ -144,8 +145,10 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
         raise ValueError("too many users for the row pool (int16)")
     user_z = random_keys(u, seed * 3 + 1)
     pos_z = random_keys(u + 1, seed * 3 + 2)
-    turning = half > 0.0
-    before_z = random_keys(u + 1, seed * 3 + 3) if turning else np.zeros(1, np.int64)
+    # the turn's keys (None: no turn term, and numba compiles the kernel without it)
+    before_z = np.zeros(1, np.int64)
+    if nodes is not None:
+        before_z = random_keys(u + 1, seed * 3 + 3)
     np.random.seed(seed)
     due = deadline + DEADLINE_SLACK_S
     cost = min_inbound(travel, service)
@@ -154,7 +157,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
     for p in range(u + 1):
         for j in range(u):
             extra[p, j] = travel[p, j + 1] + service[j] - cost[j]
-    if turning:
+    if nodes is not None:
         cost = cost - half
     powers = _powers(gamma, u + 2)
 
@@ -178,7 +181,9 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
     best_actions = np.empty(u, np.int64)
     greedy = np.empty(u, np.int64)
     best_n, best_count, best_time = 0, -1, np.inf
-    s0 = pos_z[0] ^ (before_z[0] if turning else 0)
+    s0 = pos_z[0]
+    if nodes is not None:
+        s0 ^= before_z[0]
 
     qa_hist = np.zeros(episodes)
     qb_hist = np.zeros(episodes)
@@ -233,7 +238,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                     if handled[j]:
                         continue
                     d = t + travel[pos, j + 1] + service[j]
-                    if turning:
+                    if nodes is not None:
                         d += turn_extra(before, pos, j + 1, nodes, half)
                     if d <= due[j]:
                         if has and spent + energy[pos, j + 1] + eend[j] > ebud:
@@ -273,7 +278,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                             if handled[j]:
                                 continue
                             d = t_lo + travel[pos, j + 1] + service[j]
-                            if turning:
+                            if nodes is not None:
                                 d += turn_extra(before, pos, j + 1, nodes, half)
                             if d <= due[j]:
                                 pint[pool_n, _USER] = j
@@ -306,7 +311,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                 for e in range(off, end):
                     a = pint[e, _USER]
                     done = t + travel[pos, a + 1] + service[a]
-                    if turning:
+                    if nodes is not None:
                         done += turn_extra(before, pos, a + 1, nodes, half)
                     active = done <= due[a]
                     if has and active:
@@ -320,7 +325,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                     for q in range(nub):
                         j = unhandled[q]
                         dj = done + travel[pa, j + 1] + service[j]
-                        if turning:
+                        if nodes is not None:
                             dj += turn_extra(pos, pa, j + 1, nodes, half)
                         if j != a and dj <= due[j]:
                             latest = max(latest, deadline[j])
@@ -384,20 +389,20 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                     if pint[e, _ACTIVE] == 1:
                         v = pflt[e, _QA] + pflt[e, _QB] if two_tables else pflt[e, _QA]
                         d = travel[pos, pint[e, _USER] + 1] + service[pint[e, _USER]]
-                        if turning:
+                        if nodes is not None:
                             d += turn_extra(before, pos, pint[e, _USER] + 1, nodes, half)
                         if v > best + _TIE or (v >= best - _TIE and d < soon):
                             best, pe, soon = max(v, best), e, d
             prev = pe
             a = pint[pe, _USER]
             done = t + travel[pos, a + 1] + service[a]
-            if turning:
+            if nodes is not None:
                 done += turn_extra(before, pos, a + 1, nodes, half)
             handled[a] = True
             key ^= user_z[a]
             if done <= due[a]:  # always: the candidates are feasible
                 key ^= pos_z[pos] ^ pos_z[a + 1]
-                if turning:
+                if nodes is not None:
                     key ^= before_z[before] ^ before_z[pos]
                 if has:
                     spent += energy[pos, a + 1]
