@@ -620,32 +620,39 @@ def energy_terms(energy: np.ndarray,
     return energy, elegs, np.ascontiguousarray(energy[1:, 0]), predecessors(elegs)
 
 
+@njit(cache=True)
 def _most_gain(extra: np.ndarray) -> np.ndarray:
     """out[at, a, b]: the most the leg out of `at` into a user can take more, come to `at`
     from node a, than come from node b (`extra[before, at, to]`: a turn term)."""
     n = extra.shape[0]
     out = np.zeros((n, n, n))
     for at in range(1, n):
-        cols = [c for c in range(1, n) if c != at]
-        if not cols:
-            continue
-        x = extra[:, at, cols]  # (before, to)
-        out[at] = (x[:, None, :] - x[None, :, :]).max(axis=2)
+        for a in range(n):
+            for b in range(n):
+                most = -np.inf
+                for c in range(1, n):
+                    if c != at:
+                        most = max(most, extra[a, at, c] - extra[b, at, c])
+                if most > -np.inf:
+                    out[at, a, b] = most
     return out
 
 
+@njit(cache=True)
 def _least_leg(matrix: np.ndarray, extra: np.ndarray) -> np.ndarray:
     """out[at, to]: matrix[at, to] plus the least `extra[before, at, to]` over the nodes
     it can come from (not `at` or `to`; from the start there is no extra)."""
     n = matrix.shape[0]
-    ex = extra.copy()
-    idx = np.arange(n)
-    ex[idx, idx, :] = np.inf  # before == at
-    ex[idx, :, idx] = np.inf  # before == to
-    least = ex.min(axis=0)
-    least[~np.isfinite(least)] = 0.0
-    least[0, :] = 0.0
-    return np.asarray(matrix, np.float64) + least
+    out = matrix.copy()
+    for at in range(1, n):
+        for to in range(n):
+            least = np.inf
+            for b in range(n):
+                if b != at and b != to:
+                    least = min(least, extra[b, at, to])
+            if least < np.inf:
+                out[at, to] += least
+    return out
 
 
 def turn_terms(nodes: np.ndarray, turn_s: float, travel: np.ndarray,
@@ -676,9 +683,10 @@ def turn_terms(nodes: np.ndarray, turn_s: float, travel: np.ndarray,
             eextra[:, :, 0] = 0.0
         # a leg's energy with its turn is never negative (the turn's hover is part of
         # the leg): clamping at 0 keeps the bound below every real leg
-        least_e = np.maximum(_least_leg(energy, eextra), 0.0)
+        least_e = np.maximum(_least_leg(np.ascontiguousarray(energy, dtype=np.float64),
+                                        eextra), 0.0)
     return ((extra, _most_gain(extra), eextra, _most_gain(eextra),
-             _least_leg(travel, extra)), least_e)
+             _least_leg(np.ascontiguousarray(travel, dtype=np.float64), extra)), least_e)
 
 
 class _Table:
