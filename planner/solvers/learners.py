@@ -78,7 +78,11 @@ def run_learner(problem: Problem, config: LearnerConfig, seed: int,
         out = learn_literal_controlled(*args, seed, config.episodes * problem.n_users + 1,
                                        control, energy, ebud)
     else:  # epsilon decays linearly to 0 over the first 30 % of the episodes
-        out = learn(*args, 0.0, max(1, int(0.3 * config.episodes)), seed,
-                    _capacity(problem, config.episodes), control, energy, ebud)
+        rest = (0.0, max(1, int(0.3 * config.episodes)), seed,
+                _capacity(problem, config.episodes), control, energy, ebud)
+        if problem.turn_s > 0.0 and problem.nodes_en_m is not None:
+            out = learn(*args, *rest, problem.nodes_en_m, 0.5 * problem.turn_s)
+        else:  # (written out: numba compiles the kernel without the turn for None)
+            out = learn(*args, *rest, None, 0.0)
     order, _, qa, qb, ret = out
     return LearnerResult(tuple(int(i) for i in order), qa, qb, ret)
