@@ -338,8 +338,9 @@ def _endings_wh(start: FloatArray, points: FloatArray, altitude_m: float,
                                                  max_speed_m_s=profile.rtl_speed_m_s))
                             for d, h in zip(home, height, strict=True)])
         moved = np.linalg.norm(home, axis=-1) > 0.0
-        wh += np.where(moved, _hover_wh(power, wind, rtl_z - sz, profile.waypoint_overhead_s),
-                       0.0)
+        rtl_v = profile.max_speed_m_s if profile.rtl_speed_m_s is None else profile.rtl_speed_m_s
+        wh += np.where(moved, _hover_wh(power, wind, rtl_z - sz,
+                                        float(profile.waypoint_overhead_at(rtl_v))), 0.0)
         wh += _hover_wh(power, wind, rtl_z - sz, profile.rtl_loiter_s)
         pz = np.full(pz.shape, rtl_z)
     # the land controller: the descent speed to LAND_ALT_LOW, the land speed below it,
@@ -391,7 +392,8 @@ def energy_matrix(start_enu_m: ArrayLike, hover_points_enu_m: ArrayLike, altitud
         r1 = min(u + 1, r0 + rows)
         out[r0:r1] = legs_energy_wh(delta[r0:r1], profile, power, wind, heights[r0:r1])
     hover_w = node_hover_w(start, hover, altitude_m, power, wind)[1:]
-    overhead = np.where(length[:, 1:] > 0.0, profile.waypoint_overhead_s, 0.0) + \
+    overhead = np.where(length[:, 1:] > 0.0,
+                        float(profile.waypoint_overhead_at(profile.max_speed_m_s)), 0.0) + \
         headwind_extra_s(delta[:, 1:, :2], profile, wind, heights[:, 1:])
     out[:, 1:] += hover_w[None, :] * (overhead + holds[None, :]) * WH_PER_J
     out[0, 1:] += takeoff_energy_wh(profile, power, altitude_m - float(start[2]), wind)

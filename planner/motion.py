@@ -309,8 +309,8 @@ def travel_time_matrix(
     Index 0 is the start, index i+1 user i; rows are "from", columns "to".
 
     - Between hover points: rest-to-rest time of the straight 3D leg plus
-      `profile.waypoint_overhead_s` and, in wind, `headwind_extra_s` (legs of length 0
-      cost 0).
+      the waypoint overhead at the commanded speed (`profile.waypoint_overhead_at`) and,
+      in wind, `headwind_extra_s` (legs of length 0 cost 0).
     - Row 0 (leave the start): `takeoff_overhead_s`, the vertical climb from the start's
       z to `altitude_m` under the vertical limits, then the leg from above the start to
       the hover point (with its waypoint overhead).
@@ -343,8 +343,9 @@ def travel_time_matrix(
     # a leg without headway is timed at a crawl only to be marked UNFLYABLE_S below
     v, a, j = path_limits(h, dz, profile, None if speeds is None else np.maximum(speeds, 0.01))
     times = np.asarray(rest_to_rest_duration(length, v, a, j))
-    if profile.waypoint_overhead_s > 0.0:
-        times = times + np.where(length > 0.0, profile.waypoint_overhead_s, 0.0)
+    overhead = float(profile.waypoint_overhead_at(profile.max_speed_m_s))
+    if overhead > 0.0:
+        times = times + np.where(length > 0.0, overhead, 0.0)
     into = headwind_extra_s(np.stack([dx, dy], axis=-1), profile, wind, heights)
     into[:, 0] = 0.0  # the return is the RTL's (build_trajectory): no headwind term
     times = times + into
@@ -806,7 +807,7 @@ def build_trajectory(
     for stop in stops:
         track = np.subtract(stop.pos_enu_m[:2], here[:2])
         height = 0.5 * (here[2] + stop.pos_enu_m[2]) - start[2]
-        arrive_s = profile.waypoint_overhead_s + float(
+        arrive_s = float(profile.waypoint_overhead_at(profile.max_speed_m_s)) + float(
             headwind_extra_s(track, profile, wind, height))
         cos = None if came is None else turn_cos(came, track)
         if profile.waypoint_turn_s > 0.0 and cos is not None:
@@ -838,7 +839,8 @@ def build_trajectory(
         air = wind.air_velocity_en_m_s
         nose = None if wind.speed_m_s == 0.0 else air
         if fly("cruise", here_id, START_ID, here, above, home_speed, nose) > 0.0:
-            wait("waypoint", START_ID, above, profile.waypoint_overhead_s)
+            wait("waypoint", START_ID, above,
+                 float(profile.waypoint_overhead_at(home_speed.max_speed_m_s)))
         arrivals[START_ID] = pieces.t_s
         wait("loiter", START_ID, above, profile.rtl_loiter_s)
         here, here_id = above, START_ID

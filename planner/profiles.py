@@ -13,6 +13,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from planner.power import PowerModel
 
 __all__ = ["PROFILES", "SITL_QUAD_POWER", "VehicleProfile", "get_profile", "profile_with"]
@@ -84,6 +86,13 @@ class VehicleProfile:
     beyond its wind-triangle time per m/s of headwind along it (`motion.headwind_extra_s`):
     measured on ArduCopter SITL, not derived (docs/wind.md). The RTL has none.
 
+    `waypoint_speed_s_per_m_s` makes the waypoint overhead depend on the leg's commanded
+    horizontal speed v (the cruise speed, DO_CHANGE_SPEED's c_U; the RTL's speed for the
+    return): a leg's overhead is `max(0, waypoint_overhead_s + waypoint_speed_s_per_m_s v)`
+    (`waypoint_overhead_at`). It may be negative: PX4 arrives at a stop faster than a
+    rest-to-rest S-curve whose acceleration is fitted to its short legs says
+    (docs/results/px4-sitl.md). 0 for ArduCopter: the overhead is the same at any speed.
+
     `promise_margin_s` is the least time (s) before its deadline at which a user is
     promised by default (planner.margin_s overrides; with ruckig timing): what flights
     on this autopilot were off by, the take-off's spread included (docs/motion.md).
@@ -117,6 +126,7 @@ class VehicleProfile:
     power: PowerModel | None = None
     promise_margin_s: float = 1.5
     headwind_s_per_m_s: float = 0.0
+    waypoint_speed_s_per_m_s: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -129,6 +139,10 @@ class VehicleProfile:
             value = getattr(self, field)
             if not _is_real(value) or not math.isfinite(value) or value < 0.0:
                 raise ValueError(f"{field} must be a finite number >= 0, got {value!r}")
+        if not (_is_real(self.waypoint_speed_s_per_m_s)
+                and math.isfinite(self.waypoint_speed_s_per_m_s)):
+            raise ValueError("waypoint_speed_s_per_m_s must be a finite number, got "
+                             f"{self.waypoint_speed_s_per_m_s!r}")
         if self.waypoint_turn_s > 2.0 * self.waypoint_overhead_s:
             raise ValueError(f"waypoint_turn_s ({self.waypoint_turn_s!r}) must be at most "
                              "twice waypoint_overhead_s: a leg straight on takes "
@@ -154,6 +168,17 @@ class VehicleProfile:
                 raise ValueError(f"power: {exc}") from None
         if self.power is not None and not isinstance(self.power, PowerModel):
             raise ValueError(f"power must be None or a PowerModel, got {self.power!r}")
+
+
+    def waypoint_overhead_at(self, speed_m_s: Any) -> Any:
+        """The waypoint overhead (s) of a leg commanded at `speed_m_s` (a float or an
+        array): `waypoint_overhead_s + waypoint_speed_s_per_m_s * speed`, at least 0."""
+        if self.waypoint_speed_s_per_m_s == 0.0:
+            return self.waypoint_overhead_s if np.ndim(speed_m_s) == 0 else np.full(
+                np.shape(speed_m_s), self.waypoint_overhead_s)
+        out = np.maximum(0.0, self.waypoint_overhead_s
+                         + self.waypoint_speed_s_per_m_s * np.asarray(speed_m_s, dtype=float))
+        return float(out) if out.ndim == 0 else out
 
 
 def _is_real(value: Any) -> bool:

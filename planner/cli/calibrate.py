@@ -180,6 +180,9 @@ def _table(title: str, legs: Any, before: Any, after: Any) -> list[str]:
 # an overhead the autopilot adds to a leg, at most this (a minute is no overhead, it is
 # a log the model does not explain)
 MAX_OVERHEAD_S = 60.0
+# the waypoint overhead's change per m/s of commanded speed, at most this either way
+# (px4 fits -0.28 s per m/s; 1 s per m/s would be 10 s between 0 and 10 m/s)
+MAX_SPEED_TERM_S_PER_M_S = 1.0
 
 
 def fit_problems(profile: Any, in_wind: bool) -> list[str]:
@@ -194,7 +197,12 @@ def fit_problems(profile: Any, in_wind: bool) -> list[str]:
         value = getattr(profile, term)
         if value is None or (term == "max_airspeed_m_s" and not in_wind):
             continue
-        lo, hi = (0.0, MAX_OVERHEAD_S) if how == "add" else ranges.get(term, SPEED_RANGE_M_S)
+        if how == "add":
+            lo, hi = 0.0, MAX_OVERHEAD_S
+        elif how == "signed":
+            lo, hi = -MAX_SPEED_TERM_S_PER_M_S, MAX_SPEED_TERM_S_PER_M_S
+        else:
+            lo, hi = ranges.get(term, SPEED_RANGE_M_S)
         if not (math.isfinite(value) and lo <= value <= hi):
             out.append(f"{term} = {value:g}, outside {lo:g}..{hi:g}")
     return out

@@ -75,8 +75,8 @@ __all__ = [
 ]
 
 # the fields fitted, and how each is searched: "log" (positive, multiplicative steps)
-# or "add" (an overhead, >= 0, additive steps in s)
-FITTED: Mapping[str, Literal["log", "add"]] = {
+# or "add" (an overhead, >= 0, additive steps in s) or "signed" (additive, either sign)
+FITTED: Mapping[str, Literal["log", "add", "signed"]] = {
     "max_accel_m_s2": "log",
     "max_jerk_m_s3": "log",
     "climb_speed_m_s": "log",
@@ -84,6 +84,9 @@ FITTED: Mapping[str, Literal["log", "add"]] = {
     "rtl_speed_m_s": "log",
     "waypoint_overhead_s": "add",
     "waypoint_turn_s": "add",  # the heading change at a hover point (planner.profiles)
+    # the overhead's change per m/s of commanded speed, either sign ("signed": additive
+    # steps, no bound); only legs flown at two speeds or more can tell it (fit_profile)
+    "waypoint_speed_s_per_m_s": "signed",
     "takeoff_overhead_s": "add",
     "land_detect_s": "add",
     "max_airspeed_m_s": "log",  # only legs flown in wind can tell it (fit_profile)
@@ -216,7 +219,8 @@ def predict_s(leg: CalibrationLeg, p: VehicleProfile) -> float:
         cos = None if leg.came_en is None else turn_cos(leg.came_en, b - a)
         turn = 0.0 if cos is None else -0.5 * p.waypoint_turn_s * cos
         into = float(headwind_extra_s((b - a)[:2], p, leg.wind, 0.5 * (a[2] + b[2])))
-        return move + (p.waypoint_overhead_s + turn + into if np.any(b != a) else 0.0) + hold
+        over = float(p.waypoint_overhead_at(cruise.max_speed_m_s))
+        return move + (over + turn + into if np.any(b != a) else 0.0) + hold
     if leg.kind == "land":
         return _land_s(float(a[2]), p)
     t = 0.0
@@ -228,7 +232,8 @@ def predict_s(leg: CalibrationLeg, p: VehicleProfile) -> float:
     if np.any(back != 0.0):  # RTL meets the wind along its axis (motion.build_trajectory)
         nose = None if leg.wind.speed_m_s == 0.0 else leg.wind.air_velocity_en_m_s
         t += float(leg_duration_s(back, home, leg.wind, height_m=rtl_z,
-                                  nose_en=nose)) + p.waypoint_overhead_s
+                                  nose_en=nose)) + float(
+                                      p.waypoint_overhead_at(home.max_speed_m_s))
     return t + p.rtl_loiter_s + _land_s(rtl_z, p)
 
 
@@ -252,6 +257,15 @@ def _value(p: VehicleProfile, field: str) -> float:
 
 # Where the top airspeed's search starts for a profile that has none (legs in wind fit it)
 NO_AIRSPEED_PRIOR_M_S = 15.0
+
+
+def _cruise_speeds(legs: Sequence[CalibrationLeg], prior: VehicleProfile) -> set[float]:
+    """The commanded speeds the waypoint legs (and the RTL) were flown at."""
+    out = {prior.max_speed_m_s if lg.speed_m_s is None else lg.speed_m_s
+           for lg in legs if lg.kind == "cruise"}
+    if any(lg.kind == "rtl" for lg in legs) and prior.rtl_speed_m_s is not None:
+        out.add(prior.rtl_speed_m_s)
+    return out
 
 
 @dataclass(frozen=True)
@@ -279,6 +293,8 @@ def fit_profile(legs: Sequence[CalibrationLeg], prior: VehicleProfile,
         raise ValueError(f"cannot fit {', '.join(unknown)}; fitted fields: {', '.join(FITTED)}")
     if all(lg.wind.speed_m_s == 0.0 for lg in legs):  # still air cannot tell the top airspeed
         fields = tuple(f for f in fields if f != "max_airspeed_m_s")
+    if len(_cruise_speeds(legs, prior)) < 2:  # one speed cannot tell it from the overhead
+        fields = tuple(f for f in fields if f != "waypoint_speed_s_per_m_s")
     best = prior if prior.rtl_speed_m_s is not None else profile_with(
         prior, rtl_speed_m_s=prior.max_speed_m_s)
     if "max_airspeed_m_s" in fields and best.max_airspeed_m_s is None:
@@ -294,6 +310,8 @@ def fit_profile(legs: Sequence[CalibrationLeg], prior: VehicleProfile,
             for sign in (1.0, -1.0):
                 if FITTED[f] == "log":
                     y = x * math.exp(sign * step[f])
+                elif FITTED[f] == "signed":
+                    y = x + sign * step[f]
                 else:
                     y = max(0.0, x + sign * step[f])
                 if y == x:
