@@ -294,44 +294,51 @@ PROFILES: dict[str, VehicleProfile] = {
     "px4": VehicleProfile(
         name="px4",
         # PX4 v1.14 multicopter defaults and a fit to PX4 SIH mission flights
-        # (calibrate-profile --keep rtl_speed_m_s on the ULogs of 29 bench_sitl
-        # --autopilot px4 flights, seeds 21-40, c_U 6-10 m/s; judged on seeds 41-50;
-        # docs/motion.md has the source lines, docs/results/px4-sitl.md the flights).
+        # (calibrate-profile --keep rtl_speed_m_s on the ULogs of 30 bench_sitl
+        # --autopilot px4 flights, seeds 21-50, c_U 6-10 m/s, 210 legs; the same fit on
+        # 21-40 judged on 41-50 and on 31-50 judged on 21-30; docs/motion.md has the
+        # source lines, docs/results/px4-sitl.md the flights).
         max_speed_m_s=5.0,  # MPC_XY_CRUISE; the mission's DO_CHANGE_SPEED sets c_U
         # fitted (MPC_ACC_HOR 3, MPC_JERK_AUTO 4 are PX4's limits, but its arrival is
-        # the position-error approach of MPC_XY_TRAJ_P; with legs that reach cruise the
-        # jerk and the waypoint overhead trade off: the fit finds no jerk limit, 103
-        # m/s^3, with 2.41 s)
-        max_accel_m_s2=1.48,
-        max_jerk_m_s3=103.0,
+        # the position-error approach of MPC_XY_TRAJ_P, not a rest-to-rest S-curve: short
+        # legs need the softer ramps, and waypoint_speed_s_per_m_s below takes back what
+        # they overcharge long legs per m/s of c_U)
+        max_accel_m_s2=1.365,
+        max_jerk_m_s3=6.23,
         # fitted: MPC_Z_V_AUTO_UP 3, less PX4's trajectory time stretch (docs/motion.md)
-        climb_speed_m_s=2.93,
-        descent_speed_m_s=1.29,  # fitted (MPC_Z_V_AUTO_DN 1.5)
+        climb_speed_m_s=2.75,
+        descent_speed_m_s=1.38,  # fitted (MPC_Z_V_AUTO_DN 1.5)
         # min(MPC_ACC_UP_MAX 4, MPC_ACC_DOWN_MAX 3): one vertical limit for both ways.
         vertical_accel_m_s2=3.0,
         vertical_jerk_m_s3=4.0,  # MPC_JERK_AUTO applies to all axes in AUTO
-        waypoint_overhead_s=2.41,  # fitted
+        # fitted: 3.81 s at rest, 0.242 s less per m/s of commanded speed (2.36 s at
+        # 6 m/s, 1.39 s at 10). PX4 charges about 0.37 s per m/s for its ramps (its
+        # acceleration at MPC_ACC_HOR, its braking by computeMaxSpeedFromDistance into
+        # NAV_ACC_RAD, entered at 2.1-2.5 m/s), the S-curve at 1.365 m/s^2 c/a = 0.73:
+        # without the term legs ran +0.65 s at 6 m/s and -0.36 s at 10 m/s
+        waypoint_overhead_s=3.81,
+        waypoint_speed_s_per_m_s=-0.242,
         # the same on PX4, which turns the nose toward the next waypoint too (MPC_YAW_MODE
-        # 0, MPC_YAWRAUTO_MAX 45 deg/s): a reversal 1.68 s longer than straight on,
-        # fitted with the other terms on the 29 flights above (2.1 s on the 86 legs of
+        # 0, MPC_YAWRAUTO_MAX 45 deg/s): a reversal 1.64 s longer than straight on,
+        # fitted with the other terms on the 30 flights above (2.1 s on the 86 legs of
         # seeds 1-20 alone; docs/results/px4-sitl.md)
-        waypoint_turn_s=1.68,
+        waypoint_turn_s=1.64,
         # fitted: COM_SPOOLUP_TIME 1 s + MPC_TKO_RAMP_T 3 s + the climb below
         # MPC_LAND_ALT1 (10 m) at MPC_TKO_SPEED 1.5 m/s (3.3 s) + the slow capture of
         # the height within NAV_MC_ALT_RAD
-        takeoff_overhead_s=10.08,
+        takeoff_overhead_s=9.32,
         # RTL: RTL_RETURN_ALT 30 m (rc.mc_defaults), back at MPC_XY_CRUISE whatever
         # DO_CHANGE_SPEED said (RTL::on_activation resets the cruising speed), down to
         # RTL_DESCEND_ALT 10 m, RTL_LAND_DELAY 0 s, LAND slowing from MPC_LAND_ALT1 10 m
         # to MPC_LAND_SPEED 0.7 m/s at MPC_LAND_ALT2 5 m; COM_DISARM_LAND 2 s after the
         # land detector, which said "landed" 3.7-9.1 s after the estimated height fell
-        # below 0.5 m: fitted 4.65 s from the descent's end to the disarm.
+        # below 0.5 m: fitted 5.54 s from the descent's end to the disarm.
         rtl_alt_m=30.0,
         rtl_speed_m_s=5.0,
         rtl_loiter_s=0.0,
         land_alt_low_m=5.0,
         land_speed_m_s=0.7,
-        land_detect_s=4.65,
+        land_detect_s=5.54,
         # NAV_ACC_RAD 2 m (rc.mc_defaults) written into every served waypoint; PX4's hold
         # timer starts on entering it: the braking inside it took 2.0-2.5 s of the hold
         # on PX4 SIH (bench seed 1, positions by the ULog's home), so 3 s
