@@ -650,3 +650,24 @@ class _Hold:
 
     def state_at(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return np.zeros(3), np.zeros(3), np.zeros(3)
+
+
+def test_the_rtl_flies_with_the_air_along_the_nose_as_planned() -> None:
+    """The plan times the return home with the air along a body axis (SITL's quad has
+    turned to the wind hovering at the last point); the JSBSim check flew it with the
+    last leg's heading instead, 45 deg off the air here, and the example in 8 m/s from
+    the east came home 5.5 s late in JSBSim while SITL flew it on time (-1.4 %)."""
+    from planner.flight.simulate import _track_headings
+    from planner.wind import Wind
+
+    profile = get_profile("arducopter")
+    stops = [Stop("a", (100.0, 0.0, 60.0), 5.0), Stop("b", (200.0, 100.0, 60.0), 5.0)]
+    east = Wind(8.0, 90.0)  # from the east: the air moves west
+    calm = build_trajectory((0, 0, 0), stops, 60.0, profile, "rtl")
+    windy = build_trajectory((0, 0, 0), stops, 60.0, profile, "rtl", east)
+    legs = [math.atan2(100.0, 0.0), math.atan2(100.0, 100.0)]  # east, then north-east
+    assert [h for _, h in _track_headings(calm)] == pytest.approx(legs)  # RTL keeps b's
+    headings = _track_headings(windy)
+    assert [h for _, h in headings] == pytest.approx([*legs, math.atan2(-8.0, 0.0)], abs=1e-9)
+    rtl = next(leg for leg in windy.legs if leg.kind == "cruise" and leg.to_id == "start")
+    assert headings[-1][0] == pytest.approx(rtl.start_s)

@@ -648,12 +648,20 @@ def _track_headings(traj: Any) -> list[tuple[float, float]]:
     its nose along: ArduCopter's WP_YAW_BEHAVIOR default faces the next waypoint, except
     in RTL, which keeps the heading it has (so does a climb or a descent). The drag of
     the vehicle is not the same on every side of it (quad_x's, like SITL's, acts on
-    each body axis), so the heading changes what a leg in wind can make good."""
+    each body axis), so the heading changes what a leg in wind can make good. In wind
+    the RTL flies with the air along the nose: SITL's quad, hovering at the last point,
+    has turned to the wind, and the plan's return is timed so (`motion.build_trajectory`)."""
     out = []
+    wind = getattr(traj, "wind", None)
+    air = (0.0, 0.0) if wind is None else wind.air_velocity_en_m_s
     for leg in getattr(traj, "legs", ()):
         de, dn = (float(leg.end_enu_m[i]) - float(leg.start_enu_m[i]) for i in (0, 1))
-        if leg.kind == "cruise" and leg.to_id != START_ID and math.hypot(de, dn) > 1.0:
+        if leg.kind != "cruise" or math.hypot(de, dn) <= 1.0:
+            continue
+        if leg.to_id != START_ID:
             out.append((float(leg.start_s), math.atan2(de, dn)))
+        elif any(air):
+            out.append((float(leg.start_s), math.atan2(air[0], air[1])))
     return out
 
 
