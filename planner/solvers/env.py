@@ -89,6 +89,17 @@ def turn_extra(before: int, at: int, to: int, nodes: np.ndarray, half: float) ->
     return 0.0 if np.isnan(c) else -half * c
 
 
+@njit(cache=True, inline="always")
+def turn_done(t: float, before: int, pos: int, a: int, travel: np.ndarray,
+              service: np.ndarray, nodes: np.ndarray | None, half: float) -> float:
+    """`arrival_done` with the turn term at `pos` (come to it from `before`); without
+    nodes (None: no turn term, numba compiles the branch away) `arrival_done` itself."""
+    done = t + travel[pos, a + 1] + service[a]
+    if nodes is not None:
+        done += turn_extra(before, pos, a + 1, nodes, half)
+    return done
+
+
 @njit(cache=True)
 def turn_cosines(nodes: np.ndarray) -> np.ndarray:
     """(U+1, U+1, U+1): out[before, at, to] = `turn_cos(before, at, to, nodes)`."""

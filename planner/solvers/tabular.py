@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from planner.solvers.env import DEADLINE_SLACK_S, random_keys, turn_extra
+from planner.solvers.env import DEADLINE_SLACK_S, random_keys, turn_done
 
 _TIE = 1e-12
 _SAME_TIME = 1e-9
@@ -237,9 +237,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                 for j in range(u):
                     if handled[j]:
                         continue
-                    d = t + travel[pos, j + 1] + service[j]
-                    if nodes is not None:
-                        d += turn_extra(before, pos, j + 1, nodes, half)
+                    d = turn_done(t, before, pos, j, travel, service, nodes, half)
                     if d <= due[j]:
                         if has and spent + energy[pos, j + 1] + eend[j] > ebud:
                             continue
@@ -277,9 +275,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                         for j in range(u):
                             if handled[j]:
                                 continue
-                            d = t_lo + travel[pos, j + 1] + service[j]
-                            if nodes is not None:
-                                d += turn_extra(before, pos, j + 1, nodes, half)
+                            d = turn_done(t_lo, before, pos, j, travel, service, nodes, half)
                             if d <= due[j]:
                                 pint[pool_n, _USER] = j
                                 pint[pool_n, _WRITTEN] = 0
@@ -310,9 +306,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                 n = 0
                 for e in range(off, end):
                     a = pint[e, _USER]
-                    done = t + travel[pos, a + 1] + service[a]
-                    if nodes is not None:
-                        done += turn_extra(before, pos, a + 1, nodes, half)
+                    done = turn_done(t, before, pos, a, travel, service, nodes, half)
                     active = done <= due[a]
                     if has and active:
                         active = spent + energy[pos, a + 1] + eend[a] <= ebud
@@ -324,9 +318,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                     latest, first, m = -np.inf, np.inf, 0
                     for q in range(nub):
                         j = unhandled[q]
-                        dj = done + travel[pa, j + 1] + service[j]
-                        if nodes is not None:
-                            dj += turn_extra(pos, pa, j + 1, nodes, half)
+                        dj = turn_done(done, pos, pa, j, travel, service, nodes, half)
                         if j != a and dj <= due[j]:
                             latest = max(latest, deadline[j])
                             first = min(first, extra[pa, j])
@@ -388,16 +380,13 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
                 for e in range(off, end):
                     if pint[e, _ACTIVE] == 1:
                         v = pflt[e, _QA] + pflt[e, _QB] if two_tables else pflt[e, _QA]
-                        d = travel[pos, pint[e, _USER] + 1] + service[pint[e, _USER]]
-                        if nodes is not None:
-                            d += turn_extra(before, pos, pint[e, _USER] + 1, nodes, half)
+                        d = turn_done(0.0, before, pos, pint[e, _USER], travel, service, nodes,
+                                      half)
                         if v > best + _TIE or (v >= best - _TIE and d < soon):
                             best, pe, soon = max(v, best), e, d
             prev = pe
             a = pint[pe, _USER]
-            done = t + travel[pos, a + 1] + service[a]
-            if nodes is not None:
-                done += turn_extra(before, pos, a + 1, nodes, half)
+            done = turn_done(t, before, pos, a, travel, service, nodes, half)
             handled[a] = True
             key ^= user_z[a]
             if done <= due[a]:  # always: the candidates are feasible
