@@ -246,10 +246,11 @@ def _ramp_samples(a_p: FloatArray, v_p: FloatArray, j: FloatArray) -> tuple[
 def legs_energy_wh(delta_enu_m: ArrayLike, profile: VehicleProfile, power: PowerModel,
                    wind: Wind = CALM, height_m: ArrayLike | None = None,
                    nose_en: tuple[float, float] | None = None,
-                   max_speed_m_s: float | None = None) -> FloatArray:
+                   max_speed_m_s: float | None = None, any_nose: bool = False) -> FloatArray:
     """Energy (Wh) of straight rest-to-rest legs `delta_enu_m` (..., 3), flown as
     `motion.build_trajectory` flies them (path limits, the wind's ground speed at the
-    legs' mean `height_m`, the nose along `nose_en` for one leg), without overheads."""
+    legs' mean `height_m`, the nose along `nose_en` for one leg, or `any_nose`: the
+    slowest any nose gives, `motion.wind_speeds`), without overheads."""
     prof = profile
     if max_speed_m_s is not None:
         prof = profile_with(profile, max_speed_m_s=max_speed_m_s)
@@ -257,7 +258,8 @@ def legs_energy_wh(delta_enu_m: ArrayLike, profile: VehicleProfile, power: Power
     h = np.hypot(delta[..., 0], delta[..., 1])
     dz = delta[..., 2]
     length = np.hypot(h, dz)
-    speeds = wind_speeds(delta, prof, wind, height_m=height_m, nose_en=nose_en)
+    speeds = wind_speeds(delta, prof, wind, height_m=height_m, nose_en=nose_en,
+                         any_nose=any_nose)
     if speeds is not None:
         speeds = np.maximum(speeds, 0.01)  # no headway: a crawl, as travel_time_matrix
     v, a, j = (np.broadcast_to(np.asarray(x, dtype=np.float64), h.shape)
@@ -305,8 +307,9 @@ def ending_energy_wh(start_enu_m: ArrayLike, point_enu_m: ArrayLike, altitude_m:
                      end: Literal["rtl", "land"] = "rtl", wind: Wind = CALM) -> float:
     """Ending the mission at `point_enu_m` (RTL and landing, or landing there), as
     `motion.build_trajectory` flies it after the last hover, to the disarm: for "rtl" a
-    climb to the RTL altitude if below it, the leg home at the RTL speed (nose along the
-    wind), its overhead and the loiter above the start; then the land controller."""
+    climb to the RTL altitude if below it, the leg home at the RTL speed (an RTL that
+    keeps its heading as slow as any nose makes it, as `timing.ending_times_s` times it), its
+    overhead and the loiter above the start; then the land controller."""
     points = np.asarray(point_enu_m, dtype=np.float64).reshape(1, 3)
     return float(_endings_wh(np.asarray(start_enu_m, dtype=np.float64), points, altitude_m,
                              profile, power, end, wind)[0])
@@ -315,7 +318,7 @@ def ending_energy_wh(start_enu_m: ArrayLike, point_enu_m: ArrayLike, altitude_m:
 def _endings_wh(start: FloatArray, points: FloatArray, altitude_m: float,
                 profile: VehicleProfile, power: PowerModel, end: Literal["rtl", "land"],
                 wind: Wind) -> FloatArray:
-    """`ending_energy_wh` of every point (N, 3), vectorised but for the return's nose."""
+    """`ending_energy_wh` of every point (N, 3), vectorised."""
     sx, sy, sz = (float(c) for c in start)
     pz = points[:, 2]
     zeros = np.zeros(pz.shape)
@@ -328,19 +331,16 @@ def _endings_wh(start: FloatArray, points: FloatArray, altitude_m: float,
         here_z = np.maximum(pz, rtl_z)  # an aerial user above the RTL altitude: sloped
         home = np.stack([sx - points[:, 0], sy - points[:, 1], rtl_z - here_z], axis=-1)
         height = 0.5 * (here_z + rtl_z) - sz
-        if wind.speed_m_s == 0.0:
-            wh += legs_energy_wh(home, profile, power, wind, height_m=height,
-                                 max_speed_m_s=profile.rtl_speed_m_s)
-        else:  # the nose along the wind (as build_trajectory): one leg at a time
-            nose = wind.air_velocity_en_m_s
-            wh += np.array([float(legs_energy_wh(d, profile, power, wind, height_m=float(h),
-                                                 nose_en=nose,
-                                                 max_speed_m_s=profile.rtl_speed_m_s))
-                            for d, h in zip(home, height, strict=True)])
+        # an RTL that keeps its heading: as slow as any nose makes it (build_trajectory)
+        wh += legs_energy_wh(home, profile, power, wind, height_m=height,
+                             max_speed_m_s=profile.rtl_speed_m_s,
+                             any_nose=profile.rtl_keeps_heading)
         moved = np.linalg.norm(home, axis=-1) > 0.0
         rtl_v = profile.max_speed_m_s if profile.rtl_speed_m_s is None else profile.rtl_speed_m_s
-        wh += np.where(moved, _hover_wh(power, wind, rtl_z - sz,
-                                        float(profile.waypoint_overhead_at(rtl_v))), 0.0)
+        # its overhead, and what a leg into the wind takes beyond its triangle
+        arrive_s = float(profile.waypoint_overhead_at(rtl_v)) + headwind_extra_s(
+            home[:, :2], profile, wind, height)
+        wh += np.where(moved, _hover_wh(power, wind, rtl_z - sz, 1.0) * arrive_s, 0.0)
         wh += _hover_wh(power, wind, rtl_z - sz, profile.rtl_loiter_s)
         pz = np.full(pz.shape, rtl_z)
     # the land controller: the descent speed to LAND_ALT_LOW, the land speed below it,

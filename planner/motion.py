@@ -35,6 +35,7 @@ from planner.errors import InfeasibleTrajectory
 from planner.profiles import PROFILES, VehicleProfile, get_profile, profile_with
 from planner.wind import (
     CALM,
+    DRAG_NORM_P,
     Wind,
     effective_airspeed_m_s,
     ground_speed_limit,
@@ -64,6 +65,7 @@ __all__ = [
     "travel_time_matrix",
     "travel_time_sd_matrix",
     "turn_cos",
+    "weathervaned_heading_deg",
     "wind_limited_legs",
     "wind_speeds",
 ]
@@ -173,13 +175,15 @@ def path_limits(
 def wind_speeds(delta_enu_m: ArrayLike, profile: VehicleProfile, wind: Wind,
                 speed_m_s: float | None = None,
                 height_m: ArrayLike | None = None,
-                nose_en: tuple[float, float] | None = None) -> FloatArray | None:
+                nose_en: tuple[float, float] | None = None,
+                any_nose: bool = False) -> FloatArray | None:
     """Horizontal ground-speed limits (m/s) of legs `delta_enu_m` (..., 3) in `wind`: the
     commanded `speed_m_s` (default the profile's) where the wind triangle allows it, less
     where the profile's top airspeed does not (`planner.wind.ground_speed_limit`), in the
     wind at each leg's `height_m` above the take-off point (its mean height; None: the
     wind's full speed). The nose points along each track, or along `nose_en` for one
-    leg (`planner.wind.ground_speed_limit_nose`). 0 where the wind at that height is too
+    leg (`planner.wind.ground_speed_limit_nose`); `any_nose`: the slowest any heading of
+    the nose gives (the round drag law). 0 where the wind at that height is too
     strong to make headway at all. None in calm air or without an airspeed limit: the
     commanded speed everywhere."""
     if wind.calm or profile.max_airspeed_m_s is None:
@@ -193,7 +197,7 @@ def wind_speeds(delta_enu_m: ArrayLike, profile: VehicleProfile, wind: Wind,
     if nose_en is not None and delta.shape == (3,) and np.hypot(delta[0], delta[1]) > 0.0:
         return np.asarray(min(cap, ground_speed_limit_nose(
             (float(delta[0]), float(delta[1])), (float(air[0]), float(air[1])), nose_en, top)))
-    limit = ground_speed_limit(delta[..., :2], air, top)
+    limit = ground_speed_limit(delta[..., :2], air, top, 2.0 if any_nose else DRAG_NORM_P)
     return np.minimum(cap, limit)
 
 
@@ -238,6 +242,25 @@ def turn_cos(came_en: ArrayLike, go_en: ArrayLike) -> float | None:
     if la == 0.0 or lb == 0.0:
         return None
     return float(a @ b) / (la * lb)
+
+
+def weathervaned_heading_deg(heading_deg: float, wind: Wind, height_m: float,
+                             rate_deg_s_per_m2_s2: float, duration_s: float) -> float:
+    """The heading (deg from north) of a nose that started at `heading_deg` after hovering
+    `duration_s` in `wind` at `height_m` above the take-off point, turning side-on to it
+    as dphi/dt = k w^2 sin(2 phi) (phi the nose's angle from where the wind blows from, k
+    `rate_deg_s_per_m2_s2`, w the wind there; `VehicleProfile.hover_weathervane_deg_s_per_m2_s2`).
+    Its solution is tan phi(t) = tan phi(0) exp(2 k w^2 t): a nose straight into the
+    wind or out of it stays, every other swings toward the nearer side-on heading."""
+    w = wind.speed_m_s * float(wind.factor_at(height_m))
+    rate = math.radians(rate_deg_s_per_m2_s2) * w * w * max(duration_s, 0.0)
+    if rate == 0.0:
+        return heading_deg % 360.0
+    phi = math.radians(heading_deg - wind.from_deg)
+    # exp(+-rate) overflows past ~700; by then the nose is side-on anyway
+    grow = math.exp(min(rate, 700.0))
+    swung = math.atan2(math.sin(phi) * grow, math.cos(phi) / grow)
+    return (math.degrees(swung) + wind.from_deg) % 360.0
 
 
 def leg_duration_s(delta_enu_m: ArrayLike, profile: VehicleProfile,
@@ -524,6 +547,8 @@ class Leg:
     end_enu_m: tuple[float, float, float]
     # the horizontal ground speed the wind allowed it (m/s); None: the commanded speed
     wind_speed_m_s: float | None = None
+    # the heading its nose holds (deg from north), in wind; None: along the track
+    nose_deg: float | None = None
 
 
 @dataclass(frozen=True)
@@ -719,6 +744,8 @@ def build_trajectory(
     profile: VehicleProfile,
     end: Literal["rtl", "land"] = "rtl",
     wind: Wind = CALM,
+    *,
+    slowest_rtl_nose: bool = False,
 ) -> Trajectory:
     """The mission as a Trajectory: take off, serve `stops` in order, come back down.
 
@@ -730,7 +757,11 @@ def build_trajectory(
     land as the profile's land controller does (descent speed down to `land_alt_low_m`,
     land speed below, `land_detect_s` on the ground until disarmed). Each leg is
     timed by ruckig along its path (`ruckig_segment`) under `path_limits`, each at the
-    ground speed that `wind` allows it (`wind_speeds`).
+    ground speed that `wind` allows it (`wind_speeds`). A profile whose RTL keeps its
+    heading (`VehicleProfile.rtl_keeps_heading`) returns with the nose the last leg and
+    the hover left it; `slowest_rtl_nose` times it as slow as any nose makes it (the
+    round drag law: `wind_speeds` any_nose), so that the ending depends on the last stop
+    alone: what the solvers plan the end with (`timing.ending_times_s`).
 
     Raises ValueError for bad inputs (duplicate stop ids, altitude below the start,
     unknown `end`) and InfeasibleTrajectory if ruckig cannot time a leg.
@@ -763,6 +794,7 @@ def build_trajectory(
         b: tuple[float, float, float],
         prof: VehicleProfile = profile,
         nose: tuple[float, float] | None = None,
+        any_nose: bool = False,
     ) -> float:
         delta = np.subtract(b, a)
         h = float(np.hypot(delta[0], delta[1]))
@@ -771,7 +803,7 @@ def build_trajectory(
         speed = None
         if distance > 0.0:
             speed = wind_speeds(delta, prof, wind, height_m=0.5 * (a[2] + b[2]) - start[2],
-                                nose_en=nose)
+                                nose_en=nose, any_nose=any_nose)
             if speed is not None and h > 0.0 and float(speed) <= 0.0:
                 raise InfeasibleTrajectory(
                     f"{kind} leg {from_id!r} -> {to_id!r}: {wind.describe()} leaves no "
@@ -782,7 +814,9 @@ def build_trajectory(
             )
         t0, t1 = pieces.leg(a, b, traj, distance)
         legs.append(Leg(kind, from_id, to_id, t0, t1, distance, a, b,
-                        None if speed is None or h == 0.0 else float(speed)))
+                        None if speed is None or h == 0.0 else float(speed),
+                        None if nose is None or h == 0.0
+                        else math.degrees(math.atan2(nose[0], nose[1])) % 360.0))
         return distance
 
     def wait(
@@ -812,6 +846,7 @@ def build_trajectory(
     fly("climb", START_ID, START_ID, start, above)
     here, here_id = above, START_ID
     came: FloatArray | None = None  # the horizontal track into `here` (None: from the start)
+    heading: float | None = None  # where the nose points (deg from north; None: unknown)
     for stop in stops:
         track = np.subtract(stop.pos_enu_m[:2], here[:2])
         height = 0.5 * (here[2] + stop.pos_enu_m[2]) - start[2]
@@ -828,10 +863,23 @@ def build_trajectory(
         arrivals[stop.id] = pieces.t_s
         t0, t1 = pieces.rest(stop.pos_enu_m, stop.hover_s)
         hovers.append(Hover(stop.id, t0, t1, stop.pos_enu_m))
+        if math.hypot(float(track[0]), float(track[1])) > 0.0:
+            heading = math.degrees(math.atan2(float(track[0]), float(track[1]))) % 360.0
         here, here_id, came = stop.pos_enu_m, stop.id, track
     ground = start[2]
     if end == "rtl":
-        # ArduCopter RTL: climb to RTL_ALT if below it, return, loiter, then land
+        # ArduCopter RTL: climb to RTL_ALT if below it, return, loiter, then land. It
+        # keeps the heading it has (WP_YAW_BEHAVIOR 2, "face the next waypoint except in
+        # RTL"): the last leg's, swung toward side-on to the wind while it hovered at the
+        # last stop (`weathervaned_heading_deg`); PX4 turns to home (RTL_HDG_MD 0)
+        nose = None
+        if profile.rtl_keeps_heading and heading is not None and not slowest_rtl_nose:
+            hovered = (pieces.t_s - (legs[-1].end_s if legs else 0.0)
+                       + profile.hover_weathervane_lead_s)
+            swung = math.radians(weathervaned_heading_deg(
+                heading, wind, here[2] - ground, profile.hover_weathervane_deg_s_per_m2_s2,
+                hovered))
+            nose = (math.sin(swung), math.cos(swung))
         rtl_z = max(altitude, ground + profile.rtl_alt_m)
         if rtl_z > here[2]:
             up = (here[0], here[1], rtl_z)
@@ -840,15 +888,13 @@ def build_trajectory(
         above = (start[0], start[1], rtl_z)
         home_speed = profile if profile.rtl_speed_m_s is None else profile_with(
             profile, max_speed_m_s=profile.rtl_speed_m_s)
-        # ArduCopter's RTL keeps the heading it has (WP_YAW_BEHAVIOR 2, "face the next
-        # waypoint except in RTL"), and hovering in wind SITL's quad turns side-on to it:
-        # the RTL meets the air along or across its nose, not along the track (the
-        # drag law is the same for both: `planner.wind`)
-        air = wind.air_velocity_en_m_s
-        nose = None if wind.speed_m_s == 0.0 else air
-        if fly("cruise", here_id, START_ID, here, above, home_speed, nose) > 0.0:
+        if fly("cruise", here_id, START_ID, here, above, home_speed, nose,
+               any_nose=profile.rtl_keeps_heading and slowest_rtl_nose) > 0.0:
+            # and what a leg into the wind takes beyond its triangle, as every leg does
             wait("waypoint", START_ID, above,
-                 float(profile.waypoint_overhead_at(home_speed.max_speed_m_s)))
+                 float(profile.waypoint_overhead_at(home_speed.max_speed_m_s)) + float(
+                     headwind_extra_s(np.subtract(above[:2], here[:2]), profile, wind,
+                                      0.5 * (here[2] + above[2]) - ground)))
         arrivals[START_ID] = pieces.t_s
         wait("loiter", START_ID, above, profile.rtl_loiter_s)
         here, here_id = above, START_ID

@@ -40,6 +40,8 @@ _NON_NEGATIVE_FIELDS = (
     "promise_margin_s",
     "headwind_s_per_m_s",
     "gust_leg_sd_s_per_m_s",
+    "hover_weathervane_deg_s_per_m2_s2",
+    "hover_weathervane_lead_s",
 )
 
 
@@ -98,6 +100,17 @@ class VehicleProfile:
     rest-to-rest S-curve whose acceleration is fitted to its short legs says
     (docs/results/px4-sitl.md). 0 for ArduCopter: the overhead is the same at any speed.
 
+    `rtl_keeps_heading`: the RTL's return flies with the nose where it was when the RTL
+    began (ArduCopter, WP_YAW_BEHAVIOR 2: "face the next waypoint except in RTL"), not
+    along its track (PX4, RTL_HDG_MD 0). In wind that heading changes what the return can
+    make good (`planner.wind.ground_speed_limit_nose`). While the vehicle hovers at the
+    last stop, its nose swings side-on to the wind at `hover_weathervane_deg_s_per_m2_s2`
+    x w^2 x sin(2 phi) deg/s, phi the nose's angle from where the wind blows from and w
+    the wind at that height (`motion.weathervaned_heading_deg`), from
+    `hover_weathervane_lead_s` before the leg's motion ends (the nose swings already as
+    the vehicle creeps in) until the RTL begins: measured on ArduCopter SITL's quad, 0
+    where no such drift is known (docs/wind.md).
+
     `promise_margin_s` is the least time (s) before its deadline at which a user is
     promised by default (planner.margin_s overrides; with ruckig timing): what flights
     on this autopilot were off by, the take-off's spread included (docs/motion.md).
@@ -133,6 +146,9 @@ class VehicleProfile:
     headwind_s_per_m_s: float = 0.0
     gust_leg_sd_s_per_m_s: float = 0.0
     waypoint_speed_s_per_m_s: float = 0.0
+    rtl_keeps_heading: bool = False
+    hover_weathervane_deg_s_per_m2_s2: float = 0.0
+    hover_weathervane_lead_s: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name.strip():
@@ -149,6 +165,9 @@ class VehicleProfile:
                 and math.isfinite(self.waypoint_speed_s_per_m_s)):
             raise ValueError("waypoint_speed_s_per_m_s must be a finite number, got "
                              f"{self.waypoint_speed_s_per_m_s!r}")
+        if not isinstance(self.rtl_keeps_heading, bool):
+            raise ValueError(f"rtl_keeps_heading must be true or false, got "
+                             f"{self.rtl_keeps_heading!r}")
         if self.waypoint_turn_s > 2.0 * self.waypoint_overhead_s:
             raise ValueError(f"waypoint_turn_s ({self.waypoint_turn_s!r}) must be at most "
                              "twice waypoint_overhead_s: a leg straight on takes "
@@ -300,6 +319,15 @@ PROFILES: dict[str, VehicleProfile] = {
         # by 0.069 s (rms of the sd of 10 legs over 2 x 20 flights of one plan each,
         # docs/results/sitl-wind.md): 0.035 s per m/s
         gust_leg_sd_s_per_m_s=0.035,
+        # WP_YAW_BEHAVIOR 2: the RTL keeps the heading it has; hovering in wind, SITL's
+        # quad turns side-on to it. Fitted on the heading at the start of the RTL of the
+        # 90 windy plans of the steady grid: on s1-s5 k 0.110 and 1.5 s, the return's
+        # heading on s6-s10 then within 2.2 deg rms (and the other way round, 2.0);
+        # the last leg's heading alone is 10.6 deg rms off. The one-second yaw rates of
+        # all the grid's hovers, 25 846 of them, alone give k 0.118 (docs/wind.md)
+        rtl_keeps_heading=True,
+        hover_weathervane_deg_s_per_m2_s2=0.110,
+        hover_weathervane_lead_s=1.5,
     ),
     "px4": VehicleProfile(
         name="px4",

@@ -319,14 +319,16 @@ def ending_times_s(scenario: Scenario, pts: NDArray[np.float64]) -> NDArray[np.f
     the start, with no user: 0), as `motion.build_trajectory` flies it: with `end: rtl`
     the climb to the RTL altitude, the flight home, its loiter and the landing; with
     `end: land` the landing there. Each ending starts at rest, so it does not depend on
-    the users before it: a one-stop trajectory gives it exactly."""
+    the users before it but for the nose an RTL that keeps its heading returns with
+    (`VehicleProfile.rtl_keeps_heading`): it is timed with the slowest nose, so the
+    solvers' ending is never shorter than the trajectory's (`slowest_rtl_nose`)."""
     profile = vehicle_profile(scenario)
     out = np.zeros(len(pts) + 1)
     for j, p in enumerate(pts):
         traj = build_trajectory(scenario.uav.start_enu_m,
                                 [Stop("u", (float(p[0]), float(p[1]), float(p[2])), 0.0)],
                                 scenario.uav.altitude_m, profile, scenario.planner.end,
-                                scenario.wind)
+                                scenario.wind, slowest_rtl_nose=True)
         out[j + 1] = traj.duration_s - traj.arrivals["u"]
     return out
 

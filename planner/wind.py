@@ -231,21 +231,24 @@ def _along_across(track: NDArray[np.float64], air: NDArray[np.float64],
 
 
 def ground_speed_limit(track_en: ArrayLike, air_en_m_s: ArrayLike,
-                       max_airspeed_m_s: float | None) -> NDArray[np.float64]:
+                       max_airspeed_m_s: float | None,
+                       norm_p: float = DRAG_NORM_P) -> NDArray[np.float64]:
     """The fastest ground speed (m/s) along each horizontal track of `track_en` (..., 2)
     (east, north; any length, zero-length tracks give +inf) that keeps the airspeed
-    within `max_airspeed_m_s` (the body-axis drag law of the module docstring) in the air
-    velocity `air_en_m_s` (one, or one per track). +inf everywhere without
-    a limit or in calm air; 0 where the wind's crosswind part alone exceeds the limit or
-    the headway is negative (the vehicle cannot make good that track)."""
+    within `max_airspeed_m_s` (the body-axis drag law of the module docstring, the nose
+    along the track) in the air velocity `air_en_m_s` (one, or one per track). +inf
+    everywhere without a limit or in calm air; 0 where the wind's crosswind part alone
+    exceeds the limit or the headway is negative (the vehicle cannot make good that
+    track). `norm_p` 2 is the round law |a| <= V_a: the slowest any heading of the nose
+    gives, as the p-norm (p >= 2) of the air's parts along and across it is at most |a|."""
     track = np.asarray(track_en, dtype=np.float64)
     air = np.asarray(air_en_m_s, dtype=np.float64)  # (2,) or one per track (..., 2)
     shape = np.broadcast_shapes(track.shape[:-1], air.shape[:-1])
     if max_airspeed_m_s is None or not np.any(air):
         return np.full(shape, np.inf)
     length, along, cross = _along_across(track, air)
-    room = max_airspeed_m_s**DRAG_NORM_P - np.abs(cross) ** DRAG_NORM_P
-    u = along + np.maximum(room, 0.0) ** (1.0 / DRAG_NORM_P)
+    room = max_airspeed_m_s**norm_p - np.abs(cross) ** norm_p
+    u = along + np.maximum(room, 0.0) ** (1.0 / norm_p)
     u = np.where(room > 0.0, np.maximum(u, 0.0), 0.0)
     return np.where(length > 0.0, u, np.inf)
 

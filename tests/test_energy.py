@@ -149,15 +149,23 @@ def test_closed_form_leg_energy_matches_the_sampled_trajectory(
 def test_energy_matrix_sums_to_the_mission_energy(wind: Wind, end: Literal["rtl", "land"],
                                                   ) -> None:
     # the matrix (closed form, the endings computed leg by leg) against the sampled
-    # trajectory of whole missions; an aerial user above H returns on a sloped leg
+    # trajectory of whole missions; an aerial user above H returns on a sloped leg. The
+    # matrix ends the RTL as slow as any nose makes it (it cannot know the last leg):
+    # exactly the trajectory flown so, and no less than the one with the nose the last
+    # leg leaves (0.5 % more here, in 6 m/s)
     prof = get_profile("arducopter")
     pts = np.array([[120.0, 40.0, 60.0], [-80.0, 150.0, 60.0], [60.0, -120.0, 80.0]])
     holds = np.array([3.0, 5.0, 2.0])
     e = energy_matrix((0.0, 0.0, 0.0), pts, 60.0, holds, prof, prof.power, end, wind)
     for order in ([0, 1, 2], [2, 0], [1], []):
         stops = [Stop(f"u{i}", tuple(pts[i]), float(holds[i])) for i in order]
-        traj = build_trajectory((0.0, 0.0, 0.0), stops, 60.0, prof, end, wind)
+        traj = build_trajectory((0.0, 0.0, 0.0), stops, 60.0, prof, end, wind,
+                                slowest_rtl_nose=True)
         items = trajectory_energy(traj, prof.power)
+        held = build_trajectory((0.0, 0.0, 0.0), stops, 60.0, prof, end, wind)
+        held_wh = sum(it.wh for it in trajectory_energy(held, prof.power))
+        slow_wh = sum(it.wh for it in items)
+        assert slow_wh * 0.98 <= held_wh <= slow_wh + 1e-9
         nodes = [0, *(i + 1 for i in order), 0]
         total = sum(e[p, q] for p, q in itertools.pairwise(nodes))
         # the matrix holds the mean turn at each hover point; the trajectory turns by the

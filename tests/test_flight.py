@@ -652,11 +652,13 @@ class _Hold:
         return np.zeros(3), np.zeros(3), np.zeros(3)
 
 
-def test_the_rtl_flies_with_the_air_along_the_nose_as_planned() -> None:
-    """The plan times the return home with the air along a body axis (SITL's quad has
-    turned to the wind hovering at the last point); the JSBSim check flew it with the
-    last leg's heading instead, 45 deg off the air here, and the example in 8 m/s from
-    the east came home 5.5 s late in JSBSim while SITL flew it on time (-1.4 %)."""
+def test_the_rtl_flies_with_the_nose_the_plan_times_it_with() -> None:
+    """ArduCopter's RTL keeps the heading it has: the last leg's in calm air; in wind the
+    last leg's swung toward side-on while the quad hovered (SITL's quad does; the plan
+    times the return so). The JSBSim check flies the return with that nose: it flew it
+    with the last leg's heading before, and with the air along the nose before that,
+    and the example in 8 m/s from the east came home 5.5 s late in JSBSim while SITL
+    flew it on time (-1.4 %). PX4 turns to home (RTL_HDG_MD 0): along the track."""
     from planner.flight.simulate import _track_headings
     from planner.wind import Wind
 
@@ -666,8 +668,19 @@ def test_the_rtl_flies_with_the_air_along_the_nose_as_planned() -> None:
     calm = build_trajectory((0, 0, 0), stops, 60.0, profile, "rtl")
     windy = build_trajectory((0, 0, 0), stops, 60.0, profile, "rtl", east)
     legs = [math.atan2(100.0, 0.0), math.atan2(100.0, 100.0)]  # east, then north-east
-    assert [h for _, h in _track_headings(calm)] == pytest.approx(legs)  # RTL keeps b's
+    assert [h for _, h in _track_headings(calm)] == pytest.approx([*legs, legs[1]])
+    # by hand: the nose at 45 deg, the wind from 90: phi0 = -45 deg, and
+    # tan(phi) = tan(phi0) exp(2 k w^2 T) with T from the leg's end (less the lead) on
+    ab = next(leg for leg in windy.legs if leg.to_id == "b")
+    hovered = windy.hovers[-1].end_s - ab.end_s + profile.hover_weathervane_lead_s
+    k = math.radians(profile.hover_weathervane_deg_s_per_m2_s2) * 64.0
+    nose = 90.0 - math.degrees(math.atan(math.exp(2.0 * k * hovered)))
+    assert 0.0 < nose < 45.0
     headings = _track_headings(windy)
-    assert [h for _, h in headings] == pytest.approx([*legs, math.atan2(-8.0, 0.0)], abs=1e-9)
+    assert [h for _, h in headings] == pytest.approx([*legs, math.radians(nose)], abs=1e-9)
     rtl = next(leg for leg in windy.legs if leg.kind == "cruise" and leg.to_id == "start")
+    assert rtl.nose_deg == pytest.approx(nose)
     assert headings[-1][0] == pytest.approx(rtl.start_s)
+    px4 = build_trajectory((0, 0, 0), stops, 60.0, get_profile("px4"), "rtl", east)
+    home = math.atan2(-200.0, -100.0)
+    assert [h for _, h in _track_headings(px4)][-1] == pytest.approx(home)

@@ -23,10 +23,11 @@ from planner.motion import (
     profile_with,
     travel_time_matrix,
     travel_time_sd_matrix,
+    weathervaned_heading_deg,
 )
 from planner.pipeline import plan, served_probabilities
 from planner.scenario import Scenario, load_scenario, scenario_from_dict
-from planner.timing import timeline
+from planner.timing import ending_times_s, timeline
 from planner.wind import (
     CALM,
     Wind,
@@ -413,3 +414,71 @@ def test_legs_into_the_wind_take_the_headwind_term() -> None:
     early = build_trajectory(start, stops, 40.0, none, "rtl", wind).arrive_s("a")
     assert late - early == pytest.approx(0.067 * 5.0, abs=1e-9)
     assert late == pytest.approx(with_term[0, 1], abs=1e-6)
+
+
+# --------------------------------------------------------------------------------------
+# The RTL's nose: the last leg's heading, swung side-on to the wind in the hover
+# --------------------------------------------------------------------------------------
+
+
+@settings(max_examples=60, deadline=None)
+@given(heading=st.floats(0.0, 359.9), from_deg=st.floats(0.0, 359.9),
+       speed=st.floats(1.0, 10.0), duration=st.floats(0.0, 20.0))
+def test_the_hover_swings_the_nose_as_its_rate_law_integrates(
+        heading: float, from_deg: float, speed: float, duration: float) -> None:
+    """Against the rate law integrated numerically (dphi/dt = k w^2 sin 2 phi, small
+    Euler steps): the closed form lands where the steps do, never past side-on, and
+    the nose only ever turns toward the nearer side-on heading."""
+    wind = Wind(speed, from_deg, height_m=0.0)
+    k = 0.11
+    got = weathervaned_heading_deg(heading, wind, 60.0, k, duration)
+    phi = math.radians(heading - from_deg)
+    steps = 20_000
+    for _ in range(steps):
+        phi += math.radians(k * speed**2 * math.sin(2.0 * phi)) * duration / steps
+    expect = (math.degrees(phi) + from_deg) % 360.0
+    assert abs((got - expect + 180.0) % 360.0 - 180.0) < 0.05
+    rel0 = (heading - from_deg) % 180.0  # 0: into the wind or out of it, 90: side-on
+    rel1 = (got - from_deg) % 180.0
+    assert abs(rel1 - 90.0) <= abs(rel0 - 90.0) + 1e-6
+    assert (rel1 - 90.0) * (rel0 - 90.0) >= -1e-6  # it does not swing past side-on
+
+
+def test_a_nose_into_the_wind_or_side_on_stays_and_calm_swings_nothing() -> None:
+    wind = Wind(8.0, 90.0, height_m=0.0)
+    for heading in (90.0, 270.0, 0.0, 180.0):  # into, out of, and side-on to the wind
+        assert weathervaned_heading_deg(heading, wind, 60.0, 0.11, 30.0) == \
+            pytest.approx(heading)
+    assert weathervaned_heading_deg(45.0, CALM, 60.0, 0.11, 30.0) == 45.0
+    assert weathervaned_heading_deg(45.0, wind, 60.0, 0.0, 30.0) == 45.0
+    # by hand: 45 deg off the wind, 1 s in 8 m/s at k 0.11: tan(phi) = exp(2 k w^2 t)
+    phi = math.degrees(math.atan(math.exp(2.0 * math.radians(0.11) * 64.0)))
+    assert weathervaned_heading_deg(45.0, wind, 60.0, 0.11, 1.0) == pytest.approx(90.0 - phi)
+    # in the boundary layer (at 15 m of 60: half the speed) it swings a quarter as fast
+    sheared = Wind(8.0, 90.0, height_m=60.0)
+    assert weathervaned_heading_deg(45.0, sheared, 15.0, 0.11, 4.0) == pytest.approx(
+        weathervaned_heading_deg(45.0, wind, 60.0, 0.11, 1.0))
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), speed=st.floats(2.0, 8.0), from_deg=st.floats(0.0, 359.0))
+def test_the_solvers_ending_is_never_shorter_than_the_flown_one(
+        seed: int, speed: float, from_deg: float) -> None:
+    """The solvers end each order with the slowest RTL nose (`ending_times_s`): the
+    trajectory, with the nose the last leg and the hover really leave, ends no later."""
+    rng = np.random.default_rng(seed)
+    scenario = load_scenario(EXAMPLE)
+    wind = Wind(speed, from_deg)
+    scenario = dataclasses.replace(scenario, wind=wind)
+    pts = np.column_stack([rng.uniform(-150, 150, (4, 2)), np.full(4, 60.0)])
+    ends = ending_times_s(scenario, pts)
+    order = list(rng.permutation(4)[: rng.integers(1, 5)])
+    stops = [Stop(f"u{i}", tuple(float(c) for c in pts[i]), float(rng.uniform(0, 8)))
+             for i in order]
+    traj = build_trajectory(scenario.uav.start_enu_m, stops, scenario.uav.altitude_m, ARDU,
+                            "rtl", wind)
+    flown_end = traj.duration_s - traj.hovers[-1].end_s
+    assert flown_end <= ends[order[-1] + 1] + 1e-6
+    slow = build_trajectory(scenario.uav.start_enu_m, stops, scenario.uav.altitude_m, ARDU,
+                            "rtl", wind, slowest_rtl_nose=True)
+    assert slow.duration_s - slow.hovers[-1].end_s == pytest.approx(ends[order[-1] + 1])

@@ -32,7 +32,6 @@ from planner.flight.model import (
     quiet_jsbsim,
 )
 from planner.legs import leg_labels
-from planner.motion import START_ID
 
 __all__ = [
     "Envelope",
@@ -648,20 +647,17 @@ def _track_headings(traj: Any) -> list[tuple[float, float]]:
     its nose along: ArduCopter's WP_YAW_BEHAVIOR default faces the next waypoint, except
     in RTL, which keeps the heading it has (so does a climb or a descent). The drag of
     the vehicle is not the same on every side of it (quad_x's, like SITL's, acts on
-    each body axis), so the heading changes what a leg in wind can make good. In wind
-    the RTL flies with the air along the nose: SITL's quad, hovering at the last point,
-    has turned to the wind, and the plan's return is timed so (`motion.build_trajectory`)."""
+    each body axis), so the heading changes what a leg in wind can make good. A leg
+    the plan times with another heading (`Leg.nose_deg`: ArduCopter's RTL in wind, its
+    nose swung toward side-on while it hovered at the last stop) is flown with it."""
     out = []
-    wind = getattr(traj, "wind", None)
-    air = (0.0, 0.0) if wind is None else wind.air_velocity_en_m_s
     for leg in getattr(traj, "legs", ()):
         de, dn = (float(leg.end_enu_m[i]) - float(leg.start_enu_m[i]) for i in (0, 1))
         if leg.kind != "cruise" or math.hypot(de, dn) <= 1.0:
             continue
-        if leg.to_id != START_ID:
-            out.append((float(leg.start_s), math.atan2(de, dn)))
-        elif any(air):
-            out.append((float(leg.start_s), math.atan2(air[0], air[1])))
+        nose = getattr(leg, "nose_deg", None)
+        out.append((float(leg.start_s),
+                    math.atan2(de, dn) if nose is None else math.radians(nose)))
     return out
 
 
