@@ -40,7 +40,7 @@ from planner.motion import (
     wind_limited_legs,
 )
 from planner.profiles import VehicleProfile, get_profile
-from planner.radio import hover_points, user_rates_bps
+from planner.radio import dwell_radii_m, hover_points, user_rates_bps
 from planner.scenario import Scenario
 from planner.solvers import Solution, solve
 from planner.solvers.solve import LARGE_USERS, ORIENTEERING_ALGORITHMS
@@ -100,6 +100,9 @@ class PlannedMission:
     # (s, percent): a user was promised with max(s, percent % of its finish) to spare
     # (ruckig timing; planner.margin_s or the profile's promise_margin_s); None: none
     promise_margin: tuple[float, float] | None = None
+    # how far from each hover point its link keeps DWELL_RATE_SHARE of the rate (m):
+    # where the flown check counts the service (`radio.dwell_radii_m`)
+    dwell_radii_m: NDArray[np.float64] | None = None
 
     @property
     def satisfied(self) -> int:
@@ -275,7 +278,7 @@ def plan(
                           warnings=warnings, confidence=confidence,
                           p_served=None if sd is None else served_probabilities(visits, sd),
                           energy=energy, left_out_for_energy=left_out,
-                          promise_margin=promise)
+                          promise_margin=promise, dwell_radii_m=dwell_radii_m(scenario, pts))
 
 
 def promise_deadlines_s(deadline_s: NDArray[np.float64], margin_s: float,
@@ -587,6 +590,9 @@ def summary_dict(result: PlannedMission, travel_s_file: str | None = None) -> di
             "data_mbit": u.data_mbit,
             "endurance_s": u.endurance_s,
             "rate_mbps": float(result.rates_bps[i] / 1e6),
+            # where the flown check counts its service (radio.dwell_radii_m)
+            "dwell_radius_m": None if result.dwell_radii_m is None
+            else float(result.dwell_radii_m[i]),
             "data_s": float(result.data_s[i]),  # what the data needs (eq. (10))
             "hold_s": float(pb.service_s[i]),  # what the autopilot is commanded and flies
             "priority": u.priority,  # its weight in the objective (issue 23)

@@ -106,15 +106,57 @@ def user_rates_bps(scenario: Scenario, points_enu_m: FloatArray | None = None) -
     # Out-of-range links under- or overflow here (0 m: d^-alpha = inf); they are
     # reported below, with the user, instead of as numpy warnings.
     with np.errstate(divide="ignore", over="ignore", invalid="ignore", under="ignore"):
-        d = np.linalg.norm(pts - pos, axis=1)
-        delta = np.abs(pts[:, 2] - pos[:, 2])
-        aerial = np.array([u.kind == "aerial" for u in scenario.users])
-        r = scenario.radio
-        snr = np.where(aerial, aerial_snr(d, r), ground_snr(d, delta, r))
-        rates = shannon_rate_bps(snr, r.bandwidth_hz)
+        rates = _rates_from_bps(scenario, pts)
         service = np.array([u.data_mbit for u in scenario.users]) * 1e6 / rates
+    d = np.linalg.norm(pts - pos, axis=1)
     _check_links(scenario, rates, service, d)
     return rates
+
+
+def _rates_from_bps(scenario: Scenario, points_enu_m: FloatArray) -> FloatArray:
+    """Each user's rate (bit/s) from UAV positions `points_enu_m` (U, ..., 3): user i's
+    link from every position of row i."""
+    pos = scenario.positions_enu_m()
+    pts = np.asarray(points_enu_m, dtype=np.float64)
+    extra = (1,) * (pts.ndim - 2)
+    user = pos.reshape(pos.shape[0], *extra, 3)
+    d = np.linalg.norm(pts - user, axis=-1)
+    delta = np.abs(pts[..., 2] - user[..., 2])
+    aerial = np.array([u.kind == "aerial" for u in scenario.users]).reshape(-1, *extra)
+    r = scenario.radio
+    snr = np.where(aerial, aerial_snr(d, r), ground_snr(d, delta, r))
+    return shannon_rate_bps(snr, r.bandwidth_hz)
+
+
+# The flown check counts a user's service while the UAV is where its link gives at
+# least DWELL_RATE_SHARE of the planned rate, within DWELL_RADIUS_MAX_M of the hover
+# point (planner.flown.compare): a service there takes at most 1 / share as long.
+DWELL_RATE_SHARE = 0.95
+DWELL_RADIUS_MAX_M = 5.0
+# the radius of summaries written before the radius was (ArduCopter's WPNAV_RADIUS)
+LEGACY_DWELL_RADIUS_M = 2.0
+_DWELL_STEP_M = 0.1
+
+
+def dwell_radii_m(scenario: Scenario, points_enu_m: FloatArray | None = None,
+                  share: float = DWELL_RATE_SHARE,
+                  cap_m: float = DWELL_RADIUS_MAX_M) -> FloatArray:
+    """(U,) how far (m, to 0.1 m, at most `cap_m`) the UAV may be from each user's hover
+    point in any direction (the 6 axes and 8 diagonals, checked every 0.1 m out) with its
+    link still at least `share` of the rate from the point itself. A ground user 60 m
+    below keeps 95 % far beyond 5 m; an aerial user 10 m off, about a metre or two."""
+    pts = hover_points(scenario) if points_enu_m is None else np.asarray(points_enu_m, float)
+    axes = np.vstack([np.eye(3), -np.eye(3)])
+    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) / np.sqrt(3)
+    dirs = np.vstack([axes, corners])  # (14, 3)
+    radii = np.arange(1, round(cap_m / _DWELL_STEP_M) + 1) * _DWELL_STEP_M  # (R,)
+    around = pts[:, None, None, :] + radii[None, :, None, None] * dirs[None, None, :, :]
+    with np.errstate(divide="ignore", over="ignore", invalid="ignore", under="ignore"):
+        base = _rates_from_bps(scenario, pts)
+        rates = _rates_from_bps(scenario, around)  # (U, R, 14)
+    ok = np.all(rates >= share * base[:, None, None], axis=2)  # (U, R)
+    leading = np.where(ok.all(axis=1), len(radii), np.argmin(ok, axis=1))
+    return np.round(leading * _DWELL_STEP_M, 6)
 
 
 def _check_links(scenario: Scenario, rates: FloatArray, service_s: FloatArray,

@@ -425,3 +425,35 @@ def test_reader_errors_are_mission_file_errors(tmp_path: Path) -> None:
     (tmp_path / "x.tlog").write_bytes(bytes(range(256)) * 8)
     with pytest.raises(MissionFileError, match=r"x\.tlog"):
         read_flight_log(tmp_path / "x.tlog")
+
+
+def test_the_dwell_counts_where_the_link_serves_not_how_fast_the_vehicle_creeps() -> None:
+    """PX4's hold as SIH flew it (bench seed 52, u6): in at 3 m/s, 2.2 m past the point,
+    creeping back at up to 0.5 m/s. Within 2 m and below 0.5 m/s it "stayed" 2.96 s of a
+    6.56 s service; where the link keeps 95 % of its rate (2.7 m for that aerial user)
+    it stayed the whole hold. The user is covered when that dwell gives the data at 95 %
+    of the rate: 6.56 / 0.95 = 6.91 s."""
+    from planner.flown.compare import FlownUser
+    from planner.flown.logs import FlownMission
+
+    t = np.arange(0.0, 12.0, 0.05)
+    # along x: in at 3 m/s, 2.2 m past the point (x = 0) at 2.4 s, held there 2 s, then
+    # creeping back at 0.25 m/s (0.55 m/s for a second at 8-9 s) to 0.3 m by 12 s
+    x = np.where(t < 2.4, -5.0 + 3.0 * t, np.where(t < 4.4, 2.2, 2.2 - 0.25 * (t - 4.4)))
+    speed = np.where(t < 2.4, 3.0, np.where(t < 4.4, 0.0, 0.25))
+    speed[(t >= 8.0) & (t <= 9.0)] = 0.55
+    pos = np.column_stack([x, np.zeros_like(t), np.zeros_like(t)])
+    flown = FlownMission(0.0, {}, {}, None, None, t, pos, speed, ())
+    legacy = flown.dwell_s((0.0, 0.0, 0.0), 0.0, 12.0)  # 2 m, below 0.5 m/s
+    radio = flown.dwell_s((0.0, 0.0, 0.0), 0.0, 12.0, radius_m=2.7, speed_m_s=np.inf)
+    # by hand, on the 20 Hz samples: the longest slow stretch within 2 m is 9.05-11.95 s
+    assert legacy == pytest.approx(11.95 - 9.05)
+    assert radio == pytest.approx(11.95 - 0.8)  # within 2.7 m from x = -2.6 at 0.8 s on
+    assert legacy < 6.56 < 6.56 / 0.95 < radio
+
+    def user(dwell: float) -> FlownUser:
+        return FlownUser("u6", 6, 6.56, 9.56, 132.1, 118.4, 125.0, 118.2, 124.8, dwell,
+                         True, True, 2.7)
+
+    assert user(6.56 / 0.95 - 0.1).covered and not user(6.56 / 0.95 - 0.15).covered
+    assert user(radio).covered and not user(legacy).covered

@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 
 from planner.radio import (
+    DWELL_RADIUS_MAX_M,
     aerial_path_loss_db,
     aerial_snr,
     dbm_to_w,
+    dwell_radii_m,
     elevation_angle,
     ground_gain,
     ground_snr,
@@ -96,3 +98,21 @@ def test_hover_point_keeps_min_separation_from_aerial_user() -> None:
     assert p == pytest.approx([30.0 + 16 * 0.6, 40.0 + 16 * 0.8, 100.0])
     assert np.linalg.norm(p - np.array([30.0, 40.0, 88.0])) == pytest.approx(20.0)
     assert user_rates_bps(sc)[0] == pytest.approx(6.5398416e6, rel=1e-7)
+
+
+def test_dwell_radius_is_where_the_link_keeps_its_share_of_the_rate() -> None:
+    """An aerial user at H right above the start: its hover point 20 m east of it (the
+    minimum separation), so straight east is where the link weakens fastest. By hand,
+    from SNR(d) = 92.044 (20 / d)^2 (eq. (9) at 20 m, above): 95 % of log2(1 + SNR(20))
+    is kept out to 20 sqrt(92.044 / (2^(0.95 log2 93.044) - 1)) - 20 = 2.43 m: 2.4 m on
+    the 0.1 m grid. A ground user 100 m below keeps 95 % beyond the 5 m cap."""
+    sc = _scenario([User("a", "aerial", (0.0, 0.0, 100.0), 10.0, 50.0),
+                    User("g", "ground", (30.0, -40.0, 0.0), 10.0, 50.0)])
+    exact = 20.0 * np.sqrt(92.044025 / (2.0 ** (0.95 * np.log2(93.044025)) - 1.0)) - 20.0
+    assert exact == pytest.approx(2.431, abs=1e-3)
+    radii = dwell_radii_m(sc, share=0.95)
+    assert radii[0] == pytest.approx(np.floor(exact * 10.0) / 10.0)
+    assert radii[1] == DWELL_RADIUS_MAX_M
+    # stricter shares shrink every radius; the ground link's too, below the cap
+    strict = dwell_radii_m(sc, share=0.999)
+    assert strict[0] < radii[0] and strict[1] < DWELL_RADIUS_MAX_M

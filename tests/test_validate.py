@@ -264,6 +264,29 @@ def test_mission_from_summary_rebuilds_the_trajectory(planned_files: Path) -> No
     assert mission.notes == ()
 
 
+def test_the_summary_carries_each_users_dwell_radius_and_old_ones_read_2_m(
+        planned_files: Path) -> None:
+    """Where the flown check counts a user's service (`radio.dwell_radii_m`, from the
+    scenario the plan was made of) is written per user and read back; a summary from
+    before it gets ArduCopter's WPNAV_RADIUS, the radius the check had."""
+    from planner.radio import LEGACY_DWELL_RADIUS_M, dwell_radii_m
+    from planner.scenario import load_scenario
+
+    summary = _summary(planned_files)
+    scenario = load_scenario(summary["scenario"])
+    hover = np.array([u["hover_enu_m"] for u in summary["users"]])
+    expect = dwell_radii_m(scenario, hover)
+    mission = mission_from_summary(summary)
+    for raw, r in zip(summary["users"], expect, strict=True):
+        assert raw["dwell_radius_m"] == pytest.approx(float(r))
+        assert mission.user(raw["id"]).dwell_radius_m == pytest.approx(float(r))
+    old = copy.deepcopy(summary)
+    for raw in old["users"]:
+        del raw["dwell_radius_m"]
+    assert {u.dwell_radius_m for u in mission_from_summary(old).users} == {
+        LEGACY_DWELL_RADIUS_M}
+
+
 def test_summary_names_data_and_hold_and_old_summaries_still_read(
         planned_files: Path) -> None:
     """data_s is what the data needs, hold_s what the autopilot flies; a summary written

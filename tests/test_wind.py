@@ -441,7 +441,9 @@ def test_the_hover_swings_the_nose_as_its_rate_law_integrates(
     rel0 = (heading - from_deg) % 180.0  # 0: into the wind or out of it, 90: side-on
     rel1 = (got - from_deg) % 180.0
     assert abs(rel1 - 90.0) <= abs(rel0 - 90.0) + 1e-6
-    assert (rel1 - 90.0) * (rel0 - 90.0) >= -1e-6  # it does not swing past side-on
+    # it does not swing past side-on: sin(2 phi), the rate's sign, keeps its sign
+    phi0, phi1 = (math.radians(h - from_deg) for h in (heading, got))
+    assert math.sin(2.0 * phi0) * math.sin(2.0 * phi1) >= -1e-9
 
 
 def test_a_nose_into_the_wind_or_side_on_stays_and_calm_swings_nothing() -> None:

@@ -29,6 +29,7 @@ from planner.cli.common import (
     wind_with_overrides,
 )
 from planner.errors import MissionFileError, ScenarioError
+from planner.radio import DWELL_RATE_SHARE
 from planner.wind import Wind
 
 if TYPE_CHECKING:
@@ -793,8 +794,10 @@ def write_flown(args: argparse.Namespace, mission: Any, mission_plan: Any, path:
              for k, u in enumerate(cmp.users, 1)],
             "rlrrrrrrrrl"):
             print(line)
-        print("data: the time the user's data needs; hold: what the autopilot holds; dwell: "
-              "how\nlong the telemetry shows the vehicle at the point (it must cover the data)")
+        print("data: the time the user's data needs; hold: what the autopilot holds;\n"
+              "dwell: how long the telemetry shows the vehicle where the link keeps "
+              f"{100 * DWELL_RATE_SHARE:g} %\nof its rate (within the user's dwell radius of "
+              "the point); it must cover the\ndata at that rate")
         print()
         print("legs (s, each to the end of its hold):")
         for line in text_table(

@@ -1107,6 +1107,7 @@ def flown_report_data(cmp: FlownComparison, mission: FlyableMission, flown: Flow
             "error_s": _r(u.error_s, "time"),
             "error_percent": _r(_rel(u.error_s, u.planned_done_s), "percent"),
             "dwell_s": _r(u.dwell_s, "time"),
+            "dwell_radius_m": u.dwell_radius_m,
             "service_covered": u.covered,
             "satisfied_planned": u.satisfied_planned,
             "satisfied_flown": u.satisfied_flown,

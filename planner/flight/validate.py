@@ -46,6 +46,7 @@ from planner.geo import GeoPoint, geodetic_to_enu
 from planner.motion import Stop, Trajectory, build_trajectory
 from planner.power import Battery
 from planner.profiles import VehicleProfile, profile_with
+from planner.radio import LEGACY_DWELL_RADIUS_M
 from planner.scenario import Scenario
 from planner.timing import DEADLINE_SLACK_S, vehicle_profile
 from planner.wind import CALM, Wind, airspeed_m_s, from_air_velocity
@@ -126,6 +127,9 @@ class MissionUser:
     endurance_s: float
     hold_s: float
     rate_mbps: float
+    # how far from the hover point the link keeps `radio.DWELL_RATE_SHARE` of its rate:
+    # where the flown check counts the service (older summaries: WPNAV_RADIUS, 2 m)
+    dwell_radius_m: float = LEGACY_DWELL_RADIUS_M
 
     @property
     def data_s(self) -> float:
@@ -200,6 +204,8 @@ def mission_from_planned(result: PlannedMission) -> FlyableMission:
             endurance_s=float(u.endurance_s),
             hold_s=float(pb.service_s[i]),  # the commanded hold
             rate_mbps=float(result.rates_bps[i] / 1e6),
+            dwell_radius_m=LEGACY_DWELL_RADIUS_M if result.dwell_radii_m is None
+            else float(result.dwell_radii_m[i]),
         )
         for i, u in enumerate(sc.users)
     )
@@ -368,6 +374,9 @@ def mission_from_summary(
                 hold_s=rd.number(u, "hold_s" if "hold_s" in u else "service_s",
                                     f"{where}.hold_s", non_negative=True),
                 rate_mbps=rd.number(u, "rate_mbps", f"{where}.rate_mbps", non_negative=True),
+                dwell_radius_m=LEGACY_DWELL_RADIUS_M if u.get("dwell_radius_m") is None
+                else rd.number(u, "dwell_radius_m", f"{where}.dwell_radius_m",
+                               non_negative=True),
             )
         )
     ids = {u.id for u in users}

@@ -8,9 +8,12 @@ returns a `FlownComparison`. Pure: no I/O.
 A user's flown completion is when the autopilot reported its waypoint done (the end of
 the hold), its flown arrival that minus the hold (ArduPilot starts the hold when it has
 reached the waypoint). Independently of the autopilot's word, the telemetry gives the
-dwell: how long the vehicle stayed within WPNAV_RADIUS (2 m) of the hover point and
-below 0.5 m/s; the service is covered when that dwell is at least the time the data
-needs, less the telemetry's resolution.
+dwell: the longest stretch the vehicle stayed where the user's link keeps at least
+`radio.DWELL_RATE_SHARE` (95 %) of its planned rate, within the user's dwell radius of
+the hover point (`radio.dwell_radii_m`, in the summary; 2 m for older ones); the service
+is covered when that dwell is at least the time the data needs there, data_s / share,
+less the telemetry's resolution. Its speed does not matter to the link: PX4 starts its
+hold braking and creeps back from up to 2.35 m past the point, still serving.
 
 Where the log has the battery (`FlownMission.battery`), `FlownComparison.energy` holds
 the flown energy per segment: the take-off, each leg split into its flight and its hold
@@ -35,6 +38,7 @@ from planner.flown.logs import FlownMission
 from planner.geo import GeoPoint, geodetic_to_enu
 from planner.mavlink.plan_file import MissionPlan, WireItem, mav, to_mavlink_items
 from planner.motion import START_ID
+from planner.radio import DWELL_RATE_SHARE, LEGACY_DWELL_RADIUS_M
 from planner.timing import DEADLINE_SLACK_S
 
 __all__ = [
@@ -80,6 +84,7 @@ class FlownUser:
     dwell_s: float | None
     satisfied_planned: bool
     satisfied_flown: bool
+    dwell_radius_m: float = LEGACY_DWELL_RADIUS_M
 
     @property
     def error_s(self) -> float | None:
@@ -88,8 +93,10 @@ class FlownUser:
 
     @property
     def covered(self) -> bool:
-        """The vehicle stayed long enough for the data (dwell >= data time)."""
-        return self.dwell_s is not None and self.dwell_s + DWELL_RESOLUTION_S >= self.data_s
+        """The vehicle stayed long enough for the data (dwell >= the data's time at the
+        least rate the dwell radius allows)."""
+        return (self.dwell_s is not None
+                and self.dwell_s + DWELL_RESOLUTION_S >= self.data_s / DWELL_RATE_SHARE)
 
 
 @dataclass(frozen=True)
@@ -349,12 +356,13 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan, flown: FlownMissio
         if got is not None:
             pt = geodetic_to_enu(GeoPoint(item.x / 1e7, item.y / 1e7, home.alt_amsl_m), home)
             dwell = flown.dwell_s((float(pt[0]), float(pt[1]), float(item.z)),
-                                  flown.started.get(seq, prev_flown), got)
+                                  flown.started.get(seq, prev_flown), got,
+                                  radius_m=u.dwell_radius_m, speed_m_s=math.inf)
         planned_ok = done <= u.endurance_s + DEADLINE_SLACK_S
         flown_ok = got is not None and got <= u.endurance_s + DEADLINE_SLACK_S
         # the hold the autopilot was commanded (param1): the service plus any hold lead
         fu = FlownUser(uid, seq, data_s, float(item.param1), u.endurance_s, arrive, done,
-                       flown_arrive, got, dwell, planned_ok, flown_ok)
+                       flown_arrive, got, dwell, planned_ok, flown_ok, u.dwell_radius_m)
         users.append(fu)
         # the leg as the report names it (planner.legs), with the hold at its end
         name = f"leg {here} -> {uid}"
@@ -371,8 +379,10 @@ def compare_flown(mission: FlyableMission, plan: MissionPlan, flown: FlownMissio
             reasons.append(f"{uid}: promised as satisfied but flown late: done at {got:.2f} s, "
                            f"deadline {u.endurance_s:.2f} s (planned {done:.2f} s)")
         if got is not None and not fu.covered:
-            reasons.append(f"{uid}: the vehicle stayed {dwell:.2f} s at the hover point, the "
-                           f"data needs {data_s:.2f} s (hold commanded {item.param1:g} s)")
+            reasons.append(f"{uid}: the vehicle stayed {dwell:.2f} s within "
+                           f"{u.dwell_radius_m:g} m of the hover point, the data needs "
+                           f"{data_s / DWELL_RATE_SHARE:.2f} s there (hold commanded "
+                           f"{item.param1:g} s)")
         prev_planned = done
         prev_flown = got if got is not None else prev_flown
         here = uid
