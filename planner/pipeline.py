@@ -45,6 +45,7 @@ from planner.scenario import Scenario
 from planner.solvers import Solution, solve
 from planner.solvers.solve import LARGE_USERS, ORIENTEERING_ALGORITHMS
 from planner.solvers.windows import MAX_USERS as WINDOW_EXACT_MAX_USERS
+from planner.solvers.windows import MAX_USERS_TURN as WINDOW_EXACT_MAX_USERS_TURN
 from planner.timing import (
     DEADLINE_SLACK_S,
     ENERGY_SLACK_WH,
@@ -234,7 +235,8 @@ def plan(
     optimum = None
     exact_users = cfg.exact_max_users
     if planned.orienteering:  # the exact programme of solvers.windows
-        exact_users = min(exact_users, WINDOW_EXACT_MAX_USERS)
+        exact_users = min(exact_users, WINDOW_EXACT_MAX_USERS_TURN if planned.turn_s > 0.0
+                          else WINDOW_EXACT_MAX_USERS)
     if problem.n_users <= exact_users:
         note("exact optimum (branch and bound)")
         best = solution.order if algorithm == "exact" else skip_unsatisfiable(

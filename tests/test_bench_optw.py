@@ -199,7 +199,7 @@ def test_held_users_go_back_last() -> None:
     travel = np.array([[0.0, 10.0, 10.0], [10.0, 0.0, 30.0], [10.0, 30.0, 0.0]])
     service, due = np.array([1.0, 1.0]), np.array([12.0, 12.0])
     pb = (travel, service, due, np.zeros(2), np.array([10.0, 1.0]), travel[:, 0].copy(),
-          100.0)
+          100.0, np.zeros((1, 2)), 0.0)  # no turn term
     for hold, want in ((False, 0), (True, 1)):
         route, inroute = np.empty(3, np.int64), np.zeros(2, np.bool_)
         arr, wait, done, ms = np.empty(3), np.empty(3), np.empty(3), np.empty(4)

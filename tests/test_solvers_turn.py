@@ -207,3 +207,40 @@ def test_double_q_learns_on_the_turns() -> None:
         assert skip_unsatisfiable(p, order) == order, seed  # masked on the legs flown
         hits += len(order) == _brute(p)
     assert hits >= 0.8 * len(seeds)  # 100 of 100 seeds at the default episodes
+
+
+def _brute_value(p: Problem) -> float:
+    """The most summed priority any order serves (its users in time, the others not
+    flown to), over every ordered subset, on the timeline itself (its turns)."""
+    best = 0.0
+    for k in range(1, p.n_users + 1):
+        for order in itertools.permutations(range(p.n_users), k):
+            best = max(best, served_value(p, list(order)))
+    return best
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_the_orienteering_solvers_plan_on_the_turns_flown(seed: int) -> None:
+    """With priorities (issue 23) the windows programmes carry the turn: the exact one
+    finds the optimum of the timeline (brute force over ordered subsets), and no user of
+    either's order is late there (nothing for skip_unsatisfiable to drop). On the mean
+    legs they missed it: on seeds 0-39 of these, the exact one reached the optimum on
+    24 (433 of 452 summed priority)."""
+    from planner.solvers.windows import exact_window_order, window_heuristic_order
+
+    rng = np.random.default_rng(100 + seed)
+    base = _random_problem(seed)
+    u = base.n_users
+    p = dataclasses.replace(base, priority=rng.choice([1.0, 2.0, 3.0], u),
+                            release_s=np.zeros(u))
+    assert p.end_s is not None and p.release_s is not None and p.priority is not None
+    args = (p.travel_s, p.service_s, p.deadline_s, p.release_s, p.priority, p.end_s,
+            p.mission_time_limit_s)
+    turn = {"nodes": p.nodes_en_m, "turn_s": p.turn_s}
+    exact = exact_window_order(*args, **turn)
+    heur = window_heuristic_order(*args, 1, 2000, **turn)
+    for order in (exact, heur):
+        assert skip_unsatisfiable(p, order) == order
+    assert served_value(p, list(exact)) == _brute_value(p)
+    assert served_value(p, list(solve(p, "exact", seed=1).order)) == _brute_value(p)
+    assert served_value(p, list(heur)) <= _brute_value(p)

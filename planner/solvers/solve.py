@@ -310,12 +310,15 @@ def _solve_orienteering(problem: Problem, algorithm: str, seed: int, episodes: i
     assert problem.end_s is not None
     args = (problem.travel_s, problem.service_s, problem.deadline_s, problem.release_s,
             problem.priority, problem.end_s, problem.mission_time_limit_s)
+    turn = _turn_args(problem)
     if algorithm == "exact":
-        order, _ = _watched(lambda c: exact_window_order(*args, c), algorithm, 0, "sets")
+        order, _ = _watched(lambda c: exact_window_order(*args, c, **turn), algorithm, 0,
+                            "sets")
         return Solution(skip_unsatisfiable(problem, order), algorithm, seed, None,
                         time.perf_counter() - t0, method="exact (dynamic programme)")
     its = episodes or default_iterations(problem.n_users)
-    order, timed_out = _watched(lambda c: window_heuristic_order(*args, seed, its, c),
+    order, timed_out = _watched(lambda c: window_heuristic_order(*args, seed, its, c,
+                                                                 **turn),
                                 "heuristic", its, "iterations", time_limit_s)
     note = ", stopped by the time limit" if timed_out else ""
     return Solution(skip_unsatisfiable(problem, order), algorithm, seed, its,

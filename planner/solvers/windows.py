@@ -27,6 +27,11 @@ keeps its own kernels (`exact`, `heuristic`) unchanged. With the new terms:
   (every HOLD_EVERY-th iteration; 1: all): by the ratio, a user of high priority next
   to the start is always put back first, and the two cheaper users that fit only in
   its stead (r110: 16 out, 9 + 8 in) never got in.
+* The turn term (`timing.Problem.turn_s`: a leg's time depends on the heading change at
+  the user it leaves): the programme's states become (set, last, the node before it),
+  at most MAX_USERS_TURN users; the heuristic times the route after an insertion again
+  instead of reading max shifts (the turns at the new user's neighbours change). Both
+  then plan on the legs the timeline flies. Without it nothing changes.
 * `prove_window_order`: branch and bound for any number of users, to prove an optimum
   (bench/bench_optw.py --prove). Depth first from the start, children best bound first,
   from an incumbent (the heuristic's route); the bound of a route extended by user k is
@@ -47,6 +52,8 @@ from numba import njit
 from planner.solvers.env import DEADLINE_SLACK_S
 
 MAX_USERS = 18  # 2^18 sets * 18 last users * 8 bytes = 38 MB of finish times
+# with a turn term the states are (set, last, the node before it): 2^15 * 15 * 16 * 10 B
+MAX_USERS_TURN = 15
 CYCLE = 2000  # ruin-and-recreate iterations per acceptance cycle
 _ACCEPT = 0.05  # the threshold at a cycle's start, as a fraction of the best value
 # (one profit is 10-40 of ~300 on the Solomon sets: 1 % never accepted a worse route)
@@ -56,6 +63,80 @@ _MAX_REMOVE = 20  # users a ruin removes, at most
 HOLD_EVERY = 1  # every HOLD_EVERY-th ruin's users are re-inserted after the others
 # (r110, 60 000 iterations, seeds 1-8: 1 reached 284 on 8, 2 on 2, 3 on 1 of them)
 _CHECK_EVERY = 1 << 14  # DP sets between two looks at the control array
+
+
+@njit(cache=True)
+def _turn(nodes: np.ndarray, half: float, b: int, a: int, c: int) -> float:
+    """`timing.Problem.turn_extra_s` of the leg a -> c come from b (nodes: 0 the start,
+    i + 1 user i): -half cos of the heading change; 0 without a turn, from the start or
+    on a leg of length 0."""
+    if half == 0.0 or a == 0:
+        return 0.0
+    x1, y1 = nodes[a, 0] - nodes[b, 0], nodes[a, 1] - nodes[b, 1]
+    x2, y2 = nodes[c, 0] - nodes[a, 0], nodes[c, 1] - nodes[a, 1]
+    l1, l2 = np.hypot(x1, y1), np.hypot(x2, y2)
+    if l1 == 0.0 or l2 == 0.0:
+        return 0.0
+    return -half * (x1 * x2 + y1 * y2) / (l1 * l2)
+
+
+@njit(cache=True, nogil=True)
+def _dp_turn(travel: np.ndarray, service: np.ndarray, due: np.ndarray, release: np.ndarray,
+             prio: np.ndarray, end: np.ndarray, limit: float, nodes: np.ndarray,
+             half: float, control: np.ndarray) -> np.ndarray:
+    """`_dp` with the turn term: the states are (set, last, the node before last), each
+    keeping its earliest finish (the next leg's turn depends on where the UAV came from;
+    arriving earlier is still never worse), and each its predecessor's node before."""
+    u = service.shape[0]
+    full = 1 << u
+    best_t = np.full((full, u, u + 1), np.inf)
+    back = np.full((full, u, u + 1), -1, np.int16)
+    value = np.zeros(full)
+    for mask in range(1, full):
+        low = mask & -mask
+        b = 0
+        while (1 << b) != low:
+            b += 1
+        value[mask] = value[mask ^ low] + prio[b]
+    for j in range(u):  # straight from the start: no turn
+        d = max(travel[0, j + 1], release[j]) + service[j]
+        if d <= due[j] and d + end[j + 1] <= limit:
+            best_t[1 << j, j, 0] = d
+    best_mask, best_last, best_prev, best_v = 0, -1, -1, 0.0
+    for mask in range(1, full):
+        if mask % _CHECK_EVERY == 0:
+            control[1] = mask
+            if control[0] != 0:
+                break
+        for last in range(u):
+            if not mask & (1 << last):
+                continue
+            for prev in range(u + 1):
+                t = best_t[mask, last, prev]
+                if t == np.inf:
+                    continue
+                if value[mask] > best_v:
+                    best_mask, best_last, best_prev, best_v = mask, last, prev, value[mask]
+                for j in range(u):
+                    if mask & (1 << j):
+                        continue
+                    d = max(t + travel[last + 1, j + 1]
+                            + _turn(nodes, half, prev, last + 1, j + 1), release[j]) + service[j]
+                    if d <= due[j] and d + end[j + 1] <= limit:
+                        nm = mask | (1 << j)
+                        if d < best_t[nm, j, last + 1]:
+                            best_t[nm, j, last + 1] = d
+                            back[nm, j, last + 1] = prev
+    order = np.empty(u, np.int64)
+    n = 0
+    mask, last, prev = best_mask, best_last, best_prev
+    while last >= 0:  # walk back along the stored predecessors
+        order[n] = last
+        n += 1
+        pp = back[mask, last, prev]
+        mask ^= 1 << last
+        last, prev = prev - 1, pp
+    return order[:n][::-1].copy()
 
 
 @njit(cache=True, nogil=True)
@@ -119,22 +200,35 @@ def _dp(travel: np.ndarray, service: np.ndarray, due: np.ndarray, release: np.nd
 
 def exact_window_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
                        release: np.ndarray, priority: np.ndarray, end: np.ndarray,
-                       limit_s: float, control: np.ndarray | None = None) -> tuple[int, ...]:
+                       limit_s: float, control: np.ndarray | None = None, *,
+                       nodes: np.ndarray | None = None, turn_s: float = 0.0,
+                       ) -> tuple[int, ...]:
     """An order of greatest summed priority (every user in it in time, the mission
-    ending by `limit_s`). ValueError above MAX_USERS users."""
+    ending by `limit_s`), with the turn term of `timing.Problem` when `turn_s` > 0 (at
+    the positions `nodes`, (U+1, 2)). ValueError above MAX_USERS users (MAX_USERS_TURN
+    with a turn)."""
     u = service.shape[0]
-    if u > MAX_USERS:
+    turn = turn_s > 0.0 and nodes is not None
+    cap = MAX_USERS_TURN if turn else MAX_USERS
+    if u > cap:
         raise ValueError(f"the exact search with priorities, release times or a mission "
-                         f"time limit takes at most {MAX_USERS} users, got {u}; use the "
+                         f"time limit takes at most {cap} users"
+                         f"{' with a turn term' if turn else ''}, got {u}; use the "
                          "heuristic")
     if u == 0:
         return ()
     if control is None:
         control = np.zeros(2, np.int64)
-    order = _dp(np.ascontiguousarray(travel, np.float64), np.asarray(service, np.float64),
-                np.asarray(deadline, np.float64) + DEADLINE_SLACK_S,
-                np.asarray(release, np.float64), np.asarray(priority, np.float64),
-                np.asarray(end, np.float64), float(limit_s) + DEADLINE_SLACK_S, control)
+    args = (np.ascontiguousarray(travel, np.float64), np.asarray(service, np.float64),
+            np.asarray(deadline, np.float64) + DEADLINE_SLACK_S,
+            np.asarray(release, np.float64), np.asarray(priority, np.float64),
+            np.asarray(end, np.float64), float(limit_s) + DEADLINE_SLACK_S)
+    if turn:
+        assert nodes is not None
+        order = _dp_turn(*args, np.ascontiguousarray(nodes, np.float64), 0.5 * turn_s,
+                         control)
+    else:
+        order = _dp(*args, control)
     return tuple(int(i) for i in order)
 
 
@@ -142,12 +236,14 @@ def exact_window_order(travel: np.ndarray, service: np.ndarray, deadline: np.nda
 def _times(route: np.ndarray, n: int, pb: tuple, arr: np.ndarray, wait: np.ndarray,
            done: np.ndarray, ms: np.ndarray) -> None:
     """Arrival, wait and finish of each position and its max shift (module docstring)."""
-    travel, service, due, release, _prio, end, limit = pb
+    travel, service, due, release, _prio, end, limit, nodes, half = pb
     t = 0.0
     pos = 0
+    before = 0
     for m in range(n):
         j = route[m]
-        a = t + travel[pos, j + 1]
+        a = t + travel[pos, j + 1] + _turn(nodes, half, before, pos, j + 1)
+        before = pos
         w = max(0.0, release[j] - a)
         arr[m] = a
         wait[m] = w
@@ -167,8 +263,12 @@ def _times(route: np.ndarray, n: int, pb: tuple, arr: np.ndarray, wait: np.ndarr
 def _insert_cost(j: int, p: int, route: np.ndarray, n: int, pb: tuple, arr: np.ndarray,
                  done: np.ndarray, ms: np.ndarray) -> float:
     """Time added by serving j before position p (the delay of the next arrival, or at
-    the end the delay of the mission's end); inf when infeasible."""
-    travel, service, due, release, _prio, end, limit = pb
+    the end the delay of the mission's end); inf when infeasible. With a turn term the
+    max shift no longer holds (inserting j changes the turns at its neighbours): the
+    route after it is timed again, until it meets its old finish."""
+    travel, service, due, release, _prio, end, limit, _nodes, half = pb
+    if half > 0.0:
+        return _insert_cost_turn(j, p, route, n, pb, arr, done)
     a = route[p - 1] + 1 if p > 0 else 0
     t = done[p - 1] if p > 0 else 0.0
     dj = max(t + travel[a, j + 1], release[j]) + service[j]
@@ -179,6 +279,35 @@ def _insert_cost(j: int, p: int, route: np.ndarray, n: int, pb: tuple, arr: np.n
     delta = dj + travel[j + 1, route[p] + 1] - arr[p]
     if delta > ms[p] - _MARGIN_S:
         return np.inf
+    return delta
+
+
+@njit(cache=True)
+def _insert_cost_turn(j: int, p: int, route: np.ndarray, n: int, pb: tuple,
+                      arr: np.ndarray, done: np.ndarray) -> float:
+    """`_insert_cost` with the turn term, by timing the route after j again."""
+    travel, service, due, release, _prio, end, limit, nodes, half = pb
+    a = route[p - 1] + 1 if p > 0 else 0
+    b = route[p - 2] + 1 if p > 1 else 0
+    t = done[p - 1] if p > 0 else 0.0
+    dj = max(t + travel[a, j + 1] + _turn(nodes, half, b, a, j + 1), release[j]) + service[j]
+    if dj > due[j] or dj + end[j + 1] > limit:
+        return np.inf
+    if p == n:
+        return dj + end[j + 1] - (t + end[a])
+    before, at, tt = a, j + 1, dj
+    delta = 0.0
+    for m in range(p, n):
+        k = route[m]
+        arrive = tt + travel[at, k + 1] + _turn(nodes, half, before, at, k + 1)
+        if m == p:
+            delta = arrive - arr[p]
+        d = max(arrive, release[k]) + service[k]
+        if d > due[k] or d + end[k + 1] > limit:
+            return np.inf
+        if m > p and d <= done[m]:
+            break  # the turns after here are the old route's: it stays in time
+        before, at, tt = at, k + 1, d
     return delta
 
 
@@ -230,7 +359,7 @@ def _ruin_and_clean(route: np.ndarray, n: int, inroute: np.ndarray, pb: tuple,
     """Remove a random string or random users, then drop (in route order) any user the
     shortcut made late (legs need not obey the triangle inequality); the new length.
     With `hold`, the removed users are marked in `held` (see `_recreate`)."""
-    travel, service, due, release, _prio, end, limit = pb
+    travel, service, due, release, _prio, end, limit, nodes, half = pb
     q = 1 + np.random.randint(min(n, _MAX_REMOVE))
     gone = np.zeros(n, np.bool_)
     if np.random.random() < 0.5:
@@ -242,14 +371,16 @@ def _ruin_and_clean(route: np.ndarray, n: int, inroute: np.ndarray, pb: tuple,
     kept = 0
     t = 0.0
     pos = 0
+    before = 0
     for m in range(n):
         j = route[m]
         if not gone[m]:
-            d = max(t + travel[pos, j + 1], release[j]) + service[j]
+            d = max(t + travel[pos, j + 1] + _turn(nodes, half, before, pos, j + 1),
+                    release[j]) + service[j]
             if d <= due[j] and d + end[j + 1] <= limit:
                 route[kept] = j
                 kept += 1
-                t, pos = d, j + 1
+                t, before, pos = d, pos, j + 1
                 continue
         inroute[j] = False
         if hold and gone[m]:
@@ -271,12 +402,14 @@ def _score(route: np.ndarray, n: int, pb: tuple, done: np.ndarray) -> tuple[floa
 @njit(cache=True, nogil=True)
 def window_search(travel: np.ndarray, service: np.ndarray, due: np.ndarray,
                   release: np.ndarray, prio: np.ndarray, end: np.ndarray, limit: float,
-                  iterations: int, seed: int, control: np.ndarray) -> np.ndarray:
+                  iterations: int, seed: int, control: np.ndarray,
+                  nodes: np.ndarray, half: float) -> np.ndarray:
     """The best route found. `due` and `limit` include the slack. `control` as in
-    `heuristic.search`: the iterations done to control[1]; non-zero control[0] stops."""
+    `heuristic.search`: the iterations done to control[1]; non-zero control[0] stops.
+    `half` > 0: the turn term (half the turn time, at the positions `nodes`)."""
     u = service.shape[0]
     np.random.seed(seed)
-    pb = (travel, service, due, release, prio, end, limit)
+    pb = (travel, service, due, release, prio, end, limit, nodes, half)
     route = np.empty(u + 1, np.int64)
     inroute = np.zeros(u, np.bool_)
     arr = np.empty(u + 1)
@@ -332,19 +465,25 @@ def window_search(travel: np.ndarray, service: np.ndarray, due: np.ndarray,
 def window_heuristic_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
                            release: np.ndarray, priority: np.ndarray, end: np.ndarray,
                            limit_s: float, seed: int, iterations: int,
-                           control: np.ndarray | None = None) -> tuple[int, ...]:
-    """A service order by insertion and ruin and recreate (module docstring)."""
+                           control: np.ndarray | None = None, *,
+                           nodes: np.ndarray | None = None, turn_s: float = 0.0,
+                           ) -> tuple[int, ...]:
+    """A service order by insertion and ruin and recreate (module docstring), with the
+    turn term of `timing.Problem` when `turn_s` > 0 (at the positions `nodes`)."""
     u = service.shape[0]
     if u == 0:
         return ()
     if control is None:
         control = np.zeros(2, np.int64)
+    turn = turn_s > 0.0 and nodes is not None
+    where = np.zeros((1, 2)) if not turn else np.ascontiguousarray(nodes, np.float64)
     order = window_search(np.ascontiguousarray(travel, np.float64),
                           np.asarray(service, np.float64),
                           np.asarray(deadline, np.float64) + DEADLINE_SLACK_S,
                           np.asarray(release, np.float64), np.asarray(priority, np.float64),
                           np.asarray(end, np.float64), float(limit_s) + DEADLINE_SLACK_S,
-                          int(iterations), int(seed) % (2**31 - 1), control)
+                          int(iterations), int(seed) % (2**31 - 1), control,
+                          where, 0.5 * turn_s if turn else 0.0)
     return tuple(int(i) for i in order)
 
 PROVE_STEP_S = 0.1  # the relaxation's time grid (the OPTW files' legs are tenths)
