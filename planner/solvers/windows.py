@@ -81,6 +81,19 @@ def _turn(nodes: np.ndarray, half: float, b: int, a: int, c: int) -> float:
 
 
 @njit(cache=True, nogil=True)
+def _set_values(prio: np.ndarray, full: int) -> np.ndarray:
+    """The summed priority of every set of users (bit masks below `full`)."""
+    value = np.zeros(full)
+    for mask in range(1, full):
+        low = mask & -mask
+        b = 0
+        while (1 << b) != low:
+            b += 1
+        value[mask] = value[mask ^ low] + prio[b]
+    return value
+
+
+@njit(cache=True, nogil=True)
 def _dp_turn(travel: np.ndarray, service: np.ndarray, due: np.ndarray, release: np.ndarray,
              prio: np.ndarray, end: np.ndarray, limit: float, nodes: np.ndarray,
              half: float, control: np.ndarray) -> np.ndarray:
@@ -91,13 +104,7 @@ def _dp_turn(travel: np.ndarray, service: np.ndarray, due: np.ndarray, release: 
     full = 1 << u
     best_t = np.full((full, u, u + 1), np.inf)
     back = np.full((full, u, u + 1), -1, np.int16)
-    value = np.zeros(full)
-    for mask in range(1, full):
-        low = mask & -mask
-        b = 0
-        while (1 << b) != low:
-            b += 1
-        value[mask] = value[mask ^ low] + prio[b]
+    value = _set_values(prio, full)
     for j in range(u):  # straight from the start: no turn
         d = max(travel[0, j + 1], release[j]) + service[j]
         if d <= due[j] and d + end[j + 1] <= limit:
@@ -147,13 +154,7 @@ def _dp(travel: np.ndarray, service: np.ndarray, due: np.ndarray, release: np.nd
     u = service.shape[0]
     full = 1 << u
     best_t = np.full((full, max(u, 1)), np.inf)
-    value = np.zeros(full)
-    for mask in range(1, full):
-        low = mask & -mask
-        b = 0
-        while (1 << b) != low:
-            b += 1
-        value[mask] = value[mask ^ low] + prio[b]
+    value = _set_values(prio, full)
     for j in range(u):  # straight from the start
         d = max(travel[0, j + 1], release[j]) + service[j]
         if d <= due[j] and d + end[j + 1] <= limit:
