@@ -106,14 +106,14 @@ def user_rates_bps(scenario: Scenario, points_enu_m: FloatArray | None = None) -
     # Out-of-range links under- or overflow here (0 m: d^-alpha = inf); they are
     # reported below, with the user, instead of as numpy warnings.
     with np.errstate(divide="ignore", over="ignore", invalid="ignore", under="ignore"):
-        rates = _rates_from_bps(scenario, pts)
+        rates = _rates_bps(scenario, pts)
         service = np.array([u.data_mbit for u in scenario.users]) * 1e6 / rates
     d = np.linalg.norm(pts - pos, axis=1)
     _check_links(scenario, rates, service, d)
     return rates
 
 
-def _rates_from_bps(scenario: Scenario, points_enu_m: FloatArray) -> FloatArray:
+def _rates_bps(scenario: Scenario, points_enu_m: FloatArray) -> FloatArray:
     """Each user's rate (bit/s) from UAV positions `points_enu_m` (U, ..., 3): user i's
     link from every position of row i."""
     pos = scenario.positions_enu_m()
@@ -152,8 +152,8 @@ def dwell_radii_m(scenario: Scenario, points_enu_m: FloatArray | None = None,
     radii = np.arange(1, round(cap_m / _DWELL_STEP_M) + 1) * _DWELL_STEP_M  # (R,)
     around = pts[:, None, None, :] + radii[None, :, None, None] * dirs[None, None, :, :]
     with np.errstate(divide="ignore", over="ignore", invalid="ignore", under="ignore"):
-        base = _rates_from_bps(scenario, pts)
-        rates = _rates_from_bps(scenario, around)  # (U, R, 14)
+        base = _rates_bps(scenario, pts)
+        rates = _rates_bps(scenario, around)  # (U, R, 14)
     ok = np.all(rates >= share * base[:, None, None], axis=2)  # (U, R)
     leading = np.where(ok.all(axis=1), len(radii), np.argmin(ok, axis=1))
     return np.round(leading * _DWELL_STEP_M, 6)

@@ -81,6 +81,16 @@ def _turn(nodes: np.ndarray, half: float, b: int, a: int, c: int) -> float:
 
 
 @njit(cache=True, nogil=True)
+def _stop_asked(mask: int, control: np.ndarray) -> bool:
+    """Every _CHECK_EVERY sets: the sets done to control[1], and whether a non-zero
+    control[0] asks the programme to stop."""
+    if mask % _CHECK_EVERY != 0:
+        return False
+    control[1] = mask
+    return bool(control[0] != 0)
+
+
+@njit(cache=True, nogil=True)
 def _set_values(prio: np.ndarray, full: int) -> np.ndarray:
     """The summed priority of every set of users (bit masks below `full`)."""
     value = np.zeros(full)
@@ -111,10 +121,8 @@ def _dp_turn(travel: np.ndarray, service: np.ndarray, due: np.ndarray, release: 
             best_t[1 << j, j, 0] = d
     best_mask, best_last, best_prev, best_v = 0, -1, -1, 0.0
     for mask in range(1, full):
-        if mask % _CHECK_EVERY == 0:
-            control[1] = mask
-            if control[0] != 0:
-                break
+        if _stop_asked(mask, control):
+            break
         for last in range(u):
             if not mask & (1 << last):
                 continue
@@ -161,10 +169,8 @@ def _dp(travel: np.ndarray, service: np.ndarray, due: np.ndarray, release: np.nd
             best_t[1 << j, j] = d
     best_mask, best_last, best_v = 0, -1, 0.0
     for mask in range(1, full):
-        if mask % _CHECK_EVERY == 0:
-            control[1] = mask
-            if control[0] != 0:
-                break
+        if _stop_asked(mask, control):
+            break
         for last in range(u):
             t = best_t[mask, last]
             if t == np.inf:
