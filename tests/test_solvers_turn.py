@@ -209,6 +209,26 @@ def test_double_q_learns_on_the_turns() -> None:
     assert hits >= 0.8 * len(seeds)  # 100 of 100 seeds at the default episodes
 
 
+@pytest.mark.parametrize("two_tables", [True, False])
+def test_the_papers_literal_learners_fly_the_turns(two_tables: bool) -> None:
+    # the reproducer's sixth user is served only on the legs with their turns; on the
+    # mean legs the kernel sees it late and skips it, whatever it learns
+    p = _reproducer()
+    cfg = LearnerConfig(episodes=3000, epsilon=0.5, two_tables=two_tables, literal=True)
+    served = []
+    for seed in range(10):
+        order = run_learner(p, cfg, seed).order
+        assert skip_unsatisfiable(p, order) == order, seed  # its own skips are the timeline's
+        served.append(served_value(p, list(order)))
+    assert max(served) == 6  # 6 on one seed of 10 in each table set, at 3000 episodes
+    assert all(len(run_learner(dataclasses.replace(p, turn_s=0.0), cfg, s).order) <= 5
+               for s in range(10))
+    for seed in range(20):
+        q = _random_problem(seed)
+        order = run_learner(q, cfg, seed).order
+        assert skip_unsatisfiable(q, order) == order, seed
+
+
 def _brute_value(p: Problem) -> float:
     """The most summed priority any order serves (its users in time, the others not
     flown to), over every ordered subset, on the timeline itself (its turns)."""

@@ -74,13 +74,17 @@ def run_learner(problem: Problem, config: LearnerConfig, seed: int,
     if problem.energy_bound:
         assert problem.energy_wh is not None
         energy, ebud = problem.energy_wh, problem.energy_budget_wh + ENERGY_SLACK_WH
+    turn = problem.turn_s > 0.0 and problem.nodes_en_m is not None
     if config.literal:  # every episode visits at most U new states after the first
-        out = learn_literal_controlled(*args, seed, config.episodes * problem.n_users + 1,
-                                       control, energy, ebud)
+        lit = (*args, seed, config.episodes * problem.n_users + 1, control, energy, ebud)
+        if turn:
+            out = learn_literal_controlled(*lit, problem.nodes_en_m, 0.5 * problem.turn_s)
+        else:  # (written out: numba compiles the kernel without the turn for None)
+            out = learn_literal_controlled(*lit, None, 0.0)
     else:  # epsilon decays linearly to 0 over the first 30 % of the episodes
         rest = (0.0, max(1, int(0.3 * config.episodes)), seed,
                 _capacity(problem, config.episodes), control, energy, ebud)
-        if problem.turn_s > 0.0 and problem.nodes_en_m is not None:
+        if turn:
             out = learn(*args, *rest, problem.nodes_en_m, 0.5 * problem.turn_s)
         else:  # (written out: numba compiles the kernel without the turn for None)
             out = learn(*args, *rest, None, 0.0)

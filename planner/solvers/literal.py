@@ -29,7 +29,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from planner.solvers.env import DEADLINE_SLACK_S, arrival_done, random_keys
+from planner.solvers.env import DEADLINE_SLACK_S, random_keys, turn_done
 from planner.solvers.tabular import _TIE
 
 
@@ -43,14 +43,15 @@ def learn_literal(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     """
     return learn_literal_controlled(travel, service, deadline, episodes, two_tables, alpha,
                                     gamma, epsilon, seed, max_states, np.zeros(2, np.int64),
-                                    np.zeros((1, 1)), np.inf)
+                                    np.zeros((1, 1)), np.inf, None, 0.0)
 
 
 @njit(cache=True, nogil=True)
 def learn_literal_controlled(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
                              episodes: int, two_tables: bool, alpha: float, gamma: float,
                              epsilon: float, seed: int, max_states: int, control: np.ndarray,
-                             energy: np.ndarray, ebud: float):
+                             energy: np.ndarray, ebud: float, nodes: np.ndarray | None,
+                             half: float):
     """`learn_literal` that another thread can watch and stop through `control` (int64, 2).
 
     Before each episode it writes the episodes done to control[1], and returns at once,
@@ -59,6 +60,9 @@ def learn_literal_controlled(travel: np.ndarray, service: np.ndarray, deadline: 
     matrix, else a dummy never read), a user is also skipped when serving it would leave
     too little energy to end the mission from it: the paper's "cannot finish in time"
     skip, with energy as a second resource (states, actions and rewards unchanged).
+    With the turn term (`nodes` the (U+1, 2) positions, `half` = turn_s / 2; None: none,
+    and numba compiles the branch away) each leg is timed as the timeline flies it, with
+    the turn at the position it leaves (`env.turn_done`); the key stays the handled set.
     """
     u = service.shape[0]
     has = ebud < np.inf
@@ -94,6 +98,7 @@ def learn_literal_controlled(travel: np.ndarray, service: np.ndarray, deadline: 
         for j in range(u):
             cand[j] = j
         n, t, pos, skey, base, count, n_act = u, 0.0, 0, 0, root, 0, 0
+        before = 0  # the node before `pos` (read only with the turn term)
         spent = 0.0  # energy (Wh; stays 0 without a budget)
         while n > 0:
             update_a = (not two_tables) or np.random.random() < 0.5
@@ -118,7 +123,7 @@ def learn_literal_controlled(travel: np.ndarray, service: np.ndarray, deadline: 
             a = cand[pick]
             # transition: serve a if it finishes in time (and within the budget), else
             # skip it
-            done = arrival_done(t, pos, a, travel, service)
+            done = turn_done(t, before, pos, a, travel, service, nodes, half)
             nkey = skey ^ user_z[a]
             fits = done <= deadline[a] + DEADLINE_SLACK_S
             if has and fits:
@@ -126,7 +131,7 @@ def learn_literal_controlled(travel: np.ndarray, service: np.ndarray, deadline: 
             if fits:
                 if has:
                     spent += energy[pos, a + 1]
-                t, pos = done, a + 1
+                t, before, pos = done, pos, a + 1
                 count += 1
                 episode_actions[n_act] = a
                 n_act += 1
