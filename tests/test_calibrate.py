@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import itertools
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -185,6 +186,34 @@ def test_legs_flown_in_wind_fit_the_top_airspeed() -> None:
     assert fit_profile(calm, PROFILES["arducopter"]).profile.max_airspeed_m_s == 10.3
     # the first leg, straight into the wind, is slower than in calm air by the truth
     assert predict_s(legs[0], truth) > predict_s(calm[0], truth) + 10.0
+
+
+def _before_errors(out: str) -> dict[str, float]:
+    """leg -> the starting profile's error (%) in calibrate-profile's first table."""
+    rows = re.findall(r"^\S+\s+(.+?)\s+[\d.]+\s+[\d.]+\s+([+-][\d.]+)%\s+[\d.]+\s+"
+                      r"[+-][\d.]+%$", out, flags=re.M)
+    return {leg: float(err) for leg, err in rows}
+
+
+def test_a_flight_in_wind_is_timed_in_the_wind_its_plan_was_made_for(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """sitl-W: the example planned in 7 m/s from 200 deg and flown by validate-mission
+    --sitl in that wind (SIM_WIND_SPD 7, SIM_WIND_DIR 200; planned 200.52 s, flown
+    201.05 s). Without --wind, its plan's summary gives the wind, and the arducopter
+    profile predicts every leg within 2 %; timed in still air, the legs into the wind come
+    out 14-30 % short, and a fit would make the vehicle slow."""
+    args = ["--log", str(DATA / "sitl-W.tlog"), "--plan", str(DATA / "sitl-W.plan")]
+    assert calibrate_main(args) == 0
+    out, err = capsys.readouterr()
+    assert "7 m/s from 200 deg" in err and "sitl-W.summary.json" in err
+    planned = _before_errors(out)
+    assert len(planned) == 5 and max(abs(e) for e in planned.values()) < 2.0, planned
+    assert "max_airspeed_m_s" in yaml.safe_load(out.split("\n\n")[0])["uav"]  # in wind
+    assert calibrate_main([*args, "--wind", "0"]) == 0
+    out, err = capsys.readouterr()
+    assert "legs timed in the wind" not in err
+    still = _before_errors(out)
+    assert still.keys() == planned.keys() and min(still.values()) < -10.0, still
 
 
 def test_a_px4_hold_is_predicted_without_its_braking_lead() -> None:

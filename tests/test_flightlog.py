@@ -4,7 +4,8 @@ The reference flight A lives beside the repository (../shared/flightlogs); the t
 its whole logs skip without it. tests/data/flightlogs holds small fixtures (flight A
 cut down by make_fixtures.py there; flights B, C, D flown by bench/bench_calibrate.py
 --fly, each as a filtered tlog and dataflash log with its plan and summary; sitl-F
-flown by validate-mission --sitl, a tlog with BATTERY_STATUS, for tests/test_energy_flown.py):
+flown by validate-mission --sitl, a tlog with BATTERY_STATUS, for tests/test_energy_flown.py;
+sitl-W flown so in 7 m/s from 200 deg, for tests/test_calibrate.py):
 the tests on them run in any clone.
 `python -m pytest tests/test_flightlog.py -s` prints the predicted-vs-measured table.
 """

@@ -21,19 +21,20 @@ from planner.errors import MissionFileError
 
 DESCRIPTION = """\
 Fit the profile's limits and overheads (acceleration, jerk, climb and descent speed,
-RTL speed, per-waypoint and take-off overheads, landing detection, and with --wind the
-top airspeed) to the legs of one
-or more flights, print the fitted profile as YAML (the `uav:` overrides users.yaml
-takes, and the fields it cannot take as a profile block), and each leg's prediction
-error before and after. With two flights or more, also leave-one-out: fit on all but
-one flight and predict that one, for each in turn (a fit judged on its own data proves
-nothing).
+RTL speed, per-waypoint and take-off overheads, landing detection, and for legs flown
+in wind the top airspeed) to the legs of one or more flights, print the fitted profile
+as YAML (the `uav:` overrides users.yaml takes, and the fields it cannot take as a
+profile block), and each leg's prediction error before and after. With two flights or
+more, also leave-one-out: fit on all but one flight and predict that one, for each in
+turn (a fit judged on its own data proves nothing).
 
 Each --log is a .tlog, .bin, .bin.xz or PX4 .ulg. Its legs come from the mission in the
 log (a dataflash log's CMD, a tlog's MISSION_ITEM_INT when a ground station downloaded
 the mission on that link; a ULog holds none), or from the --plan given with it (--plan
 repeats, one per --log in order, or one for all). The cruise speed of each leg is the one
 the mission commanded (DO_CHANGE_SPEED); RTL flies at the fitted RTL speed (WPNAV_SPEED).
+The legs are timed in --wind, or else in the wind each --plan was planned in (its
+mission.summary.json beside it; a note on stderr says so), or else in still air.
 
 Where the logs hold the battery (tlog BATTERY_STATUS or SYS_STATUS, dataflash BAT, ULog
 battery_status), it also fits the power terms from the steady parts of each flight:
@@ -65,8 +66,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="the profile to start from (and fall back to where the legs cannot "
                    "tell a field); default arducopter")
     p.add_argument("--wind", type=wind_argument, metavar="SPEED[@FROM_DEG]",
-                   help="the wind the logs were flown in (at 60 m, as users.yaml's wind:); "
-                   "legs flown in wind fit max_airspeed_m_s, the top airspeed")
+                   help="the wind the logs were flown in (at 60 m, as users.yaml's wind:), "
+                   "for every log; without it, each --plan's summary says the wind it was "
+                   "planned in (still air without a plan); --wind 0 for still air. Legs "
+                   "flown in wind fit max_airspeed_m_s, the top airspeed")
     p.add_argument("--keep", action="append", default=[], metavar="FIELD",
                    help="a profile field not to fit, kept at --profile's value (e.g. "
                    "climb_speed_m_s, a parameter default the legs cannot separate from "
@@ -83,7 +86,6 @@ def _load(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
     from planner.flown.compare import match_log_mission
     from planner.flown.logs import read_flight_log
     from planner.mavlink.plan_file import load_mission
-    from planner.wind import CALM, Wind
 
     logs: list[Path] = args.log
     plans: list[Path] = args.plan
@@ -122,7 +124,7 @@ def _load(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
         name = log.name
         while name in flights:
             name += "'"
-        wind = CALM if args.wind is None else Wind(args.wind[0], args.wind[1])
+        wind = _flight_wind(args.wind, plan_path, log)
         try:
             flights[name] = flight_legs(flown, items, name, wind)
         except ValueError as exc:
@@ -132,6 +134,28 @@ def _load(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
         except ValueError as exc:  # no battery: the timing is still fitted
             power[name] = str(exc)
     return flights, power
+
+
+def _flight_wind(given: tuple[float, float] | None, plan_path: Path | None,
+                 log: Path) -> Any:
+    """The wind a log's legs are timed in: --wind when given; else the wind its plan's
+    summary (beside the plan) was planned in, said on stderr; else still air. A flight
+    in wind timed as in still air would fit its headwind legs as a slow vehicle."""
+    from planner.cli.validate import _load_summary, _summary_path
+    from planner.flight.validate import summary_wind
+    from planner.wind import CALM, Wind
+
+    if given is not None:
+        return Wind(given[0], given[1])
+    if plan_path is None or not _summary_path(plan_path).exists():
+        return CALM
+    path = _summary_path(plan_path)
+    wind = summary_wind(_load_summary(path), str(path))
+    if not wind.calm:
+        print(f"note: {log}: legs timed in the wind its plan was made for, "
+              f"{wind.describe()} ({path}); --wind says otherwise (--wind 0: still air)",
+              file=sys.stderr)
+    return wind
 
 
 # the power model's terms written into users.yaml's uav.power (planner.power.PowerModel)

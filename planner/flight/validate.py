@@ -74,6 +74,7 @@ __all__ = [
     "resolve_airframe",
     "retime_within_envelope",
     "scenario_within_envelope",
+    "summary_wind",
     "turbulence_preset",
 ]
 
@@ -448,6 +449,12 @@ def _summary_battery(summary: Mapping[str, Any]) -> Battery | None:
                        float(energy["reserve_pct"]))
     except (KeyError, TypeError, ValueError):
         return None
+
+
+def summary_wind(summary: Mapping[str, Any], source: str = "mission.summary.json") -> Wind:
+    """The wind a summary was planned in (calm for summaries older than the wind);
+    MissionFileError naming `source` and the field when its `wind` is malformed."""
+    return _summary_wind(summary, _Reader(source))
 
 
 def _summary_wind(summary: Mapping[str, Any], rd: _Reader) -> Wind:
