@@ -234,6 +234,19 @@ def test_200m_leg_flies_its_planned_duration(leg_200m):
     assert check.longest_saturation_s == 0.0
 
 
+def test_longest_stretch_counts_each_sample_until_the_next() -> None:
+    from planner.flight.simulate import _longest_stretch_s
+
+    t = np.arange(8) * 0.1
+    mask = np.array([0, 1, 1, 0, 1, 1, 1, 0], bool)
+    assert _longest_stretch_s(t, mask) == pytest.approx(0.3)
+    assert _longest_stretch_s(t, np.zeros(8, bool)) == 0.0
+    assert _longest_stretch_s(t, np.ones(8, bool)) == pytest.approx(0.8)  # the last: 0.1
+    assert _longest_stretch_s(t[:1], np.ones(1, bool)) == 0.0  # one sample, no step
+    ends = np.array([1, 0, 0, 0, 0, 0, 1, 1], bool)
+    assert _longest_stretch_s(t, ends) == pytest.approx(0.2)
+
+
 def test_arrival_is_at_the_point_and_at_rest(leg_200m):
     traj, log = leg_200m
     lim = FlightLimits()

@@ -161,7 +161,8 @@ def test_aggregate_by_hand(mission: FlyableMission) -> None:
     assert d["std"] == pytest.approx(math.sqrt(8 / 3))
     assert d["p5"] == pytest.approx(100.2) and d["p95"] == pytest.approx(103.8)
     reasons = mc.reasons()
-    assert reasons[0] == "2 of 4 runs fail (seeds 3, 4)"
+    assert reasons[0] == ("2 of 4 runs fail (seeds 3, 4); seed 3: run 3 failed; "
+                          "seed 4: run 4 failed")  # each failed run's reasons, up to 3
     assert any(r.startswith("user a1 is served in time in 2 of 4 runs (P 0.50, 95 % "
                             "interval 0.15-0.85)") for r in reasons)
     assert not any("user g2" in r for r in reasons)

@@ -182,6 +182,36 @@ def test_flight_is_deterministic(small_validation: Validation) -> None:
 # --- the envelope -------------------------------------------------------------------
 
 
+def test_a_gusts_kick_beyond_the_tilt_limit_is_a_transient() -> None:
+    """sitl-W (the example planned in 7 m/s from 200 deg: its headwind legs fly at the
+    30 deg lean limit) in SITL's gusts of 1.5 m/s, seed 1: a gust tips the vehicle to
+    32.1 deg for 0.15 s. ArduCopter SITL flies such plans in such gusts on time (the
+    gust grid, docs/results/sitl-wind.md), so the check passes it, with a note; beyond
+    the limit for longer fails."""
+    from planner.flight.simulate import Gusts
+    from planner.flight.validate import summary_wind
+
+    logs = DATA / "flightlogs"
+    summary = json.loads((logs / "sitl-W.summary.json").read_text())
+    mission = mission_from_summary(summary, load_mission(logs / "sitl-W.plan"))
+    wind = summary_wind(summary)
+    v = fly_mission(mission, wind_enu_m_s=wind.air_velocity_enu_m_s, gusts=Gusts(1.5, 1),
+                    wind_height_m=wind.height_m)
+    assert v.passed, v.reasons
+    assert 31.5 < v.check.max_tilt_deg < 33.0
+    assert 0.05 <= v.check.longest_tilt_excess_s <= 0.25
+    assert any("a transient" in n for n in v.check.notes)
+    # the same flight, judged with no room for a transient of 0.15 s
+    strict = evaluate(mission, v.log, FlightLimits(max_tilt_excess_s=0.1))
+    assert not strict.passed
+    assert any(re.fullmatch(r"tilt reached 32\.\d deg and stayed above 31 deg for 0\.1\d s .*", r)
+               for r in strict.reasons), strict.reasons
+    # held at the lean limit on the headwind legs for seconds: beyond a 25 deg limit
+    # that is no transient
+    low = evaluate(mission, v.log, FlightLimits(max_tilt_deg=25.0))
+    assert not low.passed and low.check.longest_tilt_excess_s > 10.0
+
+
 def test_profile_within_envelope_caps_at_the_margin() -> None:
     env = airframe_envelope("quad_x")
     paper = get_profile("paper")

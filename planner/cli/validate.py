@@ -113,7 +113,11 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--max-saturation-s", type=positive_number, default=0.5, metavar="S",
                    help="longest a motor may stay saturated at a stretch (default 0.5 s)")
     g.add_argument("--max-tilt-deg", type=positive_number, metavar="DEG",
-                   help="tilt limit (default: the airframe's, 30 deg for quad_x)")
+                   help="tilt limit (default: the airframe's, 30 deg for quad_x); the check "
+                   "allows 1 deg more, and more than that for up to --max-tilt-excess-s")
+    g.add_argument("--max-tilt-excess-s", type=positive_number, default=0.5, metavar="S",
+                   help="longest the tilt may stay beyond its limit + 1 deg at a stretch: a "
+                   "gust's kick, 0.05-0.15 s (default 0.5 s)")
     g.add_argument("--arrival-radius", type=positive_number, metavar="M",
                    help="arrival test: a leg has arrived when the vehicle is within this "
                    "distance of its end point (3D) and slower than --arrival-speed "
@@ -319,7 +323,7 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         if value is not None
     }
     limits = FlightLimits(max_saturation_s=args.max_saturation_s, max_tilt_deg=args.max_tilt_deg,
-                          **arrival)
+                          max_tilt_excess_s=args.max_tilt_excess_s, **arrival)
     turbulence_name, seed = args.turbulence, args.seed
 
     # Read and check every input before any work, so that bad input writes nothing.

@@ -308,7 +308,10 @@ class MonteCarlo:
         if failed:
             shown = ", ".join(str(s) for s in failed[:12]) + (", ..." if len(failed) > 12
                                                               else "")
-            out.append(f"{len(failed)} of {self.runs} runs fail (seeds {shown})")
+            told = [r for r in self.results if not r.passed and r.reasons][:3]
+            why = "; ".join(f"seed {r.seed}: " + ", ".join(r.reasons) for r in told)
+            out.append(f"{len(failed)} of {self.runs} runs fail (seeds {shown})"
+                       + (f"; {why}" if why else ""))
         for u in self.users:
             if u.satisfied_planned and u.served_in_time < u.runs:
                 out.append(f"user {u.id} is served in time in {u.served_in_time} of {u.runs} "

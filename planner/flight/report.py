@@ -566,6 +566,7 @@ def report_data(
         "limits": {
             "max_tilt_deg": tilt_limit,
             "tilt_margin_deg": lim.tilt_margin_deg,
+            "max_tilt_excess_s": lim.max_tilt_excess_s,
             "max_saturation_s": lim.max_saturation_s,
             "max_tracking_error_m": lim.max_tracking_error_m,
             "leg_time_tolerance": lim.leg_time_tolerance,
@@ -600,6 +601,7 @@ def report_data(
             "tracking_error_max_m": _r(ck.tracking_error_max_m, "error"),
             "tracking_error_rms_m": _r(ck.tracking_error_rms_m, "error"),
             "max_tilt_deg": _r(ck.max_tilt_deg, "angle"),
+            "longest_tilt_excess_s": _r(ck.longest_tilt_excess_s, "time"),
             "saturation_share_pct": _r(100.0 * ck.saturation_share, "percent"),
             "longest_saturation_s": _r(ck.longest_saturation_s, "time"),
             "max_speed_m_s": _r(ck.max_speed_m_s, "speed"),
@@ -792,8 +794,9 @@ def _html_cards(data: Mapping[str, Any]) -> str:
               + f" m; limit {lim['max_tracking_error_m']:g} m",
               k["tracking_error_max_m"] > lim["max_tracking_error_m"]),
         _card("highest tilt", _span("key.max_tilt_deg", k["max_tilt_deg"], "angle") + " deg",
-              f"limit {lim['max_tilt_deg']:g} deg (+{lim['tilt_margin_deg']:g} for transients)",
-              k["max_tilt_deg"] > lim["max_tilt_deg"] + lim["tilt_margin_deg"]),
+              f"limit {lim['max_tilt_deg']:g} deg (+{lim['tilt_margin_deg']:g}; beyond for up "
+              f"to {lim['max_tilt_excess_s']:g} s: a transient)",
+              k["longest_tilt_excess_s"] > lim["max_tilt_excess_s"]),
         _card("motors saturated",
               _span("key.saturation_share_pct", k["saturation_share_pct"], "percent") + " %",
               "longest " + _span("key.longest_saturation_s", k["longest_saturation_s"], "time")

@@ -236,9 +236,12 @@ class FlightLimits:
     `leg_time_slack_s`. A leg flown faster by as much is reported as *early* and does
     not fail: arriving early costs no user its deadline.
 
-    `max_tilt_deg` None means the airframe's limit (plus `tilt_margin_deg` for
-    transients); saturation may last `max_saturation_s` at a stretch; the distance to
-    the planned position may reach `max_tracking_error_m`.
+    `max_tilt_deg` None means the airframe's limit; the tilt may exceed it by
+    `tilt_margin_deg`, and by more for up to `max_tilt_excess_s` at a stretch: a gust
+    tips the vehicle beyond the limit its controller commands for 0.05-0.15 s (SITL's
+    gusts of 1.5 m/s, at the lean limit into a 7 m/s wind), as it tips ArduCopter, whose
+    lean limit bounds the command too. Saturation may last `max_saturation_s` at a
+    stretch; the distance to the planned position may reach `max_tracking_error_m`.
     """
 
     arrival_radius_m: float = 0.3
@@ -250,6 +253,7 @@ class FlightLimits:
     max_tilt_deg: float | None = None
     max_saturation_s: float = 0.5
     tilt_margin_deg: float = 1.0
+    max_tilt_excess_s: float = 0.5
 
     def __post_init__(self) -> None:
         for name in (
@@ -260,6 +264,7 @@ class FlightLimits:
             "max_tracking_error_m",
             "max_saturation_s",
             "tilt_margin_deg",
+            "max_tilt_excess_s",
         ):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0.0:
@@ -387,6 +392,8 @@ class FlightCheck:
     planned_max_accel_m_s2: float
     envelope: Envelope
     notes: tuple[str, ...] = field(default=())
+    # longest stretch beyond the tilt limit plus its margin (s)
+    longest_tilt_excess_s: float = 0.0
 
 
 # --- envelope -----------------------------------------------------------------------
@@ -1110,8 +1117,17 @@ def check_flight(
                 "conditions the plan asks more than the airframe's envelope"
             )
         reasons.append(reason)
-    if tilt_max > tilt_limit + lim.tilt_margin_deg:
-        reasons.append(f"tilt reached {tilt_max:.1f} deg (limit {tilt_limit:g} deg)")
+    beyond = log.tilt_deg[ok] > tilt_limit + lim.tilt_margin_deg
+    tilt_excess_s = _longest_stretch_s(log.t_s[ok], beyond)
+    if tilt_excess_s > lim.max_tilt_excess_s:
+        reasons.append(f"tilt reached {tilt_max:.1f} deg and stayed above "
+                       f"{tilt_limit + lim.tilt_margin_deg:g} deg for {tilt_excess_s:.2f} s "
+                       f"at a stretch (limit {tilt_limit:g} deg; beyond it for up to "
+                       f"{lim.max_tilt_excess_s:g} s is a transient)")
+    elif beyond.any():
+        notes.append(f"tilt reached {tilt_max:.1f} deg (limit {tilt_limit:g} deg) for "
+                     f"{tilt_excess_s:.2f} s at most at a stretch: a transient, as a gust "
+                     "gives")
     if log.longest_saturation_s > lim.max_saturation_s:
         reasons.append(
             f"motors saturated for {log.longest_saturation_s:.2f} s at a stretch "
@@ -1141,7 +1157,20 @@ def check_flight(
         planned_max_accel_m_s2=demands.accel,
         envelope=env,
         notes=tuple(notes),
+        longest_tilt_excess_s=tilt_excess_s,
     )
+
+
+def _longest_stretch_s(t_s: np.ndarray, mask: np.ndarray) -> float:
+    """The longest run of consecutive samples where `mask` holds, in s (each sample lasts
+    until the next; the last one as long as the one before)."""
+    if not mask.any():
+        return 0.0
+    step = np.diff(t_s)
+    dt = np.append(step, step[-1] if step.size else 0.0)
+    edges = np.flatnonzero(np.diff(np.concatenate(([0], mask.astype(np.int8), [0]))))
+    spans = np.concatenate(([0.0], np.cumsum(dt)))
+    return float(np.max(spans[edges[1::2]] - spans[edges[::2]]))
 
 
 # --- measuring the envelope ---------------------------------------------------------
