@@ -95,13 +95,14 @@ def _flights(folder: Path) -> dict[str, Any]:
 
 def _naive() -> Any:
     """A prior that knows nothing measured: the arducopter limits off by 20-40 %, no
-    overheads, no landing detection (what a user starting from the docs might write)."""
+    overheads (nor a turn term, nor a headwind term), no landing detection (what a user
+    starting from the docs might write)."""
     from planner.profiles import PROFILES, profile_with
 
     return profile_with(PROFILES["arducopter"], name="naive", max_accel_m_s2=3.5,
                         max_jerk_m_s3=2.0, climb_speed_m_s=3.0, descent_speed_m_s=1.0,
-                        rtl_speed_m_s=8.0, waypoint_overhead_s=0.0, takeoff_overhead_s=0.0,
-                        land_detect_s=0.0)
+                        rtl_speed_m_s=8.0, waypoint_overhead_s=0.0, waypoint_turn_s=0.0,
+                        headwind_s_per_m_s=0.0, takeoff_overhead_s=0.0, land_detect_s=0.0)
 
 
 def calibrate(folder: Path) -> str:

@@ -128,13 +128,18 @@ def test_leave_one_out_predicts_each_held_out_flight() -> None:
     """The issue's target on flights of other distances, speeds (5-9 m/s) and altitudes
     (30-80 m): each leg within 3 %, the mission total within 2 %."""
     flights = {name: _legs(name) for name in FLIGHTS}
-    for ho in leave_one_out(flights, PROFILES["arducopter"]):
+    held = leave_one_out(flights, PROFILES["arducopter"], jobs=2)  # in two processes
+    assert [ho.flight for ho in held] == list(FLIGHTS)  # in the flights' order
+    for ho in held:
         errors = ho.errors()
         print(f"\n{ho.flight}: worst leg {100 * max(map(abs, errors)):.2f} %, total "
               f"{100 * ho.total_error():+.2f} %")
         assert max(abs(e) for e in errors) <= 0.03
         assert abs(ho.total_error()) <= 0.02
         assert ho.flight not in {lg.flight for lg in ho.fit.legs}  # never fitted on itself
+    # where a fit ran changes nothing: the first one again, here
+    rest = [lg for name in FLIGHTS[1:] for lg in flights[name]]
+    assert fit_profile(rest, PROFILES["arducopter"]).profile == held[0].fit.profile
 
 
 @pytest.mark.slow  # a few fits of ~5 s each

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -15,6 +16,7 @@ from planner.cli.common import (
     refuse_overwriting,
     run_guarded,
     stderr_bar,
+    whole_number,
     wind_argument,
 )
 from planner.errors import MissionFileError
@@ -74,6 +76,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="a profile field not to fit, kept at --profile's value (e.g. "
                    "climb_speed_m_s, a parameter default the legs cannot separate from "
                    "the take-off overhead); repeat for several")
+    p.add_argument("--jobs", type=whole_number(1), metavar="J",
+                   help="local processes for the leave-one-out fits (default: the cores)")
     p.add_argument("-o", "--output", type=Path, help="also write the YAML to this file")
     p.add_argument("-q", "--quiet", action="store_true", help="the YAML only, no tables")
     return p
@@ -250,10 +254,15 @@ def _run(args: argparse.Namespace) -> int:
     flights, power = _load(args)
     legs = [lg for ls in flights.values() for lg in ls]
     names = ", ".join(str(log) for log in args.log)
+    bar = stderr_bar(total=100, desc=f"fitting the profile on {len(legs)} legs",
+                     disable=True if args.quiet else None,
+                     bar_format="{desc}: {percentage:3.0f}%|{bar}| [{elapsed}]")
     try:
-        fit = fit_profile(legs, prior, fields)
+        fit = fit_profile(legs, prior, fields, progress=percent_progress(bar))
     except ValueError as exc:  # legs the closed form cannot time
         raise MissionFileError(f"{names}: {exc}; nothing written") from None
+    finally:
+        bar.close()
     in_wind = any(lg.wind.speed_m_s > 0.0 for lg in legs)
     if problems := fit_problems(fit.profile, in_wind):
         raise MissionFileError(f"{names}: the fit is not a vehicle ({'; '.join(problems)}): "
@@ -269,19 +278,28 @@ def _run(args: argparse.Namespace) -> int:
     if power_fit is not None and model is None:
         text += power_yaml(power_fit)
     print(text, end="")
-    if args.output is not None:
-        with atomic_write(args.output) as fh:
-            fh.write(text)
     if args.quiet:
+        _write_yaml(args.output, text)
         return EXIT_OK
     print()
     print("\n".join(_table(f"fitted on all {len(flights)} flight(s): its own data (this "
                            "says how well it fits, not how well it predicts)", legs, prior,
                            fit.profile)))
     if len(flights) >= 2:
+        bar = stderr_bar(total=len(flights), unit="fit",
+                         desc="leave-one-out: each flight by a fit on the others")
+
+        def fitted(done: int, _total: int) -> None:
+            bar.update(done - bar.n)
+
+        try:
+            held = leave_one_out(flights, prior, fields, jobs=args.jobs or os.cpu_count() or 1,
+                                 progress=fitted)
+        finally:
+            bar.close()
         print()
         print("leave-one-out: each flight predicted by the profile fitted on the others")
-        for ho in leave_one_out(flights, prior, fields):
+        for ho in held:
             print()
             print("\n".join(_table(f"held out {ho.flight}", ho.legs, prior, ho.fit.profile)))
             worst = max(abs(e) for e in ho.errors())
@@ -297,7 +315,14 @@ def _run(args: argparse.Namespace) -> int:
     print(f"\nall legs: flown {total:.2f} s, predicted {pred:.2f} s after the fit")
     print()
     print("\n".join(power_lines))
+    _write_yaml(args.output, text)  # at the end: a Ctrl-C before it writes nothing
     return EXIT_OK
+
+
+def _write_yaml(path: Path | None, text: str) -> None:
+    if path is not None:
+        with atomic_write(path) as fh:
+            fh.write(text)
 
 
 def power_yaml(fit: Any) -> str:

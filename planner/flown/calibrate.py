@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -279,12 +279,36 @@ class Fit:
     iterations: int
 
 
+def _pattern_move(base: VehicleProfile, now: VehicleProfile,
+                  fields: Sequence[str]) -> VehicleProfile | None:
+    """`now` moved on by the step from `base` to it, field by field (a log field by the
+    same ratio, an overhead by the same seconds, at least 0); None when that is no
+    vehicle."""
+    moved = {}
+    for f in fields:
+        x0, x1 = _value(base, f), _value(now, f)
+        if x1 == x0:
+            continue
+        if FITTED[f] == "log":
+            moved[f] = x1 * x1 / x0
+        elif FITTED[f] == "signed":
+            moved[f] = 2.0 * x1 - x0
+        else:
+            moved[f] = max(0.0, 2.0 * x1 - x0)
+    try:
+        return profile_with(now, **moved) if moved else None
+    except ValueError:
+        return None
+
+
 def fit_profile(legs: Sequence[CalibrationLeg], prior: VehicleProfile,
                 fields: Sequence[str] = tuple(FITTED), tol: float = 1e-4,
-                max_iter: int = 400) -> Fit:
+                max_iter: int = 400,
+                progress: Callable[[float], None] | None = None) -> Fit:
     """Fit `fields` of `prior` to the flown legs (pattern search; see the module docstring).
 
-    Deterministic. Raises ValueError without legs or for a field not in FITTED.
+    Deterministic. `progress(share)` is told the share of `max_iter` done, each
+    iteration. Raises ValueError without legs or for a field not in FITTED.
     """
     if not legs:
         raise ValueError("no legs to fit")
@@ -304,7 +328,10 @@ def fit_profile(legs: Sequence[CalibrationLeg], prior: VehicleProfile,
     it = 0
     while it < max_iter and max(step.values()) > tol:
         it += 1
+        if progress is not None:
+            progress(it / max_iter)
         improved = False
+        base = best
         for f in fields:
             x = _value(best, f)
             for sign in (1.0, -1.0):
@@ -327,6 +354,10 @@ def fit_profile(legs: Sequence[CalibrationLeg], prior: VehicleProfile,
                     break
             else:
                 step[f] *= 0.5
+        if improved:  # Hooke and Jeeves' pattern move: on along the sweep's way
+            ahead = _pattern_move(base, best, fields)
+            if ahead is not None and (a_loss := _loss(legs, ahead, prior)) < loss:
+                best, loss = ahead, a_loss
         if not improved and max(step.values()) <= tol:
             break
     name = f"{prior.name}-calibrated"
@@ -355,18 +386,44 @@ class HeldOut:
         return sum(predict_s(lg, p) for lg in self.legs) / flown - 1.0
 
 
+@dataclass(frozen=True)
+class _HoldOut:
+    """One fit of a leave-one-out: fit on `rest`, predict `legs` (a piece for a process)."""
+
+    flight: str
+    rest: tuple[CalibrationLeg, ...]
+    legs: tuple[CalibrationLeg, ...]
+    prior: VehicleProfile
+    fields: tuple[str, ...]
+
+
+def _held_out(piece: _HoldOut) -> HeldOut:
+    return HeldOut(piece.flight, fit_profile(piece.rest, piece.prior, piece.fields),
+                   piece.legs)
+
+
 def leave_one_out(flights: Mapping[str, Sequence[CalibrationLeg]],
                   prior: VehicleProfile,
-                  fields: Sequence[str] = tuple(FITTED)) -> tuple[HeldOut, ...]:
-    """For each flight: fit `fields` on all the others, predict it. Needs two flights or
-    more."""
+                  fields: Sequence[str] = tuple(FITTED), *, jobs: int = 1,
+                  progress: Callable[[int, int], None] | None = None
+                  ) -> tuple[HeldOut, ...]:
+    """For each flight: fit `fields` on all the others, predict it, in the flights'
+    order; in `jobs` local processes (`engine.map_unordered`: the fits are independent
+    and deterministic, so where one ran changes nothing). `progress(done, total)` after
+    each fit. Needs two flights or more."""
+    from planner.engine import map_unordered
+
     if len(flights) < 2:
         raise ValueError("leave-one-out needs two flights or more")
-    out = []
-    for name, legs in flights.items():
-        rest = [lg for other, ls in flights.items() if other != name for lg in ls]
-        out.append(HeldOut(name, fit_profile(rest, prior, fields), tuple(legs)))
-    return tuple(out)
+    pieces = [_HoldOut(name, tuple(lg for other, ls in flights.items() if other != name
+                                   for lg in ls), tuple(legs), prior, tuple(fields))
+              for name, legs in flights.items()]
+    done: dict[str, HeldOut] = {}
+    for ho in map_unordered(_held_out, pieces, jobs=jobs, label=lambda p: p.flight):
+        done[ho.flight] = ho
+        if progress is not None:
+            progress(len(done), len(pieces))
+    return tuple(done[p.flight] for p in pieces)
 
 
 # --- the power terms, from the battery ---------------------------------------------------
