@@ -221,6 +221,24 @@ def test_a_flight_in_wind_is_timed_in_the_wind_its_plan_was_made_for(
     assert still.keys() == planned.keys() and min(still.values()) < -10.0, still
 
 
+def test_a_broken_summary_beside_the_plan_is_named_and_wind_skips_it(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    for suffix in (".plan", ".tlog"):
+        (tmp_path / f"sitl-W{suffix}").write_bytes((DATA / f"sitl-W{suffix}").read_bytes())
+    summary = json.loads((DATA / "sitl-W.summary.json").read_text())
+    summary["wind"]["speed_m_s"] = "fast"
+    (tmp_path / "sitl-W.summary.json").write_text(json.dumps(summary))
+    args = ["--log", str(tmp_path / "sitl-W.tlog"), "--plan", str(tmp_path / "sitl-W.plan"),
+            "-q", "-o", str(tmp_path / "fit.yaml")]
+    assert calibrate_main(args) == 2
+    err = capsys.readouterr().err
+    assert "sitl-W.summary.json: wind.speed_m_s: expected a finite number" in err
+    assert "--wind gives it instead" in err and "Traceback" not in err
+    assert not (tmp_path / "fit.yaml").exists()
+    assert calibrate_main([*args, "--wind", "7@200"]) == 0
+    assert "max_airspeed_m_s" in yaml.safe_load((tmp_path / "fit.yaml").read_text())["uav"]
+
+
 def test_a_px4_hold_is_predicted_without_its_braking_lead() -> None:
     # PX4's hold runs from the acceptance radius: param1 = service + hold_lead_s, and the
     # leg (previous completion to this one) is the flight to rest plus the service alone

@@ -7,7 +7,7 @@ import math
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from planner.cli.common import (
     EXIT_OK,
@@ -20,6 +20,9 @@ from planner.cli.common import (
     wind_argument,
 )
 from planner.errors import MissionFileError
+
+if TYPE_CHECKING:
+    from planner.wind import Wind
 
 DESCRIPTION = """\
 Fit the profile's limits and overheads (acceleration, jerk, climb and descent speed,
@@ -141,7 +144,7 @@ def _load(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
 
 
 def _flight_wind(given: tuple[float, float] | None, plan_path: Path | None,
-                 log: Path) -> Any:
+                 log: Path) -> Wind:
     """The wind a log's legs are timed in: --wind when given; else the wind its plan's
     summary (beside the plan) was planned in, said on stderr; else still air. A flight
     in wind timed as in still air would fit its headwind legs as a slow vehicle."""
@@ -154,7 +157,11 @@ def _flight_wind(given: tuple[float, float] | None, plan_path: Path | None,
     if plan_path is None or not _summary_path(plan_path).exists():
         return CALM
     path = _summary_path(plan_path)
-    wind = summary_wind(_load_summary(path), str(path))
+    try:
+        wind = summary_wind(_load_summary(path), str(path))
+    except MissionFileError as exc:  # the wind is all it is read for: say how to skip it
+        raise MissionFileError(f"{exc} (calibrate-profile reads it for the wind the "
+                               "flight was planned in; --wind gives it instead)") from None
     if not wind.calm:
         print(f"note: {log}: legs timed in the wind its plan was made for, "
               f"{wind.describe()} ({path}); --wind says otherwise (--wind 0: still air)",
