@@ -794,8 +794,9 @@ def _html_cards(data: Mapping[str, Any]) -> str:
               + f" m; limit {lim['max_tracking_error_m']:g} m",
               k["tracking_error_max_m"] > lim["max_tracking_error_m"]),
         _card("highest tilt", _span("key.max_tilt_deg", k["max_tilt_deg"], "angle") + " deg",
-              f"limit {lim['max_tilt_deg']:g} deg (+{lim['tilt_margin_deg']:g}; beyond for up "
-              f"to {lim['max_tilt_excess_s']:g} s: a transient)",
+              f"limit {lim['max_tilt_deg']:g} deg; above "
+              f"{lim['max_tilt_deg'] + lim['tilt_margin_deg']:g} deg for at most "
+              f"{lim['max_tilt_excess_s']:g} s at a stretch",
               k["longest_tilt_excess_s"] > lim["max_tilt_excess_s"]),
         _card("motors saturated",
               _span("key.saturation_share_pct", k["saturation_share_pct"], "percent") + " %",
