@@ -49,7 +49,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from planner.solvers.env import DEADLINE_SLACK_S
+from planner.solvers.env import DEADLINE_SLACK_S, turn_extra
 
 MAX_USERS = 18  # 2^18 sets * 18 last users * 8 bytes = 38 MB of finish times
 # with a turn term the states are (set, last, the node before it): 2^15 * 15 * 16 * 10 B
@@ -67,17 +67,9 @@ _CHECK_EVERY = 1 << 14  # DP sets between two looks at the control array
 
 @njit(cache=True)
 def _turn(nodes: np.ndarray, half: float, b: int, a: int, c: int) -> float:
-    """`timing.Problem.turn_extra_s` of the leg a -> c come from b (nodes: 0 the start,
-    i + 1 user i): -half cos of the heading change; 0 without a turn, from the start or
-    on a leg of length 0."""
-    if half == 0.0 or a == 0:
-        return 0.0
-    x1, y1 = nodes[a, 0] - nodes[b, 0], nodes[a, 1] - nodes[b, 1]
-    x2, y2 = nodes[c, 0] - nodes[a, 0], nodes[c, 1] - nodes[a, 1]
-    l1, l2 = np.hypot(x1, y1), np.hypot(x2, y2)
-    if l1 == 0.0 or l2 == 0.0:
-        return 0.0
-    return -half * (x1 * x2 + y1 * y2) / (l1 * l2)
+    """`env.turn_extra` of the leg a -> c come from b, and 0 without a turn (`half` 0:
+    `nodes` is then a dummy that must not be read)."""
+    return 0.0 if half == 0.0 else turn_extra(b, a, c, nodes, half)
 
 
 @njit(cache=True, nogil=True)
