@@ -86,15 +86,19 @@ def scenario(seed: int, autopilot: str = "ardupilot") -> dict[str, Any]:
 
 
 def fly(mission: Path, binary: str, speedup: float, wind: str | None = None,
-        gusts: float | None = None, ulog: Path | None = None) -> tuple[int, dict[str, Any], float]:
+        gusts: float | None = None, ulog: Path | None = None,
+        dataflash: Path | None = None) -> tuple[int, dict[str, Any], float]:
     """validate-mission --sitl on a plan (in another wind than planned if given; PX4's
-    ULog kept as `ulog`): its exit code, report and wall time. A flight that wrote no
+    ULog kept as `ulog`, ArduCopter's dataflash log as `dataflash`): its exit code,
+    report and wall time. A flight that wrote no
     report (the SITL did not come up: on a loaded machine its GPS or EKF can miss the
     start-up timeout) is tried once more, then raises RuntimeError."""
     report = mission.with_suffix(".html")
     argv = [str(mission), "-o", str(report), "--sitl", binary, "-q", "--speedup", f"{speedup:g}"]
     if ulog is not None:
         argv += ["--ulog", str(ulog)]
+    if dataflash is not None:
+        argv += ["--dataflash", str(dataflash)]
     if wind is not None:
         argv += ["--wind", wind]
     if gusts is not None:
@@ -129,9 +133,10 @@ def judged(data: dict[str, Any], pct: float, floor_s: float) -> dict[str, Any]:
 
 def run_wind(seed: int, binary: str, folder: Path, speed: float, from_deg: float,
              gusts: float, confidence: float | None, speedup: float,
-             baseline: bool = True) -> dict[str, Any]:
+             baseline: bool = True, dataflash: bool = False) -> dict[str, Any]:
     """One scenario planned in one wind (refused or flown), and (`baseline`) its calm
-    plan flown in it."""
+    plan flown in it; `dataflash`: the plan's flight keeps ArduCopter's log beside it
+    (.BIN)."""
     src = folder / f"s{seed}.yaml"
     src.write_text(yaml.safe_dump(scenario(seed), sort_keys=False))
     wind = f"{speed:g}@{from_deg:g}" if speed > 0 else "0"
@@ -145,7 +150,8 @@ def run_wind(seed: int, binary: str, folder: Path, speed: float, from_deg: float
         row["refused"] = True
         return row
     row["refused"] = False
-    rc, data, wall = fly(mission, binary, speedup)
+    rc, data, wall = fly(mission, binary, speedup,
+                         dataflash=mission.with_suffix(".BIN") if dataflash else None)
     row |= judged(data, 3.0, 1.5) | {"rc": rc, "wall_s": wall,
                                      "planned_s": data["mission"]["planned_s"]}
     calm = folder / f"s{seed}-calm.plan"
@@ -254,6 +260,9 @@ def main() -> int:
                         "of the plans a sweep left in DIR (--keep)")
     parser.add_argument("--keep", type=Path, metavar="DIR",
                         help="keep the sweep's plans and reports in DIR")
+    parser.add_argument("--dataflash", action="store_true",
+                        help="with --winds --keep: keep each plan's ArduCopter dataflash log "
+                        "beside it (.BIN, ~13 MB each) for bench/sitl_legs.py")
     parser.add_argument("--compare-mc", type=Path, metavar="DIR",
                         help="fly the plans a sweep left in DIR --repeats times on SITL and "
                         "--runs times in the JSBSim Monte Carlo; compare per user")
@@ -285,6 +294,10 @@ def main() -> int:
         if args.out:
             args.out.write_text(text)
         return 0
+    if args.dataflash and not (args.winds and args.keep):
+        print("--dataflash needs --winds and --keep DIR (the logs are kept beside the plans)",
+              file=sys.stderr)
+        return 2
     if args.winds:
         if px4:
             print("--winds: PX4 SIH flies no wind here (docs/sitl.md)", file=sys.stderr)
@@ -466,7 +479,8 @@ def sweep(args: argparse.Namespace, binary: str) -> int:
             for speed in winds:
                 for from_deg in dirs if speed > 0 else [0.0]:
                     row = run_wind(seed, binary, folder, speed, from_deg, args.gusts,
-                                   args.confidence, args.speedup, not args.no_baseline)
+                                   args.confidence, args.speedup, not args.no_baseline,
+                                   args.dataflash)
                     rows.append(row)
                     print(f"{row}", file=sys.stderr, flush=True)
     text = wind_table(rows)

@@ -303,6 +303,7 @@ def test_cli_runs_without_turbulence_uses_light(tmp_path: Path, small_yaml: Path
         (["--runs", "4", "--sitl", "/bin/true"], "--runs and --sitl exclude each other"),
         (["--runs", "4", "--log", "flight.tlog"], "--runs and --log exclude each other"),
         (["--jobs", "2"], "--jobs needs --runs N"),
+        (["--dataflash", "flight.BIN"], "--dataflash needs --sitl"),
         (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler needs --runs N"),
         (["--runs", "2", "--jobs", "2", "--scheduler", "tcp://127.0.0.1:1"],
          "--jobs and --scheduler exclude each other"),

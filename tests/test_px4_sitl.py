@@ -95,6 +95,7 @@ def test_a_folder_that_is_not_a_px4_build_is_named(tmp_path: Path) -> None:
     (["--sitl", "/nonexistent/build", "--autopilot", "ardupilot"], None,
      "a px4 mission, not ardupilot"),
     (["--sitl", "--tlog", "x.tlog"], None, "--ulog"),
+    (["--sitl", "--dataflash", "x.BIN"], None, "--dataflash: ArduCopter's log"),
 ])
 def test_a_px4_flight_that_cannot_start_exits_2_and_writes_nothing(
         px4_plan: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,

@@ -39,7 +39,8 @@ def _fly(tmp_path: Path, source: Path, *extra: str) -> tuple[int, dict[str, Any]
 
 @pytest.fixture(scope="module")
 def example_flown(tmp_path_factory: pytest.TempPathFactory) -> tuple[int, dict[str, Any]]:
-    return _fly(tmp_path_factory.mktemp("example"), EXAMPLE)
+    folder = tmp_path_factory.mktemp("example")
+    return _fly(folder, EXAMPLE, "--dataflash", str(folder / "df" / "flight.BIN"))
 
 
 def test_example_flies_as_planned(example_flown: tuple[int, dict[str, Any]]) -> None:
@@ -63,6 +64,24 @@ def test_example_flies_as_planned(example_flown: tuple[int, dict[str, Any]]) -> 
     assert en["flown_to_disarm"] and en["flown_wh"] > 0
     holds = [s["mean_power_w"] for s in en["segments"] if s["kind"] == "hover"]
     assert holds and all(300 < w < 420 for w in holds)
+
+
+def test_the_flight_keeps_arducopters_own_log(example_flown: tuple[int, dict[str, Any]],
+                                              tmp_path: Path) -> None:
+    """--dataflash keeps ArduCopter's dataflash log; read back with --log it reports the
+    same completions as the tlog did (the tlog times an event by the last timed message
+    before it, streamed at 20 Hz)."""
+    _, data = example_flown
+    log = Path(data["extra"]["dataflash"])
+    assert log.is_file() and log.stat().st_size > 1_000_000
+    assert not list(log.parent.glob(".*.part"))
+    report = tmp_path / "from-log.html"
+    assert validate_main([str(EXAMPLE), "-o", str(report), "--log", str(log), "-q"]) == 0
+    logged = json.loads(report.with_suffix(".json").read_text())
+    assert logged["extra"]["log_kind"] == "dataflash"
+    assert [u["id"] for u in logged["users"]] == [u["id"] for u in data["users"]]
+    for a, b in zip(logged["users"], data["users"], strict=True):
+        assert abs(a["flown_done_s"] - b["flown_done_s"]) <= 0.1, a["id"]
 
 
 def test_fractional_service_times_are_covered_by_whole_second_holds(

@@ -160,6 +160,10 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--tlog", type=Path,
                    help="ArduCopter: where to keep the flight's telemetry log (default: the "
                    "report's name with .tlog)")
+    g.add_argument("--dataflash", type=Path, metavar="BIN",
+                   help="ArduCopter: also keep its own dataflash log of the flight here (its "
+                   "clock at loop rate, the position controller's targets; ~13 MB for a "
+                   "3-minute mission; `--log BIN` reads it; default: not kept)")
     g.add_argument("--ulog", type=Path,
                    help="PX4: where to keep PX4's own ULog of the flight, which the report "
                    "is read from (default: the report's name with .ulg)")
@@ -274,6 +278,8 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             if getattr(args, flag) is not None:
                 parser.error(f"--{flag} with --log: the log flew in the air it met and the "
                              "plan was made in its own wind; there is nothing to apply it to")
+    if args.dataflash is not None and args.sitl is None:
+        parser.error("--dataflash needs --sitl: it keeps the log of the flight --sitl flies")
     if args.autopilot is not None and args.sitl is None and args.log is None:
         parser.error("--autopilot needs --sitl or --log (it says which autopilot flies)")
     if args.runs is None:
@@ -294,7 +300,8 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     refuse_overwriting(
         {"-o": args.output, "the report's JSON": args.output.with_suffix(".json"),
          "--tlog": (args.tlog or args.output.with_suffix(".tlog")) if flying else None,
-         "--ulog": (args.ulog or args.output.with_suffix(".ulg")) if flying else None},
+         "--ulog": (args.ulog or args.output.with_suffix(".ulg")) if flying else None,
+         "--dataflash": args.dataflash},
         {"the mission": args.input, "--log": args.log,
          "the plan's summary": _summary_path(args.input) if plan_input else None})
 
@@ -629,14 +636,18 @@ def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: P
     binary = _sitl_binary(args)
     tlog = args.tlog or args.output.with_suffix(".tlog")
     tlog.parent.mkdir(parents=True, exist_ok=True)  # its .part is written beside it
+    if args.dataflash is not None:
+        args.dataflash.parent.mkdir(parents=True, exist_ok=True)
     expected = mission.trajectory.duration_s
     flight = _fly_with_bar(
         args, "ArduCopter SITL", expected,
         run_sitl(binary, home=mission_plan.home, speedup=args.speedup, wind=wind),
         lambda sitl, progress: fly_in_sitl(mission_plan, sitl, tlog, expected_s=expected,
-                                           progress=progress))
+                                           progress=progress, dataflash=args.dataflash))
     flown = read_tlog(tlog, mission_plan.home)
     extra = {"sitl": str(binary), **_flight_extra(args, flight, wind)}
+    if args.dataflash is not None:
+        extra["dataflash"] = str(args.dataflash)
     return write_flown(args, mission, mission_plan, path, flown, autopilot="ArduCopter SITL",
                        tlog=tlog, extra=extra, energy=energy, notes=notes)
 
@@ -668,6 +679,9 @@ def _run_px4(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Pa
 
     if args.tlog is not None:
         raise MissionFileError("--tlog: PX4 SITL keeps its own ULog; say where with --ulog")
+    if args.dataflash is not None:
+        raise MissionFileError("--dataflash: ArduCopter's log; PX4 SITL keeps its own ULog, "
+                               "say where with --ulog")
     from planner.mavlink.fence import fence_breaches
 
     build = _px4_build(args)

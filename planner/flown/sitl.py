@@ -112,6 +112,16 @@ class SitlProcess:
         """The last lines the simulator printed (for error messages)."""
         return output_tail(self.log_path, lines)
 
+    def dataflash_logs(self) -> list[Path]:
+        """The dataflash logs ArduCopter wrote in its scratch folder (logs/NNNNNNNN.BIN,
+        one per arming), oldest first."""
+        return sorted((self.workdir / "logs").glob("*.BIN"))
+
+    def stop(self) -> None:
+        """Stop the simulator (SIGTERM to its process group, SIGKILL if it hangs); its
+        scratch folder stays until `run_sitl`'s block ends. Safe to repeat."""
+        stop_group(self.process)
+
 
 def sitl_wind_params(wind: Wind) -> dict[str, float]:
     """SITL's wind parameters for `wind`: SIM_WIND_SPD (m/s), SIM_WIND_DIR (the direction
@@ -226,12 +236,16 @@ def _set_mode(conn: Any, state: LinkState, mode: str, wait: bool = True) -> None
 
 
 def fly_in_sitl(plan: Any, sitl: SitlProcess, tlog: Path, *, expected_s: float,
-                progress: Progress | None = None) -> SitlFlight:
+                progress: Progress | None = None,
+                dataflash: Path | None = None) -> SitlFlight:
     """Upload `plan` (a MissionPlan) to a running SITL, fly it in AUTO, record a tlog.
 
     `expected_s` is the planned mission time; the flight is given twice that plus two
-    minutes of simulated time to end in a disarm. Raises SitlError (no fix, refused
-    arming, timeout) and the upload's own errors (UploadError, MissionMismatch).
+    minutes of simulated time to end in a disarm. With `dataflash`, ArduCopter's own
+    log of the flight (logs/*.BIN: its clock at loop rate, the position controller's
+    targets, PSCN/PSCE/PSCD) is kept there too, and the simulator is stopped. Raises
+    SitlError (no fix, refused arming, timeout, no dataflash log) and the upload's own
+    errors (UploadError, MissionMismatch).
     """
     from pymavlink import mavutil
 
@@ -280,4 +294,33 @@ def fly_in_sitl(plan: Any, sitl: SitlProcess, tlog: Path, *, expected_s: float,
         tmp.unlink(missing_ok=True)
         raise
     os.replace(tmp, tlog)  # only a whole flight's log takes the name
+    if dataflash is not None:
+        _keep_dataflash(sitl, dataflash)
     return SitlFlight(tlog, report, sim_s, time.monotonic() - t_wall, tuple(state.texts))
+
+
+def _keep_dataflash(sitl: SitlProcess, dest: Path, settle_s: float = 0.5,
+                    timeout_s: float = 10.0) -> None:
+    """Copy the flight's dataflash log, the newest, to `dest` (written under another
+    name, then renamed) once ArduCopter has stopped writing it: disarmed, its logger
+    stops (LOG_DISARMED 0); the file is taken when its size has not changed for
+    `settle_s` (at most `timeout_s`), then the simulator is stopped."""
+    deadline = time.monotonic() + timeout_s
+    size = -1
+    while time.monotonic() < deadline and (logs := sitl.dataflash_logs()):
+        now = logs[-1].stat().st_size
+        if now == size:
+            break
+        size = now
+        time.sleep(settle_s)
+    sitl.stop()
+    logs = sitl.dataflash_logs()
+    if not logs:
+        raise SitlError(f"ArduCopter SITL wrote no dataflash log in {sitl.workdir / 'logs'}:"
+                        f"\n{sitl.output_tail()}")
+    tmp = dest.with_name(f".{dest.name}.part")
+    try:
+        shutil.copyfile(logs[-1], tmp)
+        os.replace(tmp, dest)
+    finally:
+        tmp.unlink(missing_ok=True)
