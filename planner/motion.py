@@ -846,7 +846,6 @@ def build_trajectory(
     fly("climb", START_ID, START_ID, start, above)
     here, here_id = above, START_ID
     came: FloatArray | None = None  # the horizontal track into `here` (None: from the start)
-    held = 0.0  # the hold at `here`
     heading: float | None = None  # where the nose points (deg from north; None: unknown)
     for stop in stops:
         track = np.subtract(stop.pos_enu_m[:2], here[:2])
@@ -856,11 +855,9 @@ def build_trajectory(
         cos = None if came is None else turn_cos(came, track)
         if profile.waypoint_turn_s > 0.0 and cos is not None:
             # the turn at `here` before this leg (planner.timing.Problem.turn_extra_s):
-            # (1 - cos) / 2 of the reversal's time, the mean's half off the arrival,
-            # both weighted by the hold there
-            half = 0.5 * profile.waypoint_turn_s * profile.turn_weight(held)
-            wait("turn", stop.id, here, half * (1.0 - cos))
-            arrive_s -= half
+            # (1 - cos) / 2 of the reversal's time, the mean's half off the arrival
+            wait("turn", stop.id, here, profile.waypoint_turn_s * 0.5 * (1.0 - cos))
+            arrive_s -= 0.5 * profile.waypoint_turn_s
         if fly("cruise", here_id, stop.id, here, stop.pos_enu_m) > 0.0:
             wait("waypoint", stop.id, stop.pos_enu_m, arrive_s)
         arrivals[stop.id] = pieces.t_s
@@ -868,7 +865,7 @@ def build_trajectory(
         hovers.append(Hover(stop.id, t0, t1, stop.pos_enu_m))
         if math.hypot(float(track[0]), float(track[1])) > 0.0:
             heading = math.degrees(math.atan2(float(track[0]), float(track[1]))) % 360.0
-        here, here_id, came, held = stop.pos_enu_m, stop.id, track, stop.hover_s
+        here, here_id, came = stop.pos_enu_m, stop.id, track
     ground = start[2]
     if end == "rtl":
         # ArduCopter RTL: climb to RTL_ALT if below it, return, loiter, then land. It

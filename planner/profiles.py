@@ -37,7 +37,6 @@ _NON_NEGATIVE_FIELDS = (
     "land_detect_s",
     "hold_lead_s",
     "waypoint_turn_s",
-    "waypoint_turn_decay_per_s",
     "promise_margin_s",
     "headwind_s_per_m_s",
     "gust_leg_sd_s_per_m_s",
@@ -58,14 +57,10 @@ class VehicleProfile:
     arrival of the ideal motion and the start of the hover (the autopilot's own
     trajectory shaping and arrival logic), on average over the turns at the hover
     points: `waypoint_turn_s` is how much longer a leg from a hover point takes when it
-    reverses the heading of the leg before than when it goes straight on, so a leg
-    turning by theta gets `-(waypoint_turn_s / 2) cos(theta)` on top
-    (`planner.timing.Problem`; at most twice the overhead), times
-    `turn_weight(hold)` = exp(-`waypoint_turn_decay_per_s` hold): the longer the hold
-    before the leg, the less the turn matters (ArduCopter: the vehicle is still
-    settling from its stop when a short hold ends, and AC_WPNav holds the new leg's
-    start back while it sits behind the start point along the leg; docs/wind.md). 0:
-    the same turn term after every hold. `takeoff_overhead_s` is spent on the
+    reverses the heading of the leg before than when it goes straight on (ArduCopter
+    turns the nose toward the next waypoint as a leg starts), so a leg turning by theta
+    gets `-(waypoint_turn_s / 2) cos(theta)` on top (`planner.timing.Problem`; at most
+    twice the overhead); `takeoff_overhead_s` is spent on the
     ground before the first climb (arming delay, spool-up, throttle ramp).
     `airframe` names the JSBSim model under `aircraft/` used by the flight check,
     or None when the profile has no physical airframe.
@@ -134,7 +129,6 @@ class VehicleProfile:
     vertical_jerk_m_s3: float
     waypoint_overhead_s: float = 0.0
     waypoint_turn_s: float = 0.0
-    waypoint_turn_decay_per_s: float = 0.0
     takeoff_overhead_s: float = 0.0
     rtl_alt_m: float = 0.0
     rtl_speed_m_s: float | None = None
@@ -200,14 +194,6 @@ class VehicleProfile:
         if self.power is not None and not isinstance(self.power, PowerModel):
             raise ValueError(f"power must be None or a PowerModel, got {self.power!r}")
 
-
-    def turn_weight(self, hold_s: Any) -> Any:
-        """What the turn term counts after a hold of `hold_s` (s; a float or an array):
-        exp(-waypoint_turn_decay_per_s * hold), 1 without a decay."""
-        if self.waypoint_turn_decay_per_s == 0.0:
-            return 1.0 if np.ndim(hold_s) == 0 else np.ones(np.shape(hold_s))
-        w = np.exp(-self.waypoint_turn_decay_per_s * np.asarray(hold_s, dtype=np.float64))
-        return float(w) if np.ndim(hold_s) == 0 else w
 
     def waypoint_overhead_at(self, speed_m_s: Any) -> Any:
         """The waypoint overhead (s) of a leg commanded at `speed_m_s` (a float or an
@@ -296,19 +282,13 @@ PROFILES: dict[str, VehicleProfile] = {
         # 0.30 s raised-cosine jerk ramps (2 x ATC_INPUT_TC) + 0.53 s measured track
         # time-scaling, start and arrival latency (arducopter-sitl-A, six legs).
         waypoint_overhead_s=0.83,
-        # a leg from a hover point takes longer the more its heading turns there, the
-        # less so the longer the hold before it. Traced in SITL's dataflash logs
-        # (docs/wind.md): when a hold ends the vehicle still sits beyond the point along
-        # the leg it came by, settling back; AC_WPNav's track_dt_scalar holds the new
-        # leg's target back while the vehicle is behind its start along the new leg
-        # (offset + velocity along it < 0), so a reversal starts up to 0.7 s late and a
-        # leg straight on does not; after a long hold the vehicle has settled and
-        # either can happen. Fitted on 122 legs of 40 SITL flights (calm, 6 and 8 m/s):
-        # a reversal 1.66 s longer than straight on at no hold (the most the overhead
-        # allows), e^(-0.33 hold) of it after a hold (0.6 s either way after 1 s, 0.06 s
-        # after 8 s); it was 0.9 s after every hold.
-        waypoint_turn_s=1.66,
-        waypoint_turn_decay_per_s=0.33,
+        # a leg from a hover point takes longer the more its heading turns there: a
+        # reversal 0.9 s longer than straight on, fitted on 201 SITL legs in calm air
+        # and 4-8 m/s of wind (docs/wind.md). Traced in SITL's dataflash logs: when the
+        # hold ends the vehicle still sits beyond the point along the leg it came by,
+        # and AC_WPNav's track_dt_scalar holds the new leg's start back while the
+        # vehicle is behind it along the new leg (a reversal), not when ahead of it.
+        waypoint_turn_s=0.9,
         # 2.0 s ARMING_DELAY_SEC + 0.5 s MOT_SPOOL_TIME + 0.78 s throttle slew to hover
         # (MOT_THST_HOVER 0.39 x TKOFF_SLEW_TIME 2 s) + 0.35 s measured softer stop.
         takeoff_overhead_s=3.63,

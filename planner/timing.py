@@ -62,14 +62,12 @@ class Problem:
     `end_s[0]`: ending with no user).
 
     The turn at a hover point (optional): a leg that reverses the heading of the one
-    before takes `turn_s` longer than one that goes straight on
-    (`VehicleProfile.waypoint_turn_s`), the less so the longer user j's hold: `travel_s`
+    before takes `turn_s` longer than one that goes straight on (the autopilot turns
+    the nose toward the next waypoint as a leg starts: `VehicleProfile.waypoint_turn_s`). `travel_s`
     holds the mean over headings; a leg from user j, reached along the unit track u_in
-    and left along u_out, takes `-(turn_s / 2) w_j (u_in . u_out)` more
-    (`turn_extra_s`), w_j = exp(-`turn_decay_per_s` service_s[j]) (`turn_weights`; 1
-    without a decay), the tracks from `nodes_en_m` (U+1, 2), the horizontal positions of
-    the start and the hover points. The first leg (from the take-off) and the ending get
-    no such term.
+    and left along u_out, takes `-(turn_s / 2) (u_in . u_out)` more (`turn_extra_s`),
+    the tracks from `nodes_en_m` (U+1, 2), the horizontal positions of the start and
+    the hover points. The first leg (from the take-off) and the ending get no such term.
     With energy, `hover_w` (U+1,) is the power hovering at each node (W): the turn is
     spent hovering at user j and the mean's half comes off the arrival at the next user
     (`motion.build_trajectory`), so such a leg costs `turn_extra_wh` more than
@@ -90,7 +88,6 @@ class Problem:
     turn_s: float = 0.0
     nodes_en_m: NDArray[np.float64] | None = None
     hover_w: NDArray[np.float64] | None = None
-    turn_decay_per_s: float = 0.0
 
     def __post_init__(self) -> None:
         u = len(self.ids)
@@ -119,8 +116,6 @@ class Problem:
         self._check_orienteering(u)
         if not (math.isfinite(self.turn_s) and self.turn_s >= 0.0):
             raise ValueError("turn_s must be finite and non-negative")
-        if not (math.isfinite(self.turn_decay_per_s) and self.turn_decay_per_s >= 0.0):
-            raise ValueError("turn_decay_per_s must be finite and non-negative")
         if self.nodes_en_m is not None:
             object.__setattr__(self, "nodes_en_m", _frozen(self.nodes_en_m))
             if self.nodes_en_m.shape != (u + 1, 2) or not np.all(np.isfinite(self.nodes_en_m)):
@@ -139,36 +134,13 @@ class Problem:
         p = self.nodes_en_m
         return turn_cos(p[at] - p[before], p[to] - p[at])
 
-    def turn_weights(self) -> NDArray[np.float64]:
-        """(U+1,) what the turn term counts at each node after its hold:
-        exp(-turn_decay_per_s service_s) (`VehicleProfile.turn_weight`); 1 at the start
-        (which has no turn) and everywhere without a decay."""
-        w = np.ones(len(self.ids) + 1)
-        if self.turn_decay_per_s > 0.0:
-            w[1:] = np.exp(-self.turn_decay_per_s * self.service_s)
-        return w
-
-    def turn_nodes(self) -> NDArray[np.float64] | None:
-        """What the solvers' kernels take for the turn term (`solvers.env.turn_extra`):
-        `nodes_en_m`, with `turn_weights` as a third column when the turn decays with
-        the hold; None without positions."""
-        if self.nodes_en_m is None:
-            return None
-        if self.turn_decay_per_s == 0.0:
-            return self.nodes_en_m
-        return _frozen(np.column_stack([self.nodes_en_m, self.turn_weights()]))
-
-    def _turn_weight(self, at: int) -> float:
-        return 1.0 if self.turn_decay_per_s == 0.0 or at == 0 else math.exp(
-            -self.turn_decay_per_s * float(self.service_s[at - 1]))
-
     def turn_extra_s(self, before: int, at: int, to: int) -> float:
         """What the leg from node `at` to node `to` takes beyond `travel_s`, having come
         to `at` from node `before` (nodes: 0 the start, i + 1 user i): the turn term of
         the class docstring; 0 from the start, without a turn time or on a leg of
         length 0."""
         c = self._turn_cos(before, at, to)
-        return 0.0 if c is None else -0.5 * self.turn_s * self._turn_weight(at) * c
+        return 0.0 if c is None else -0.5 * self.turn_s * c
 
     def turn_extra_wh(self, before: int, at: int, to: int) -> float:
         """What the leg from node `at` to node `to` costs beyond `energy_wh` (Wh), come
@@ -178,8 +150,7 @@ class Problem:
         if c is None or self.hover_w is None or to == 0:
             return 0.0
         w = self.hover_w
-        return (0.5 * self.turn_s * self._turn_weight(at)
-                * (float(w[at]) * (1.0 - c) - float(w[to])) / 3600.0)
+        return 0.5 * self.turn_s * (float(w[at]) * (1.0 - c) - float(w[to])) / 3600.0
 
     def leg_s(self, before: int, at: int, to: int) -> float:
         """The flight from node `at` to node `to` (s), come to `at` from `before`:
@@ -316,14 +287,13 @@ def build_problem(scenario: Scenario, timing: str | None = None) -> Problem:
     if mode == "paper":
         travel_s = paper_travel_time_matrix(start, pts, scenario.uav.altitude_m,
                                             scenario.uav.speed_m_s)
-    turn_s, nodes, decay = 0.0, None, 0.0
+    turn_s, nodes = 0.0, None
     if mode == "ruckig":
         profile = vehicle_profile(scenario)
         travel_s = travel_time_matrix(start, pts, scenario.uav.altitude_m, profile,
                                       scenario.wind, min_headway_m_s(scenario.wind))
         if profile.waypoint_turn_s > 0.0:
             turn_s = profile.waypoint_turn_s
-            decay = profile.waypoint_turn_decay_per_s
             nodes = np.vstack([start[:2], pts[:, :2]]) if len(pts) else start[None, :2]
     limit = scenario.planner.mission_time_limit_s
     end_s = None
@@ -341,7 +311,6 @@ def build_problem(scenario: Scenario, timing: str | None = None) -> Problem:
         end_s=end_s,
         turn_s=turn_s,
         nodes_en_m=nodes,
-        turn_decay_per_s=decay,
     )
 
 

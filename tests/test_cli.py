@@ -47,19 +47,16 @@ def test_plan_mission_writes_plan_and_summary(
     idx = {u["id"]: i for i, u in enumerate(summary["users"])}
     t, pos = 0.0, 0
     turn = summary["profile"]["waypoint_turn_s"]
-    decay = summary["profile"]["waypoint_turn_decay_per_s"]
-    assert turn > 0.0 and decay > 0.0  # the arducopter profile's turn at each hover point
-    held = 0.0  # the hold at the hover point a leg leaves
+    assert turn > 0.0  # the arducopter profile turns its nose at each hover point
     xy = [summary["start_enu_m"][:2]] + [u["hover_enu_m"][:2] for u in summary["users"]]
     heading = None
     for entry, uid in zip(summary["timeline"], summary["order"], strict=True):
         i = idx[uid]
         assert entry["depart_s"] == pytest.approx(t)
         # the mean turn is in the matrix; a leg from a hover point turns by the change
-        # of heading there: -turn/2 cos of it, times e^(-decay x the hold there)
+        # of heading there: -turn/2 cos of it
         go = math.atan2(xy[i + 1][1] - xy[pos][1], xy[i + 1][0] - xy[pos][0])
-        extra = 0.0 if heading is None else (
-            -0.5 * turn * math.exp(-decay * held) * math.cos(go - heading))
+        extra = 0.0 if heading is None else -0.5 * turn * math.cos(go - heading)
         assert entry["arrive_s"] == pytest.approx(t + summary["travel_s"][pos][i + 1] + extra)
         heading = go
         # ArduPilot holds whole seconds (at least 1): the hold covers the data time
@@ -68,7 +65,7 @@ def test_plan_mission_writes_plan_and_summary(
         t = entry["arrive_s"] + hold
         assert entry["done_s"] == pytest.approx(t)
         assert entry["satisfied"] == (t <= entry["deadline_s"] + DEADLINE_SLACK_S)
-        pos, held = i + 1, hold
+        pos = i + 1
     assert summary["satisfied"] == sum(e["satisfied"] for e in summary["timeline"])
     assert summary["optimum"] >= summary["satisfied"]
     plan = json.loads(out.read_text())

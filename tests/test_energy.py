@@ -177,9 +177,7 @@ def test_energy_matrix_sums_to_the_mission_energy(wind: Wind, end: Literal["rtl"
             h_out = math.atan2(*(seq[k + 1] - seq[k])[::-1])
             w_here, w_next = (prof.power.level_w(wind.speed_m_s * float(wind.factor_at(z)))
                               for z in (pts[order[k - 1], 2], pts[order[k], 2]))
-            # the turn after the hold at the user left: e^(-decay x hold) of it
-            turn = prof.waypoint_turn_s * math.exp(
-                -prof.waypoint_turn_decay_per_s * float(holds[order[k - 1]]))
+            turn = prof.waypoint_turn_s
             total += (w_here * turn * (1 - math.cos(h_out - h_in)) / 2 - w_next * turn / 2) / 3600
         assert total == pytest.approx(sum(it.wh for it in items), rel=1e-5)
         # the stretches tile the mission in time, take-off to disarm

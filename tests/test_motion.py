@@ -308,22 +308,20 @@ def test_profiles_and_overrides() -> None:
 
 def _timeline(m: np.ndarray, order: list[int], hover_s: list[float],
               nodes_en: np.ndarray | None = None, turn_s: float = 0.0,
-              decay_per_s: float = 0.0) -> tuple[list[float], float]:
+              ) -> tuple[list[float], float]:
     """Arrival times from a travel-time matrix: the planner's timeline, with the turn at
     each hover point (a leg from one: -turn_s/2 cos of its heading change, the headings
-    by atan2 of the node positions `nodes_en`, row 0 the start, times
-    exp(-decay_per_s x the hold there))."""
-    t, before, here, held, arrivals = 0.0, 0, 0, 0.0, []
+    by atan2 of the node positions `nodes_en`, row 0 the start)."""
+    t, before, here, arrivals = 0.0, 0, 0, []
     for node, h in zip(order, hover_s, strict=True):
         t += m[here, node]
         if turn_s and here != 0 and nodes_en is not None:
             a, b = nodes_en[here] - nodes_en[before], nodes_en[node] - nodes_en[here]
             if np.any(a) and np.any(b):
-                t -= 0.5 * turn_s * math.exp(-decay_per_s * held) * math.cos(
-                    math.atan2(b[1], b[0]) - math.atan2(a[1], a[0]))
+                t -= 0.5 * turn_s * math.cos(math.atan2(b[1], b[0]) - math.atan2(a[1], a[0]))
         arrivals.append(t)
         t += h
-        before, here, held = here, node, h
+        before, here = here, node
     return arrivals, t + m[here, 0]
 
 
@@ -351,7 +349,7 @@ def test_trajectory_arrivals_equal_matrix_timeline(
     traj = build_trajectory(start, stops, altitude, profile, end="rtl")
     nodes = np.vstack([np.array(start[:2]), hover[:, :2]])
     arrivals, back = _timeline(m, [i + 1 for i in order], [users[i][2] for i in order],
-                               nodes, profile.waypoint_turn_s, profile.waypoint_turn_decay_per_s)
+                               nodes, profile.waypoint_turn_s)
     for stop, expected in zip(stops, arrivals, strict=True):
         assert traj.arrive_s(stop.id) == pytest.approx(expected, abs=1e-6)
     if altitude >= profile.rtl_alt_m:  # the return leg is the matrix's leg home
@@ -415,13 +413,11 @@ def test_trajectory_structure_rtl_and_land() -> None:
     ]
     assert [x.kind for x in rtl.overheads] == [
         "takeoff", "waypoint", "turn", "waypoint", "waypoint", "loiter", "landing"]
-    # a turns by 90 deg toward b: half the reversal's 1.66 s, weighted by a's 5 s hold
-    # (e^(-0.33 x 5)), spent at a and taken off b's arrival
+    # a turns the nose by 90 deg toward b: half the reversal's 0.9 s, taken off b's arrival
     turn, at_b = rtl.overheads[2], rtl.overheads[3]
-    half = 0.83 * math.exp(-0.33 * 5.0)
     assert (turn.id, turn.pos_enu_m) == ("b", (100.0, 0.0, 50.0))
-    assert turn.end_s - turn.start_s == pytest.approx(half, abs=1e-12)
-    assert at_b.end_s - at_b.start_s == pytest.approx(0.83 - half, abs=1e-12)
+    assert turn.end_s - turn.start_s == pytest.approx(0.45, abs=1e-12)
+    assert at_b.end_s - at_b.start_s == pytest.approx(0.83 - 0.45, abs=1e-12)
     assert turn.start_s == pytest.approx(rtl.hovers[0].end_s, abs=1e-12)
     assert [h.id for h in rtl.hovers] == ["a", "b"]
     assert rtl.hovers[0].end_s - rtl.hovers[0].start_s == 5.0

@@ -6,13 +6,11 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from planner.solvers.env import turn_extra
 from planner.solvers.exact import exact_order, turn_terms
 from planner.solvers.heuristic import heuristic_order
 from planner.solvers.learners import LearnerConfig, run_learner
@@ -266,97 +264,3 @@ def test_the_orienteering_solvers_plan_on_the_turns_flown(seed: int) -> None:
     assert served_value(p, list(exact)) == _brute_value(p)
     assert served_value(p, list(solve(p, "exact", seed=1).order)) == _brute_value(p)
     assert served_value(p, list(heur)) <= _brute_value(p)
-
-
-def _decaying(seed: int, energy: bool = False) -> Problem:
-    """`_random_problem` with the turn fading with each user's hold (0.2-0.6 per s),
-    its deadlines drawn again on the timeline that fade gives: just after a random
-    order's finish with it on even seeds (so that the fade decides), 0.7-1.1 times it on
-    odd ones."""
-    base = _random_problem(seed, energy)
-    decay = float(np.random.default_rng(1000 + seed).uniform(0.2, 0.6))
-    p = dataclasses.replace(base, turn_decay_per_s=decay)
-    rng = np.random.default_rng(2000 + seed)
-    done = np.full(p.n_users, np.inf)
-    for v in timeline(p, [int(i) for i in rng.permutation(p.n_users)]):
-        done[v.index] = v.done_s
-    if seed % 2 == 0:
-        deadline = done + rng.uniform(0.0, 0.1, p.n_users) * p.turn_s
-    else:
-        deadline = done * rng.uniform(0.7, 1.1, p.n_users)
-    if energy:
-        deadline = np.maximum(deadline, base.deadline_s)
-    return dataclasses.replace(p, deadline_s=deadline)
-
-
-def test_a_turn_after_a_hold_counts_its_weight_by_hand() -> None:
-    # start (0, 0) -> user 0 at (100, 0) -> back to user 1 at (0, 0.001): a reversal
-    # after user 0's hold of 4 s; turn 1.2 s, decay 0.25 per s: 0.6 e^-1 more
-    p = Problem(ids=("a", "b"), travel_s=np.array([[0.0, 20.0, 1.0], [20.0, 0.0, 20.0],
-                                                   [1.0, 20.0, 0.0]]),
-                service_s=np.array([4.0, 2.0]), deadline_s=np.array([1e6, 1e6]),
-                turn_s=1.2, nodes_en_m=np.array([[0.0, 0.0], [100.0, 0.0], [0.0, 0.001]]),
-                turn_decay_per_s=0.25)
-    assert p.turn_extra_s(0, 1, 2) == pytest.approx(0.6 * math.exp(-1.0), rel=1e-6)
-    np.testing.assert_allclose(p.turn_weights(), [1.0, math.exp(-1.0), math.exp(-0.5)])
-    assert p.leg_s(0, 1, 2) == pytest.approx(20.0 + 0.6 * math.exp(-1.0), rel=1e-6)
-    # the kernels' form of it: the weight as a third column of the nodes
-    nodes = p.turn_nodes()
-    assert nodes is not None and nodes.shape == (3, 3)
-    assert turn_extra(0, 1, 2, nodes, 0.6) == pytest.approx(p.turn_extra_s(0, 1, 2))
-    # without a decay the kernels get the positions alone
-    assert dataclasses.replace(p, turn_decay_per_s=0.0).turn_nodes() is p.nodes_en_m
-
-
-def test_the_search_reads_the_decaying_turns() -> None:
-    p = _decaying(3, energy=True)
-    nodes = p.turn_nodes()
-    assert nodes is not None
-    (extra, _, eextra, _, _), _ = turn_terms(nodes, p.turn_s, p.travel_s, p.energy_wh,
-                                            p.hover_w)
-    n = p.n_users + 1
-    for b, a, c in itertools.product(range(n), repeat=3):
-        if a in (b, c) or b == c:
-            continue  # never flown
-        assert extra[b, a, c] == pytest.approx(p.turn_extra_s(b, a, c), abs=1e-12)
-        assert eextra[b, a, c] == pytest.approx(p.turn_extra_wh(b, a, c), abs=1e-15)
-
-
-def test_the_solvers_are_right_on_decaying_turns() -> None:
-    """Brute force on the timeline (`Problem.leg_s`) against every solver's own order
-    (before any skip_unsatisfiable): the exact ones reach it, none leaves a late user."""
-    from planner.solvers.windows import exact_window_order, window_heuristic_order
-
-    decided = 0
-    for seed in range(30):
-        p = _decaying(seed)
-        nodes = p.turn_nodes()
-        best = _brute(p)
-        exact = exact_order(p.travel_s, p.service_s, p.deadline_s, nodes=nodes,
-                            turn_s=p.turn_s)
-        assert len(exact) == best, seed
-        heur = heuristic_order(p.travel_s, p.service_s, p.deadline_s, 0, 200, nodes=nodes,
-                               turn_s=p.turn_s)
-        learnt = run_learner(p, LearnerConfig(episodes=300, epsilon=0.1), seed).order
-        assert p.end_s is not None and p.release_s is not None and p.priority is not None
-        args = (p.travel_s, p.service_s, p.deadline_s, p.release_s, p.priority, p.end_s,
-                p.mission_time_limit_s)
-        window = exact_window_order(*args, nodes=nodes, turn_s=p.turn_s)
-        assert len(window) == best, seed
-        w_heur = window_heuristic_order(*args, 1, 500, nodes=nodes, turn_s=p.turn_s)
-        for name, order in (("exact", exact), ("heuristic", heur), ("double-q", learnt),
-                            ("windows", window), ("windows heuristic", w_heur)):
-            assert skip_unsatisfiable(p, order) == order, (seed, name)
-            assert len(order) <= best, (seed, name)
-        # searched without the fade, its order has users late on the timeline on some
-        plain = solve(dataclasses.replace(p, turn_decay_per_s=0.0), "exact").order
-        decided += len(skip_unsatisfiable(p, plain)) < best
-    assert decided >= 3
-
-
-def test_the_decaying_turns_with_energy_are_optimal() -> None:
-    for seed in range(100, 115):
-        p = _decaying(seed, energy=True)
-        order = solve(p, "exact").order
-        assert skip_unsatisfiable(p, order) == order, seed
-        assert len(order) == _brute(p), seed

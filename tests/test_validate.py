@@ -140,14 +140,10 @@ def test_small_mission_passes(small_validation: Validation, small_planned: Any) 
         assert u.flown_arrive_s == pytest.approx(u.planned_arrive_s + late, abs=1e-6)
         first_at_point = next(h for h in v.check.hovers if h.id == u.id).flown_start_s
         # the overhead at the point: waypoint_overhead_s, less half the reversal's turn
-        # time on a leg from a hover point (it turned there before the leg), weighted by
-        # the hold there (e^(-decay x hold))
-        prof = small_planned.profile
-        overhead = prof.waypoint_overhead_s
+        # time on a leg from a hover point (it turned there before the leg)
+        overhead = small_planned.profile.waypoint_overhead_s
         if leg.from_id != "start":
-            overhead -= 0.5 * prof.waypoint_turn_s * math.exp(
-                -prof.waypoint_turn_decay_per_s * (visits[leg.from_id].done_s
-                                                    - visits[leg.from_id].arrive_s))
+            overhead -= 0.5 * small_planned.profile.waypoint_turn_s
         assert first_at_point == pytest.approx(
             u.planned_arrive_s - overhead - leg.arrival_lead_s, abs=0.15)
     assert v.satisfied_flown == 3

@@ -175,12 +175,10 @@ def test_trajectory_arrivals_are_the_matrix_timeline_in_wind() -> None:
     t, pos, heading = 0.0, 0, None
     xy = np.vstack([[0.0, 0.0], pts[:, :2]])
     for i in order:
-        # the matrix's leg, and from a hover point -turn/2 cos of the heading change,
-        # times e^(-decay x the 2 s hold there)
+        # the matrix's leg, and from a hover point -turn/2 cos of the heading change
         go = math.atan2(xy[i + 1, 1] - xy[pos, 1], xy[i + 1, 0] - xy[pos, 0])
-        weight = math.exp(-ARDU.waypoint_turn_decay_per_s * 2.0)
-        t += m[pos, i + 1] + (0.0 if heading is None else -0.5 * ARDU.waypoint_turn_s
-                              * weight * math.cos(go - heading))
+        t += m[pos, i + 1] + (0.0 if heading is None
+                              else -0.5 * ARDU.waypoint_turn_s * math.cos(go - heading))
         assert traj.arrive_s(f"u{i}") == pytest.approx(t, abs=1e-6)
         t += 2.0
         pos, heading = i + 1, go

@@ -84,9 +84,6 @@ FITTED: Mapping[str, Literal["log", "add", "signed"]] = {
     "rtl_speed_m_s": "log",
     "waypoint_overhead_s": "add",
     "waypoint_turn_s": "add",  # the heading change at a hover point (planner.profiles)
-    # how fast the turn's effect fades with the hold before the leg (1/s); only legs
-    # after holds of two lengths or more can tell it (fit_profile)
-    "waypoint_turn_decay_per_s": "add",
     # the overhead's change per m/s of commanded speed, either sign ("signed": additive
     # steps, no bound); only legs flown at two speeds or more can tell it (fit_profile)
     "waypoint_speed_s_per_m_s": "signed",
@@ -110,8 +107,7 @@ class CalibrationLeg:
     cruise speed (None: the profile's); `hold_s` the waypoint's hold; `wind` the wind
     it was flown in (what the top airspeed is fitted from); `came_en` the horizontal
     unit track of the waypoint leg that reached its start (None: it starts from the
-    take-off), what the turn there is timed from, and `held_s` the hold there (what
-    the turn is weighted by, `VehicleProfile.turn_weight`).
+    take-off), what the turn there is timed from.
     """
 
     flight: str
@@ -124,7 +120,6 @@ class CalibrationLeg:
     flown_s: float
     wind: Wind = CALM
     came_en: tuple[float, float] | None = None
-    held_s: float = 0.0
 
 
 def items_from_plan(plan: MissionPlan) -> tuple[LoggedItem, ...]:
@@ -152,7 +147,6 @@ def flight_legs(flown: FlownMission, items: Sequence[LoggedItem],
     speed: float | None = None
     here = (0.0, 0.0, 0.0)
     came: tuple[float, float] | None = None
-    held = 0.0  # the hold at `here`
     prev_done = 0.0
     for it in sorted(items, key=lambda i: i.seq):
         if it.seq == 0 and it.frame == 0:
@@ -175,11 +169,10 @@ def flight_legs(flown: FlownMission, items: Sequence[LoggedItem],
         elif it.command == mav.MAV_CMD_NAV_WAYPOINT:
             end = _enu(it, home)
             legs.append(CalibrationLeg(name, f"to item {it.seq}", "cruise", here, end, speed,
-                                       float(it.param1), done - prev_done, wind, came, held))
+                                       float(it.param1), done - prev_done, wind, came))
             track = math.hypot(end[0] - here[0], end[1] - here[1])
             if track > 0.0:
                 came = ((end[0] - here[0]) / track, (end[1] - here[1]) / track)
-            held = float(it.param1)
         elif it.command in (mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, mav.MAV_CMD_NAV_LAND):
             if flown.disarmed_s is None:
                 break
@@ -224,8 +217,7 @@ def predict_s(leg: CalibrationLeg, p: VehicleProfile) -> float:
         # a hold commanded with the profile's lead (PX4) is counted from rest without it
         hold = max(leg.hold_s - p.hold_lead_s, 0.0) if leg.hold_s > 0.0 else 0.0
         cos = None if leg.came_en is None else turn_cos(leg.came_en, b - a)
-        turn = 0.0 if cos is None else -0.5 * p.waypoint_turn_s * p.turn_weight(
-            leg.held_s) * cos
+        turn = 0.0 if cos is None else -0.5 * p.waypoint_turn_s * cos
         into = float(headwind_extra_s((b - a)[:2], p, leg.wind, 0.5 * (a[2] + b[2])))
         over = float(p.waypoint_overhead_at(cruise.max_speed_m_s))
         return move + (over + turn + into if np.any(b != a) else 0.0) + hold
@@ -327,9 +319,6 @@ def fit_profile(legs: Sequence[CalibrationLeg], prior: VehicleProfile,
         fields = tuple(f for f in fields if f != "max_airspeed_m_s")
     if len(_cruise_speeds(legs, prior)) < 2:  # one speed cannot tell it from the overhead
         fields = tuple(f for f in fields if f != "waypoint_speed_s_per_m_s")
-    if len({lg.held_s for lg in legs if lg.came_en is not None}) < 2:
-        # turns after one hold length cannot tell the decay from the turn's size
-        fields = tuple(f for f in fields if f != "waypoint_turn_decay_per_s")
     best = prior if prior.rtl_speed_m_s is not None else profile_with(
         prior, rtl_speed_m_s=prior.max_speed_m_s)
     if "max_airspeed_m_s" in fields and best.max_airspeed_m_s is None:

@@ -84,15 +84,9 @@ def turn_cos(before: int, at: int, to: int, nodes: np.ndarray) -> float:
 @njit(cache=True, inline="always")
 def turn_extra(before: int, at: int, to: int, nodes: np.ndarray, half: float) -> float:
     """What the leg from `at` to `to` takes beyond the travel matrix, come to `at` from
-    `before` (`half` = turn_s / 2): `timing.Problem.turn_extra_s`. `nodes` (U+1, 2) the
-    positions, or (U+1, 3) with the turn's weight at each node after its hold
-    (`timing.Problem.turn_nodes`); every weight is at most 1, so `half` bounds it."""
+    `before` (`half` = turn_s / 2): `timing.Problem.turn_extra_s`."""
     c = turn_cos(before, at, to, nodes)
-    if np.isnan(c):
-        return 0.0
-    if nodes.shape[1] > 2:
-        return -half * nodes[at, 2] * c
-    return -half * c
+    return 0.0 if np.isnan(c) else -half * c
 
 
 @njit(cache=True, inline="always")

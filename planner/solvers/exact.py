@@ -660,9 +660,8 @@ def turn_terms(nodes: np.ndarray, turn_s: float, travel: np.ndarray,
                hover_w: np.ndarray | None = None
                ) -> tuple[tuple[np.ndarray, ...], np.ndarray | None]:
     """What `_search` reads of the turn term (`timing.Problem`: a leg from node `at` to
-    `to`, come to `at` from `before`, takes `travel[at, to]` plus `-(turn_s / 2) w cos`
-    of the heading change, from the positions `nodes` (U+1, 2), or (U+1, 3) with the
-    weight w at each node (`timing.Problem.turn_nodes`; 1 without)): ((that extra
+    `to`, come to `at` from `before`, takes `travel[at, to]` plus `-(turn_s / 2) cos`
+    of the heading change, from the positions `nodes` (U+1, 2)): ((that extra
     [before, at, to], `_most_gain` of it, the energy extra [before, at, to] (zeros
     without `energy` and `hover_w`), `_most_gain` of that, each leg's least time), each
     leg's least energy (None without `energy`)). The turn is spent hovering at `at`, the
@@ -670,12 +669,9 @@ def turn_terms(nodes: np.ndarray, turn_s: float, travel: np.ndarray,
     node 0) has none."""
     cos = turn_cosines(np.ascontiguousarray(nodes, dtype=np.float64))
     has = ~np.isnan(cos)
-    n = cos.shape[0]
-    # the turn's weight at `at` after its hold (timing.Problem.turn_nodes), 1 without
-    weight = (np.asarray(nodes, np.float64)[:, 2] if np.shape(nodes)[1] > 2
-              else np.ones(n))[None, :, None]
-    half = 0.5 * turn_s * weight
+    half = 0.5 * turn_s
     extra = np.where(has, -half * np.where(has, cos, 0.0), 0.0)
+    n = extra.shape[0]
     eextra = np.zeros((n, n, n))
     least_e = None
     if energy is not None:
@@ -754,7 +750,7 @@ def exact_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     bench/bench_solvers.py). `control` is `_search`'s (None: not watched); a stopped
     search returns the best order found so far, not necessarily the optimum.
 
-    With `turn_s` > 0 and `nodes` ((U+1, 2) or (U+1, 3), `timing.Problem.turn_nodes`) each leg takes
+    With `turn_s` > 0 and `nodes` ((U+1, 2), `timing.Problem.nodes_en_m`) each leg takes
     the turn term (`timing.Problem.leg_s`; with energy and `hover_w`, its energy too,
     `Problem.turn_extra_wh`), and the order is optimal for those legs.
     """

@@ -649,7 +649,7 @@ def search(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray,
     insertion keeps the prefix rule, checked in O(1) like the deadlines (`_shift`), and
     of two routes serving as many users the one spending less energy is preferred (the
     acceptance's time is then energy). `route` (int64, U + 1) is the working route.
-    With the turn term (`tt` = (nodes (U+1, 2 or 3), turn_s / 2), `env.turn_extra`; None:
+    With the turn term (`tt` = (nodes (U+1, 2), turn_s / 2), `env.turn_extra`; None:
     none, compiled without it), every leg of the route takes its turn and every
     insertion is checked with them (`_insert_cost_turn`); the energy legs do not.
     """
@@ -818,7 +818,7 @@ def heuristic_order(travel: np.ndarray, service: np.ndarray, deadline: np.ndarra
     `nbr` is `nearest_users(travel)` when the caller has it already. With `energy`
     ((U+1, U+1) Wh, `timing.Problem.energy_wh`) and a finite `budget_wh`, the order keeps
     the budget's prefix rule (`timing.skip_unsatisfiable` keeps all of it). With
-    `turn_s` > 0 and `nodes` ((U+1, 2 or 3), `timing.Problem.turn_nodes`), every leg takes
+    `turn_s` > 0 and `nodes` ((U+1, 2), `timing.Problem.nodes_en_m`), every leg takes
     the turn term (`timing.Problem.leg_s`), so the order's times are the timeline's; its
     energy does not take the turn's (the caller's `skip_unsatisfiable` does).
     """

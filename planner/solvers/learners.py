@@ -78,14 +78,14 @@ def run_learner(problem: Problem, config: LearnerConfig, seed: int,
     if config.literal:  # every episode visits at most U new states after the first
         lit = (*args, seed, config.episodes * problem.n_users + 1, control, energy, ebud)
         if turn:
-            out = learn_literal_controlled(*lit, problem.turn_nodes(), 0.5 * problem.turn_s)
+            out = learn_literal_controlled(*lit, problem.nodes_en_m, 0.5 * problem.turn_s)
         else:  # (written out: numba compiles the kernel without the turn for None)
             out = learn_literal_controlled(*lit, None, 0.0)
     else:  # epsilon decays linearly to 0 over the first 30 % of the episodes
         rest = (0.0, max(1, int(0.3 * config.episodes)), seed,
                 _capacity(problem, config.episodes), control, energy, ebud)
         if turn:
-            out = learn(*args, *rest, problem.turn_nodes(), 0.5 * problem.turn_s)
+            out = learn(*args, *rest, problem.nodes_en_m, 0.5 * problem.turn_s)
         else:  # (written out: numba compiles the kernel without the turn for None)
             out = learn(*args, *rest, None, 0.0)
     order, _, qa, qb, ret = out

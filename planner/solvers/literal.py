@@ -60,8 +60,7 @@ def learn_literal_controlled(travel: np.ndarray, service: np.ndarray, deadline: 
     matrix, else a dummy never read), a user is also skipped when serving it would leave
     too little energy to end the mission from it: the paper's "cannot finish in time"
     skip, with energy as a second resource (states, actions and rewards unchanged).
-    With the turn term (`nodes` the (U+1, 2) positions, (U+1, 3) with the turn's
-    weights (`timing.Problem.turn_nodes`), `half` = turn_s / 2; None: none,
+    With the turn term (`nodes` the (U+1, 2) positions, `half` = turn_s / 2; None: none,
     and numba compiles the branch away) each leg is timed as the timeline flies it, with
     the turn at the position it leaves (`env.turn_done`); the key stays the handled set.
     """

@@ -331,7 +331,7 @@ def _turn_args(problem: Problem) -> dict[str, Any]:
     (their paths without it then run exactly as before it existed)."""
     if problem.turn_s == 0.0 or problem.nodes_en_m is None:
         return {}
-    return {"nodes": problem.turn_nodes(), "turn_s": problem.turn_s}
+    return {"nodes": problem.nodes_en_m, "turn_s": problem.turn_s}
 
 
 def _energy_args(problem: Problem) -> dict[str, Any]:

@@ -131,8 +131,7 @@ def learn(travel: np.ndarray, service: np.ndarray, deadline: np.ndarray, episode
     only when it is later than the state's tag *and* has spent no less than the tag's
     visit. Without one, every step is what it was before energy existed.
 
-    With the turn term (`nodes` the (U+1, 2) positions, (U+1, 3) with the turn's
-    weights (`timing.Problem.turn_nodes`), `half` = turn_s / 2; None: none,
+    With the turn term (`nodes` the (U+1, 2) positions, `half` = turn_s / 2; None: none,
     and numba compiles the kernel without it), every leg takes `env.turn_extra` at the
     position it leaves, come there from the node before (`before`), and the state is
     (set, position, the node before it): the leg out of a position depends on it. The

@@ -204,8 +204,7 @@ def exact_window_order(travel: np.ndarray, service: np.ndarray, deadline: np.nda
                        ) -> tuple[int, ...]:
     """An order of greatest summed priority (every user in it in time, the mission
     ending by `limit_s`), with the turn term of `timing.Problem` when `turn_s` > 0 (at
-    the positions `nodes`, (U+1, 2), or (U+1, 3) with the turn's weights:
-    `timing.Problem.turn_nodes`). ValueError above MAX_USERS users (MAX_USERS_TURN
+    the positions `nodes`, (U+1, 2)). ValueError above MAX_USERS users (MAX_USERS_TURN
     with a turn)."""
     u = service.shape[0]
     turn = turn_s > 0.0 and nodes is not None
