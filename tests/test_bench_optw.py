@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import importlib.util
 import itertools
 from pathlib import Path
 from types import ModuleType
 
 import numpy as np
 import pytest
+from scripts import load_script
 
 from planner.solvers.solve import solve
 from planner.timing import served_value, skip_unsatisfiable
@@ -27,12 +27,7 @@ INSTANCE = """\
 
 
 def _bench() -> ModuleType:
-    path = Path(__file__).parent.parent / "bench" / "bench_optw.py"
-    spec = importlib.util.spec_from_file_location("bench_optw", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("bench/bench_optw.py", "bench_optw")
 
 
 @pytest.fixture

@@ -7,7 +7,6 @@ functions and compare. The picture itself is not compared, its sidecar JSON is.
 
 from __future__ import annotations
 
-import importlib.util
 import shutil
 import subprocess
 import sys
@@ -15,17 +14,13 @@ from pathlib import Path
 from types import ModuleType
 
 import pytest
+from scripts import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _load_regen() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("docs_regen", ROOT / "docs" / "regen.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
+    return load_script("docs/regen.py", "docs_regen")
 
 
 regen = _load_regen()

@@ -3,21 +3,15 @@ position-controller log made by hand."""
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
 from types import ModuleType
 
 import numpy as np
 import pytest
+from scripts import load_script
 
 
 def _bench() -> ModuleType:
-    path = Path(__file__).parent.parent / "bench" / "sitl_legs.py"
-    spec = importlib.util.spec_from_file_location("sitl_legs", path)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("bench/sitl_legs.py", "sitl_legs")
 
 
 def _log() -> np.ndarray:
