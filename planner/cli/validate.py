@@ -839,7 +839,8 @@ def write_flown(args: argparse.Namespace, mission: Any, mission_plan: Any, path:
             print(f"  - {r}")
         for note in notes:
             print(f"note: {note}")
-        print(f"wrote {html_path} and {json_path} (telemetry: {tlog})")
+        kept = f", dataflash: {extra['dataflash']}" if "dataflash" in extra else ""
+        print(f"wrote {html_path} and {json_path} (telemetry: {tlog}{kept})")
     return EXIT_OK if cmp.passed else EXIT_FAIL
 
 
