@@ -93,6 +93,38 @@ def atomic_write(path: PathLike, mode: str = "w") -> Iterator[IO]:
         raise
 
 
+def atomic_copy(source: PathLike, path: PathLike) -> None:
+    """Copy the file `source` to `path` through `atomic_write`: `path` is then the whole
+    copy, or as it was (a flight's log kept under the name the user gave). `source` is
+    opened first, so a missing one raises its own OSError and touches nothing."""
+    with open(source, "rb") as src, atomic_write(path, "wb") as out:
+        shutil.copyfileobj(src, out)
+
+
+@contextlib.contextmanager
+def parent_folders(*paths: PathLike) -> Iterator[None]:
+    """Create the missing parent folders of `paths` for the body (a log written while a
+    flight runs); when the body fails (an exception, Ctrl-C included) remove those it
+    created that are still empty, so an aborted run leaves no folder behind. An OSError
+    creating one is an OutputError naming its path."""
+    made: list[Path] = []
+    for path in paths:
+        parent = Path(path).parent
+        for folder in [p for p in (*reversed(parent.parents), parent) if not p.exists()]:
+            try:
+                folder.mkdir(exist_ok=True)
+            except OSError as exc:
+                raise _cannot_write(Path(path), exc) from exc
+            made.append(folder)
+    try:
+        yield
+    except BaseException:
+        for folder in reversed(made):
+            with contextlib.suppress(OSError):  # not empty now: it holds something kept
+                folder.rmdir()
+        raise
+
+
 def _keep_old(target: Path, tmp: str) -> str | None:
     """A second name for the file at `target` before it is replaced (None: no such file)."""
     if not target.is_file() and not target.is_symlink():

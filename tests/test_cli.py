@@ -492,6 +492,43 @@ def test_atomic_write_files_writes_bytes_as_they_are(tmp_path: Path) -> None:
     assert (tmp_path / "b.bin").read_bytes() == blob
 
 
+def test_atomic_copy_is_the_whole_file_or_the_old_one(tmp_path: Path) -> None:
+    from planner.errors import OutputError
+    from planner.files import atomic_copy
+
+    blob = bytes(range(256)) * 1000
+    (tmp_path / "log.bin").write_bytes(blob)
+    dest = tmp_path / "kept" / "deeper" / "f.BIN"  # folders made as it goes
+    atomic_copy(tmp_path / "log.bin", dest)
+    assert dest.read_bytes() == blob
+    dest.write_bytes(b"old")
+    with pytest.raises(IsADirectoryError):  # a source that cannot be read: nothing touched
+        atomic_copy(tmp_path / "kept", dest)
+    assert dest.read_bytes() == b"old"
+    with pytest.raises(OutputError, match="deeper"):  # a folder where the copy goes
+        atomic_copy(tmp_path / "log.bin", dest.parent)
+    assert sorted(p.name for p in dest.parent.iterdir()) == ["f.BIN"]  # no temp left
+
+
+def test_parent_folders_go_again_when_the_run_fails(tmp_path: Path) -> None:
+    from planner.files import parent_folders
+
+    (tmp_path / "there").mkdir()
+    tlog, bin_ = tmp_path / "there" / "a" / "b" / "f.tlog", tmp_path / "c" / "f.BIN"
+    with pytest.raises(KeyboardInterrupt), parent_folders(tlog, bin_):
+        assert tlog.parent.is_dir() and bin_.parent.is_dir()
+        raise KeyboardInterrupt
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["there"]  # made, then removed
+    assert list((tmp_path / "there").iterdir()) == []  # it was there before: kept
+    with pytest.raises(RuntimeError), parent_folders(tlog, bin_):
+        tlog.write_text("a whole flight")  # what the run kept keeps its folders
+        raise RuntimeError
+    assert tlog.read_text() == "a whole flight" and not (tmp_path / "c").exists()
+    with parent_folders(bin_):
+        pass
+    assert bin_.parent.is_dir()  # a run that succeeds keeps them
+
+
 def test_time_limit_on_the_command_line_and_in_the_scenario(tmp_path: Path) -> None:
     scenario = _paper_example(tmp_path, 12, 1)
     data = yaml.safe_load(scenario.read_text())

@@ -29,6 +29,7 @@ from planner.cli.common import (
     wind_with_overrides,
 )
 from planner.errors import MissionFileError, ScenarioError
+from planner.files import parent_folders
 from planner.radio import DWELL_RATE_SHARE
 from planner.wind import Wind
 
@@ -635,15 +636,13 @@ def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: P
         raise MissionFileError("--ulog: PX4 writes ULogs; ArduCopter SITL keeps a --tlog")
     binary = _sitl_binary(args)
     tlog = args.tlog or args.output.with_suffix(".tlog")
-    tlog.parent.mkdir(parents=True, exist_ok=True)  # its .part is written beside it
-    if args.dataflash is not None:
-        args.dataflash.parent.mkdir(parents=True, exist_ok=True)
     expected = mission.trajectory.duration_s
-    flight = _fly_with_bar(
-        args, "ArduCopter SITL", expected,
-        run_sitl(binary, home=mission_plan.home, speedup=args.speedup, wind=wind),
-        lambda sitl, progress: fly_in_sitl(mission_plan, sitl, tlog, expected_s=expected,
-                                           progress=progress, dataflash=args.dataflash))
+    with parent_folders(tlog):  # its .part is written beside it while the flight runs
+        flight = _fly_with_bar(
+            args, "ArduCopter SITL", expected,
+            run_sitl(binary, home=mission_plan.home, speedup=args.speedup, wind=wind),
+            lambda sitl, progress: fly_in_sitl(mission_plan, sitl, tlog, expected_s=expected,
+                                               progress=progress, dataflash=args.dataflash))
     flown = read_tlog(tlog, mission_plan.home)
     extra = {"sitl": str(binary), **_flight_extra(args, flight, wind)}
     if args.dataflash is not None:
@@ -694,7 +693,6 @@ def _run_px4(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Pa
                                f"is in {wind.describe()}; fly it in still air (--wind 0) or "
                                "on ArduCopter SITL")
     ulog = args.ulog or args.output.with_suffix(".ulg")
-    ulog.parent.mkdir(parents=True, exist_ok=True)
     expected = mission.trajectory.duration_s
     flight = _fly_with_bar(
         args, "PX4 SIH", expected,

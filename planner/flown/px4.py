@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+from planner.files import atomic_copy
 from planner.flown.simulator import (
     Progress,
     SitlError,
@@ -296,10 +297,5 @@ def fly_in_px4(plan: Any, px4: Px4Process, ulog: Path, *, expected_s: float,
     logs = px4.ulogs()
     if not logs:
         raise SitlError(f"PX4 wrote no ULog in {px4.workdir / 'log'}:\n{px4.output_tail()}")
-    tmp = ulog.with_name(f".{ulog.name}.part")
-    try:
-        shutil.copyfile(logs[-1], tmp)
-        os.replace(tmp, ulog)  # only a whole flight's log takes the name
-    finally:
-        tmp.unlink(missing_ok=True)
+    atomic_copy(logs[-1], ulog)  # only a whole flight's log takes the name
     return Px4Flight(ulog, report, sim_s, time.monotonic() - t_wall, tuple(state.texts))

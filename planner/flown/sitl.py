@@ -25,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from planner.files import atomic_write
+from planner.files import atomic_copy
 from planner.flown.simulator import (
     LinkState,
     Progress,
@@ -302,7 +302,7 @@ def fly_in_sitl(plan: Any, sitl: SitlProcess, tlog: Path, *, expected_s: float,
 
 def _keep_dataflash(sitl: SitlProcess, dest: Path, settle_s: float = 0.5,
                     timeout_s: float = 10.0) -> None:
-    """Copy the flight's dataflash log, the newest, to `dest` (`files.atomic_write`) once
+    """Copy the flight's dataflash log, the newest, to `dest` (`files.atomic_copy`) once
     ArduCopter has stopped writing it: disarmed, its logger stops (LOG_DISARMED 0); the
     file is taken when its size has not changed for `settle_s` (at most `timeout_s`),
     then the simulator is stopped."""
@@ -319,5 +319,4 @@ def _keep_dataflash(sitl: SitlProcess, dest: Path, settle_s: float = 0.5,
     if not logs:
         raise SitlError(f"ArduCopter SITL wrote no dataflash log in {sitl.workdir / 'logs'}:"
                         f"\n{sitl.output_tail()}")
-    with atomic_write(dest, "wb") as out, open(logs[-1], "rb") as log:
-        shutil.copyfileobj(log, out)
+    atomic_copy(logs[-1], dest)
