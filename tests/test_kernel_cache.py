@@ -63,3 +63,21 @@ def test_the_package_stamps_numbas_cache_of_its_kernels() -> None:
     digest = kernel_cache.sources_digest([Path(str(m.__file__)) for m in modules])
     for folder in folders:
         assert (folder / kernel_cache.STAMP_NAME).read_text() == digest
+
+
+def test_uncompiled_counts_the_kernels_numba_has_no_copy_of(tmp_path: Path) -> None:
+    import importlib.util
+
+    source = tmp_path / "tiny_kernels.py"
+    source.write_text("from numba import njit\n\n\n@njit(cache=True)\n"
+                      "def twice(x):\n    return 2 * x\n")
+    spec = importlib.util.spec_from_file_location("tiny_kernels", source)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert kernel_cache.uncompiled([module.twice]) == 1  # never compiled
+    assert module.twice(21) == 42  # compiled and cached
+    assert kernel_cache.uncompiled([module.twice]) == 0
+    (folder,) = kernel_cache.cache_dirs([module])  # __pycache__, or NUMBA_CACHE_DIR's
+    assert any(f.name.startswith("tiny_kernels.twice") for f in folder.iterdir())
+    assert kernel_cache.uncompiled([len]) == 0  # not a numba kernel: it cannot tell

@@ -16,8 +16,9 @@ import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
-__all__ = ["STAMP_NAME", "cache_dirs", "clear_stale", "refresh", "sources_digest"]
+__all__ = ["STAMP_NAME", "cache_dirs", "clear_stale", "refresh", "sources_digest", "uncompiled"]
 
 STAMP_NAME = "planner-solvers-sources.sha256"
 
@@ -33,6 +34,12 @@ def sources_digest(paths: Sequence[Path]) -> str:
     return h.hexdigest()
 
 
+def _cache_file(kernel: object) -> Any:
+    """numba's cache file of a cached kernel (its index and data; numba's own, not public
+    API: the one place this package reaches into it), None for anything else."""
+    return getattr(getattr(kernel, "_cache", None), "_cache_file", None)
+
+
 def cache_dirs(modules: Iterable[ModuleType]) -> set[Path]:
     """The folders numba keeps the compiled kernels of `modules` in (beside the sources,
     or under NUMBA_CACHE_DIR); empty when this numba keeps them otherwise."""
@@ -40,13 +47,22 @@ def cache_dirs(modules: Iterable[ModuleType]) -> set[Path]:
     try:
         for module in modules:
             for value in vars(module).values():
-                index = getattr(getattr(getattr(value, "_cache", None), "_cache_file", None),
-                                "_index_path", None)
+                index = getattr(_cache_file(value), "_index_path", None)
                 if isinstance(index, str):
                     out.add(Path(index).parent)
     except Exception:  # a numba whose cache is laid out otherwise: leave it to numba
         return set()
     return out
+
+
+def uncompiled(kernels: Iterable[object]) -> int:
+    """How many of `kernels` (numba functions with cache=True) have no valid compiled
+    copy in numba's cache: the next call compiles them. 0 when it cannot tell (a numba
+    whose cache is laid out otherwise)."""
+    try:
+        return sum(not _cache_file(k)._load_index() for k in kernels)
+    except Exception:
+        return 0
 
 
 def refresh(modules: Sequence[ModuleType]) -> bool:

@@ -413,13 +413,10 @@ def uncompiled_kernels(names: tuple[str, ...]) -> int:
     takes up to a minute on 2 cores. 0 when it cannot tell (numba's cache is its own)."""
     import importlib
 
-    missing = 0
-    try:
-        for name in names:
-            module, _, func = name.partition(".")
-            kernel = getattr(importlib.import_module(f"planner.solvers.{module}"), func)
-            if not kernel._cache._cache_file._load_index():
-                missing += 1
-    except Exception:  # a numba whose cache is laid out otherwise: say nothing
-        return 0
-    return missing
+    from planner.solvers.kernel_cache import uncompiled
+
+    kernels = []
+    for name in names:
+        module, _, func = name.partition(".")
+        kernels.append(getattr(importlib.import_module(f"planner.solvers.{module}"), func))
+    return uncompiled(kernels)
