@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -34,25 +33,24 @@ from typing import Any
 import numpy as np
 from pymavlink import mavutil
 
-REACHED = re.compile(r"Reached command #(\d+)")
+from planner.flown import logs as flown_logs
+
 ALONG_M = 1.0  # the target this far along the leg: the leg has started
 
 
 def read_dataflash(path: Path) -> tuple[dict[int, float], np.ndarray]:
-    """A dataflash log's item completions (seq -> s, the first "Reached command #N") and
-    the position controller's horizontal log: rows (t s, target north, target east,
-    north, east, v north, v east), metres and m/s from the EKF origin."""
+    """A dataflash log's item completions (seq -> s, by the log's clock: "Reached command
+    #N", as `planner.flown.logs.read_dataflash` reads them) and the position controller's
+    horizontal log: rows (t s, target north, target east, north, east, v north, v east),
+    metres and m/s from the EKF origin."""
+    flown = flown_logs.read_dataflash(path)
+    reached = {seq: t + flown.t0_boot_s for seq, t in flown.completed.items()}
     log = mavutil.mavlink_connection(str(path))
-    reached: dict[int, float] = {}
     north: list[tuple[float, ...]] = []
     east: list[tuple[float, ...]] = []
-    while (msg := log.recv_match(type=["MSG", "PSCN", "PSCE"])) is not None:
+    while (msg := log.recv_match(type=["PSCN", "PSCE"])) is not None:
         t = msg.TimeUS * 1e-6
-        kind = msg.get_type()
-        if kind == "MSG":
-            if m := REACHED.match(msg.Message):
-                reached.setdefault(int(m.group(1)), t)
-        elif kind == "PSCN":
+        if msg.get_type() == "PSCN":
             north.append((t, msg.DPN, msg.PN, msg.VN))
         else:
             east.append((t, msg.DPE, msg.PE, msg.VE))
