@@ -13,6 +13,7 @@ measured on flight A) and a naive one (limits off by 20-40 %, no overheads).
     ARDUPILOT_SITL=.../arducopter python bench/bench_calibrate.py --fly /tmp/flights
     python bench/bench_calibrate.py --flights tests/data/flightlogs \\
         --out docs/results/calibrate-bench.md
+    python bench/bench_calibrate.py --speed tests/data/flightlogs   # the fit's loss
 """
 
 from __future__ import annotations
@@ -141,13 +142,47 @@ def calibrate(folder: Path) -> str:
     return "\n".join(lines)
 
 
+def speed(folder: Path, repeats: int = 200) -> str:
+    """How long the fit's loss takes to time every leg of the flights in `folder`: all
+    at once (`predict_all`, what `fit_profile` uses) against leg by leg (`predict_s`,
+    the baseline, measured in the same run), and one whole fit."""
+    import time
+
+    import numpy as np
+
+    from planner.flown.calibrate import fit_profile, predict_all, predict_s
+    from planner.profiles import PROFILES
+
+    legs = [lg for flight in _flights(folder).values() for lg in flight]
+    prior = PROFILES["arducopter"]
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        alone = [predict_s(lg, prior) for lg in legs]
+    t1 = time.perf_counter()
+    for _ in range(repeats):
+        together = predict_all(legs, prior)
+    t2 = time.perf_counter()
+    if not np.array_equal(np.array(alone), together):
+        raise SystemExit("predict_all and predict_s disagree")
+    fit = fit_profile(legs, prior)
+    t3 = time.perf_counter()
+    per_alone, per_all = (t1 - t0) / repeats, (t2 - t1) / repeats
+    return (f"{len(legs)} legs of {folder}: leg by leg {1e3 * per_alone:.2f} ms, all at "
+            f"once {1e3 * per_all:.2f} ms per loss ({per_alone / per_all:.2f} x faster); "
+            f"one fit: {fit.iterations} iterations in {t3 - t2:.1f} s")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--fly", type=Path, metavar="DIR", help="plan and fly the missions into DIR")
     p.add_argument("--flights", type=Path, metavar="DIR", help="calibrate on the flights in DIR")
     p.add_argument("--speedup", type=float, default=10.0)
     p.add_argument("--out", type=Path, help="also write the table (markdown) here")
+    p.add_argument("--speed", type=Path, metavar="DIR",
+                   help="time the fit's loss on the flights in DIR against leg by leg")
     args = p.parse_args(argv)
+    if args.speed:
+        print(speed(args.speed))
     if args.fly:
         binary = os.environ.get("ARDUPILOT_SITL", "")
         if not binary:

@@ -106,6 +106,11 @@ def rest_to_rest_duration(
     and d = 0 gives 0. Raises ValueError for a negative or non-finite distance or a
     limit that is not positive and finite.
     """
+    if (isinstance(distance_m, float | int) and isinstance(max_speed_m_s, float | int)
+            and isinstance(max_accel_m_s2, float | int)
+            and isinstance(max_jerk_m_s3, float | int)):  # plain numbers: no arrays
+        return _rest_to_rest_scalar(float(distance_m), float(max_speed_m_s),
+                                    float(max_accel_m_s2), float(max_jerk_m_s3))
     d = np.asarray(distance_m, dtype=np.float64)
     v = np.asarray(max_speed_m_s, dtype=np.float64)
     a = np.asarray(max_accel_m_s2, dtype=np.float64)
@@ -127,6 +132,26 @@ def rest_to_rest_duration(
     jerk_only = np.cbrt(32.0 * d / j)
     out = np.where(d >= v * ramp_s, cruise, np.where(d >= 2.0 * a * q / j, accel_only, jerk_only))
     return float(out) if out.ndim == 0 else out
+
+
+def _rest_to_rest_scalar(d: float, v: float, a: float, j: float) -> float:
+    """`rest_to_rest_duration` of one move, on floats: the same operations in the same
+    order (the same result to the bit), without numpy's cost per call (the calibration
+    times legs one by one thousands of times)."""
+    if not (math.isfinite(d) and d >= 0.0):
+        raise ValueError("distance_m must be finite and >= 0")
+    for name, lim in (("max_speed_m_s", v), ("max_accel_m_s2", a), ("max_jerk_m_s3", j)):
+        if not (math.isfinite(lim) and lim > 0.0):
+            raise ValueError(f"{name} must be positive and finite")
+    a_eff = min(a, math.sqrt(v * j))
+    ramp_s = v / a_eff + a_eff / j
+    if d >= v * ramp_s:
+        return d / v + ramp_s
+    q = a * a / j
+    if d >= 2.0 * a * q / j:
+        v_peak = 2.0 * d * a / (q + math.sqrt(q * q + 4.0 * d * a))
+        return 2.0 * (v_peak / a + a / j)
+    return float(np.cbrt(32.0 * d / j))
 
 
 def path_limits(

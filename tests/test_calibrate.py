@@ -22,6 +22,7 @@ from planner.flown.calibrate import (
     flight_legs,
     items_from_plan,
     leave_one_out,
+    predict_all,
     predict_s,
 )
 from planner.flown.logs import read_flight_log
@@ -58,6 +59,23 @@ def test_predicted_legs_add_up_to_the_planned_trajectory(name: str) -> None:
                                                                t - predict_s(legs[0],
                                                                              mission.profile),
                                                                abs=0.01)
+
+
+def test_all_legs_at_once_are_each_leg_alone_to_the_bit() -> None:
+    """predict_all (what the fit's loss uses) groups the waypoint legs by speed and wind;
+    on flights in still air and in wind, with every term of the profile switched on, it
+    gives what predict_s gives leg by leg."""
+    plan = load_mission(DATA / "sitl-W.plan")
+    windy = [dataclasses.replace(lg, wind=Wind(7.0, 200.0)) for lg in flight_legs(
+        read_flight_log(DATA / "sitl-W.tlog", plan.home), items_from_plan(plan), "sitl-W")]
+    legs = [*windy, *(lg for name in FLIGHTS for lg in _legs(name))]
+    assert {lg.kind for lg in legs} >= {"takeoff", "cruise", "rtl"}
+    assert len({(lg.speed_m_s, lg.wind) for lg in legs if lg.kind == "cruise"}) >= 3
+    base = PROFILES["arducopter"]
+    for p in (base, profile_with(base, hold_lead_s=0.4, waypoint_turn_s=1.3,
+                                 headwind_s_per_m_s=0.2, waypoint_speed_s_per_m_s=0.05)):
+        assert list(predict_all(legs, p)) == [predict_s(lg, p) for lg in legs]
+    assert len(predict_all([], base)) == 0
 
 
 def test_the_legs_of_a_log_and_of_its_plan_are_the_same() -> None:

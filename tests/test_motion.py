@@ -94,8 +94,20 @@ def test_closed_form_is_vectorised_and_scalar_in_scalar_out() -> None:
     ],
 )
 def test_closed_form_rejects_bad_input(d: float, v: float, a: float, j: float) -> None:
-    with pytest.raises(ValueError, match="must be"):
+    with pytest.raises(ValueError, match="must be") as plain:
         rest_to_rest_duration(d, v, a, j)
+    with pytest.raises(ValueError, match="must be") as array:  # the vectorised path
+        rest_to_rest_duration(np.array([d]), v, a, j)
+    assert str(plain.value) == str(array.value)
+
+
+@given(distances, speeds, accels, jerks)
+@many
+def test_closed_form_on_plain_numbers_is_the_vectorised_one_to_the_bit(
+        d: float, v: float, a: float, j: float) -> None:
+    one = rest_to_rest_duration(d, v, a, j)
+    assert isinstance(one, float)
+    assert one == rest_to_rest_duration(np.array([d, d]), np.float64(v), a, j)[1]
 
 
 def _assert_agree(closed: float, ruck: float) -> None:

@@ -70,6 +70,7 @@ __all__ = [
     "leave_one_out",
     "power_leave_one_out",
     "power_samples",
+    "predict_all",
     "predict_power_w",
     "predict_s",
 ]
@@ -212,15 +213,7 @@ def predict_s(leg: CalibrationLeg, p: VehicleProfile) -> float:
     if leg.kind == "takeoff":
         return p.takeoff_overhead_s + float(leg_duration_s(b - a, p))
     if leg.kind == "cruise":
-        cruise = p if leg.speed_m_s is None else profile_with(p, max_speed_m_s=leg.speed_m_s)
-        move = float(leg_duration_s(b - a, cruise, leg.wind, height_m=0.5 * (a[2] + b[2])))
-        # a hold commanded with the profile's lead (PX4) is counted from rest without it
-        hold = max(leg.hold_s - p.hold_lead_s, 0.0) if leg.hold_s > 0.0 else 0.0
-        cos = None if leg.came_en is None else turn_cos(leg.came_en, b - a)
-        turn = 0.0 if cos is None else -0.5 * p.waypoint_turn_s * cos
-        into = float(headwind_extra_s((b - a)[:2], p, leg.wind, 0.5 * (a[2] + b[2])))
-        over = float(p.waypoint_overhead_at(cruise.max_speed_m_s))
-        return move + (over + turn + into if np.any(b != a) else 0.0) + hold
+        return float(predict_all([leg], p)[0])
     if leg.kind == "land":
         return _land_s(float(a[2]), p)
     t = 0.0
@@ -237,8 +230,41 @@ def predict_s(leg: CalibrationLeg, p: VehicleProfile) -> float:
     return t + p.rtl_loiter_s + _land_s(rtl_z, p)
 
 
+def predict_all(legs: Sequence[CalibrationLeg], p: VehicleProfile) -> NDArray[np.float64]:
+    """`predict_s` of every leg (s): a waypoint leg is its flight (`motion.leg_duration_s`
+    at its commanded speed, in its wind at its mean height), the waypoint overhead, the
+    turn and headwind terms and its hold; those of one speed and one wind are timed in
+    one vectorised call (the fit asks this thousands of times)."""
+    out = np.empty(len(legs))
+    groups: dict[tuple[float | None, Wind], list[int]] = {}
+    for k, lg in enumerate(legs):
+        if lg.kind == "cruise":
+            groups.setdefault((lg.speed_m_s, lg.wind), []).append(k)
+        else:
+            out[k] = predict_s(lg, p)
+    hold_lead = p.hold_lead_s
+    for (speed, wind), idx in groups.items():
+        cruise = p if speed is None else profile_with(p, max_speed_m_s=speed)
+        a = np.array([legs[k].start_enu_m for k in idx])
+        b = np.array([legs[k].end_enu_m for k in idx])
+        delta, height = b - a, 0.5 * (a[:, 2] + b[:, 2])
+        move = np.asarray(leg_duration_s(delta, cruise, wind, height_m=height), dtype=float)
+        into = np.broadcast_to(headwind_extra_s(delta[:, :2], p, wind, height), (len(idx),))
+        over = float(p.waypoint_overhead_at(cruise.max_speed_m_s))
+        for n, k in enumerate(idx):
+            lg = legs[k]
+            # a hold commanded with the profile's lead (PX4) is counted from rest without it
+            hold = max(lg.hold_s - hold_lead, 0.0) if lg.hold_s > 0.0 else 0.0
+            cos = None if lg.came_en is None else turn_cos(lg.came_en, delta[n])
+            turn = 0.0 if cos is None else -0.5 * p.waypoint_turn_s * cos
+            moved = bool(np.any(delta[n] != 0.0))
+            out[k] = float(move[n]) + (over + turn + float(into[n]) if moved else 0.0) + hold
+    return out
+
+
 def _loss(legs: Sequence[CalibrationLeg], p: VehicleProfile, prior: VehicleProfile) -> float:
-    err = sum(((predict_s(lg, p) - lg.flown_s) / lg.flown_s) ** 2 for lg in legs)
+    flown = np.array([lg.flown_s for lg in legs])
+    err = float(np.sum(((predict_all(legs, p) - flown) / flown) ** 2))
     pull = 0.0
     for f, how in FITTED.items():
         x, x0 = _value(p, f), _value(prior, f)
