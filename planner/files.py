@@ -108,15 +108,15 @@ def parent_folders(*paths: PathLike) -> Iterator[None]:
     created that are still empty, so an aborted run leaves no folder behind. An OSError
     creating one is an OutputError naming its path."""
     made: list[Path] = []
-    for path in paths:
-        parent = Path(path).parent
-        for folder in [p for p in (*reversed(parent.parents), parent) if not p.exists()]:
-            try:
-                folder.mkdir(exist_ok=True)
-            except OSError as exc:
-                raise _cannot_write(Path(path), exc) from exc
-            made.append(folder)
     try:
+        for path in paths:
+            parent = Path(path).parent
+            for folder in [p for p in (*reversed(parent.parents), parent) if not p.exists()]:
+                try:
+                    folder.mkdir(exist_ok=True)
+                except OSError as exc:
+                    raise _cannot_write(Path(path), exc) from exc
+                made.append(folder)
         yield
     except BaseException:
         for folder in reversed(made):

@@ -511,6 +511,7 @@ def test_atomic_copy_is_the_whole_file_or_the_old_one(tmp_path: Path) -> None:
 
 
 def test_parent_folders_go_again_when_the_run_fails(tmp_path: Path) -> None:
+    from planner.errors import OutputError
     from planner.files import parent_folders
 
     (tmp_path / "there").mkdir()
@@ -527,6 +528,11 @@ def test_parent_folders_go_again_when_the_run_fails(tmp_path: Path) -> None:
     with parent_folders(bin_):
         pass
     assert bin_.parent.is_dir()  # a run that succeeds keeps them
+    (tmp_path / "file").write_text("")
+    with pytest.raises(OutputError, match=r"file/x/f\.tlog"), parent_folders(
+            tmp_path / "new" / "f.BIN", tmp_path / "file" / "x" / "f.tlog"):
+        pass  # the second cannot be made (a file on its way): the first goes again
+    assert not (tmp_path / "new").exists()
 
 
 def test_time_limit_on_the_command_line_and_in_the_scenario(tmp_path: Path) -> None:
