@@ -280,6 +280,22 @@ def test_output_that_is_a_directory_exits_1(tmp_path: Path,
     assert [p.name for p in tmp_path.iterdir()] == ["m.plan"] and out.is_dir()
 
 
+@pytest.mark.parametrize("flag", ["--tlog", "--dataflash"])
+def test_a_flights_log_that_is_a_folder_fails_before_the_flight(
+        flag: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Said before SITL is even looked for (the binary here does not exist), not after a
+    flight of minutes whose log then has nowhere to go."""
+    from planner.cli.validate import main as validate_main
+
+    (tmp_path / "logs").mkdir()
+    assert validate_main([str(EXAMPLE), "-o", str(tmp_path / "r.html"), "-q",
+                          "--sitl", str(tmp_path / "no-arducopter"),
+                          flag, str(tmp_path / "logs")]) == 1
+    err = capsys.readouterr().err
+    assert err.strip() == f"error: {tmp_path / 'logs'}: cannot write: Is a directory"
+    assert [p.name for p in tmp_path.iterdir()] == ["logs"]
+
+
 @pytest.mark.slow
 def test_validate_mission_write_failure_exits_1(tmp_path: Path) -> None:
     """validate-mission writes its report through the same helper: exit 1, file named."""

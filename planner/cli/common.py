@@ -171,13 +171,18 @@ def _same_file(a: Path, b: Path) -> bool:
 
 def refuse_overwriting(outputs: Mapping[str, Path | None],
                        inputs: Mapping[str, Path | None]) -> None:
-    """Raise OverwriteError when an output would replace an input or another output.
+    """Raise OverwriteError when an output would replace an input or another output, and
+    OutputError (as the write itself would, exit 1) when an output is a folder.
 
     `outputs` and `inputs` map what the user would recognise (``-o``, ``the plan's summary``)
-    to a path; None entries are ignored. Checked before any work, so nothing is written.
+    to a path; None entries are ignored. Checked before any work (a plan's solve, a SITL
+    flight), so nothing is written and no time is lost.
     """
     outs = [(k, Path(v)) for k, v in outputs.items() if v is not None]
     ins = [(k, Path(v)) for k, v in inputs.items() if v is not None]
+    for _, path in outs:
+        if path.is_dir():
+            raise OutputError(f"{path}: cannot write: Is a directory")
     for i, (name, path) in enumerate(outs):
         for other, src in ins:
             if _same_file(path, src):
