@@ -12,11 +12,13 @@ call compiles them again.
 from __future__ import annotations
 
 import hashlib
-import os
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 from types import ModuleType
 from typing import Any
+
+from planner.errors import OutputError
+from planner.files import atomic_write
 
 __all__ = ["STAMP_NAME", "cache_dirs", "clear_stale", "refresh", "sources_digest", "uncompiled"]
 
@@ -94,10 +96,9 @@ def clear_stale(paths: Sequence[Path], folders: Iterable[Path],
             for f in folder.iterdir():
                 if f.suffix in (".nbi", ".nbc") and f.name.startswith(ours):
                     f.unlink(missing_ok=True)
-            tmp = folder / f".{STAMP_NAME}.{os.getpid()}"
-            tmp.write_text(digest)
-            os.replace(tmp, stamp)
+            with atomic_write(stamp) as fh:
+                fh.write(digest)
             done = True
-        except OSError:
+        except (OSError, OutputError):
             continue
     return done
