@@ -27,6 +27,7 @@ from planner.cli.common import (
     atomic_write,
     run_guarded,
     scheduler_address,
+    stderr_bar,
     whole_number,
 )
 from planner.engine import ClusterError
@@ -262,15 +263,13 @@ def run_tasks(tasks: Sequence[Task], store: ResultStore, cache_path: Path, finge
               jobs: int, quiet: bool, client: Any | None = None) -> int:
     """Compute the tasks (in a process pool when jobs > 1, on the Dask cluster of `client`
     when given); append each to the cache."""
-    from tqdm import tqdm
-
     tasks = sorted(tasks, key=_cost, reverse=True)
     total = sum(t.n_runs for t in tasks)
     if not tasks:
         return 0
     cache_path.parent.mkdir(parents=True, exist_ok=True)
-    bar = tqdm(total=total, unit="run", desc="runs", file=sys.stderr, smoothing=0.02,
-               disable=quiet or None, dynamic_ncols=True)
+    bar = stderr_bar(total=total, unit="run", desc="runs", smoothing=0.02,
+                     disable=True if quiet else None, leave=True)
     done = 0
     _end_last_line(cache_path)
     with cache_path.open("a") as fh, bar:

@@ -718,12 +718,11 @@ def _fly_with_bar(args: argparse.Namespace, name: str, expected_s: float,
     """Start `simulator` and run `fly(sim, progress)` in it under a progress bar on stderr
     (simulated s flown of the plan's); SIGTERM unwinds it like Ctrl-C, so the simulator
     is stopped either way."""
-    from tqdm import tqdm
-
     total_s = round(expected_s)
-    bar = tqdm(total=total_s, desc=name, unit="s",
-               disable=args.quiet or None, file=sys.stderr, leave=False,
-               bar_format="{desc}: {percentage:3.0f}%|{bar}| {n}/{total} s flown [{elapsed}]")
+    bar = stderr_bar(total=total_s, desc=name, unit="s",
+                     disable=True if args.quiet else None,
+                     bar_format="{desc}: {percentage:3.0f}%|{bar}| {n}/{total} s flown "
+                     "[{elapsed}]")
 
     def progress(phase: str, done: float, total: float) -> None:
         bar.set_description_str(f"{name}: {phase}")  # set_description adds ": "
