@@ -551,6 +551,40 @@ def test_parent_folders_go_again_when_the_run_fails(tmp_path: Path) -> None:
     assert not (tmp_path / "new").exists()
 
 
+def test_ctrl_c_after_the_flight_says_how_to_make_the_report_from_its_log(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import shlex
+
+    from planner.cli.common import run_guarded
+    from planner.cli.validate import _report_from_log_hint
+
+    plan, out, log = (tmp_path / "my plans" / "m.plan", tmp_path / "r.html",
+                      tmp_path / "logs" / "it's.tlog")
+
+    def body() -> int:
+        with _report_from_log_hint(plan, out, log):
+            raise KeyboardInterrupt  # while the report is made
+        return 0
+
+    assert run_guarded(body) == 130
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == "interrupted"
+    note = err[1]
+    assert note.startswith(f"note: the flight had ended: its log {log} is kept")
+    command = note.split("`")[1]
+    assert shlex.split(command) == ["validate-mission", str(plan), "-o", str(out),
+                                    "--log", str(log)]  # pasted into a shell as it is
+
+    def failed() -> int:
+        with _report_from_log_hint(plan, out, log):
+            raise ValueError("not a Ctrl-C")
+        return 0
+
+    with pytest.raises(ValueError) as info:  # other errors pass through, no hint added
+        failed()
+    assert not getattr(info.value, "__notes__", None)
+
+
 def test_time_limit_on_the_command_line_and_in_the_scenario(tmp_path: Path) -> None:
     scenario = _paper_example(tmp_path, 12, 1)
     data = yaml.safe_load(scenario.read_text())

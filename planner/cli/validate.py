@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import shlex
 import signal
 import sys
 import textwrap
-from collections.abc import Callable, Sequence
-from contextlib import AbstractContextManager
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import AbstractContextManager, contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -79,7 +80,8 @@ answers at --scheduler), 2 bad input (the message names the file and the field;
 nothing is written; with --log also a log that is not a log, ends before the mission
 did, or holds another mission; with --sitl also no SITL where PATH or the environment
 says, or a wind PX4 SIH cannot fly), 130 interrupted (Ctrl-C; the simulator is stopped,
-no report written).
+no report written; after the flight has ended, its log is kept and the message says how
+to make the report from it with --log).
 """
 
 TURBULENCE_CHOICES = ("light", "moderate", "severe")
@@ -643,12 +645,29 @@ def _run_sitl(args: argparse.Namespace, mission: Any, mission_plan: Any, path: P
             run_sitl(binary, home=mission_plan.home, speedup=args.speedup, wind=wind),
             lambda sitl, progress: fly_in_sitl(mission_plan, sitl, tlog, expected_s=expected,
                                                progress=progress, dataflash=args.dataflash))
-    flown = read_tlog(tlog, mission_plan.home)
-    extra = {"sitl": str(binary), **_flight_extra(args, flight, wind)}
-    if args.dataflash is not None:
-        extra["dataflash"] = str(args.dataflash)
-    return write_flown(args, mission, mission_plan, path, flown, autopilot="ArduCopter SITL",
-                       tlog=tlog, extra=extra, energy=energy, notes=notes)
+    with _report_from_log_hint(path, args.output, tlog):
+        flown = read_tlog(tlog, mission_plan.home)
+        extra = {"sitl": str(binary), **_flight_extra(args, flight, wind)}
+        if args.dataflash is not None:
+            extra["dataflash"] = str(args.dataflash)
+        return write_flown(args, mission, mission_plan, path, flown,
+                           autopilot="ArduCopter SITL", tlog=tlog, extra=extra,
+                           energy=energy, notes=notes)
+
+
+@contextmanager
+def _report_from_log_hint(path: Path, output: Path, log: Path) -> Iterator[None]:
+    """After a SITL flight: a Ctrl-C while its report is made (reading the log, drawing
+    the figures) says how to make the report from the log the flight left, so that
+    minutes of flight are not flown again for it."""
+    try:
+        yield
+    except KeyboardInterrupt as exc:
+        command = shlex.join(["validate-mission", str(path), "-o", str(output),
+                              "--log", str(log)])
+        exc.add_note(f"the flight had ended: its log {log} is kept, and `{command}` "
+                     "writes the report from it")
+        raise
 
 
 def _px4_build(args: argparse.Namespace) -> Path:
@@ -699,11 +718,14 @@ def _run_px4(args: argparse.Namespace, mission: Any, mission_plan: Any, path: Pa
         run_px4_sitl(build, home=mission_plan.home, speedup=args.speedup),
         lambda px4, progress: fly_in_px4(mission_plan, px4, ulog, expected_s=expected,
                                          progress=progress))
-    flown = read_ulog(ulog, mission_plan.home)  # by PX4's clock: the ULog's timestamps
-    extra = {"px4_sitl": str(build), **_flight_extra(args, flight, wind), "log": str(ulog),
-             "log_kind": "ulog", "sim_duration_s": round(flight.sim_duration_s, 2)}
-    return write_flown(args, mission, mission_plan, path, flown, autopilot="PX4 SITL (SIH)",
-                       tlog=ulog, extra=extra, energy=energy, notes=notes)
+    with _report_from_log_hint(path, args.output, ulog):
+        flown = read_ulog(ulog, mission_plan.home)  # by PX4's clock: the ULog's timestamps
+        extra = {"px4_sitl": str(build), **_flight_extra(args, flight, wind),
+                 "log": str(ulog), "log_kind": "ulog",
+                 "sim_duration_s": round(flight.sim_duration_s, 2)}
+        return write_flown(args, mission, mission_plan, path, flown,
+                           autopilot="PX4 SITL (SIH)", tlog=ulog, extra=extra, energy=energy,
+                           notes=notes)
 
 
 def _flight_extra(args: argparse.Namespace, flight: Any, wind: Wind) -> dict[str, Any]:
