@@ -8,6 +8,7 @@ import os
 import shutil
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -668,3 +669,39 @@ def test_build_sitl_resolves_its_paths_where_it_runs(tmp_path: Path,
     tree = Path("/somewhere/ardupilot")
     assert build_paths(tree, Path("v"), Path("b.log")) == (tmp_path / "v", tmp_path / "b.log")
     assert build_paths(tree, None, None) == (tree / ".build-sitl-venv", tree / "build-sitl.log")
+
+
+def test_the_sitl_flight_bar_draws_on_a_terminal_that_reports_no_size() -> None:
+    """A pseudo-terminal nobody sized (as under `script -qc`): tqdm left to itself draws
+    nothing there, so a whole SITL flight showed no progress."""
+
+    code = textwrap.dedent("""
+        import argparse, contextlib, os
+        from planner.cli.validate import _fly_with_bar
+        print("size", tuple(os.get_terminal_size(2)))
+        def fly(sim, progress):
+            for s in range(11):
+                progress("flying", s, 10)
+            return "flown"
+        print(_fly_with_bar(argparse.Namespace(quiet=False), "SITL", 10.0,
+                            contextlib.nullcontext(), fly))
+    """)
+    master, slave = os.openpty()
+    proc = subprocess.Popen([sys.executable, "-c", code], stdin=slave, stdout=slave,
+                            stderr=slave, close_fds=True)
+    os.close(slave)
+    out = b""
+    while True:
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:  # EIO: the child has closed the terminal
+            break
+        if not chunk:
+            break
+        out += chunk
+    os.close(master)
+    assert proc.wait(timeout=60) == 0, out
+    text = out.decode(errors="replace")
+    assert "size (0, 0)" in text  # the premise: a terminal with no size
+    assert "SITL: " in text and "/10 s flown" in text  # the bar was drawn
+    assert text.rstrip().endswith("flown")
