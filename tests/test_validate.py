@@ -12,6 +12,7 @@ import dataclasses
 import json
 import math
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -381,6 +382,33 @@ def test_summary_of_another_plan_is_rejected(planned_files: Path) -> None:
     summary["users"][0]["hover_enu_m"][0] += 50.0
     with pytest.raises(MissionFileError, match="does not belong to this plan"):
         mission_from_summary(summary, load_mission(planned_files))
+
+
+def test_a_summary_from_another_version_says_what_was_left_out(
+        tmp_path: Path, planned_files: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A profile field this version does not know (one a later or a reverted version
+    timed the plan with) is named, on stderr and in the report, not silently dropped."""
+    plan = tmp_path / "mission.plan"
+    shutil.copy(planned_files, plan)
+    summary = copy.deepcopy(_summary(planned_files))
+    summary["profile"]["waypoint_turn_decay_per_s"] = 0.33
+    summary["mission_duration_s"] += 2.0  # what that version's timing made of it
+    (tmp_path / "mission.summary.json").write_text(json.dumps(summary))
+    mission = mission_from_summary(summary, load_mission(plan), source="s.json")
+    assert mission.notes[0] == ("s.json: profile.waypoint_turn_decay_per_s: not a term of "
+                                "this version's vehicle profile, left out of the rebuilt "
+                                "trajectory")
+    assert mission.notes[1].startswith("the rebuilt trajectory lasts ")
+    assert mission.trajectory.duration_s == pytest.approx(  # rebuilt as before
+        mission_from_summary(_summary(planned_files)).trajectory.duration_s)
+
+    out = tmp_path / "report.html"
+    assert main([str(plan), "-o", str(out), "-q"]) == 0
+    err = capsys.readouterr().err
+    assert "warning: " + str(tmp_path / "mission.summary.json") + \
+        ": profile.waypoint_turn_decay_per_s: not a term" in err
+    notes = _report(out)["notes"]
+    assert sum("waypoint_turn_decay_per_s" in n for n in notes) == 1  # once, not twice
 
 
 # --- the command line ----------------------------------------------------------------

@@ -401,16 +401,20 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         summary = _load_summary(summary_path)
         mission = mission_from_summary(summary, mission_plan,
                                        source=str(summary_path), plan_source=str(path))
+        for note in mission.notes:  # the mission as rebuilt is not quite the one planned
+            print(f"warning: {note}", file=sys.stderr)
         energy = _planned_energy(summary, str(summary_path))
         # flown in the wind it was planned in, unless the command line says another
         wind = wind_with_overrides(mission.wind, args)
         if wind != mission.wind:
             notes.append(f"planned in {mission.wind.describe()}, flown in {wind.describe()} "
                          "(--wind / --gusts)")
-        if args.sitl is not None:
-            return _run_sitl(args, mission, mission_plan, path, wind, energy, notes)
+        if args.sitl is not None:  # (the JSBSim check adds the mission's notes itself)
+            return _run_sitl(args, mission, mission_plan, path, wind, energy,
+                             [*mission.notes, *notes])
         if args.log is not None:
-            return _run_log(args, mission, mission_plan, path, energy, notes)
+            return _run_log(args, mission, mission_plan, path, energy,
+                            [*mission.notes, *notes])
         airframe = resolve_airframe(mission.profile, args.airframe)
         if args.within_envelope:
             requested = mission.profile

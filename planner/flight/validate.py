@@ -327,7 +327,8 @@ def mission_from_summary(
     The trajectory is built from the summary's `order`, the users' `hover_enu_m` and
     `hold_s` (older summaries: `service_s`), `start_enu_m`, `altitude_m` and `profile`;
     the end of the mission (RTL or land) from the last item of `plan` (a `MissionPlan`),
-    RTL without one.
+    RTL without one. Profile fields this version does not know are left out and named
+    in the mission's `notes`, as is a rebuilt duration other than the summary's.
     When `plan` is given its waypoints must be the summary's hover points (within 1 m).
     Raises MissionFileError naming the file and the field for anything missing or
     malformed, or for a summary planned with paper timing (its profile is null).
@@ -352,6 +353,11 @@ def mission_from_summary(
         profile = VehicleProfile(**{k: v for k, v in raw_profile.items() if k in known})
     except (TypeError, ValueError) as exc:
         raise rd.fail("profile", str(exc)) from None
+    notes = []
+    if unknown := sorted(set(raw_profile) - known):
+        # a summary from another version of the planner: its timing may have used them
+        notes.append(f"{source}: profile.{', profile.'.join(unknown)}: not a term of this "
+                     "version's vehicle profile, left out of the rebuilt trajectory")
 
     raw_users = rd.get(summary, "users", "users")
     if not isinstance(raw_users, list) or not raw_users:
@@ -402,7 +408,6 @@ def mission_from_summary(
             rd.number(raw_origin, "lon_deg", "origin.lon_deg"),
             rd.number(raw_origin, "alt_amsl_m", "origin.alt_amsl_m"),
         )
-    notes = []
     if plan is not None:
         _check_plan_matches(plan, users, order, origin, rd, plan_source)
     end = _end_of_plan(plan)
