@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -87,21 +88,31 @@ class Replay(threading.Thread):
 
 def test_monitor_follows_a_replayed_flight_and_sends_nothing(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # the plan's summary as another version of the planner might write it: a profile
+    # field this one does not know is named, not dropped silently
+    plan = tmp_path / f"{FLIGHT}.plan"
+    shutil.copy(DATA / f"{FLIGHT}.plan", plan)
+    summary = json.loads((DATA / f"{FLIGHT}.summary.json").read_text())
+    summary["profile"]["a_later_term_s"] = 1.0
+    plan.with_suffix(".summary.json").write_text(json.dumps(summary))
     port = _free_udp_port()
     replay = Replay(DATA / f"{FLIGHT}.tlog", port, speedup=10.0)
     replay.start()
     out = tmp_path / "flown.html"
     rc = monitor_main(["--connect", f"udpin:127.0.0.1:{port}", "--plan",
-                       str(DATA / f"{FLIGHT}.plan"), "-o", str(out), "--idle-timeout", "20"])
+                       str(plan), "-o", str(out), "--idle-timeout", "20"])
     replay.stop.set()
     replay.join(timeout=10)
     assert rc == 0
     assert replay.received() == b""  # read only: not one byte went back
-    lines = [ln for ln in capsys.readouterr().out.splitlines() if " served at " in ln]
+    captured = capsys.readouterr()
+    assert "warning: " in captured.err and "profile.a_later_term_s: not a term" in captured.err
+    lines = [ln for ln in captured.out.splitlines() if " served at " in ln]
     assert [ln.split()[0] for ln in lines] == [f"u{k}" for k in range(1, 7)]
     assert all("on time" in ln for ln in lines)
     data = json.loads(out.with_suffix(".json").read_text())
     assert data["verdict"] == "pass" and "partial" not in data["extra"]
+    assert any("profile.a_later_term_s" in n for n in data["notes"])
     # the report's times are the log's (autopilot clock), whatever the replay's pace
     logged = read_flight_log(DATA / f"{FLIGHT}.tlog")
     for u in data["users"]:  # the report rounds to 0.01 s

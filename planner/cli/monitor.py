@@ -94,6 +94,8 @@ def _load_plan(path: Path) -> tuple[Any, Any]:
     summary_path = _summary_path(path)
     mission = mission_from_summary(_load_summary(summary_path), plan,
                                    source=str(summary_path), plan_source=str(path))
+    for note in mission.notes:  # the mission as rebuilt is not quite the one planned
+        print(f"warning: {note}", file=sys.stderr)
     return plan, mission
 
 
@@ -271,7 +273,7 @@ def _report(args: argparse.Namespace, events: Any, plan: Any, mission: Any, tlog
         extra["partial"] = partial
     return write_flown(args, mission, plan, args.plan, flown,
                        autopilot=f"a vehicle monitored on {args.connect}", tlog=tlog,
-                       extra=extra)
+                       extra=extra, notes=mission.notes)
 
 
 def main(argv: list[str] | None = None) -> int:
