@@ -293,6 +293,8 @@ def fly_in_px4(plan: Any, px4: Px4Process, ulog: Path, *, expected_s: float,
                      what="arm and start the mission")
         sim_s = fly_until_disarm(state, expected_s=expected_s, wall_s_per_sim_s=1.0,
                                  progress=progress)
+    if progress:
+        progress("landed; keeping PX4's log", expected_s, expected_s)
     px4.stop()  # the logger closes the ULog (SDLOG_MODE 1 would, a moment after disarm)
     logs = px4.ulogs()
     if not logs:

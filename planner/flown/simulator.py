@@ -41,6 +41,7 @@ __all__ = [
     "SitlError",
     "TelemetryReader",
     "claimed_instance",
+    "flight_phase",
     "fly_until_disarm",
     "instance_claimed",
     "listens",
@@ -368,8 +369,17 @@ def fly_until_disarm(state: LinkState, *, expected_s: float, wall_s_per_sim_s: f
             raise SitlError(f"the mission did not end in a disarm within {budget_sim:.0f} s "
                             f"of simulated time (last messages: {state.last_texts()})")
         if progress:
-            progress("flying", state.boot_s - start_boot, expected_s)
+            progress(flight_phase(state.boot_s - start_boot, expected_s),
+                     state.boot_s - start_boot, expected_s)
         time.sleep(0.1)
     flown_s = state.boot_s - start_boot
     time.sleep(0.5)  # the messages that follow the disarm
     return flown_s
+
+
+def flight_phase(flown_s: float, expected_s: float) -> str:
+    """What a progress bar says of a flight `flown_s` into a plan of `expected_s`: past
+    the plan's end it says by how much, so that a bar full at 100 % while the vehicle
+    still lands (or holds, or is late) does not read as a flight that is over."""
+    late = flown_s - expected_s
+    return "flying" if late < 0.5 else f"flying, {late:.0f} s past the plan's end"

@@ -296,6 +296,8 @@ def fly_in_sitl(plan: Any, sitl: SitlProcess, tlog: Path, *, expected_s: float,
         raise
     os.replace(tmp, tlog)  # only a whole flight's log takes the name
     if dataflash is not None:
+        if progress:
+            progress("landed; keeping the dataflash log", expected_s, expected_s)
         _keep_dataflash(sitl, dataflash)
     return SitlFlight(tlog, report, sim_s, time.monotonic() - t_wall, tuple(state.texts))
 
