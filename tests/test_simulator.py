@@ -13,7 +13,9 @@ from planner.flown.simulator import LinkState, SitlError, flight_phase, fly_unti
 
 def test_the_phase_says_when_the_flight_runs_past_the_plan() -> None:
     assert flight_phase(0.0, 200.0) == "flying"
-    assert flight_phase(200.4, 200.0) == "flying"  # the clock's last tenth: on time
+    assert flight_phase(200.4, 200.0) == "flying"  # within a second: on time
+    assert flight_phase(200.9, 200.0) == "flying"  # never "0 s past"
+    assert flight_phase(201.0, 200.0) == "flying, 1 s past the plan's end"
     assert flight_phase(203.0, 200.0) == "flying, 3 s past the plan's end"
     assert flight_phase(260.2, 200.0) == "flying, 60 s past the plan's end"
 

@@ -382,4 +382,4 @@ def flight_phase(flown_s: float, expected_s: float) -> str:
     the plan's end it says by how much, so that a bar full at 100 % while the vehicle
     still lands (or holds, or is late) does not read as a flight that is over."""
     late = flown_s - expected_s
-    return "flying" if late < 0.5 else f"flying, {late:.0f} s past the plan's end"
+    return "flying" if late < 1.0 else f"flying, {late:.0f} s past the plan's end"
