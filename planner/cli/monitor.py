@@ -86,17 +86,11 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _load_plan(path: Path) -> tuple[Any, Any]:
-    from planner.cli.validate import _load_summary, _summary_path
-    from planner.flight.validate import mission_from_summary
+    from planner.cli.validate import rebuilt_mission
     from planner.mavlink.plan_file import load_mission
 
     plan = load_mission(path)
-    summary_path = _summary_path(path)
-    mission = mission_from_summary(_load_summary(summary_path), plan,
-                                   source=str(summary_path), plan_source=str(path))
-    for note in mission.notes:  # the mission as rebuilt is not quite the one planned
-        print(f"warning: {note}", file=sys.stderr)
-    return plan, mission
+    return plan, rebuilt_mission(path, plan)[1]
 
 
 def user_seqs(plan: Any, mission: Any) -> dict[int, str]:

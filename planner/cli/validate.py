@@ -203,6 +203,22 @@ def _load_summary(path: Path) -> Any:
         ) from None
 
 
+def rebuilt_mission(path: Path, plan: Any) -> tuple[Any, Any]:
+    """The summary beside the mission file `path` (its MissionPlan `plan`) and the
+    FlyableMission rebuilt from it; what the rebuild could not keep of the plan (a
+    profile field this version does not know, another duration) is a warning on stderr
+    and stays in the mission's notes."""
+    from planner.flight.validate import mission_from_summary
+
+    summary_path = _summary_path(path)
+    summary = _load_summary(summary_path)
+    mission = mission_from_summary(summary, plan, source=str(summary_path),
+                                   plan_source=str(path))
+    for note in mission.notes:
+        print(f"warning: {note}", file=sys.stderr)
+    return summary, mission
+
+
 def _planned_energy(summary: Any, source: str) -> Any:
     """The PlannedEnergy of a summary's `energy` block (None without one);
     MissionFileError naming `source` and the field when the block is malformed."""
@@ -314,7 +330,6 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         DEFAULT_MARGIN,
         fly_mission,
         mission_from_planned,
-        mission_from_summary,
         resolve_airframe,
         retime_within_envelope,
         scenario_within_envelope,
@@ -397,13 +412,8 @@ def _run(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             raise MissionFileError(f"{path}: a {mission_plan.autopilot} mission, not "
                                    f"{args.autopilot} (--autopilot); plan it again with "
                                    f"plan-mission --autopilot {args.autopilot}")
-        summary_path = _summary_path(path)
-        summary = _load_summary(summary_path)
-        mission = mission_from_summary(summary, mission_plan,
-                                       source=str(summary_path), plan_source=str(path))
-        for note in mission.notes:  # the mission as rebuilt is not quite the one planned
-            print(f"warning: {note}", file=sys.stderr)
-        energy = _planned_energy(summary, str(summary_path))
+        summary, mission = rebuilt_mission(path, mission_plan)
+        energy = _planned_energy(summary, str(_summary_path(path)))
         # flown in the wind it was planned in, unless the command line says another
         wind = wind_with_overrides(mission.wind, args)
         if wind != mission.wind:
